@@ -1,0 +1,5 @@
+import sys
+
+from f16rl.cli import main
+
+sys.exit(main())

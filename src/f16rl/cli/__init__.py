@@ -1,0 +1,62 @@
+"""The ``f16rl`` command: one sub-command per module in this package.
+
+Each sub-command module defines ``add_parser(subparsers)`` (which registers its parser and
+sets ``func``) and is listed in :data:`COMMANDS`. Errors of the :class:`F16rlError` family
+become a one-line message on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+from f16rl.errors import F16rlError
+
+#: sub-command name -> module that implements it (imported lazily, in this order)
+COMMANDS: dict[str, str] = {
+    "trim": "f16rl.cli.trim",
+    "compare": "f16rl.cli.compare",
+}
+
+EXIT_USAGE = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="f16rl",
+        description=(
+            "Hierarchical reinforcement learning for F-16 longitudinal flight control "
+            "(Hoogvliet 2019): trim and linearise JSBSim's F-16, train flat and hierarchical "
+            "Q(lambda) agents on the linear model, validate them on the nonlinear JSBSim plant, "
+            "log every episode to MCAP and replay it."
+        ),
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for module_name in COMMANDS.values():
+        importlib.import_module(module_name).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        status = args.func(args)
+    except F16rlError as exc:
+        print(f"f16rl {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"f16rl {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # stdout closed early (e.g. piped into head): not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    return int(status or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
