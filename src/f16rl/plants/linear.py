@@ -1,0 +1,216 @@
+"""The paper's 9-state linear model as a plant: RK4 at 100 Hz (thesis section III).
+
+``x[k+1] = Phi x[k] + Gam u[k - d]`` with ``Phi, Gam`` the exact RK4 step of
+:meth:`f16rl.model.linear.LinearModel.rk4` and ``d`` the input delay in steps.
+
+Input delay. JSBSim's ``run()`` integrates the equations of motion *before* its flight
+controls and aerodynamics run, so a command set before step k first moves the states
+after step k+1: one sample later than a plain discrete model (measured, see
+``shared/notes/jsbsim-f16.md``). The linear plant mimics this by default
+(``input_delay_steps=1``), so that the same action sequence produces the same timing on
+both plants: an agent trained here meets no extra delay on JSBSim, and ``f16rl compare``
+compares responses, not a one-sample shift. ``input_delay_steps=0`` is the thesis's
+plain RK4 model.
+
+Dynamics changes (:class:`f16rl.plants.base.Dynamics`):
+
+- elevator effectiveness scales the effect of the elevator *position* state on every other
+  state, i.e. column ``delta_e`` of A in all rows but ``delta_e`` itself (and the matching
+  ``delta_e_cmd`` entries of B that the augmented gamma_dot row inherits from delta_e_dot).
+  The actuator row is untouched: a weaker surface, not a slower actuator. Scaling whole
+  columns keeps the augmented rows consistent (gamma = theta - alpha and
+  gamma_dot = q - alpha_dot are linear in them).
+- CG shift and mass change re-linearise the JSBSim aircraft through
+  :func:`f16rl.aircraft.linear_model_for` (the only way to get them right on a linear
+  model); a non-nominal CG or mass raises :class:`PlantError` where that is unavailable.
+
+Mid-episode changes keep the state, except ``gamma_dot``: it is ``q - alpha_dot`` and
+alpha_dot jumps with the new A (as the forces do on the real aircraft), so it is
+re-initialised from the new model to keep the state consistent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from f16rl.errors import PlantError
+from f16rl.model import states
+from f16rl.model.linear import LinearModel
+from f16rl.plants.base import Dynamics, Limits, Plant, Termination
+
+_DEG = math.pi / 180.0
+
+
+def scale_elevator_effectiveness(model: LinearModel, factor: float) -> LinearModel:
+    """``model`` with the elevator position's effect on all other states scaled by ``factor``.
+
+    Column ``delta_e`` of A and column ``delta_e_cmd`` of B, in every row but the actuator's:
+    B's entries there come only from the augmented gamma_dot row (its derivative contains
+    alpha_ddot, hence Z_de * delta_e_dot, hence the command), and they are elevator effect too.
+    """
+    rows = [i for i in range(states.N_STATES) if i != states.DELTA_E]
+    A = model.A.copy()
+    B = model.B.copy()
+    A[rows, states.DELTA_E] *= factor
+    B[rows, states.DELTA_E_CMD] *= factor
+    return replace(model, A=A, B=B, description=f"{model.description} (elevator x{factor:g})".strip())
+
+
+def load_factor_g(x: np.ndarray, V_trim_mps: float, gamma_trim_deg: float = 0.0) -> float:
+    """Normal load factor from the flight-path rate: ``nz = cos(gamma) + V gamma_dot / g``.
+
+    Exact for the wind-axis normal force in the vertical plane (wings level); the thrust
+    component along the normal is neglected (its share is small at the trim alpha).
+    """
+    gamma_rad = (gamma_trim_deg + float(x[states.GAMMA])) * _DEG
+    V_mps = V_trim_mps + float(x[states.V])
+    return math.cos(gamma_rad) + V_mps * float(x[states.GAMMA_DOT]) * _DEG / states.G0_MPS2
+
+
+def termination_of(
+    x: np.ndarray, model: LinearModel, limits: Limits, gamma_trim_deg: float = 0.0
+) -> Termination:
+    """Why the absolute state ``trim + x`` is outside ``limits`` (first reason in enum order)."""
+    if not np.all(np.isfinite(x)):
+        return Termination.NON_FINITE
+    if model.h_trim_m + float(x[states.H]) < limits.h_min_m:
+        return Termination.GROUND
+    alpha_deg = model.alpha_trim_deg + float(x[states.ALPHA])
+    if not limits.alpha_min_deg <= alpha_deg <= limits.alpha_max_deg:
+        return Termination.ALPHA_LIMIT
+    nz_g = load_factor_g(x, model.V_trim_mps, gamma_trim_deg)
+    if not limits.nz_min_g <= nz_g <= limits.nz_max_g:
+        return Termination.LOAD_FACTOR
+    V_mps = model.V_trim_mps + float(x[states.V])
+    if not limits.v_min_mps <= V_mps <= limits.v_max_mps:
+        return Termination.SPEED
+    return Termination.NONE
+
+
+class LinearPlant(Plant):
+    """The 9-state linear model at one trim, RK4 at 100 Hz, with an optional input delay.
+
+    ``model`` is the *nominal* model; dynamics changes derive the model in effect from it.
+    ``relinearise(dynamics) -> LinearModel`` supplies models for CG/mass changes (default:
+    :func:`f16rl.aircraft.linear_model_for` at the nominal trim condition, if present).
+    Termination latches: the first reason is kept until :meth:`reset`.
+    """
+
+    name = "linear"
+
+    def __init__(
+        self,
+        model: LinearModel,
+        *,
+        dynamics: Dynamics | None = None,
+        limits: Limits | None = None,
+        input_delay_steps: int = 1,
+        relinearise=None,
+        dt_s: float = states.DT_S,
+    ) -> None:
+        if int(input_delay_steps) != input_delay_steps or input_delay_steps < 0:
+            raise PlantError(f"input_delay_steps must be an integer >= 0 (got {input_delay_steps})")
+        if not (np.all(np.isfinite(model.A)) and np.all(np.isfinite(model.B))):
+            raise PlantError("linear model has non-finite A or B entries")
+        self.nominal_model = model
+        self.limits = limits or Limits()
+        self.input_delay_steps = int(input_delay_steps)
+        self.dt_s = float(dt_s)
+        self._relinearise = relinearise
+        # level-flight trims have gamma = 0; a climbing trim would record its own
+        self._gamma_trim_deg = float(model.meta.get("gamma_trim_deg", 0.0)) if model.meta else 0.0
+        self._x = np.zeros(states.N_STATES)
+        self._dynamics = Dynamics()
+        self._set_model(model)
+        self.reset(dynamics or Dynamics())
+
+    # -- model in effect ---------------------------------------------------------------
+    def _set_model(self, model: LinearModel) -> None:
+        self.model = model
+        self._phi, self._gam = model.rk4(self.dt_s)
+
+    def _model_for(self, dynamics: Dynamics) -> LinearModel:
+        base = self.nominal_model
+        if dynamics.cg_shift_in != 0.0 or dynamics.mass_change_lb != 0.0:
+            base = self._relinearised(dynamics)
+        if dynamics.elevator_effectiveness != 1.0:
+            base = scale_elevator_effectiveness(base, dynamics.elevator_effectiveness)
+        return base
+
+    def _relinearised(self, dynamics: Dynamics) -> LinearModel:
+        relinearise = self._relinearise or _default_relinearise(self.nominal_model)
+        model = relinearise(replace(dynamics, elevator_effectiveness=1.0))
+        if not isinstance(model, LinearModel):
+            raise PlantError("re-linearisation for a CG/mass change did not return a LinearModel")
+        return model
+
+    # -- Plant interface ---------------------------------------------------------------
+    def reset(self, dynamics: Dynamics | None = None) -> np.ndarray:
+        if dynamics is not None and dynamics != self._dynamics:
+            self._set_model(self._model_for(dynamics))
+            self._dynamics = dynamics
+        self._x = np.zeros(states.N_STATES)
+        self._u_queue = [np.zeros(states.N_INPUTS) for _ in range(self.input_delay_steps)]
+        self._u_applied = np.zeros(states.N_INPUTS)
+        self._termination = Termination.NONE
+        return self._x.copy()
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        u = np.asarray(u, dtype=np.float64)
+        if u.shape != (states.N_INPUTS,):
+            raise PlantError(f"action must be [T_cmd_lbf, delta_e_cmd_deg], got shape {u.shape}")
+        if self._u_queue:
+            self._u_queue.append(u)
+            u = self._u_queue.pop(0)
+        self._x = self._phi @ self._x + self._gam @ u
+        self._u_applied = u
+        if self._termination is Termination.NONE:
+            self._termination = termination_of(self._x, self.model, self.limits, self._gamma_trim_deg)
+        return self._x.copy()
+
+    def set_dynamics(self, dynamics: Dynamics) -> None:
+        if dynamics == self._dynamics:
+            return
+        self._set_model(self._model_for(dynamics))
+        self._dynamics = dynamics
+        # gamma_dot = q - alpha_dot, and alpha_dot = A[alpha] x changes with the model now
+        x = self._x
+        alpha_dot = self.model.A[states.ALPHA] @ x + self.model.B[states.ALPHA] @ self._u_applied
+        x[states.GAMMA_DOT] = x[states.Q] - alpha_dot
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._x.copy()
+
+    @property
+    def termination(self) -> Termination:
+        return self._termination
+
+    @property
+    def dynamics(self) -> Dynamics:
+        return self._dynamics
+
+
+def _default_relinearise(nominal: LinearModel):
+    """CG/mass re-linearisation through the JSBSim aircraft, at the nominal trim condition."""
+    try:
+        from f16rl.aircraft import linear_model_for  # type: ignore[attr-defined]
+    except ImportError:
+        linear_model_for = None
+    if linear_model_for is None:
+        def unavailable(dynamics: Dynamics) -> LinearModel:
+            raise PlantError(
+                "CG shift and mass change on the linear plant need re-linearisation "
+                "(f16rl.aircraft.linear_model_for), which is not available"
+            )
+        return unavailable
+
+    def relinearise(dynamics: Dynamics) -> LinearModel:
+        return linear_model_for(
+            h_m=nominal.h_trim_m, V_mps=nominal.V_trim_mps,
+            cg_shift_in=dynamics.cg_shift_in, mass_change_lb=dynamics.mass_change_lb,
+        )
+    return relinearise

@@ -1,0 +1,285 @@
+"""The linear plant: RK4 accuracy, state consistency, input delay, termination, dynamics."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from f16rl.errors import PlantError
+from f16rl.model import states as S
+from f16rl.model.linear import LinearModel
+from f16rl.plants import PLANT_NAMES, make_plant
+from f16rl.plants.base import Dynamics, Limits, Termination
+from f16rl.plants.linear import LinearPlant, load_factor_g, scale_elevator_effectiveness, termination_of
+
+D2R = math.pi / 180.0
+
+
+def toy_model(h_trim_m: float = 4572.0) -> LinearModel:
+    """A hand-built F-16-like model with gamma and gamma_dot augmented consistently.
+
+    Core rows in the units of f16rl.model.states; gamma row = theta row - alpha row and
+    gamma_dot rows = gamma row @ [A, B], as a linearisation must produce them.
+    """
+    V0 = 152.4
+    A = np.zeros((9, 9))
+    B = np.zeros((9, 2))
+    g_deg = S.G0_MPS2 * D2R  # m/s^2 per deg of flight-path angle
+    A[S.V, [S.V, S.ALPHA, S.THETA, S.T, S.DELTA_E]] = [-0.012, 0.04 + g_deg, -g_deg, 4.8e-4, -0.01]
+    A[S.ALPHA, [S.V, S.ALPHA, S.Q, S.DELTA_E]] = [-0.02, -0.75, 0.99, -0.10]
+    A[S.THETA, S.Q] = 1.0
+    A[S.Q, [S.ALPHA, S.Q, S.DELTA_E]] = [-1.2, -0.80, -4.0]
+    A[S.H, S.GAMMA] = V0 * D2R
+    A[S.T, S.T] = -1.0
+    A[S.DELTA_E, S.DELTA_E] = -20.2
+    B[S.T, S.T_CMD] = 1.0
+    B[S.DELTA_E, S.DELTA_E_CMD] = 20.2
+    A[S.GAMMA] = A[S.THETA] - A[S.ALPHA]
+    # d/dt gamma_dot = gamma row @ x_dot: alpha_dot holds Z_de * delta_e, so the elevator
+    # command reaches gamma_dot's derivative through delta_e_dot
+    A[S.GAMMA_DOT] = A[S.GAMMA] @ A
+    B[S.GAMMA_DOT] = A[S.GAMMA] @ B
+    return LinearModel(A=A, B=B, h_trim_m=h_trim_m, V_trim_mps=V0, alpha_trim_deg=4.1,
+                       thrust_trim_lbf=2190.0, elevator_trim_deg=-1.35, description="toy")
+
+
+@pytest.fixture(params=["toy", "trim file"])
+def model(request) -> LinearModel:
+    if request.param == "toy":
+        return toy_model()
+    trimfile = pytest.importorskip("f16rl.model.trimfile")
+    try:
+        return trimfile.load_trim().linear_model
+    except Exception as exc:  # the committed trim lands with the JSBSim work
+        pytest.skip(f"default trim not available yet: {exc}")
+
+
+def doublet(n_steps: int, amp_deg: float = 0.25, start: int = 100, unit: int = 100) -> np.ndarray:
+    u = np.zeros((n_steps, 2))
+    u[start:start + unit, S.DELTA_E_CMD] = amp_deg
+    u[start + unit:start + 2 * unit, S.DELTA_E_CMD] = -amp_deg
+    return u
+
+
+def run(plant, u_seq) -> np.ndarray:
+    plant.reset()
+    return np.array([plant.step(u) for u in u_seq])
+
+
+def test_rk4_matches_exact_zoh_discretisation(model):
+    n = 1000
+    u_seq = doublet(n) + np.array([200.0, 0.0]) * (np.arange(n) >= 400)[:, None]
+    xs = run(LinearPlant(model, input_delay_steps=0), u_seq)
+    # exact zero-order-hold step from the matrix exponential of [[A, B], [0, 0]]
+    M = np.zeros((11, 11))
+    M[:9, :9], M[:9, 9:] = model.A, model.B
+    E = expm(M * S.DT_S)
+    phi, gam = E[:9, :9], E[:9, 9:]
+    x = np.zeros(9)
+    exact = []
+    for u in u_seq:
+        x = phi @ x + gam @ u
+        exact.append(x)
+    exact = np.array(exact)
+    scale = np.abs(exact).max(axis=0) + 1e-12
+    # RK4's local error on a mode s is (h s)^5 / 120: 2.8e-6 for the 20.2 rad/s actuator
+    assert np.max(np.abs(xs - exact) / scale) < 5e-5
+    assert np.max(np.abs(xs - exact)[:, S.THETA] / scale[S.THETA]) < 1e-6  # slow modes: tighter
+    assert np.abs(xs).max() > 0  # the inputs did move it
+
+
+def test_trajectory_keeps_gamma_and_gamma_dot_consistent(model):
+    n = 1500
+    u_seq = doublet(n, amp_deg=0.5) + np.array([300.0, 0.0]) * (np.arange(n) >= 600)[:, None]
+    xs = run(LinearPlant(model, input_delay_steps=0), u_seq)
+    peak = np.abs(xs).max(axis=0)
+    assert np.allclose(xs[:, S.GAMMA], xs[:, S.THETA] - xs[:, S.ALPHA], atol=1e-6 * peak[S.THETA])
+    # alpha_dot from the model at each sample, and independently by central differences
+    alpha_dot = xs @ model.A[S.ALPHA] + u_seq @ model.B[S.ALPHA]
+    assert np.allclose(xs[:, S.GAMMA_DOT], xs[:, S.Q] - alpha_dot, atol=1e-6 * peak[S.Q])
+    fd = (xs[2:, S.ALPHA] - xs[:-2, S.ALPHA]) / (2 * S.DT_S)
+    smooth = np.ones(n - 2, bool)
+    for k in (100, 200, 300, 600):  # skip samples next to input steps (kinks)
+        smooth[k - 3:k + 2] = False
+    assert np.allclose(fd[smooth], alpha_dot[1:-1][smooth], atol=2e-3 * peak[S.Q])
+
+
+def test_one_step_input_delay_shifts_the_response(model):
+    u_seq = doublet(400)
+    plain = run(LinearPlant(model, input_delay_steps=0), u_seq)
+    delayed = run(LinearPlant(model), u_seq)  # default mimics JSBSim's one-sample delay
+    assert np.array_equal(delayed[0], np.zeros(9))
+    np.testing.assert_allclose(delayed[1:], plain[:-1], rtol=0, atol=1e-12)
+    with pytest.raises(PlantError, match="input_delay_steps"):
+        LinearPlant(model, input_delay_steps=-1)
+
+
+def test_reset_returns_to_trim_and_is_repeatable(model):
+    plant = LinearPlant(model)
+    first = run(plant, doublet(300))
+    assert np.array_equal(plant.reset(), np.zeros(9)) and np.array_equal(plant.state, np.zeros(9))
+    assert np.array_equal(run(plant, doublet(300)), first)
+    with pytest.raises(PlantError, match="shape"):
+        plant.step(np.zeros(3))
+
+
+def test_termination_reasons_from_absolute_state():
+    m = toy_model()
+    lim = Limits()
+    x = np.zeros(9)
+    assert termination_of(x, m, lim) is Termination.NONE
+    assert abs(load_factor_g(x, m.V_trim_mps) - 1.0) < 1e-12  # level flight: 1 g
+
+    def with_(**kw):
+        y = np.zeros(9)
+        for k, v in kw.items():
+            y[getattr(S, k)] = v
+        return termination_of(y, m, lim)
+
+    assert with_(ALPHA=lim.alpha_max_deg - m.alpha_trim_deg + 0.1) is Termination.ALPHA_LIMIT
+    assert with_(ALPHA=lim.alpha_min_deg - m.alpha_trim_deg - 0.1) is Termination.ALPHA_LIMIT
+    assert with_(ALPHA=lim.alpha_max_deg - m.alpha_trim_deg - 0.1) is Termination.NONE
+    # nz = 1 + V gamma_dot / g: 8 g more needs gamma_dot = 8 g / V
+    gd_8g_deg_s = 8.0 * S.G0_MPS2 / m.V_trim_mps / D2R
+    assert with_(GAMMA_DOT=gd_8g_deg_s * 1.01) is Termination.LOAD_FACTOR
+    assert with_(GAMMA_DOT=gd_8g_deg_s * 0.99) is Termination.NONE
+    assert with_(GAMMA_DOT=-gd_8g_deg_s * 0.51) is Termination.LOAD_FACTOR  # below -3 g
+    assert with_(V=lim.v_max_mps - m.V_trim_mps + 1.0) is Termination.SPEED
+    assert with_(V=lim.v_min_mps - m.V_trim_mps - 1.0) is Termination.SPEED
+    assert with_(H=-m.h_trim_m - 0.01) is Termination.GROUND
+    assert with_(H=-m.h_trim_m + 0.01) is Termination.NONE
+    assert with_(Q=float("nan")) is Termination.NON_FINITE
+    assert with_(T=float("inf")) is Termination.NON_FINITE
+
+
+@pytest.mark.parametrize(
+    "limits, u, reason",
+    [
+        (Limits(alpha_max_deg=6.0), [0.0, -2.0], Termination.ALPHA_LIMIT),
+        (Limits(nz_max_g=1.2), [0.0, -2.0], Termination.LOAD_FACTOR),
+        (Limits(v_max_mps=153.0), [3000.0, 0.0], Termination.SPEED),
+        (Limits(), [np.nan, 0.0], Termination.NON_FINITE),
+    ],
+)
+def test_plant_reports_and_latches_termination(limits, u, reason):
+    plant = LinearPlant(toy_model(), limits=limits)
+    for _ in range(1000):
+        plant.step(np.array(u))
+        if plant.termination is not Termination.NONE:
+            break
+    assert plant.termination is reason
+    plant.step(np.zeros(2))
+    assert plant.termination is reason  # latched until reset
+    plant.reset()
+    assert plant.termination is Termination.NONE
+
+
+def test_ground_contact():
+    plant = LinearPlant(toy_model(h_trim_m=5.0))
+    for _ in range(500):
+        plant.step(np.array([0.0, 1.0]))  # trailing edge down in this toy: nose down
+        if plant.termination is not Termination.NONE:
+            break
+    assert plant.termination is Termination.GROUND
+    assert plant.model.h_trim_m + plant.state[S.H] < 0.0
+
+
+def test_velocity_hold_holds_speed(model):
+    # a sustained elevator input trades speed for height; the thrust law must fight it
+    n = 3000
+    u_elev = np.zeros(2)
+    u_elev[S.DELTA_E_CMD] = -0.2 if model.B[S.DELTA_E, S.DELTA_E_CMD] > 0 else 0.2
+
+    def final_speed_error(gain_sign: float) -> float:
+        plant = LinearPlant(model)
+        dv = []
+        for _ in range(n):
+            u = u_elev.copy()
+            u[S.T_CMD] = gain_sign * plant.velocity_hold_thrust_lbf()
+            plant.step(u)
+            dv.append(plant.state[S.V])
+        return float(np.sqrt(np.mean(np.square(dv[-1000:]))))
+
+    free = LinearPlant(model)
+    free_dv = [free.step(u_elev)[S.V] for _ in range(n)]
+    free_rms = float(np.sqrt(np.mean(np.square(free_dv[-1000:]))))
+    held = final_speed_error(+1.0)
+    assert held < 0.5 * free_rms
+    assert final_speed_error(-1.0) > held  # the opposite sign would not hold speed
+
+
+def test_elevator_effectiveness_scales_the_response_exactly(model):
+    u_seq = doublet(600)
+    nominal = run(LinearPlant(model), u_seq)
+    half = LinearPlant(model, dynamics=Dynamics(elevator_effectiveness=0.5))
+    weak = run(half, u_seq)
+    body = [i for i in range(9) if i != S.DELTA_E]
+    np.testing.assert_allclose(weak[:, body], 0.5 * nominal[:, body], atol=1e-9 * np.abs(nominal).max())
+    np.testing.assert_array_equal(weak[:, S.DELTA_E], nominal[:, S.DELTA_E])  # actuator unchanged
+    # reset with new dynamics, reset(None) keeps them, reset(Dynamics()) is nominal again
+    half.reset(Dynamics(elevator_effectiveness=2.0))
+    assert half.dynamics.elevator_effectiveness == 2.0
+    half.reset()
+    assert half.dynamics.elevator_effectiveness == 2.0
+    np.testing.assert_allclose(run(half, u_seq)[:, body], 2.0 * nominal[:, body],
+                               atol=1e-9 * np.abs(nominal).max())
+    half.reset(Dynamics())
+    np.testing.assert_array_equal(run(half, u_seq), nominal)
+
+
+def test_mid_episode_change_keeps_state_and_switches_model(model):
+    u_seq = doublet(600)
+    plant = LinearPlant(model, input_delay_steps=0)
+    for u in u_seq[:250]:
+        plant.step(u)
+    before = plant.state
+    plant.set_dynamics(Dynamics(elevator_effectiveness=0.3))
+    after = plant.state
+    keep = [i for i in range(9) if i != S.GAMMA_DOT]
+    np.testing.assert_array_equal(after[keep], before[keep])
+    weak = scale_elevator_effectiveness(model, 0.3)
+    # gamma_dot stays q - alpha_dot, with alpha_dot of the new model (u enters alpha only via delta_e)
+    assert after[S.GAMMA_DOT] == pytest.approx(after[S.Q] - weak.A[S.ALPHA] @ after, abs=1e-12)
+    phi, gam = weak.rk4()
+    x = after
+    for u in u_seq[250:]:
+        x = phi @ x + gam @ u
+        np.testing.assert_allclose(plant.step(u), x, rtol=0, atol=1e-9 * (1 + np.abs(x).max()))
+
+
+def test_cg_and_mass_changes_relinearise():
+    calls = []
+    shifted = replace(toy_model(), description="aft cg")
+    shifted.A[S.Q, S.ALPHA] = -0.6  # less static stability
+
+    def relinearise(d: Dynamics) -> LinearModel:
+        calls.append(d)
+        return shifted
+
+    plant = LinearPlant(toy_model(), relinearise=relinearise)
+    plant.reset(Dynamics(cg_shift_in=3.0, elevator_effectiveness=0.8))
+    assert calls == [Dynamics(cg_shift_in=3.0)]
+    assert plant.model.A[S.Q, S.ALPHA] == -0.6
+    assert plant.model.A[S.Q, S.DELTA_E] == pytest.approx(0.8 * -4.0)
+
+
+def test_cg_change_without_relinearisation_is_a_plant_error(monkeypatch):
+    import f16rl.aircraft as aircraft
+
+    monkeypatch.delattr(aircraft, "linear_model_for", raising=False)
+    plant = LinearPlant(toy_model())
+    with pytest.raises(PlantError, match="re-linearisation"):
+        plant.reset(Dynamics(mass_change_lb=500.0))
+    assert plant.dynamics.is_nominal  # a failed change leaves the plant as it was
+
+
+def test_registry():
+    assert PLANT_NAMES == ("linear", "jsbsim")
+    plant = make_plant("linear", trim=toy_model(), dynamics=Dynamics(elevator_effectiveness=0.9))
+    assert isinstance(plant, LinearPlant) and plant.dynamics.elevator_effectiveness == 0.9
+    with pytest.raises(PlantError, match="linear, jsbsim"):
+        make_plant("stevens-lewis")
