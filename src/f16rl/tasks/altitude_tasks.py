@@ -1,0 +1,156 @@
+"""The paper's six altitude validation references (Fig. 10), read from a TOML data file.
+
+The exact shapes are our definition (the paper only shows a figure); the data file
+``f16rl/data/validation_tasks.toml`` documents the choice and the segment grammar.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from f16rl.errors import ConfigError
+from f16rl.model import states
+
+FTPMIN_TO_MPS = states.FT_TO_M / 60.0
+DEFAULT_TASKS_PATH = Path(__file__).resolve().parent.parent / "data" / "validation_tasks.toml"
+
+_KEYS = {
+    "hold": ({"kind"}, {"duration_s"}),
+    "step": ({"kind", "to_m"}, set()),
+    "ramp": ({"kind", "to_m", "rate_ftpmin"}, set()),
+    "sine": ({"kind", "amplitude_m", "period_s", "duration_s"}, set()),
+}
+_TASK_KEYS = {"id", "name", "summary", "duration_s", "segments"}
+
+
+@dataclass(frozen=True)
+class Segment:
+    kind: str  # hold | step | ramp | sine
+    duration_s: float | None = None  # hold, sine; None on a final hold = rest of the task
+    to_m: float = 0.0  # step, ramp target (deviation from trim altitude)
+    rate_ftpmin: float = 0.0  # ramp slope
+    amplitude_m: float = 0.0  # sine
+    period_s: float = 0.0  # sine
+
+
+@dataclass(frozen=True)
+class AltitudeTask:
+    """One validation task: an altitude reference (m, deviation from trim) over time."""
+
+    id: int
+    name: str
+    summary: str
+    duration_s: float
+    segments: tuple[Segment, ...]
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration_s / states.DT_S))
+
+    def reference_m(self, dt_s: float = states.DT_S) -> np.ndarray:
+        """h_ref at t_k = k dt_s for k = 0 .. duration/dt - 1, in m."""
+        n = int(round(self.duration_s / dt_s))
+        t = np.arange(n) * dt_s
+        ref = np.zeros(n)
+        level, t0 = 0.0, 0.0
+        # half a sample of tolerance so that segment boundaries land on the sample grid
+        eps = 0.5 * dt_s
+        for seg in self.segments:
+            if seg.kind == "step":
+                level = seg.to_m
+                ref[t >= t0 - eps] = level
+                continue
+            if seg.kind == "hold":
+                t1 = self.duration_s if seg.duration_s is None else t0 + seg.duration_s
+                mask = t >= t0 - eps
+                ref[mask] = level
+            elif seg.kind == "ramp":
+                rate = seg.rate_ftpmin * FTPMIN_TO_MPS
+                t1 = t0 + abs(seg.to_m - level) / rate
+                sign = 1.0 if seg.to_m >= level else -1.0
+                mask = (t >= t0 - eps) & (t < t1 - eps)
+                # clipped: a sample half a step before t0 must not overshoot the start level
+                ref[mask] = level + sign * rate * np.clip(t[mask] - t0, 0.0, None)
+                level = seg.to_m
+                ref[t >= t1 - eps] = level
+            else:  # sine
+                t1 = t0 + seg.duration_s
+                mask = (t >= t0 - eps) & (t < t1 - eps)
+                ref[mask] = level + seg.amplitude_m * np.sin(2.0 * math.pi * np.clip(t[mask] - t0, 0.0, None) / seg.period_s)
+                ref[t >= t1 - eps] = level
+            t0 = t1
+        return ref
+
+
+def _segment(task_name: str, i: int, raw: dict) -> Segment:
+    where = f"validation task {task_name!r} segment {i}"
+    kind = raw.get("kind")
+    if kind not in _KEYS:
+        raise ConfigError(f"{where}: kind must be one of {sorted(_KEYS)} (got {kind!r})")
+    required, optional = _KEYS[kind]
+    keys = set(raw)
+    if missing := required - keys:
+        raise ConfigError(f"{where}: {kind} needs {sorted(missing)}")
+    if unknown := keys - required - optional:
+        raise ConfigError(f"{where}: unknown keys {sorted(unknown)} (allowed: {sorted(required | optional)})")
+    values = {k: float(v) for k, v in raw.items() if k != "kind"}
+    for k, v in values.items():
+        if not math.isfinite(v):
+            raise ConfigError(f"{where}: {k} must be finite (got {v})")
+    for k in ("duration_s", "rate_ftpmin", "period_s"):
+        if k in values and values[k] <= 0.0:
+            raise ConfigError(f"{where}: {k} must be > 0 (got {values[k]})")
+    return Segment(kind=kind, **values)
+
+
+def _task(raw: dict) -> AltitudeTask:
+    if unknown := set(raw) - _TASK_KEYS:
+        raise ConfigError(f"validation task: unknown keys {sorted(unknown)} (allowed: {sorted(_TASK_KEYS)})")
+    if missing := _TASK_KEYS - set(raw):
+        raise ConfigError(f"validation task: missing keys {sorted(missing)}")
+    name = str(raw["name"])
+    duration_s = float(raw["duration_s"])
+    if not duration_s > 0.0:
+        raise ConfigError(f"validation task {name!r}: duration_s must be > 0 (got {duration_s})")
+    segments = tuple(_segment(name, i, s) for i, s in enumerate(raw["segments"]))
+    # the segments must fit in the task: an open hold is allowed only last
+    level, t = 0.0, 0.0
+    for i, seg in enumerate(segments):
+        if seg.kind == "hold" and seg.duration_s is None and i != len(segments) - 1:
+            raise ConfigError(f"validation task {name!r}: a hold without duration_s must be the last segment")
+        if seg.kind == "ramp":
+            t += abs(seg.to_m - level) / (seg.rate_ftpmin * FTPMIN_TO_MPS)
+        elif seg.duration_s is not None:
+            t += seg.duration_s
+        if seg.kind in ("step", "ramp"):
+            level = seg.to_m
+    if t > duration_s + 1e-9:
+        raise ConfigError(f"validation task {name!r}: segments last {t:.2f} s, more than duration_s = {duration_s}")
+    return AltitudeTask(id=int(raw["id"]), name=name, summary=str(raw["summary"]),
+                        duration_s=duration_s, segments=segments)
+
+
+def load_validation_tasks(path: str | Path | None = None) -> tuple[AltitudeTask, ...]:
+    """The tasks of ``path`` (default: the packaged paper set), ordered by id."""
+    try:
+        if path is None:
+            text = DEFAULT_TASKS_PATH.read_text()
+        else:
+            text = Path(path).read_text()
+        data = tomllib.loads(text)
+    except OSError as exc:
+        raise ConfigError(f"cannot read validation tasks {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"validation tasks {path or 'validation_tasks.toml'}: {exc}") from None
+    if set(data) != {"tasks"}:
+        raise ConfigError(f"validation tasks file must hold only [[tasks]] tables (got {sorted(data)})")
+    tasks = tuple(sorted((_task(t) for t in data["tasks"]), key=lambda t: t.id))
+    ids = [t.id for t in tasks]
+    if len(set(ids)) != len(ids):
+        raise ConfigError(f"validation task ids must be unique (got {ids})")
+    return tasks
