@@ -165,3 +165,71 @@ def test_flat_controller():
     assert f.u[k, 1] == de.values[pol[i, j, m]]
     with pytest.raises(ConfigError, match="shape"):
         FlatPolicy(ha, qa, ga, de.values, pol[:, :, :3])
+
+
+# -- the Python controller makes the compiled kernel's decisions ---------------------------
+
+def _kernel_inputs(layers, plant):
+    from f16rl.learning import kernels as K
+
+    n = len(K.LEVEL_VAR_IN)
+    lv_edges = np.zeros((n, K.MAX_BINS))
+    lv_nedges = np.zeros(n, dtype=np.int64)
+    lv_vals = np.zeros((n, K.MAX_BINS))
+    lv_pol = np.zeros((n, K.MAX_BINS), dtype=np.int64)
+    lv_bound = np.zeros(n)
+    lv_tmax = np.zeros(n, dtype=np.int64)
+    level_of = {"q_delta_e": 0, "gamma_q": 1, "h_gamma": 2}
+    for layer in layers:
+        lv = level_of[layer.name]
+        e = layer.binning.edges
+        lv_edges[lv, : e.size] = e
+        lv_nedges[lv] = e.size
+        lv_vals[lv, : layer.action_values.size] = layer.action_values
+        lv_pol[lv, : layer.policy.size] = layer.policy
+        if layer.options is not None:
+            lv_bound[lv], lv_tmax[lv] = layer.options.bound, layer.options.max_steps
+    lim = plant.limits
+    m = plant.model
+    pp = np.zeros(K.N_PLANT_PAR)
+    pp[K.PP_VH_GAIN] = S.VELOCITY_HOLD_GAIN_LBF_PER_MPS
+    pp[K.PP_ALPHA_TRIM], pp[K.PP_V_TRIM], pp[K.PP_H_TRIM] = m.alpha_trim_deg, m.V_trim_mps, m.h_trim_m
+    pp[K.PP_ALPHA_MIN], pp[K.PP_ALPHA_MAX] = lim.alpha_min_deg, lim.alpha_max_deg
+    pp[K.PP_NZ_MIN], pp[K.PP_NZ_MAX] = lim.nz_min_g, lim.nz_max_g
+    pp[K.PP_V_MIN], pp[K.PP_V_MAX], pp[K.PP_H_MIN] = lim.v_min_mps, lim.v_max_mps, lim.h_min_m
+    return K, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, level_of
+
+
+@pytest.mark.parametrize("top", ["h_gamma", "gamma_q", "q_delta_e"])
+@pytest.mark.parametrize("with_options", [False, True])
+def test_python_controller_matches_kernel_greedy_evaluation(top, with_options):
+    pytest.importorskip("f16rl.learning.kernels")
+    rng = np.random.default_rng(7)
+    rule = {"h_gamma": OptionRule(0.25, 25), "gamma_q": OptionRule(0.25), "q_delta_e": OptionRule(0.25)}
+    layers = p_layers(options=rule if with_options else None)
+    # perturb the stand-in tables so that the check is not on a symmetric special case
+    layers = [LayerPolicy(l.name, l.binning, l.action_values,
+                          np.clip(l.policy + rng.integers(-1, 2, l.policy.size), 0, 24), l.options) for l in layers]
+    names = [l.name for l in layers]
+    layers = layers[names.index(top):]
+    plant = make_plant("linear", trim=hand_model(), input_delay_steps=0)  # the kernel has no delay
+    K, pp, *lv, level_of = _kernel_inputs(layers, plant)
+    scale = {"h_gamma": 150.0, "gamma_q": 6.0, "q_delta_e": 3.0}[top]
+    n = 3000
+    ref = np.zeros(n + 1)
+    ref[50:] = scale
+    ref[1500:] = -0.6 * scale
+    out_actions = np.zeros((3, n), dtype=np.int64)
+    kind = level_of[top]
+    empty_e = np.zeros((3, K.MAX_BINS))
+    steps, term, err_sum = K.eval_episode(
+        kind, with_options, *plant.model.rk4(), pp, *lv, empty_e, np.zeros(3, dtype=np.int64),
+        np.ones(3, dtype=np.int64), np.zeros(1), np.zeros(1, dtype=np.int64), ref, out_actions)
+    f = fly(HierarchicalController(layers), plant, ref[:n])
+    assert (steps, term) == (f.n_steps, int(f.termination)) == (n, 0)
+    for col, layer in enumerate(layers):
+        np.testing.assert_array_equal(f.action_index[:, col], out_actions[level_of[layer.name], :n])
+    obs = layers[0].observed
+    np.testing.assert_allclose(np.sum(np.abs(ref[1:] - f.x_next[:, obs])), err_sum, rtol=1e-9)
+    if with_options:
+        assert not f.decided.all()
