@@ -114,6 +114,13 @@ def test_one_step_input_delay_shifts_the_response(model):
     delayed = run(LinearPlant(model), u_seq)  # default mimics JSBSim's one-sample delay
     assert np.array_equal(delayed[0], np.zeros(9))
     np.testing.assert_allclose(delayed[1:], plain[:-1], rtol=0, atol=1e-12)
+    # a caller that reuses one action array must not rewrite the queued (delayed) input
+    plant, u = LinearPlant(model), np.zeros(2)
+    reused = []
+    for row in u_seq:
+        u[:] = row
+        reused.append(plant.step(u))
+    np.testing.assert_array_equal(np.array(reused), delayed)
     with pytest.raises(PlantError, match="input_delay_steps"):
         LinearPlant(model, input_delay_steps=-1)
 

@@ -32,6 +32,7 @@ re-initialised from the new model to keep the state consistent.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -73,18 +74,23 @@ def load_factor_g(x: np.ndarray, V_trim_mps: float, gamma_trim_deg: float = 0.0)
 def termination_of(
     x: np.ndarray, model: LinearModel, limits: Limits, gamma_trim_deg: float = 0.0
 ) -> Termination:
-    """Why the absolute state ``trim + x`` is outside ``limits`` (first reason in enum order)."""
-    if not np.all(np.isfinite(x)):
+    """Why the absolute state ``trim + x`` is outside ``limits`` (first reason in enum order).
+
+    Runs every step, so it works on Python floats (a 9-element ``tolist`` and a handful of
+    comparisons cost less than one numpy reduction).
+    """
+    h, _, v, alpha, _, gamma, gamma_dot, _, _ = xl = x.tolist()
+    if not math.isfinite(math.fsum(xl)):  # any NaN or Inf makes the sum non-finite
         return Termination.NON_FINITE
-    if model.h_trim_m + float(x[states.H]) < limits.h_min_m:
+    if model.h_trim_m + h < limits.h_min_m:
         return Termination.GROUND
-    alpha_deg = model.alpha_trim_deg + float(x[states.ALPHA])
-    if not limits.alpha_min_deg <= alpha_deg <= limits.alpha_max_deg:
+    if not limits.alpha_min_deg <= model.alpha_trim_deg + alpha <= limits.alpha_max_deg:
         return Termination.ALPHA_LIMIT
-    nz_g = load_factor_g(x, model.V_trim_mps, gamma_trim_deg)
+    V_mps = model.V_trim_mps + v
+    # nz = cos(gamma) + V gamma_dot / g, as in load_factor_g
+    nz_g = math.cos((gamma_trim_deg + gamma) * _DEG) + V_mps * gamma_dot * _DEG / states.G0_MPS2
     if not limits.nz_min_g <= nz_g <= limits.nz_max_g:
         return Termination.LOAD_FACTOR
-    V_mps = model.V_trim_mps + float(x[states.V])
     if not limits.v_min_mps <= V_mps <= limits.v_max_mps:
         return Termination.SPEED
     return Termination.NONE
@@ -153,18 +159,19 @@ class LinearPlant(Plant):
             self._set_model(self._model_for(dynamics))
             self._dynamics = dynamics
         self._x = np.zeros(states.N_STATES)
-        self._u_queue = [np.zeros(states.N_INPUTS) for _ in range(self.input_delay_steps)]
+        self._u_queue = deque(np.zeros(states.N_INPUTS) for _ in range(self.input_delay_steps))
         self._u_applied = np.zeros(states.N_INPUTS)
         self._termination = Termination.NONE
         return self._x.copy()
 
     def step(self, u: np.ndarray) -> np.ndarray:
-        u = np.asarray(u, dtype=np.float64)
+        # a copy: the caller may reuse and mutate its action array while it waits in the queue
+        u = np.array(u, dtype=np.float64)
         if u.shape != (states.N_INPUTS,):
             raise PlantError(f"action must be [T_cmd_lbf, delta_e_cmd_deg], got shape {u.shape}")
         if self._u_queue:
             self._u_queue.append(u)
-            u = self._u_queue.pop(0)
+            u = self._u_queue.popleft()
         self._x = self._phi @ self._x + self._gam @ u
         self._u_applied = u
         if self._termination is Termination.NONE:
