@@ -53,8 +53,9 @@ class AltitudeTask:
         return int(round(self.duration_s / states.DT_S))
 
     def reference_m(self, dt_s: float = states.DT_S) -> np.ndarray:
-        """h_ref at t_k = k dt_s for k = 0 .. duration/dt - 1, in m."""
-        n = int(round(self.duration_s / dt_s))
+        """h_ref at t_k = k dt_s for k = 0 .. n_steps (n_steps + 1 samples, as the
+        learning signals: sample k+1 is the reference the state after step k is scored on), m."""
+        n = int(round(self.duration_s / dt_s)) + 1
         t = np.arange(n) * dt_s
         ref = np.zeros(n)
         level, t0 = 0.0, 0.0

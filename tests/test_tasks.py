@@ -1,0 +1,143 @@
+"""The registered gymnasium environments: the env contract, determinism, semantics."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import f16rl.tasks  # noqa: F401  (registers the envs)
+from f16rl.errors import ConfigError
+from f16rl.learning.config import default_config
+from f16rl.model import states as S
+from f16rl.plants import make_plant
+from f16rl.tasks import ENV_IDS
+from test_controller import hand_model
+
+EPISODE_S = {"f16rl/QDeltaE-v0": 20.0, "f16rl/GammaQ-v0": 40.0, "f16rl/HGamma-v0": 60.0, "f16rl/FlatAltitude-v0": 60.0}
+
+
+def linear():
+    return make_plant("linear", trim=hand_model())
+
+
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+def test_env_passes_gymnasium_checker(env_id):
+    env = gym.make(env_id, plant=linear())
+    assert env.spec.max_episode_steps == round(EPISODE_S[env_id] / S.DT_S)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def rollout(env_id, seed, n=400):
+    env = gym.make(env_id, plant=linear())
+    obs, info = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    trace = [(np.asarray(obs).tolist(), 0.0, info["reference"])]
+    for _ in range(n):
+        obs, r, term, trunc, info = env.step(env.action_space.sample())
+        trace.append((np.asarray(obs).tolist(), r, info["reference"]))
+        if term or trunc:
+            break
+    return trace
+
+
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+def test_seeded_rollouts_are_identical(env_id):
+    assert rollout(env_id, 11) == rollout(env_id, 11)
+    assert rollout(env_id, 11) != rollout(env_id, 12)
+
+
+def test_episode_truncates_at_the_time_limit_and_reference_is_the_training_signal():
+    env = gym.make("f16rl/QDeltaE-v0", plant=linear())
+    env.reset(seed=0)
+    mid = env.action_space.n // 2  # zero elevator: stays at trim, never terminates
+    refs, n = [], 0
+    while True:
+        _, r, term, trunc, info = env.step(mid)
+        refs.append(info["reference"])
+        n += 1
+        assert r == -abs(info["error"])
+        if term or trunc:
+            break
+    assert (n, term, trunc) == (2000, False, True)
+    refs = np.array(refs)
+    # steps held for twice the 1.05 s time-scale, amplitudes inside the +/-10 deg/s domain
+    changes = np.flatnonzero(np.diff(refs)) + 1
+    assert np.all(np.diff(changes) == 210) and np.abs(refs).max() <= 10.0
+
+
+def test_envelope_exit_terminates_with_reason():
+    env = gym.make("f16rl/QDeltaE-v0", plant=linear())
+    env.reset(seed=0)
+    for k in range(2000):
+        _, _, term, trunc, info = env.step(0)  # full nose-up elevator
+        if term:
+            break
+    assert term and not trunc and info["termination"] != "NONE"
+
+
+def test_observation_is_the_discretised_error():
+    cfg = default_config()
+    env = gym.make("f16rl/GammaQ-v0", plant=linear())
+    obs, info = env.reset(seed=5)
+    disc = cfg.discretisation["gamma"].discretiser()
+    for a in (20, 20, 3, 12):
+        obs, r, *_, info = env.step(a)
+        assert info["error"] == info["reference"] - info["state"][S.GAMMA]
+        assert obs == disc.index(info["error"])
+        assert info["commanded"] == info["state"][S.Q]
+
+
+def test_stand_in_lower_layer_follows_the_agents_command():
+    # GammaQ with the default proportional q_delta_e stand-in: a constant q_ref of
+    # +2.5 deg/s (action 18 of 25 over +/-10) is tracked by the lower layer
+    env = gym.make("f16rl/GammaQ-v0", plant=linear())
+    env.reset(seed=1)
+    q_ref = default_config().discretisation["q"].discretiser().values[15]
+    qs = []
+    for _ in range(150):
+        *_, info = env.step(15)
+        qs.append(info["state"][S.Q])
+    assert abs(np.mean(qs[-50:]) - q_ref) < 0.5 * abs(q_ref)
+
+
+def test_trained_lower_policy_is_used():
+    zero = np.full(25, 12)  # q_delta_e always commands zero elevator
+    env = gym.make("f16rl/GammaQ-v0", plant=linear(), lower_policies={"q_delta_e": zero})
+    env.reset(seed=1)
+    for _ in range(50):
+        *_, info = env.step(24)
+    np.testing.assert_allclose(info["state"], 0.0, atol=1e-12)  # trim held: elevator never moved
+
+
+def test_bad_arguments():
+    with pytest.raises(ConfigError, match="unknown plant"):
+        gym.make("f16rl/QDeltaE-v0", plant="wind-tunnel")
+    with pytest.raises(ConfigError, match="lowest layer"):
+        gym.make("f16rl/QDeltaE-v0", plant=linear(), lower_policies={"q_delta_e": np.zeros(25)})
+    with pytest.raises(ConfigError, match="unknown flat table"):
+        gym.make("f16rl/FlatAltitude-v0", plant=linear(), table="frl3")
+
+
+def test_flat_frl97711_spaces():
+    env = gym.make("f16rl/FlatAltitude-v0", plant=linear(), table="frl97711")
+    assert list(env.observation_space.nvec) == [9, 7, 7] and env.action_space.n == 11
+
+
+def _jsbsim_available() -> bool:
+    try:
+        import f16rl.plants.jsbsim  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.slow
+@pytest.mark.jsbsim
+@pytest.mark.skipif(not _jsbsim_available(), reason="JSBSim plant not yet in the tree")
+def test_jsbsim_env_passes_gymnasium_checker():
+    env = gym.make("f16rl/QDeltaE-v0", plant="jsbsim")
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
