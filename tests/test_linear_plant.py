@@ -249,13 +249,48 @@ def test_mid_episode_change_keeps_state_and_switches_model(model):
     keep = [i for i in range(9) if i != S.GAMMA_DOT]
     np.testing.assert_array_equal(after[keep], before[keep])
     weak = scale_elevator_effectiveness(model, 0.3)
+    # the old trim deflection now makes only 30 % of its moment: a constant term
+    c = (0.3 - 1.0) * model.elevator_trim_deg * model.A[:, S.DELTA_E]
+    c[S.DELTA_E] = 0.0
+    c[S.GAMMA_DOT] = weak.A[S.GAMMA] @ c
     # gamma_dot stays q - alpha_dot, with alpha_dot of the new model (u enters alpha only via delta_e)
-    assert after[S.GAMMA_DOT] == pytest.approx(after[S.Q] - weak.A[S.ALPHA] @ after, abs=1e-12)
+    alpha_dot = weak.A[S.ALPHA] @ after + c[S.ALPHA]
+    assert after[S.GAMMA_DOT] == pytest.approx(after[S.Q] - alpha_dot, abs=1e-12)
     phi, gam = weak.rk4()
+    M = np.zeros((10, 10))
+    M[:9, :9], M[:9, 9] = weak.A, c
+    c_step = expm(M * S.DT_S)[:9, 9]
     x = after
+    xs = []
     for u in u_seq[250:]:
-        x = phi @ x + gam @ u
-        np.testing.assert_allclose(plant.step(u), x, rtol=0, atol=1e-9 * (1 + np.abs(x).max()))
+        x = phi @ x + gam @ u + c_step
+        np.testing.assert_allclose(plant.step(u), x, rtol=0, atol=1e-6 * (1 + np.abs(x).max()))
+        xs.append(x)
+    xs = np.array(xs)
+    np.testing.assert_allclose(xs[:, S.GAMMA], xs[:, S.THETA] - xs[:, S.ALPHA], atol=1e-9)
+    ad = xs @ weak.A[S.ALPHA] + c[S.ALPHA]
+    np.testing.assert_allclose(xs[:, S.GAMMA_DOT], xs[:, S.Q] - ad, atol=1e-6 * np.abs(xs[:, S.Q]).max())
+
+
+def test_effectiveness_loss_at_trim_disturbs_like_the_aircraft(model):
+    if model.elevator_trim_deg == 0.0:
+        pytest.skip("no trim deflection, nothing to lose")
+    # mid-episode: the trim deflection loses half its moment; with a nose-up (negative)
+    # trim deflection and nose-down positive elevator (JSBSim's convention) the nose drops
+    plant = LinearPlant(model)
+    plant.set_dynamics(Dynamics(elevator_effectiveness=0.5))
+    xs = np.array([plant.step(np.zeros(2)) for _ in range(100)])
+    nose_down_per_deg = model.A[S.Q, S.DELTA_E]  # deg/s^2 per deg
+    assert np.sign(xs[-1, S.Q]) == np.sign(-0.5 * model.elevator_trim_deg * nose_down_per_deg)
+    assert abs(xs[-1, S.Q]) > 0.05
+    # back to the reset dynamics mid-episode: no constant term any more
+    plant.set_dynamics(Dynamics())
+    assert not plant._has_c
+    # a reset re-trims: the weaker aircraft starts in equilibrium at its own trim
+    plant.reset(Dynamics(elevator_effectiveness=0.5))
+    assert plant.reference_model.elevator_trim_deg == pytest.approx(2 * model.elevator_trim_deg)
+    xs = np.array([plant.step(np.zeros(2)) for _ in range(100)])
+    assert np.abs(xs).max() < 1e-12
 
 
 def test_cg_and_mass_changes_relinearise():

@@ -24,9 +24,11 @@ Dynamics changes (:class:`f16rl.plants.base.Dynamics`):
   :func:`f16rl.aircraft.linear_model_for` (the only way to get them right on a linear
   model); a non-nominal CG or mass raises :class:`PlantError` where that is unavailable.
 
-Mid-episode changes keep the state, except ``gamma_dot``: it is ``q - alpha_dot`` and
-alpha_dot jumps with the new A (as the forces do on the real aircraft), so it is
-re-initialised from the new model to keep the state consistent.
+A reset re-trims: after ``reset(dynamics)`` the state is zero at the trim of the changed
+aircraft (JSBSim's plant trims after its reset too). A mid-episode change keeps the state
+but the old trim is no longer an equilibrium: see :class:`LinearPlant` for the constant
+term that carries this. ``gamma_dot`` is ``q - alpha_dot`` and alpha_dot jumps with the
+forces, so it is re-initialised from the new model to keep the state consistent.
 """
 
 from __future__ import annotations
@@ -57,7 +59,11 @@ def scale_elevator_effectiveness(model: LinearModel, factor: float) -> LinearMod
     B = model.B.copy()
     A[rows, states.DELTA_E] *= factor
     B[rows, states.DELTA_E_CMD] *= factor
-    return replace(model, A=A, B=B, description=f"{model.description} (elevator x{factor:g})".strip())
+    # the same moment from a weaker surface needs a larger trim deflection (aero ~linear in it)
+    return replace(
+        model, A=A, B=B, elevator_trim_deg=model.elevator_trim_deg / factor,
+        description=f"{model.description} (elevator x{factor:g})".strip(),
+    )
 
 
 def load_factor_g(x: np.ndarray, V_trim_mps: float, gamma_trim_deg: float = 0.0) -> float:
@@ -96,6 +102,20 @@ def termination_of(
     return Termination.NONE
 
 
+def trim_offset(reference: LinearModel, current: LinearModel) -> tuple[np.ndarray, np.ndarray]:
+    """(x, u) of the ``reference`` trim as deviations from the ``current`` model's trim.
+
+    Level flight at the same h and V: theta = alpha, gamma = gamma_dot = q = 0, and the
+    engine and actuator in equilibrium (command = output).
+    """
+    dx = np.zeros(states.N_STATES)
+    d_alpha = reference.alpha_trim_deg - current.alpha_trim_deg
+    dx[states.THETA] = dx[states.ALPHA] = d_alpha
+    dx[states.T] = reference.thrust_trim_lbf - current.thrust_trim_lbf
+    dx[states.DELTA_E] = reference.elevator_trim_deg - current.elevator_trim_deg
+    return dx, np.array([dx[states.T], dx[states.DELTA_E]])
+
+
 class LinearPlant(Plant):
     """The 9-state linear model at one trim, RK4 at 100 Hz, with an optional input delay.
 
@@ -103,6 +123,14 @@ class LinearPlant(Plant):
     ``relinearise(dynamics) -> LinearModel`` supplies models for CG/mass changes (default:
     :func:`f16rl.aircraft.linear_model_for` at the nominal trim condition, if present).
     Termination latches: the first reason is kept until :meth:`reset`.
+
+    States are deviations from the *reference* trim: the trim of the dynamics in effect at
+    the last reset (a reset re-trims, as JSBSim's does). A mid-episode change swaps in the
+    model linearised at the new configuration's own trim; the reference trim is then no
+    longer an equilibrium, which enters as a constant term ``c = A o_x + B o_u`` with
+    ``(o_x, o_u)`` the reference trim seen from the new one. Example: halving the elevator
+    effectiveness at trim halves the nose-up moment of the (negative) trim deflection, so
+    the nose drops as it does on JSBSim, instead of the aircraft carrying on undisturbed.
     """
 
     name = "linear"
@@ -130,6 +158,7 @@ class LinearPlant(Plant):
         self._gamma_trim_deg = float(model.meta.get("gamma_trim_deg", 0.0)) if model.meta else 0.0
         self._x = np.zeros(states.N_STATES)
         self._dynamics = Dynamics()
+        self.reference_model = model
         self._set_model(model)
         self.reset(dynamics or Dynamics())
 
@@ -137,6 +166,12 @@ class LinearPlant(Plant):
     def _set_model(self, model: LinearModel) -> None:
         self.model = model
         self._phi, self._gam = model.rk4(self.dt_s)
+        o_x, o_u = trim_offset(self.reference_model, model)
+        self._c = model.A @ o_x + model.B @ o_u  # 0 when the reference trim is this model's
+        # the constant term enters the RK4 step like an input held over the step
+        with_c = replace(model, B=np.column_stack([self._c, np.zeros(states.N_STATES)]))
+        self._c_step = with_c.rk4(self.dt_s)[1][:, 0]
+        self._has_c = bool(np.any(self._c))
 
     def _model_for(self, dynamics: Dynamics) -> LinearModel:
         base = self.nominal_model
@@ -156,8 +191,12 @@ class LinearPlant(Plant):
     # -- Plant interface ---------------------------------------------------------------
     def reset(self, dynamics: Dynamics | None = None) -> np.ndarray:
         if dynamics is not None and dynamics != self._dynamics:
-            self._set_model(self._model_for(dynamics))
+            model = self._model_for(dynamics)  # may raise: then nothing has changed
             self._dynamics = dynamics
+        else:
+            model = self.model
+        self.reference_model = model
+        self._set_model(model)
         self._x = np.zeros(states.N_STATES)
         self._u_queue = deque(np.zeros(states.N_INPUTS) for _ in range(self.input_delay_steps))
         self._u_applied = np.zeros(states.N_INPUTS)
@@ -172,20 +211,24 @@ class LinearPlant(Plant):
         if self._u_queue:
             self._u_queue.append(u)
             u = self._u_queue.popleft()
-        self._x = self._phi @ self._x + self._gam @ u
+        x = self._phi @ self._x + self._gam @ u
+        if self._has_c:
+            x += self._c_step
+        self._x = x
         self._u_applied = u
         if self._termination is Termination.NONE:
-            self._termination = termination_of(self._x, self.model, self.limits, self._gamma_trim_deg)
-        return self._x.copy()
+            self._termination = termination_of(x, self.reference_model, self.limits, self._gamma_trim_deg)
+        return x.copy()
 
     def set_dynamics(self, dynamics: Dynamics) -> None:
         if dynamics == self._dynamics:
             return
         self._set_model(self._model_for(dynamics))
         self._dynamics = dynamics
-        # gamma_dot = q - alpha_dot, and alpha_dot = A[alpha] x changes with the model now
+        # gamma_dot = q - alpha_dot, and alpha_dot jumps with the new model (and its c)
         x = self._x
-        alpha_dot = self.model.A[states.ALPHA] @ x + self.model.B[states.ALPHA] @ self._u_applied
+        m = self.model
+        alpha_dot = m.A[states.ALPHA] @ x + m.B[states.ALPHA] @ self._u_applied + self._c[states.ALPHA]
         x[states.GAMMA_DOT] = x[states.Q] - alpha_dot
 
     @property
