@@ -1,0 +1,271 @@
+"""Learning configuration: frozen dataclasses loaded from TOML and validated at load.
+
+The default (``f16rl/data/learning_default.toml``) is the paper's Table 4 and Table 5.
+Every user mistake (unknown key, even or zero bins, empty domain, lambda outside [0, 1],
+unknown plant, strategy or task) raises :class:`f16rl.errors.ConfigError` naming the field
+and the allowed values.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import asdict, dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from f16rl.errors import ConfigError
+from f16rl.learning.discretise import Discretiser
+
+#: the three HRL layers, lowest first, and the flat altitude task
+LAYERS: tuple[str, ...] = ("q_delta_e", "gamma_q", "h_gamma")
+TASKS: tuple[str, ...] = LAYERS + ("flat",)
+#: Table 3 strategies; the flat task has two table sizes (Table 5)
+FLAT_STRATEGIES: tuple[str, ...] = ("frl25", "frl97711")
+LAYER_STRATEGIES: tuple[str, ...] = ("hrl", "hrl_options")
+STRATEGIES: tuple[str, ...] = FLAT_STRATEGIES + LAYER_STRATEGIES
+PLANTS: tuple[str, ...] = ("linear", "jsbsim")
+VARIABLES: tuple[str, ...] = ("h", "gamma", "q", "delta_e")
+
+
+@dataclass(frozen=True)
+class VariableConfig:
+    bins: int
+    domain: float  # half-width, in the variable's unit (m, deg, deg/s)
+    scale: float = 1.0  # Fig. 5 scaling factor d
+
+    def discretiser(self) -> Discretiser:
+        return Discretiser(self.bins, self.domain, self.scale)
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    alpha0: float
+    alpha_min: float
+    lambda_alpha: float
+    eps0: float
+    eps_min: float
+    lambda_epsilon: float
+    discount: float = 0.99
+    trace_lambda: float = 0.9  # Q(lambda); unused with options
+    bound: float = 0.0  # beta_B, unit of the commanded variable; 0 = off
+    max_steps: int = 0  # beta_T in 10 ms steps; 0 = off
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    timescale_s: float
+    episode_s: float
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    eval_every_samples: int = 12000
+    convergence_threshold: float = 0.98
+    min_evaluations: int = 3
+    max_samples: int = 3_000_000
+    trace_cut: float = 0.01
+    trace_capacity: int = 64
+
+
+@dataclass(frozen=True)
+class LearningConfig:
+    training: TrainingConfig
+    discretisation: dict[str, VariableConfig]  # h, gamma, q, delta_e (HRL layers)
+    flat: dict[str, dict[str, VariableConfig]]  # flat strategy -> h, q, gamma, delta_e
+    tasks: dict[str, TaskConfig]
+    agents: dict[str, dict[str, AgentConfig]]  # strategy -> task -> agent
+    plant: str = "linear"
+
+    def agent(self, strategy: str, task: str) -> AgentConfig:
+        check_task_strategy(task, strategy)
+        try:
+            return self.agents[strategy][task]
+        except KeyError:
+            raise ConfigError(f"config has no agents.{strategy}.{task} table") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        for name, strat in d["agents"].items():
+            for a in strat.values():
+                if name != "hrl_options":
+                    del a["bound"], a["max_steps"]
+                a["alpha"] = [a.pop("alpha0"), a.pop("alpha_min")]
+                a["epsilon"] = [a.pop("eps0"), a.pop("eps_min")]
+        d["run"] = {"plant": d.pop("plant")}
+        return d
+
+
+def check_task_strategy(task: str, strategy: str) -> None:
+    if task not in TASKS:
+        raise ConfigError(f"unknown task {task!r}; allowed: {', '.join(TASKS)}")
+    allowed = FLAT_STRATEGIES if task == "flat" else LAYER_STRATEGIES
+    if strategy not in allowed:
+        raise ConfigError(f"strategy {strategy!r} does not apply to task {task!r}; allowed: {', '.join(allowed)}")
+
+
+def check_plant(plant: str) -> None:
+    if plant not in PLANTS:
+        raise ConfigError(f"unknown plant {plant!r}; allowed: {', '.join(PLANTS)}")
+
+
+def _table(d: Any, where: str) -> dict:
+    if not isinstance(d, dict):
+        raise ConfigError(f"{where} must be a table")
+    return d
+
+
+def _keys(d: dict, where: str, allowed: tuple[str, ...], required: tuple[str, ...] = ()) -> None:
+    for k in d:
+        if k not in allowed:
+            raise ConfigError(f"unknown key {where}.{k}; allowed: {', '.join(allowed)}")
+    for k in required:
+        if k not in d:
+            raise ConfigError(f"missing key {where}.{k}")
+
+
+def _num(d: dict, key: str, where: str, lo: float | None = None, hi: float | None = None,
+         lo_open: bool = False, integer: bool = False) -> float:
+    v = d[key]
+    ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
+    if isinstance(v, bool) or not ok_type:
+        raise ConfigError(f"{where}.{key} must be {'an integer' if integer else 'a number'} (got {v!r})")
+    if v != v or (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
+        lo_s = "-inf" if lo is None else lo
+        hi_s = "inf" if hi is None else hi
+        raise ConfigError(f"{where}.{key} = {v!r} is outside {'(' if lo_open else '['}{lo_s}, {hi_s}]")
+    return v
+
+
+def _variable(d: Any, where: str) -> VariableConfig:
+    d = _table(d, where)
+    _keys(d, where, ("bins", "domain", "scale"), ("bins", "domain"))
+    bins = _num(d, "bins", where, 1, 255, integer=True)
+    if bins % 2 == 0:
+        raise ConfigError(f"{where}.bins = {bins} must be odd (a bin centred on zero); allowed: 1, 3, 5, ... 255")
+    domain = _num(d, "domain", where, 0.0, lo_open=True)
+    if domain == float("inf"):
+        raise ConfigError(f"{where}.domain must be finite")
+    scale = _num(d, "scale", where, 0.0, 1.0, lo_open=True) if "scale" in d else 1.0
+    return VariableConfig(int(bins), float(domain), float(scale))
+
+
+def _pair(d: dict, key: str, where: str) -> tuple[float, float]:
+    v = d[key]
+    if not isinstance(v, list) or len(v) != 2:
+        raise ConfigError(f"{where}.{key} must be [initial, minimum] (got {v!r})")
+    tmp = {"initial": v[0], "minimum": v[1]}
+    a = _num(tmp, "initial", f"{where}.{key}", 0.0, 1.0)
+    b = _num(tmp, "minimum", f"{where}.{key}", 0.0, a)
+    return float(a), float(b)
+
+
+_AGENT_KEYS = ("alpha", "lambda_alpha", "epsilon", "lambda_epsilon", "discount", "trace_lambda", "bound", "max_steps")
+
+
+def _agent(d: Any, where: str, options: bool) -> AgentConfig:
+    d = _table(d, where)
+    _keys(d, where, _AGENT_KEYS, ("alpha", "lambda_alpha", "epsilon", "lambda_epsilon"))
+    a0, amin = _pair(d, "alpha", where)
+    e0, emin = _pair(d, "epsilon", where)
+    kw: dict[str, Any] = dict(
+        alpha0=a0, alpha_min=amin, eps0=e0, eps_min=emin,
+        lambda_alpha=float(_num(d, "lambda_alpha", where, 0.0)),
+        lambda_epsilon=float(_num(d, "lambda_epsilon", where, 0.0)),
+    )
+    if "discount" in d:
+        kw["discount"] = float(_num(d, "discount", where, 0.0, 1.0))
+    if "trace_lambda" in d:
+        kw["trace_lambda"] = float(_num(d, "trace_lambda", where, 0.0, 1.0))
+    if "bound" in d:
+        if not options:
+            raise ConfigError(f"{where}.bound (beta_B) only applies to strategy hrl_options")
+        kw["bound"] = float(_num(d, "bound", where, 0.0))
+    if "max_steps" in d:
+        if not options:
+            raise ConfigError(f"{where}.max_steps (beta_T) only applies to strategy hrl_options")
+        kw["max_steps"] = int(_num(d, "max_steps", where, 0, integer=True))
+    return AgentConfig(**kw)
+
+
+def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
+    """Validate a parsed TOML document into a :class:`LearningConfig`."""
+    raw = copy.deepcopy(_table(raw, "config"))
+    _keys(raw, "config", ("training", "discretisation", "flat", "tasks", "agents", "run"),
+          ("discretisation", "flat", "tasks", "agents"))
+    tr = _table(raw.get("training", {}), "training")
+    _keys(tr, "training", tuple(TrainingConfig.__dataclass_fields__))
+    tkw: dict[str, Any] = {}
+    for k in ("eval_every_samples", "min_evaluations", "max_samples", "trace_capacity"):
+        if k in tr:
+            tkw[k] = int(_num(tr, k, "training", 1, integer=True))
+    if "convergence_threshold" in tr:
+        tkw["convergence_threshold"] = float(_num(tr, "convergence_threshold", "training", 0.0, 1.0))
+    if "trace_cut" in tr:
+        tkw["trace_cut"] = float(_num(tr, "trace_cut", "training", 0.0, 1.0, lo_open=True))
+    training = TrainingConfig(**tkw)
+
+    disc_raw = _table(raw["discretisation"], "discretisation")
+    _keys(disc_raw, "discretisation", VARIABLES, VARIABLES)
+    disc = {k: _variable(v, f"discretisation.{k}") for k, v in disc_raw.items()}
+
+    flat_raw = _table(raw["flat"], "flat")
+    _keys(flat_raw, "flat", FLAT_STRATEGIES)
+    flat = {}
+    for s, tab in flat_raw.items():
+        tab = _table(tab, f"flat.{s}")
+        _keys(tab, f"flat.{s}", VARIABLES, VARIABLES)
+        flat[s] = {k: _variable(v, f"flat.{s}.{k}") for k, v in tab.items()}
+    n_flat_states = 1
+    for s, tab in flat.items():
+        n_flat_states = tab["h"].bins * tab["q"].bins * tab["gamma"].bins
+        if n_flat_states * tab["delta_e"].bins > 50_000_000:
+            raise ConfigError(f"flat.{s}: Q-table of {n_flat_states * tab['delta_e'].bins} entries is too large")
+
+    tasks_raw = _table(raw["tasks"], "tasks")
+    _keys(tasks_raw, "tasks", TASKS)
+    tasks = {}
+    for t, tab in tasks_raw.items():
+        tab = _table(tab, f"tasks.{t}")
+        _keys(tab, f"tasks.{t}", ("timescale_s", "episode_s"), ("timescale_s", "episode_s"))
+        tasks[t] = TaskConfig(float(_num(tab, "timescale_s", f"tasks.{t}", 0.0, lo_open=True)),
+                              float(_num(tab, "episode_s", f"tasks.{t}", 0.0, lo_open=True)))
+
+    agents_raw = _table(raw["agents"], "agents")
+    _keys(agents_raw, "agents", STRATEGIES)
+    agents = {}
+    for s, tab in agents_raw.items():
+        tab = _table(tab, f"agents.{s}")
+        allowed = ("flat",) if s in FLAT_STRATEGIES else LAYERS
+        _keys(tab, f"agents.{s}", allowed)
+        agents[s] = {t: _agent(v, f"agents.{s}.{t}", s == "hrl_options") for t, v in tab.items()}
+
+    run = _table(raw.get("run", {}), "run")
+    _keys(run, "run", ("plant",))
+    plant = run.get("plant", "linear")
+    if not isinstance(plant, str) or plant not in PLANTS:
+        raise ConfigError(f"run.plant = {plant!r} is unknown; allowed: {', '.join(PLANTS)}")
+    return LearningConfig(training, disc, flat, tasks, agents, plant)
+
+
+def load_config(path: str | Path | None = None) -> LearningConfig:
+    """Load and validate a TOML file (default: the paper's Table 4-5 configuration)."""
+    try:
+        if path is None:
+            text = resources.files("f16rl").joinpath("data/learning_default.toml").read_text()
+            where = "default config"
+        else:
+            text = Path(path).read_text()
+            where = str(path)
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{where} is not valid TOML: {exc}") from None
+    return config_from_dict(raw)
+
+
+def default_config() -> LearningConfig:
+    return load_config(None)

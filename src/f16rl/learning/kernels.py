@@ -1,0 +1,366 @@
+"""Whole-episode numba kernels: linear plant, velocity hold, envelope, discretisation,
+frozen lower layers, Watkins Q(lambda) / SMDP option updates, all in one compiled loop.
+
+Everything a kernel calls lives in this module on purpose: numba's ``cache=True`` keys
+a compiled kernel on its own source file, so a helper edited in another module could
+leave a stale kernel behind. ``fastmath`` stays off so that the arithmetic order is the
+one written here, which is what lets :mod:`f16rl.learning.reference` (plain Python, same
+operations in the same order) reproduce the Q-tables bit for bit.
+
+Levels (lowest first): 0 = q-delta_e (observes q_err, commands delta_e), 1 = gamma-q
+(gamma_err -> q_ref), 2 = h-gamma (h_err -> gamma_ref). ``kind`` 0..2 trains that level
+with the levels below it frozen; ``kind`` 3 is the flat task (state h_err, q, gamma;
+action delta_e). Random numbers come in as per-episode arrays (drawn in Python from the
+run's SeedSequence), so an episode is replayable from its seed alone.
+
+Options (``options=True``): every level holds its action until one of its terminations:
+beta_S (its discrete state differs from the one the option started in), beta_T (held for
+``max_steps`` steps, 0 = off) or beta_B (the variable it commands is within ``bound`` of
+the command, 0 = off). Terminations are checked before each step from the current state,
+so a new command from above ends a lower option through beta_S at once when it moves the
+lower error to another bin. The learning level gets one SMDP update (Eq. 5) per option.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+# state indices (f16rl.model.states) as literals: numba folds them
+_H, _THETA, _V, _ALPHA, _Q, _GAMMA, _GAMMA_DOT, _T, _DELTA_E = 0, 1, 2, 3, 4, 5, 6, 7, 8
+_DEG2RAD = np.pi / 180.0
+_G0 = 9.80665
+#: schedule exponents above this flush to 0: 0.5**1000 ~ 1e-301, subnormals start ~1e-308
+_FLUSH_EXPONENT = 1000.0
+
+#: plant_par layout
+PP_VH_GAIN, PP_ALPHA_TRIM, PP_V_TRIM, PP_H_TRIM = 0, 1, 2, 3
+PP_ALPHA_MIN, PP_ALPHA_MAX, PP_NZ_MIN, PP_NZ_MAX, PP_V_MIN, PP_V_MAX, PP_H_MIN = 4, 5, 6, 7, 8, 9, 10
+N_PLANT_PAR = 11
+#: hyper layout
+HY_ALPHA0, HY_ALPHA_MIN, HY_LAM_ALPHA, HY_EPS0, HY_EPS_MIN, HY_LAM_EPS = 0, 1, 2, 3, 4, 5
+HY_DISCOUNT, HY_TRACE_LAMBDA, HY_TRACE_CUT, HY_BOUND, HY_MAX_STEPS, HY_MAX_ERR = 6, 7, 8, 9, 10, 11
+N_HYPER = 12
+#: level -> observed variable (its error is command - this) and commanded variable (beta_B)
+LEVEL_VAR_IN = np.array([_Q, _GAMMA, _H], dtype=np.int64)
+LEVEL_VAR_OUT = np.array([_DELTA_E, _Q, _GAMMA], dtype=np.int64)
+MAX_BINS = 256
+
+_jit = nb.njit(cache=True, fastmath=False, nogil=True)
+
+
+@_jit
+def bin_index(x, edges, n_edges):
+    """bisect_right over edges[:n_edges] (same comparisons as the Python bisect module)."""
+    lo = 0
+    hi = n_edges
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if x < edges[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@_jit
+def plant_step(x, xn, phi, gam, u0, u1):
+    """xn = Phi x + Gam u, summed in index order (bit-identical to the Python reference)."""
+    for i in range(9):
+        acc = 0.0
+        for j in range(9):
+            acc += phi[i, j] * x[j]
+        acc += gam[i, 0] * u0
+        acc += gam[i, 1] * u1
+        xn[i] = acc
+
+
+@_jit
+def envelope(x, pp):
+    """Termination code (plants.base.Termination) of deviation state x, in the order and
+    with the load factor of plants.linear.termination_of (trim gamma = 0)."""
+    for i in range(9):
+        if not abs(x[i]) < np.inf:
+            return 5
+    if pp[PP_H_TRIM] + x[_H] < pp[PP_H_MIN]:
+        return 4
+    alpha = pp[PP_ALPHA_TRIM] + x[_ALPHA]
+    if not (pp[PP_ALPHA_MIN] <= alpha <= pp[PP_ALPHA_MAX]):
+        return 1
+    v = pp[PP_V_TRIM] + x[_V]
+    nz = math.cos(x[_GAMMA] * _DEG2RAD) + v * x[_GAMMA_DOT] * _DEG2RAD / _G0
+    if not (pp[PP_NZ_MIN] <= nz <= pp[PP_NZ_MAX]):
+        return 2
+    if not (pp[PP_V_MIN] <= v <= pp[PP_V_MAX]):
+        return 3
+    return 0
+
+
+@_jit
+def schedule(base, floor, visits, lam):
+    """Eq. 9: base * 0.5**(visits*lam), flushed to 0 before it goes subnormal, floored."""
+    e = visits * lam
+    val = 0.0
+    if e < _FLUSH_EXPONENT:
+        val = base * 0.5 ** e
+        if val < 1e-300:
+            val = 0.0
+    if val < floor:
+        val = floor
+    return val
+
+
+@_jit
+def argmax_first(Q, s, n_a):
+    best = 0
+    bv = Q[s, 0]
+    for a in range(1, n_a):
+        if Q[s, a] > bv:
+            bv = Q[s, a]
+            best = a
+    return best
+
+
+@_jit
+def select_action(Q, Vs, s, n_a, hy, ue, ua):
+    """epsilon-greedy with Eq. 9 epsilon on v(s) = mean visits; returns (action, explored)."""
+    eps = schedule(hy[HY_EPS0], hy[HY_EPS_MIN], Vs[s] / n_a, hy[HY_LAM_EPS])
+    if ue < eps:
+        a = int(ua * n_a)
+        if a >= n_a:
+            a = n_a - 1
+        return a, True
+    return argmax_first(Q, s, n_a), False
+
+
+@_jit
+def qlambda_update(Q, V, Vs, N, s, a, r, s2, a2, terminal, hy, ts, ta, te, n_tr):
+    """Watkins Q(lambda), replacing traces in a bounded buffer (oldest first). Returns
+    (new live count, td error)."""
+    n_a = Q.shape[1]
+    a_star = argmax_first(Q, s2, n_a)
+    if Q[s2, a2] == Q[s2, a_star]:
+        a_star = a2
+    target = r
+    if not terminal:
+        target = r + hy[HY_DISCOUNT] * Q[s2, a_star]
+    delta = target - Q[s, a]
+    # replacing traces: the visited state's traces (all actions) are replaced by e(s,a) = 1
+    w = 0
+    for i in range(n_tr):
+        if ts[i] != s:
+            ts[w] = ts[i]
+            ta[w] = ta[i]
+            te[w] = te[i]
+            w += 1
+    n_tr = w
+    cap = ts.shape[0]
+    if n_tr == cap:  # buffer full: drop the oldest (smallest) trace
+        for i in range(1, n_tr):
+            ts[i - 1] = ts[i]
+            ta[i - 1] = ta[i]
+            te[i - 1] = te[i]
+        n_tr -= 1
+    ts[n_tr] = s
+    ta[n_tr] = a
+    te[n_tr] = 1.0
+    n_tr += 1
+    N[s, a] += 1
+    decay = 0.0
+    if a2 == a_star and not terminal:
+        decay = hy[HY_DISCOUNT] * hy[HY_TRACE_LAMBDA]
+    cut = hy[HY_TRACE_CUT]
+    w = 0
+    for i in range(n_tr):
+        si = ts[i]
+        ai = ta[i]
+        ei = te[i]
+        alpha = schedule(hy[HY_ALPHA0], hy[HY_ALPHA_MIN], V[si, ai], hy[HY_LAM_ALPHA])
+        Q[si, ai] += alpha * delta * ei
+        V[si, ai] += ei
+        Vs[si] += ei
+        ne = ei * decay
+        if ne >= cut:
+            ts[w] = si
+            ta[w] = ai
+            te[w] = ne
+            w += 1
+    return w, delta
+
+
+@_jit
+def smdp_update(Q, V, Vs, N, s, o, ret, disc_tau, s2, terminal, hy):
+    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces."""
+    target = ret
+    if not terminal:
+        target = ret + disc_tau * Q[s2, argmax_first(Q, s2, Q.shape[1])]
+    delta = target - Q[s, o]
+    alpha = schedule(hy[HY_ALPHA0], hy[HY_ALPHA_MIN], V[s, o], hy[HY_LAM_ALPHA])
+    Q[s, o] += alpha * delta
+    V[s, o] += 1.0
+    Vs[s] += 1.0
+    N[s, o] += 1
+    return delta
+
+
+@_jit
+def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                 options, hold, out_actions, t):
+    """Run frozen levels top-1 .. 0 from command ``cmd``; return the elevator command.
+
+    hold[l] = (active, start state, action, steps held)."""
+    for l in range(top - 1, -1, -1):
+        e = cmd - x[LEVEL_VAR_IN[l]]
+        s = bin_index(e, lv_edges[l], lv_nedges[l])
+        decide = True
+        if options and hold[l, 0] == 1:
+            c = hold[l, 3]
+            decide = (s != hold[l, 1]
+                      or (lv_tmax[l] > 0 and c >= lv_tmax[l])
+                      or abs(x[LEVEL_VAR_OUT[l]] - lv_vals[l, hold[l, 2]]) <= lv_bound[l])
+        if decide:
+            hold[l, 0] = 1
+            hold[l, 1] = s
+            hold[l, 2] = lv_pol[l, s]
+            hold[l, 3] = 0
+        a = hold[l, 2]
+        hold[l, 3] += 1
+        out_actions[l, t] = a
+        cmd = lv_vals[l, a]
+    return cmd
+
+
+@_jit
+def observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
+    """Learner state index and tracking error for reference ``ref``."""
+    if kind == 3:
+        err = ref - x[_H]
+        ih = bin_index(err, fl_edges[0], fl_nedges[0])
+        iq = bin_index(x[_Q], fl_edges[1], fl_nedges[1])
+        ig = bin_index(x[_GAMMA], fl_edges[2], fl_nedges[2])
+        return (ih * fl_nbins[1] + iq) * fl_nbins[2] + ig, err
+    err = ref - x[LEVEL_VAR_IN[kind]]
+    return bin_index(err, lv_edges[kind], lv_nedges[kind]), err
+
+
+@_jit
+def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                  fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, hy, ts, ta, te,
+                  ref_amps, hold_steps, n_steps, u_explore, u_action, out_actions):
+    """One training episode from trim. Returns (steps, termination, samples, explorations,
+    return, sum |td error|)."""
+    n_a = Q.shape[1]
+    top = 0 if kind == 3 else kind
+    out_row = 0 if kind == 3 else kind
+    x = np.zeros(9)
+    xn = np.zeros(9)
+    hold = np.zeros((3, 4), dtype=np.int64)
+    s, err = observe(kind, ref_amps[0], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+    d = 0  # decisions taken (index into the random arrays)
+    a, expl = select_action(Q, Vs, s, n_a, hy, u_explore[d], u_action[d])
+    d += 1
+    n_expl = 1 if expl else 0
+    n_tr = 0
+    n_samples = 0
+    ret = 0.0
+    td_abs = 0.0
+    term = 0
+    # option bookkeeping
+    s0 = s
+    opt_ret = 0.0
+    disc_k = 1.0
+    k = 0
+    max_steps = int(hy[HY_MAX_STEPS])
+    steps = 0
+    for t in range(n_steps):
+        out_actions[out_row, t] = a
+        cmd = act_vals[a]
+        de_cmd = cmd
+        if kind != 3:
+            de_cmd = drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                                  options, hold, out_actions, t)
+        plant_step(x, xn, phi, gam, -pp[PP_VH_GAIN] * x[_V], de_cmd)
+        for i in range(9):
+            x[i] = xn[i]
+        steps = t + 1
+        ref = ref_amps[steps // hold_steps]
+        s2, err = observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+        r = -abs(err)
+        term = envelope(x, pp)
+        terminal = term != 0
+        if terminal and not abs(err) < np.inf:
+            r = -hy[HY_MAX_ERR]  # a diverged state scores the domain edge, never NaN
+        ret += r
+        if not options:
+            a2, expl = select_action(Q, Vs, s2, n_a, hy, u_explore[d], u_action[d])
+            d += 1
+            n_tr, delta = qlambda_update(Q, V, Vs, N, s, a, r, s2, a2, terminal, hy, ts, ta, te, n_tr)
+            td_abs += abs(delta)
+            n_samples += 1
+            if terminal:
+                break
+            if expl and steps < n_steps:
+                n_expl += 1
+            s = s2
+            a = a2
+        else:
+            opt_ret += disc_k * r
+            disc_k *= hy[HY_DISCOUNT]
+            k += 1
+            lv_var = x[LEVEL_VAR_OUT[kind]] if kind != 3 else x[_DELTA_E]
+            ended = (terminal or steps == n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
+                     or abs(lv_var - act_vals[a]) <= hy[HY_BOUND])
+            if ended:
+                delta = smdp_update(Q, V, Vs, N, s0, a, opt_ret, disc_k, s2, terminal, hy)
+                td_abs += abs(delta)
+                n_samples += 1
+                if terminal or steps == n_steps:
+                    break
+                a, expl = select_action(Q, Vs, s2, n_a, hy, u_explore[d], u_action[d])
+                d += 1
+                if expl:
+                    n_expl += 1
+                s0 = s2
+                opt_ret = 0.0
+                disc_k = 1.0
+                k = 0
+    return steps, term, n_samples, n_expl, ret, td_abs
+
+
+@_jit
+def eval_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                 fl_edges, fl_nedges, fl_nbins, fl_vals, fl_pol, ref, out_actions):
+    """Greedy run of frozen policies on reference ``ref`` (len n_steps+1). Level ``kind`` is
+    the top (its policy is lv_pol[kind]); kind 3 is the flat policy fl_pol. Returns (steps,
+    termination, sum over steps of |error| after each step)."""
+    n_steps = ref.shape[0] - 1
+    x = np.zeros(9)
+    xn = np.zeros(9)
+    hold = np.zeros((3, 4), dtype=np.int64)
+    err_sum = 0.0
+    steps = 0
+    term = 0
+    for t in range(n_steps):
+        if kind == 3:
+            s, err = observe(3, ref[t], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+            a = fl_pol[s]
+            out_actions[0, t] = a
+            de_cmd = fl_vals[a]
+        else:
+            de_cmd = drive_levels(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
+                                  lv_tmax, options, hold, out_actions, t)
+        plant_step(x, xn, phi, gam, -pp[PP_VH_GAIN] * x[_V], de_cmd)
+        for i in range(9):
+            x[i] = xn[i]
+        steps = t + 1
+        if kind == 3:
+            err = ref[steps] - x[_H]
+        else:
+            err = ref[steps] - x[LEVEL_VAR_IN[kind]]
+        term = envelope(x, pp)
+        if term != 0:
+            break
+        err_sum += abs(err)
+    return steps, term, err_sum

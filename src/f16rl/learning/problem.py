@@ -1,0 +1,185 @@
+"""A training problem as flat arrays: the one description both the compiled kernels and
+the plain-Python reference run from (discretisers, frozen lower policies, hyper-parameters,
+plant matrices), plus the per-episode random inputs drawn from the run's seed.
+
+Random streams: episode ``k`` of a run with seed ``seed`` draws from
+``SeedSequence(seed, spawn_key=(STREAM_EPISODES, k))`` (= ``SeedSequence(seed).spawn(1)[0]
+.spawn(k + 1)[k]``), so any single episode can be regenerated from (seed, k).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from f16rl.errors import ConfigError
+from f16rl.learning import kernels as K
+from f16rl.learning import signals
+from f16rl.learning.config import LAYERS, LearningConfig, check_task_strategy
+from f16rl.learning.discretise import Discretiser
+from f16rl.model import states
+from f16rl.model.linear import LinearModel
+from f16rl.plants.base import Limits
+
+STREAM_EPISODES = 0
+#: level -> (state variable, action variable) in the config's discretisation table
+LEVEL_VARIABLES = {0: ("q", "delta_e"), 1: ("gamma", "q"), 2: ("h", "gamma")}
+
+
+@dataclass(frozen=True)
+class EpisodeInputs:
+    seed: int
+    episode: int
+    ref_amps: np.ndarray  # training reference amplitude per segment, unit of the reference
+    u_explore: np.ndarray  # uniform [0,1) per decision: explore if < epsilon
+    u_action: np.ndarray  # uniform [0,1) per decision: which random action
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    task: str
+    strategy: str
+    kind: int  # 0..2 HRL level, 3 flat
+    options: bool
+    phi: np.ndarray
+    gam: np.ndarray
+    pp: np.ndarray
+    lv_edges: np.ndarray
+    lv_nedges: np.ndarray
+    lv_vals: np.ndarray
+    lv_pol: np.ndarray
+    lv_bound: np.ndarray
+    lv_tmax: np.ndarray
+    fl_edges: np.ndarray
+    fl_nedges: np.ndarray
+    fl_nbins: np.ndarray
+    act_vals: np.ndarray
+    hyper: np.ndarray
+    n_states: int
+    n_actions: int
+    state_discretisers: tuple[Discretiser, ...]
+    action_discretiser: Discretiser
+    ref_domain: float  # half-width of the tracked variable (score normaliser)
+    timescale_s: float
+    n_steps: int
+    hold_steps: int
+    trace_capacity: int
+
+    @property
+    def n_levels(self) -> int:
+        """Rows of the per-step action-index array (levels 0..kind, or 1 for flat)."""
+        return 1 if self.kind == 3 else self.kind + 1
+
+    def episode_inputs(self, seed: int, episode: int) -> EpisodeInputs:
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(STREAM_EPISODES, episode))))
+        amps = signals.training_amplitudes(rng, self.ref_domain, self.n_steps, self.hold_steps)
+        ue = rng.random(self.n_steps + 1)
+        ua = rng.random(self.n_steps + 1)
+        return EpisodeInputs(seed, episode, amps, ue, ua)
+
+
+def _plant_par(model: LinearModel, limits: Limits) -> np.ndarray:
+    pp = np.zeros(K.N_PLANT_PAR)
+    pp[K.PP_VH_GAIN] = states.VELOCITY_HOLD_GAIN_LBF_PER_MPS
+    pp[K.PP_ALPHA_TRIM] = model.alpha_trim_deg
+    pp[K.PP_V_TRIM] = model.V_trim_mps
+    pp[K.PP_H_TRIM] = model.h_trim_m
+    pp[K.PP_ALPHA_MIN] = limits.alpha_min_deg
+    pp[K.PP_ALPHA_MAX] = limits.alpha_max_deg
+    pp[K.PP_NZ_MIN] = limits.nz_min_g
+    pp[K.PP_NZ_MAX] = limits.nz_max_g
+    pp[K.PP_V_MIN] = limits.v_min_mps
+    pp[K.PP_V_MAX] = limits.v_max_mps
+    pp[K.PP_H_MIN] = limits.h_min_m
+    return pp
+
+
+def build_problem(config: LearningConfig, task: str, strategy: str, model: LinearModel,
+                  lower_policies: dict[str, np.ndarray] | None = None, limits: Limits | None = None) -> Problem:
+    """Arrays for training ``task`` with ``strategy``; lower HRL levels run ``lower_policies``
+    (task name -> policy array of action indices, e.g. ``TrainResult.best_policy``)."""
+    check_task_strategy(task, strategy)
+    agent = config.agent(strategy, task)
+    options = strategy == "hrl_options"
+    kind = 3 if task == "flat" else LAYERS.index(task)
+    lower_policies = dict(lower_policies or {})
+    phi, gam = model.rk4(states.DT_S)
+
+    lv_edges = np.zeros((3, K.MAX_BINS))
+    lv_nedges = np.zeros(3, dtype=np.int64)
+    lv_vals = np.zeros((3, K.MAX_BINS))
+    lv_pol = np.zeros((3, K.MAX_BINS), dtype=np.int64)
+    lv_bound = np.zeros(3)
+    lv_tmax = np.zeros(3, dtype=np.int64)
+    for level, (sv, av) in LEVEL_VARIABLES.items():
+        sd = config.discretisation[sv].discretiser()
+        ad = config.discretisation[av].discretiser()
+        lv_edges[level, : sd.n_bins - 1] = sd.edges
+        lv_nedges[level] = sd.n_bins - 1
+        lv_vals[level, : ad.n_bins] = ad.values
+        if kind != 3 and level < kind:
+            name = LAYERS[level]
+            pol = lower_policies.get(name)
+            if pol is None:
+                raise ConfigError(f"task {task!r} needs lower_policies[{name!r}] (train {name} first)")
+            pol = np.asarray(pol)
+            if pol.shape != (sd.n_bins,) or pol.min() < 0 or pol.max() >= ad.n_bins:
+                raise ConfigError(f"lower_policies[{name!r}] must be {sd.n_bins} action indices in [0, {ad.n_bins})")
+            lv_pol[level, : sd.n_bins] = pol
+            if options:
+                lower = config.agent(strategy, name)
+                lv_bound[level] = lower.bound
+                lv_tmax[level] = lower.max_steps
+
+    fl_edges = np.zeros((3, K.MAX_BINS))
+    fl_nedges = np.zeros(3, dtype=np.int64)
+    fl_nbins = np.ones(3, dtype=np.int64)
+    if kind == 3:
+        fv = config.flat[strategy]
+        state_d = tuple(fv[v].discretiser() for v in ("h", "q", "gamma"))
+        action_d = fv["delta_e"].discretiser()
+        for i, d in enumerate(state_d):
+            fl_edges[i, : d.n_bins - 1] = d.edges
+            fl_nedges[i] = d.n_bins - 1
+            fl_nbins[i] = d.n_bins
+        ref_domain = fv["h"].domain
+    else:
+        sv, av = LEVEL_VARIABLES[kind]
+        state_d = (config.discretisation[sv].discretiser(),)
+        action_d = config.discretisation[av].discretiser()
+        ref_domain = config.discretisation[sv].domain
+    n_states = int(np.prod([d.n_bins for d in state_d]))
+
+    hy = np.zeros(K.N_HYPER)
+    hy[K.HY_ALPHA0] = agent.alpha0
+    hy[K.HY_ALPHA_MIN] = agent.alpha_min
+    hy[K.HY_LAM_ALPHA] = agent.lambda_alpha
+    hy[K.HY_EPS0] = agent.eps0
+    hy[K.HY_EPS_MIN] = agent.eps_min
+    hy[K.HY_LAM_EPS] = agent.lambda_epsilon
+    hy[K.HY_DISCOUNT] = agent.discount
+    hy[K.HY_TRACE_LAMBDA] = agent.trace_lambda
+    hy[K.HY_TRACE_CUT] = config.training.trace_cut
+    # a bound of 0 means beta_B is off: -1 can never be reached by |error| <= bound
+    hy[K.HY_BOUND] = agent.bound if (options and agent.bound > 0.0) else -1.0
+    hy[K.HY_MAX_STEPS] = agent.max_steps if options else 0
+    hy[K.HY_MAX_ERR] = ref_domain
+    lv_bound = np.where(lv_bound > 0.0, lv_bound, -1.0)
+
+    task_cfg = config.tasks[task]
+    n_steps = int(round(task_cfg.episode_s / states.DT_S))
+    return Problem(
+        task, strategy, kind, options, phi, gam, _plant_par(model, limits or Limits()),
+        lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges, fl_nbins,
+        np.array(action_d.values, dtype=np.float64), hy, n_states, action_d.n_bins, state_d, action_d,
+        float(ref_domain), task_cfg.timescale_s, n_steps, signals.hold_steps(task_cfg.timescale_s),
+        config.training.trace_capacity,
+    )
+
+
+def greedy_policy(Q: np.ndarray) -> np.ndarray:
+    """Eq. 3: per state the best action among the non-zero (explored) Q-values; action 0
+    where nothing was explored."""
+    masked = np.where(Q != 0.0, Q, -np.inf)
+    return np.argmax(masked, axis=1).astype(np.int64)

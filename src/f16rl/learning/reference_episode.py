@@ -1,0 +1,153 @@
+"""Plain-Python mirror of :func:`f16rl.learning.kernels.train_episode` (same step order and
+arithmetic), for the bit-identity test and the speed benchmark."""
+
+from __future__ import annotations
+
+import math
+
+from f16rl.learning import kernels as K
+from f16rl.learning.problem import EpisodeInputs, Problem
+from f16rl.learning.reference import QLambdaAgent, SMDPAgent
+
+_VAR_IN = (4, 5, 0)  # q, gamma, h
+_VAR_OUT = (8, 4, 5)  # delta_e, q, gamma
+_DEG2RAD = math.pi / 180.0
+
+
+def make_agent(p: Problem):
+    hy = p.hyper
+    kw = dict(alpha0=hy[K.HY_ALPHA0], alpha_min=hy[K.HY_ALPHA_MIN], lambda_alpha=hy[K.HY_LAM_ALPHA],
+              eps0=hy[K.HY_EPS0], eps_min=hy[K.HY_EPS_MIN], lambda_epsilon=hy[K.HY_LAM_EPS],
+              discount=hy[K.HY_DISCOUNT])
+    if p.options:
+        return SMDPAgent(p.n_states, p.n_actions, **{k: float(v) for k, v in kw.items()})
+    return QLambdaAgent(p.n_states, p.n_actions, trace_lambda=float(hy[K.HY_TRACE_LAMBDA]),
+                        trace_cut=float(hy[K.HY_TRACE_CUT]), trace_capacity=p.trace_capacity,
+                        **{k: float(v) for k, v in kw.items()})
+
+
+def _bisect(x: float, edges: list[float]) -> int:
+    lo, hi = 0, len(edges)
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if x < edges[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+def _envelope(x: list[float], pp: list[float]) -> int:
+    for v in x:
+        if not abs(v) < math.inf:
+            return 5
+    if pp[K.PP_H_TRIM] + x[0] < pp[K.PP_H_MIN]:
+        return 4
+    alpha = pp[K.PP_ALPHA_TRIM] + x[3]
+    if not (pp[K.PP_ALPHA_MIN] <= alpha <= pp[K.PP_ALPHA_MAX]):
+        return 1
+    v = pp[K.PP_V_TRIM] + x[2]
+    nz = math.cos(x[5] * _DEG2RAD) + v * x[6] * _DEG2RAD / 9.80665
+    if not (pp[K.PP_NZ_MIN] <= nz <= pp[K.PP_NZ_MAX]):
+        return 2
+    if not (pp[K.PP_V_MIN] <= v <= pp[K.PP_V_MAX]):
+        return 3
+    return 0
+
+
+def run_episode(p: Problem, agent, inp: EpisodeInputs) -> tuple[int, int, int, list[list[int]]]:
+    """One training episode; returns (steps, termination, samples, actions per level)."""
+    phi = p.phi.tolist()
+    gam = p.gam.tolist()
+    pp = p.pp.tolist()
+    edges = [p.lv_edges[l, : p.lv_nedges[l]].tolist() for l in range(3)]
+    vals = p.lv_vals.tolist()
+    pol = p.lv_pol.tolist()
+    bound = p.lv_bound.tolist()
+    tmax = p.lv_tmax.tolist()
+    fl_edges = [p.fl_edges[i, : p.fl_nedges[i]].tolist() for i in range(3)]
+    nq, ng = int(p.fl_nbins[1]), int(p.fl_nbins[2])
+    act = p.act_vals.tolist()
+    amps = inp.ref_amps.tolist()
+    ue, ua = inp.u_explore.tolist(), inp.u_action.tolist()
+    kind, options, hold_n = p.kind, p.options, p.hold_steps
+    hy = p.hyper.tolist()
+    vh = pp[K.PP_VH_GAIN]
+    acts = [[0] * p.n_steps for _ in range(p.n_levels)]
+    hold = [[0, 0, 0, 0] for _ in range(3)]
+
+    def observe(ref, x):
+        if kind == 3:
+            err = ref - x[0]
+            return (_bisect(err, fl_edges[0]) * nq + _bisect(x[4], fl_edges[1])) * ng + _bisect(x[5], fl_edges[2]), err
+        err = ref - x[_VAR_IN[kind]]
+        return _bisect(err, edges[kind]), err
+
+    x = [0.0] * 9
+    s, err = observe(amps[0], x)
+    d = 0
+    a, _ = agent.select(s, ue[d], ua[d])
+    d += 1
+    if not options:
+        agent.reset_traces()
+    s0, opt_ret, disc_k, k = s, 0.0, 1.0, 0
+    max_steps = int(hy[K.HY_MAX_STEPS])
+    steps = term = samples = 0
+    row = 0 if kind == 3 else kind
+    for t in range(p.n_steps):
+        acts[row][t] = a
+        cmd = act[a]
+        if kind != 3:
+            for l in range(kind - 1, -1, -1):
+                ls = _bisect(cmd - x[_VAR_IN[l]], edges[l])
+                h = hold[l]
+                decide = True
+                if options and h[0] == 1:
+                    decide = (ls != h[1] or (tmax[l] > 0 and h[3] >= tmax[l])
+                              or abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l])
+                if decide:
+                    h[0], h[1], h[2], h[3] = 1, ls, pol[l][ls], 0
+                h[3] += 1
+                acts[l][t] = h[2]
+                cmd = vals[l][h[2]]
+        u0 = -vh * x[2]
+        xn = []
+        for i in range(9):
+            acc = 0.0
+            pi = phi[i]
+            for j in range(9):
+                acc += pi[j] * x[j]
+            acc += gam[i][0] * u0
+            acc += gam[i][1] * cmd
+            xn.append(acc)
+        x = xn
+        steps = t + 1
+        s2, err = observe(amps[steps // hold_n], x)
+        r = -abs(err)
+        term = _envelope(x, pp)
+        terminal = term != 0
+        if terminal and not abs(err) < math.inf:
+            r = -hy[K.HY_MAX_ERR]
+        if not options:
+            a2, _ = agent.select(s2, ue[d], ua[d])
+            d += 1
+            agent.update(s, a, r, s2, a2, terminal)
+            samples += 1
+            if terminal:
+                break
+            s, a = s2, a2
+        else:
+            opt_ret += disc_k * r
+            disc_k *= hy[K.HY_DISCOUNT]
+            k += 1
+            lv_var = x[_VAR_OUT[kind]] if kind != 3 else x[8]
+            if (terminal or steps == p.n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
+                    or abs(lv_var - act[a]) <= hy[K.HY_BOUND]):
+                agent.update(s0, a, opt_ret, disc_k, s2, terminal)
+                samples += 1
+                if terminal or steps == p.n_steps:
+                    break
+                a, _ = agent.select(s2, ue[d], ua[d])
+                d += 1
+                s0, opt_ret, disc_k, k = s2, 0.0, 1.0, 0
+    return steps, term, samples, acts

@@ -1,0 +1,124 @@
+"""Trainer: compiled kernel == plain-Python reference bit for bit, determinism in and
+across processes, learning curve and result contents, Q-table io."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from f16rl.errors import ConfigError
+from f16rl.learning import kernels as K
+from f16rl.learning.config import default_config
+from f16rl.learning.problem import build_problem, greedy_policy
+from f16rl.learning.reference_episode import make_agent, run_episode
+from f16rl.learning.trainer import train
+from f16rl.model.linear import LinearModel
+
+HAND_MODEL_SRC = """
+import numpy as np
+from f16rl.model.linear import LinearModel
+def hand_model():
+    # a stable stand-in of the F-16 longitudinal model: short period (alpha, q), elevator
+    # actuator lag, gamma = theta - alpha, h_dot = V gamma, thrust lag, slow speed mode
+    A = np.zeros((9, 9)); B = np.zeros((9, 2))
+    A[3, 3] = -1.0; A[3, 4] = 0.9; A[4, 3] = -2.0; A[4, 4] = -1.2; A[4, 8] = -1.5
+    A[1, 4] = 1.0
+    A[5, :] = A[1, :] - A[3, :]; A[6, :] = A[5, :]
+    A[0, 5] = 152.4 * np.pi / 180.0
+    A[2, 2] = -0.02; A[2, 7] = 0.001; A[2, 5] = -0.17
+    A[7, 7] = -1.0; B[7, 0] = 1.0; A[8, 8] = -20.2; B[8, 1] = 20.2
+    return LinearModel(A, B, 4572.0, 152.4, 4.47)
+"""
+_ns: dict = {}
+exec(HAND_MODEL_SRC, _ns)
+hand_model = _ns["hand_model"]
+
+ALL = [("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("h_gamma", "hrl"), ("flat", "frl25"), ("flat", "frl97711"),
+       ("q_delta_e", "hrl_options"), ("gamma_q", "hrl_options"), ("h_gamma", "hrl_options")]
+
+
+def _lower(task, seed=3):
+    """Deterministic non-trivial lower policies (a proportional-looking table, perturbed)."""
+    rng = np.random.default_rng(seed)
+    base = np.arange(25)[::-1]
+    pols = {"q_delta_e": base.copy(), "gamma_q": np.arange(25)}
+    for k in pols:
+        pols[k] = np.clip(pols[k] + rng.integers(-2, 3, 25), 0, 24)
+    return {"q_delta_e": {}, "gamma_q": {"q_delta_e": pols["q_delta_e"]}, "h_gamma": pols, "flat": {}}[task]
+
+
+@pytest.mark.parametrize("task,strategy", ALL)
+def test_kernel_matches_python_reference_bit_for_bit(task, strategy):
+    cfg = default_config()
+    p = build_problem(cfg, task, strategy, hand_model(), _lower(task))
+    agent = make_agent(p)
+    Q = np.zeros((p.n_states, p.n_actions)); V = np.zeros_like(Q); Vs = np.zeros(p.n_states)
+    N = np.zeros(Q.shape, dtype=np.int64)
+    ts = np.zeros(p.trace_capacity, dtype=np.int64); ta = ts.copy(); te = np.zeros(p.trace_capacity)
+    n_ep = 3 if task in ("q_delta_e", "flat") else 1
+    for ep in range(n_ep):
+        inp = p.episode_inputs(11, ep)
+        acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
+        n, term, ns, *_ = K.train_episode(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges,
+                                          p.lv_vals, p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges,
+                                          p.fl_nbins, p.act_vals, Q, V, Vs, N, p.hyper, ts, ta, te, inp.ref_amps,
+                                          p.hold_steps, p.n_steps, inp.u_explore, inp.u_action, acts)
+        rn, rterm, rns, racts = run_episode(p, agent, inp)
+        assert (n, term, ns) == (rn, rterm, rns)
+        np.testing.assert_array_equal(acts[:, :n], np.array(racts, dtype=np.uint8)[:, :n])
+    rQ, rV, rVs, rN = agent.arrays()
+    assert np.count_nonzero(Q) > 5  # the run did learn something
+    assert np.array_equal(Q, rQ) and np.array_equal(V, rV) and np.array_equal(Vs, rVs) and np.array_equal(N, rN)
+    if p.options:
+        assert ns < n  # options hold actions over several steps
+
+
+def test_same_seed_same_result_and_other_seed_differs():
+    m = hand_model()
+    a = train("q_delta_e", "hrl", seed=5, model=m, max_samples=30000)
+    b = train("q_delta_e", "hrl", seed=5, model=m, max_samples=30000)
+    c = train("q_delta_e", "hrl", seed=6, model=m, max_samples=30000)
+    assert np.array_equal(a.final_q, b.final_q) and np.array_equal(a.best_q, b.best_q)
+    assert [p.score for p in a.curve] == [p.score for p in b.curve]
+    assert not np.array_equal(a.final_q, c.final_q)
+
+
+def test_same_seed_same_result_across_processes():
+    code = HAND_MODEL_SRC + """
+import hashlib
+from f16rl.learning.trainer import train
+r = train("gamma_q", "hrl_options", seed=9, model=hand_model(), max_samples=3000,
+          lower_policies={"q_delta_e": np.arange(25)[::-1].copy()})
+print(hashlib.sha256(r.final_q.tobytes() + repr([p.score for p in r.curve]).encode()).hexdigest())
+"""
+    outs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+            for _ in range(2)]
+    assert outs[0] == outs[1] and len(outs[0].strip()) == 64
+
+
+def test_result_contents_and_callbacks():
+    episodes, evals = [], []
+    r = train("q_delta_e", "hrl", seed=2, model=hand_model(), max_samples=36000,
+              on_episode=episodes.append, on_evaluation=evals.append)
+    assert r.samples == 36000 and r.episodes == 18 == len(episodes)
+    assert [p.samples for p in r.curve] == [12000, 24000, 36000] and list(r.curve) == evals
+    assert r.visits.sum() == r.samples and r.visits.shape == (25, 25)
+    assert r.best_score == max(p.score for p in r.curve) and r.best_score < 0.0
+    assert np.array_equal(r.final_policy, greedy_policy(r.final_q))
+    e = episodes[4]
+    assert e.actions.dtype == np.uint8 and e.actions.shape == (1, 2000) and e.steps == 2000
+    assert e.ref_amps.size == 2000 // e.hold_steps + 1 and np.all(np.abs(e.ref_amps) <= 10.0)
+    assert 0.0 < r.curve[0].exploration_pct <= 100.0 and r.curve[0].td_error_mean > 0.0
+    assert r.curve[-1].alpha_mean < 1.0 and r.curve[-1].alpha_min >= 0.01
+
+
+def test_bad_arguments_are_config_errors():
+    with pytest.raises(ConfigError, match="allowed"):
+        train("q_delta_e", "frl25", model=hand_model(), max_samples=10)
+    with pytest.raises(ConfigError, match="lower_policies"):
+        train("gamma_q", "hrl", model=hand_model(), max_samples=10)
+    with pytest.raises(ConfigError, match="plant"):
+        train("q_delta_e", "hrl", model=hand_model(), plant="xplane", max_samples=10)
