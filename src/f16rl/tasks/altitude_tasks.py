@@ -59,8 +59,8 @@ class AltitudeTask:
         t = np.arange(n) * dt_s
         ref = np.zeros(n)
         level, t0 = 0.0, 0.0
-        # half a sample of tolerance so that segment boundaries land on the sample grid
-        eps = 0.5 * dt_s
+        # round-off tolerance so that a boundary on the sample grid (5.0 s) includes its sample
+        eps = 1e-6 * dt_s
         for seg in self.segments:
             if seg.kind == "step":
                 level = seg.to_m
@@ -74,11 +74,10 @@ class AltitudeTask:
                 rate = seg.rate_ftpmin * FTPMIN_TO_MPS
                 t1 = t0 + abs(seg.to_m - level) / rate
                 sign = 1.0 if seg.to_m >= level else -1.0
-                mask = (t >= t0 - eps) & (t < t1 - eps)
-                # clipped: a sample half a step before t0 must not overshoot the start level
-                ref[mask] = level + sign * rate * np.clip(t[mask] - t0, 0.0, None)
+                mask = t >= t0 - eps
+                # clipped at both ends, so the ramp never overshoots its start or target level
+                ref[mask] = level + sign * rate * np.clip(t[mask] - t0, 0.0, t1 - t0)
                 level = seg.to_m
-                ref[t >= t1 - eps] = level
             else:  # sine
                 t1 = t0 + seg.duration_s
                 mask = (t >= t0 - eps) & (t < t1 - eps)
