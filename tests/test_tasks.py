@@ -141,3 +141,9 @@ def test_jsbsim_env_passes_gymnasium_checker():
     env = gym.make("f16rl/QDeltaE-v0", plant="jsbsim")
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
+
+
+def test_plant_by_name_uses_the_committed_trim():
+    env = gym.make("f16rl/HGamma-v0", plant="linear")
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.unwrapped.plant.name == "linear"
