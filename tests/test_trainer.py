@@ -122,3 +122,17 @@ def test_bad_arguments_are_config_errors():
         train("gamma_q", "hrl", model=hand_model(), max_samples=10)
     with pytest.raises(ConfigError, match="plant"):
         train("q_delta_e", "hrl", model=hand_model(), plant="xplane", max_samples=10)
+
+
+def test_qtable_round_trip(tmp_path):
+    from f16rl.learning.qtable_io import load_qtable, save_qtable
+
+    r = train("q_delta_e", "hrl", seed=1, model=hand_model(), max_samples=12000)
+    p = save_qtable(tmp_path / "q.npz", r)
+    back = load_qtable(p)
+    assert np.array_equal(back.q, r.best_q) and np.array_equal(back.policy, r.best_policy)
+    assert back.config == r.config and (back.task, back.strategy, back.seed) == ("q_delta_e", "hrl", 1)
+    assert list(tmp_path.iterdir()) == [p]  # no temp file left behind
+    (tmp_path / "bad.npz").write_bytes(b"nope")
+    with pytest.raises(ConfigError, match="not a saved Q-table"):
+        load_qtable(tmp_path / "bad.npz")
