@@ -1,0 +1,97 @@
+"""Training speed on the linear plant: samples/s of the compiled episode kernel for each
+layer and the flat agent, beside the plain-Python reference, interleaved, medians.
+
+Run: /work/venv/bin/python benchmarks/bench_training.py [--repeats 5]
+Uses the committed trim's linear model when available, else a stable stand-in.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from f16rl.learning import kernels as K
+from f16rl.learning.config import default_config
+from f16rl.learning.problem import build_problem
+from f16rl.learning.reference_episode import make_agent, run_episode
+from f16rl.learning.trainer import evaluate_policy, greedy_policy
+
+
+def _model():
+    try:
+        from f16rl.model.trimfile import load_trim
+
+        return load_trim().linear_model, "trim file"
+    except Exception:  # noqa: BLE001 - the benchmark still runs before the trim lands
+        import sys
+        from pathlib import Path
+
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+        from test_trainer import hand_model
+
+        return hand_model(), "hand-built stand-in"
+
+
+def _kernel_run(p, n_episodes, state):
+    Q, V, Vs, N, ts, ta, te = state
+    samples = 0
+    t0 = time.perf_counter()
+    for ep in range(n_episodes):
+        inp = p.episode_inputs(0, ep)
+        acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
+        _, _, ns, *_ = K.train_episode(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges, p.lv_vals,
+                                       p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges, p.fl_nbins,
+                                       p.act_vals, Q, V, Vs, N, p.hyper, ts, ta, te, inp.ref_amps, p.hold_steps,
+                                       p.n_steps, inp.u_explore, inp.u_action, acts)
+        samples += ns
+    return samples / (time.perf_counter() - t0)
+
+
+def _state(p):
+    Q = np.zeros((p.n_states, p.n_actions))
+    return (Q, np.zeros_like(Q), np.zeros(p.n_states), np.zeros(Q.shape, dtype=np.int64),
+            np.zeros(p.trace_capacity, dtype=np.int64), np.zeros(p.trace_capacity, dtype=np.int64),
+            np.zeros(p.trace_capacity))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    model, src = _model()
+    cfg = default_config()
+    lower = {"q_delta_e": np.arange(25)[::-1].copy(), "gamma_q": np.arange(25)}
+    cases = [("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("h_gamma", "hrl"), ("flat", "frl25"),
+             ("flat", "frl97711"), ("q_delta_e", "hrl_options"), ("h_gamma", "hrl_options")]
+    print(f"model: {src}; {args.repeats} interleaved repeats, medians")
+    print(f"{'task':10s} {'strategy':12s} {'kernel samples/s':>17s} {'python samples/s':>17s} {'ratio':>7s}"
+          f" {'with eval':>12s}")
+    for task, strat in cases:
+        p = build_problem(cfg, task, strat, model, {k: v for k, v in lower.items()
+                                                    if task != "flat" and k != task})
+        n_ep = max(1, 400_000 // p.n_steps)
+        st = _state(p)
+        _kernel_run(p, 1, st)  # compile / load cache, and warm the tables
+        agent = make_agent(p)
+        kern, py = [], []
+        for rep in range(args.repeats):
+            kern.append(_kernel_run(p, n_ep, st))
+            t0 = time.perf_counter()
+            _, _, ns, _ = run_episode(p, agent, p.episode_inputs(1, rep))
+            py.append(ns / (time.perf_counter() - t0))
+        # the whole loop with one evaluation per 12000 samples (what the trainer does)
+        t_eval = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            evaluate_policy(p, greedy_policy(st[0]))
+            t_eval.append(time.perf_counter() - t0)
+        k_med, p_med = statistics.median(kern), statistics.median(py)
+        with_eval = 12000 / (12000 / k_med + statistics.median(t_eval))
+        print(f"{task:10s} {strat:12s} {k_med:17,.0f} {p_med:17,.0f} {k_med / p_med:6.0f}x {with_eval:12,.0f}")
+
+
+if __name__ == "__main__":
+    main()
