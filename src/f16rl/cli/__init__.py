@@ -18,6 +18,8 @@ from f16rl.errors import F16rlError
 COMMANDS: dict[str, str] = {
     "trim": "f16rl.cli.trim",
     "compare": "f16rl.cli.compare",
+    "logs": "f16rl.cli.logs",
+    "replay": "f16rl.cli.replay",
 }
 
 EXIT_USAGE = 2

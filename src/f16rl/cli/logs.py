@@ -1,0 +1,35 @@
+"""``f16rl logs``: inspect a run's MCAP log, or salvage the log of a killed run."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("logs", help="inspect or recover an MCAP run log",
+                       description="Inspect an f16rl MCAP log (info) or rewrite the log of a killed run "
+                                   "into a valid, indexed file (recover).")
+    cmds = p.add_subparsers(dest="logs_command", metavar="ACTION")
+    cmds.required = True
+    info = cmds.add_parser("info", help="runs, stages, episode counts per stage and kind, time span, attachments")
+    info.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
+    info.set_defaults(func=_info)
+    rec = cmds.add_parser("recover", help="salvage every completed episode of a killed run into a valid file")
+    rec.add_argument("log", help="the damaged run.mcap")
+    rec.add_argument("-o", "--output", help="output file (default: <log>.recovered.mcap beside it)")
+    rec.set_defaults(func=_recover)
+
+
+def _info(args: argparse.Namespace) -> int:
+    from f16rl.recording.info import describe
+
+    print(describe(args.log))
+    return 0
+
+
+def _recover(args: argparse.Namespace) -> int:
+    from f16rl.recording.recover import recover
+
+    dst, n = recover(args.log, args.output)
+    print(f"recovered {n} complete episodes into {dst}")
+    return 0

@@ -1,0 +1,51 @@
+"""``f16rl replay``: play a logged episode again on its plant and check it bit for bit."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("replay", help="re-drive a logged episode and verify it is bitwise identical",
+                       description="Re-drive the plant of a logged episode from its initial state with the "
+                                   "logged actions, and check states, series and return bit for bit.")
+    p.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
+    p.add_argument("--episode", type=int, required=True, metavar="N", help="episode index in the run (from 0)")
+    p.add_argument("--plot", metavar="FILE.png", help="draw reference/response, error and action per layer")
+    p.add_argument("--csv", metavar="FILE", help="export the replayed series as CSV")
+    p.add_argument("--check-policy", action="store_true",
+                   help="also re-run the logged greedy policy and check it makes the same decisions")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import time
+
+    from f16rl.recording.reader import open_log
+    from f16rl.recording.replay import check_policy, replay_episode
+
+    log = open_log(args.log)
+    t0 = time.perf_counter()
+    result = replay_episode(log, args.episode)
+    dt_ms = (time.perf_counter() - t0) * 1e3
+    result.raise_on_mismatch()
+    info = result.info
+    checked = ", ".join(k for k in result.checks if not k.startswith("series.")) or "-"
+    n_series = sum(k.startswith("series.") for k in result.checks)
+    print(f"episode {result.episode} ({info.get('kind')}, stage {info.get('stage')}, plant {result.context.plant}, "
+          f"{result.u.shape[0]} steps): bitwise identical [{checked}"
+          f"{f', {n_series} series columns' if n_series else ''}] in {dt_ms:.1f} ms")
+    if args.check_policy:
+        n = check_policy(log, result)
+        print(f"greedy policy re-run: same decisions at all {n} steps")
+    if args.csv:
+        from f16rl.recording.export import write_csv
+
+        write_csv(result.series, args.csv)
+        print(f"wrote {args.csv}")
+    if args.plot:
+        from f16rl.recording.plot import plot_episode
+
+        plot_episode(result, args.plot)
+        print(f"wrote {args.plot}")
+    return 0

@@ -1,0 +1,273 @@
+"""The one recording path of every f16rl run: ``Recorder`` writes logs/<run-id>/run.mcap.
+
+The file is written as a stream and flushed (the open chunk closed and written) after
+every episode or batch of episodes, so a run killed at any moment leaves every completed
+episode readable by MCAP's stream reader and by ``f16rl logs recover``. A clean close
+(also on an exception or Ctrl-C, through the context manager) writes the summary and index.
+
+Log and publish times are simulation time in ns: episodes are laid back to back on one
+axis, starting at 0, with :data:`~f16rl.recording.schemas.EPISODE_GAP_NS` between them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import hashlib
+import io
+import json
+import os
+import re
+import subprocess
+from importlib import metadata as _md
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from f16rl.errors import LogError
+from f16rl.recording import records as _records
+from f16rl.recording import schemas as S
+from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_batch, encode_episode
+
+_PACKAGES = ("f16rl", "numpy", "numba", "jsbsim", "mcap", "scipy", "gymnasium", "control")
+
+
+def make_run_id(what: str, seed: int, now: _dt.datetime | None = None) -> str:
+    """A run id that says what ran, with which seed and when (UTC): ``paper-quick_s0_20261213T214120Z``."""
+    now = now or _dt.datetime.now(_dt.timezone.utc)
+    slug = re.sub(r"[^A-Za-z0-9.+-]+", "-", what).strip("-") or "run"
+    return f"{slug}_s{int(seed)}_{now.astimezone(_dt.timezone.utc):%Y%m%dT%H%M%SZ}"
+
+
+def run_log_path(run_id: str, root: str | os.PathLike = "logs") -> Path:
+    return Path(root) / run_id / "run.mcap"
+
+
+def package_versions() -> dict[str, str]:
+    out = {}
+    for name in _PACKAGES:
+        try:
+            out[name] = _md.version(name)
+        except _md.PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+def git_revision(cwd: str | os.PathLike | None = None) -> str:
+    """HEAD of the source tree (with '+dirty' for uncommitted changes), or 'unknown'."""
+    cwd = cwd or Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=5)
+        if rev.returncode != 0:
+            return "unknown"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd,
+                               capture_output=True, text=True, timeout=5)
+        return rev.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def file_digest(path: str | os.PathLike) -> str:
+    return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+class Recorder:
+    """Context manager writing one run's MCAP log.
+
+    ``run_meta`` is stored as metadata; its keys ``run_id``, ``config`` (dict) and
+    ``trim_digest`` are recognised, every other value is stored as JSON text.
+    """
+
+    def __init__(self, path: str | os.PathLike, run_meta: dict | None = None, *,
+                 compression: CompressionType = CompressionType.ZSTD, chunk_size: int = 4 << 20):
+        self.path = Path(path)
+        meta = dict(run_meta or {})
+        self.run_id = str(meta.pop("run_id", self.path.parent.name or self.path.stem))
+        self._batch_depth = 0
+        self._closed = False
+        self._episode = 0
+        self._t_ns = 0
+        self._contexts: list[ReplayContext] = []
+        self._ctx_by_id: dict[int, tuple[ReplayContext, int]] = {}
+        self._series_channels: dict[tuple[str, ...], int] = {}
+        self._series_topics: set[str] = set()
+        self._pending: list[bytes] = []
+        self._pending_t_ns = 0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._file = open(self.path, "wb")
+        except OSError as exc:
+            raise LogError(f"cannot write log {self.path}: {exc.strerror}") from None
+        self._w = Writer(self._file, chunk_size=chunk_size, compression=compression)
+        self._w.start(profile=S.PROFILE, library=f"f16rl {package_versions()['f16rl']}")
+        self._ch_episode = self._channel(S.TOPIC_EPISODE, S.SCHEMA_EPISODE, S.SCHEMA_ENCODING_JSON,
+                                         S.EPISODE_JSON_SCHEMA, S.ENCODING_JSON)
+        self._ch_context = self._channel(S.TOPIC_CONTEXT, S.SCHEMA_CONTEXT, S.SCHEMA_ENCODING_JSON,
+                                         S.CONTEXT_JSON_SCHEMA, S.ENCODING_JSON)
+        self._ch_event = self._channel(S.TOPIC_EVENT, S.SCHEMA_EVENT, S.SCHEMA_ENCODING_JSON,
+                                       S.EVENT_JSON_SCHEMA, S.ENCODING_JSON)
+        self._ch_replay = self._channel(S.TOPIC_REPLAY, S.SCHEMA_REPLAY, S.SCHEMA_ENCODING_REPLAY,
+                                        (_records.__doc__ or "").encode(), S.ENCODING_REPLAY)
+        config = meta.pop("config", {})
+        run = {
+            "format_version": S.FORMAT_VERSION, "run_id": self.run_id,
+            "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "git_revision": str(meta.pop("git_revision", git_revision())),
+            "trim_digest": str(meta.pop("trim_digest", "")),
+            "package_versions": json.dumps(package_versions()),
+        }
+        run.update({str(k): v if isinstance(v, str) else dumps(v).decode() for k, v in meta.items()})
+        self._w.add_metadata(S.METADATA_RUN, run)
+        self._w.add_metadata(S.METADATA_CONFIG, {str(k): v if isinstance(v, str) else dumps(v).decode()
+                                                 for k, v in dict(config).items()})
+        self._w.flush()
+
+    # -- lifecycle -----------------------------------------------------------------
+    def __enter__(self) -> "Recorder":
+        self._guard()
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        status = "complete" if exc_type is None else (
+            "interrupted" if issubclass(exc_type, KeyboardInterrupt) else f"error: {exc_type.__name__}")
+        self.close(status)
+
+    def close(self, status: str = "complete") -> None:
+        """Write the summary and index; idempotent."""
+        if self._closed:
+            return
+        self._write_pending()
+        self._w.add_metadata(S.METADATA_END, {"status": status, "episodes": str(self._episode)})
+        self._w.finish()
+        self._file.close()
+        self._closed = True
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def episodes_written(self) -> int:
+        return self._episode
+
+    def _guard(self) -> None:
+        if self._closed:
+            raise LogError(f"recorder for {self.path} is already closed")
+
+    def _channel(self, topic, schema_name, schema_encoding, schema, encoding) -> int:
+        sid = self._w.register_schema(schema_name, schema_encoding, schema)
+        return self._w.register_channel(topic, encoding, sid)
+
+    # -- writing -------------------------------------------------------------------
+    @contextlib.contextmanager
+    def batch(self):
+        """Episodes recorded inside share one replay message and one flush (they complete together)."""
+        self._guard()
+        self._batch_depth += 1
+        try:
+            yield self
+        finally:
+            self._batch_depth -= 1
+            if self._batch_depth == 0 and not self._closed:
+                self._write_pending()
+
+    def _write_pending(self) -> None:
+        if self._pending:
+            data = encode_batch(self._pending)
+            self._pending = []
+            self._w.add_message(self._ch_replay, self._pending_t_ns, data, self._pending_t_ns)
+        self._w.flush()
+
+    def _context_id(self, ctx: ReplayContext) -> int:
+        # by identity first: callers reuse one context object per stage, and hashing it
+        # (its tables) on every episode would cost more than the rest of the record
+        hit = self._ctx_by_id.get(id(ctx))
+        if hit is not None and hit[0] is ctx:
+            return hit[1]
+        for cid, known in enumerate(self._contexts):
+            if known == ctx:
+                break
+        else:
+            cid = len(self._contexts)
+            self._contexts.append(ctx)
+            self._w.add_message(self._ch_context, self._t_ns, ctx.to_json(cid), self._t_ns)
+        self._ctx_by_id[id(ctx)] = (ctx, cid)
+        return cid
+
+    def episode(self, info: EpisodeInfo, replay: ReplayRecord,
+                series: dict[str, np.ndarray] | None = None) -> int:
+        """Record one finished episode; returns its index in the run (what ``replay --episode`` takes)."""
+        self._guard()
+        if info.kind not in S.EPISODE_KINDS:
+            raise ValueError(f"episode kind {info.kind!r} is not one of {S.EPISODE_KINDS}")
+        ep = self._episode
+        t0 = self._t_ns
+        cid = self._context_id(replay.context)
+        if not self._pending:
+            self._pending_t_ns = t0
+        self._pending.append(encode_episode(ep, cid, replay))
+        dt_ns = int(round(replay.context.dt_s * 1e9))
+        if series is not None:
+            self._series(ep, t0, dt_ns, replay.context.layers, series)
+        # the info goes last: a reader counts an episode only once its info is there
+        self._w.add_message(self._ch_episode, t0, info.to_json(self.run_id, ep, t0), t0)
+        self._episode += 1
+        self._t_ns = t0 + max(info.length, replay.length, 1) * dt_ns + S.EPISODE_GAP_NS
+        if self._batch_depth == 0:
+            self._write_pending()
+        return ep
+
+    def _series(self, ep: int, t0: int, dt_ns: int, layers: tuple[str, ...], series: dict) -> None:
+        cols = {S.field_name(k): np.asarray(v, dtype=np.float64) for k, v in series.items()}
+        n = len(next(iter(cols.values()))) if cols else 0
+        cols.pop("episode", None)
+        t_s = cols.pop("t", None)
+        if t_s is None:
+            t_s = (np.arange(n) + 1) * (dt_ns / 1e9)
+        names = ("episode", "t", *cols)
+        table = np.empty((n, len(names)), dtype="<f8")
+        table[:, 0] = ep
+        table[:, 1] = t_s
+        for j, v in enumerate(cols.values(), start=2):
+            if v.shape != (n,):
+                raise ValueError(f"series column {names[j]!r} has shape {v.shape}, expected ({n},)")
+            table[:, j] = v
+        ch = self._series_channels.get(names)
+        if ch is None:
+            topic = S.TOPIC_SERIES_PREFIX + "_".join(S.field_name(x) for x in layers)
+            base, k = topic, 1
+            while topic in self._series_topics:
+                topic, k = f"{base}_{k}", k + 1
+            self._series_topics.add(topic)
+            ch = self._channel(topic, S.SCHEMA_SERIES_PREFIX + topic[len(S.TOPIC_SERIES_PREFIX):],
+                               S.SCHEMA_ENCODING_ROS1, S.ros1_float64_schema(names), S.ENCODING_ROS1)
+            self._series_channels[names] = ch
+        add = self._w.add_message
+        # row k is the state after step k: time (k+1) dt from the episode's start
+        for k, row in enumerate(table):
+            t = t0 + (k + 1) * dt_ns
+            add(ch, t, row.tobytes(), t)
+
+    def event(self, kind: str, data: dict | None = None) -> None:
+        """A run event (stage start, dynamics change...) at the current sim time."""
+        self._guard()
+        body = {"kind": kind, "episode": self._episode, **(data or {})}
+        self._w.add_message(self._ch_event, self._t_ns, dumps(body), self._t_ns)
+        if self._batch_depth == 0:
+            self._write_pending()
+
+    def attach(self, name: str, data: bytes | dict, media_type: str = S.ATTACHMENT_MEDIA_NPZ) -> None:
+        """An attachment (Q-table, policy: a dict of arrays is stored as npz bytes)."""
+        self._guard()
+        if isinstance(data, dict):
+            data = npz_bytes(data)
+        self._write_pending()
+        self._w.add_attachment(create_time=0, log_time=self._t_ns, name=name, media_type=media_type, data=data)
+        self._w.flush()

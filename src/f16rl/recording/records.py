@@ -1,0 +1,276 @@
+"""The record types of an f16rl log and their byte encodings.
+
+An episode is logged as three records:
+
+- :class:`EpisodeInfo`, JSON, what a person or Foxglove wants to see (return, length...);
+- :class:`ReplayRecord`, binary, what a deterministic plant needs to play it again:
+  initial state, the top layer's reference (run-length encoded, exact float64; or the
+  generator parameters) and every layer's action index per step as uint8. The parts that
+  stay fixed over a stage (plant, trim digest, dt, dynamics, layers and the action tables
+  that map indices to commands) are a :class:`ReplayContext`, written once;
+- for evaluation/validation episodes, the 100 Hz series (see recorder.py).
+
+Replay batch message layout (little-endian), one message per batch of episodes::
+
+    u32 n_episodes
+    n_episodes x {
+        u64 episode, u32 context_id, u32 length, u32 n_ref_runs, u32 extra_len, u8 n_layers, u32 ref_len,
+        f64[9] x0, f64[n_ref_runs] ref_values, u32[n_ref_runs] ref_starts,
+        u8[n_layers * length] actions (layer-major, top layer first),
+        u8[extra_len] extra (UTF-8 JSON: reference parameters, rng, dynamics changes)
+    }
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from f16rl.errors import LogError
+from f16rl.model import states
+
+STEPPERS = ("plant", "kernel-linear")
+RETURN_RULES = ("next_abs_error", "none")
+
+_BATCH_HEAD = struct.Struct("<I")
+_EP_HEAD = struct.Struct("<QIIIIBI")
+
+
+def finite_json(value):
+    """``value`` with every non-finite float replaced by None (Foxglove rejects NaN in JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_json(v) for v in value]
+    if isinstance(value, np.generic):
+        return finite_json(value.item())
+    if isinstance(value, np.ndarray):
+        return finite_json(value.tolist())
+    return value
+
+
+def dumps(value) -> bytes:
+    return json.dumps(finite_json(value), allow_nan=False, separators=(",", ":")).encode()
+
+
+@dataclass(frozen=True)
+class EpisodeInfo:
+    """What the run reports about one episode; ``episode`` and ``run_id`` are set by the Recorder."""
+
+    kind: str  # "training", "evaluation" or "validation"
+    stage: str  # e.g. "hrl/run0/q-delta_e"
+    strategy: str  # "FRL", "HRL", "HRL+options", ...
+    layer: str  # the layer that learns or is scored ("q-delta_e", "flat", ...)
+    plant: str  # "linear" or "jsbsim"
+    seed: int
+    samples: int  # the stage's sample counter after this episode
+    length: int  # steps played
+    return_: float
+    termination: str = "NONE"
+    exploration: dict = field(default_factory=dict)  # epsilon/alpha summary (mean, min, max...)
+    extra: dict = field(default_factory=dict)  # e.g. {"signal": "3211", "policy": "<attachment>"}
+
+    def to_json(self, run_id: str, episode: int, t_start_ns: int) -> bytes:
+        return dumps(
+            {
+                "run_id": run_id, "episode": episode, "kind": self.kind, "stage": self.stage,
+                "strategy": self.strategy, "layer": self.layer, "plant": self.plant,
+                "seed": int(self.seed), "samples": int(self.samples), "length": int(self.length),
+                "return": float(self.return_), "termination": str(self.termination),
+                "t_start_ns": t_start_ns, "exploration": self.exploration, "extra": self.extra,
+            }
+        )
+
+
+@dataclass(frozen=True)
+class ReplayContext:
+    """What stays fixed over the episodes of a stage: enough to turn action indices into commands.
+
+    ``layers`` is ordered top first; the bottom layer's action value is the elevator command
+    (deg), every other layer's action value is the reference of the layer below. ``tracked``
+    names, per layer, the state of :mod:`f16rl.model.states` it tracks (error = reference - state).
+    """
+
+    plant: str
+    layers: tuple[str, ...]
+    tracked: tuple[str, ...]
+    action_values: tuple[tuple[float, ...], ...]  # per layer: index -> command/reference value
+    trim_digest: str = ""
+    dt_s: float = states.DT_S
+    dynamics: tuple[tuple[str, float], ...] = ()  # Dynamics fields at reset, as (name, value)
+    velocity_hold: bool = True
+    velocity_hold_gain: float = states.VELOCITY_HOLD_GAIN_LBF_PER_MPS  # lbf per m/s
+    #: "plant": re-drive make_plant(plant, **plant_options); "kernel-linear": x+ = phi x + gam u
+    #: summed in index order, as the compiled training kernels do (phi, gam given here)
+    stepper: str = "plant"
+    plant_options: tuple[tuple[str, object], ...] = ()
+    phi: tuple[float, ...] = ()  # (81,) row-major RK4 state matrix, for stepper "kernel-linear"
+    gam: tuple[float, ...] = ()  # (18,) row-major RK4 input matrix
+    #: "next_abs_error": reward_k = -|r[k+1] - x[k+1][tracked top]|, summed in step order;
+    #: "none": the return is not recomputed by replay
+    return_rule: str = "next_abs_error"
+    extra: tuple[tuple[str, object], ...] = ()
+
+    def __post_init__(self) -> None:
+        n = len(self.layers)
+        if n == 0 or len(self.tracked) != n or len(self.action_values) != n:
+            raise ValueError("ReplayContext needs one tracked state and one action table per layer")
+        for name in self.tracked:
+            if name not in states.STATE_NAMES:
+                raise ValueError(f"tracked state {name!r} is not one of {states.STATE_NAMES}")
+        object.__setattr__(self, "action_values", tuple(tuple(float(v) for v in t) for t in self.action_values))
+        object.__setattr__(self, "dynamics", tuple((str(k), float(v)) for k, v in dict(self.dynamics).items()))
+        object.__setattr__(self, "plant_options", tuple((str(k), v) for k, v in dict(self.plant_options).items()))
+        object.__setattr__(self, "extra", tuple((str(k), v) for k, v in dict(self.extra).items()))
+        object.__setattr__(self, "phi", tuple(float(v) for v in np.ravel(self.phi)))
+        object.__setattr__(self, "gam", tuple(float(v) for v in np.ravel(self.gam)))
+        if self.stepper not in STEPPERS:
+            raise ValueError(f"stepper must be one of {STEPPERS} (got {self.stepper!r})")
+        if self.stepper == "kernel-linear" and (len(self.phi) != 81 or len(self.gam) != 18):
+            raise ValueError("stepper 'kernel-linear' needs phi (9x9) and gam (9x2)")
+        if self.return_rule not in RETURN_RULES:
+            raise ValueError(f"return_rule must be one of {RETURN_RULES} (got {self.return_rule!r})")
+
+    def to_json(self, context_id: int) -> bytes:
+        return dumps(
+            {
+                "id": context_id, "plant": self.plant, "layers": list(self.layers),
+                "tracked": list(self.tracked), "action_values": [list(t) for t in self.action_values],
+                "trim_digest": self.trim_digest, "dt_s": self.dt_s, "dynamics": dict(self.dynamics),
+                "velocity_hold": self.velocity_hold, "velocity_hold_gain": self.velocity_hold_gain,
+                "stepper": self.stepper, "plant_options": dict(self.plant_options), "phi": list(self.phi),
+                "gam": list(self.gam), "return_rule": self.return_rule, "extra": dict(self.extra),
+            }
+        )
+
+    @classmethod
+    def from_json(cls, data: bytes) -> tuple[int, "ReplayContext"]:
+        d = json.loads(data)
+        # JSON floats are written with repr, which round-trips float64 exactly
+        return int(d["id"]), cls(
+            plant=d["plant"], layers=tuple(d["layers"]), tracked=tuple(d["tracked"]),
+            action_values=tuple(tuple(t) for t in d["action_values"]), trim_digest=d["trim_digest"],
+            dt_s=float(d["dt_s"]), dynamics=tuple(d["dynamics"].items()),
+            velocity_hold=bool(d["velocity_hold"]), velocity_hold_gain=float(d["velocity_hold_gain"]),
+            stepper=d["stepper"], plant_options=tuple(d["plant_options"].items()), phi=tuple(d["phi"]),
+            gam=tuple(d["gam"]), return_rule=d["return_rule"], extra=tuple(d.get("extra", {}).items()),
+        )
+
+
+@dataclass(frozen=True)
+class ReplayRecord:
+    """Everything needed to play one episode again on a deterministic plant."""
+
+    context: ReplayContext
+    x0: np.ndarray  # (9,) initial state, deviation from trim
+    actions: np.ndarray  # (n_layers, length) uint8, top layer first
+    #: top layer reference r[k] per step index, k = 0..length (length + 1 values: the reward
+    #: of step k uses r[k+1]) or 0..length-1
+    reference: np.ndarray | None = None
+    reference_params: dict | None = None  # generator parameters, when the reference is generated
+    rng: dict | None = None  # random state used by the episode (e.g. SeedSequence entropy, spawn key)
+    dynamics_changes: tuple = ()  # ((step, {field: value}), ...) applied before that step
+
+    @property
+    def length(self) -> int:
+        return int(self.actions.shape[1])
+
+
+@dataclass(frozen=True)
+class DecodedReplay:
+    episode: int
+    context_id: int
+    x0: np.ndarray
+    actions: np.ndarray
+    reference: np.ndarray | None
+    extra: dict
+
+
+def _rle(ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # exact for any float64 signal (runs compare bits, so -0.0/0.0 and NaNs stay apart);
+    # a held step signal shrinks to its few steps
+    bits = np.ascontiguousarray(ref).view(np.uint64)
+    change = np.flatnonzero(bits[1:] != bits[:-1]) + 1
+    starts = np.concatenate(([0], change)).astype(np.uint32)
+    return ref[starts].astype(np.float64), starts
+
+
+def encode_episode(episode: int, context_id: int, rec: ReplayRecord) -> bytes:
+    actions = rec.actions
+    if actions.dtype != np.uint8 or actions.ndim != 2 or actions.shape[0] != len(rec.context.layers):
+        raise ValueError("ReplayRecord.actions must be uint8 of shape (n_layers, length)")
+    n = actions.shape[1]
+    values, starts, ref_len = np.empty(0), np.empty(0, np.uint32), 0
+    if rec.reference is not None:
+        ref = np.asarray(rec.reference, dtype=np.float64)
+        if ref.shape not in ((n,), (n + 1,)):
+            raise ValueError(f"reference has shape {ref.shape}, expected ({n},) or ({n + 1},)")
+        if ref.size:
+            values, starts = _rle(ref)
+            ref_len = ref.shape[0]
+    extra = {}
+    if rec.reference_params is not None:
+        extra["reference_params"] = rec.reference_params
+    if rec.reference is None:
+        extra["no_reference"] = True
+    if rec.rng is not None:
+        extra["rng"] = rec.rng
+    if rec.dynamics_changes:
+        extra["dynamics_changes"] = [[int(k), dict(d)] for k, d in rec.dynamics_changes]
+    extra_b = dumps(extra) if extra else b""
+    x0 = np.ascontiguousarray(rec.x0, dtype=np.float64)
+    if x0.shape != (states.N_STATES,):
+        raise ValueError(f"x0 has shape {x0.shape}, expected ({states.N_STATES},)")
+    return b"".join(
+        (_EP_HEAD.pack(episode, context_id, n, len(values), len(extra_b), actions.shape[0], ref_len), x0.tobytes(),
+         values.tobytes(), starts.tobytes(), actions.tobytes(), extra_b)
+    )
+
+
+def encode_batch(parts: list[bytes]) -> bytes:
+    return _BATCH_HEAD.pack(len(parts)) + b"".join(parts)
+
+
+def scan_batch(data: bytes) -> list[tuple[int, int]]:
+    """(episode, offset) of every episode in a batch, reading only the fixed headers."""
+    out = []
+    try:
+        (count,) = _BATCH_HEAD.unpack_from(data, 0)
+        off = _BATCH_HEAD.size
+        for _ in range(count):
+            ep, _cid, n, n_runs, n_extra, n_layers, _ref_len = _EP_HEAD.unpack_from(data, off)
+            out.append((ep, off))
+            off += _EP_HEAD.size + 8 * states.N_STATES + 12 * n_runs + n_layers * n + n_extra
+        if off != len(data):
+            raise ValueError(f"{len(data) - off} stray bytes")
+    except (struct.error, ValueError) as exc:
+        raise LogError(f"corrupt replay record ({exc})") from None
+    return out
+
+
+def decode_episode(data: bytes, off: int) -> DecodedReplay:
+    """The replay record of one episode at ``off`` (as given by :func:`scan_batch`)."""
+    try:
+        ep, cid, n, n_runs, n_extra, n_layers, ref_len = _EP_HEAD.unpack_from(data, off)
+        off += _EP_HEAD.size
+        x0 = np.frombuffer(data, np.float64, states.N_STATES, off).copy()
+        off += 8 * states.N_STATES
+        values = np.frombuffer(data, np.float64, n_runs, off)
+        off += 8 * n_runs
+        starts = np.frombuffer(data, np.uint32, n_runs, off).astype(np.int64)
+        off += 4 * n_runs
+        actions = np.frombuffer(data, np.uint8, n_layers * n, off).reshape(n_layers, n).copy()
+        off += n_layers * n
+        extra = json.loads(data[off:off + n_extra]) if n_extra else {}
+    except (struct.error, ValueError) as exc:
+        raise LogError(f"corrupt replay record ({exc})") from None
+    ref = None
+    if not extra.get("no_reference"):
+        ref = np.repeat(values, np.diff(np.concatenate((starts, [ref_len]))))
+    return DecodedReplay(ep, cid, x0, actions, ref, extra)

@@ -1,0 +1,67 @@
+"""The 100 Hz series of an episode, built one way for the run that logs it and for replay.
+
+Row k (k = 0 .. n-1) is step k at ``t = k dt``: the state x_k the controller saw
+(deviation from trim), per layer (top first) its reference, error (= reference - tracked
+state of x_k) and action value (reference handed down, or elevator command for the bottom
+layer), the top layer's action index (the active option), the input u_k, and the reward of
+the step, ``-|r[k+1] - x_{k+1}[tracked top]|`` (the kernels' convention).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from f16rl.model import states
+from f16rl.recording.records import ReplayContext
+from f16rl.recording.schemas import field_name
+
+
+def layer_columns(layer: str) -> tuple[str, str, str]:
+    f = field_name(layer)
+    return f"{f}_ref", f"{f}_err", f"{f}_action"
+
+
+def layer_references(ctx: ReplayContext, reference: np.ndarray | None, actions: np.ndarray) -> np.ndarray:
+    """(n_layers, n) reference of each layer: the top's from the log, the others from the layer above."""
+    n = actions.shape[1]
+    refs = np.empty((len(ctx.layers), n))
+    refs[0] = reference[:n] if reference is not None else np.nan
+    for i in range(1, len(ctx.layers)):
+        refs[i] = np.asarray(ctx.action_values[i - 1])[actions[i - 1]]
+    return refs
+
+
+def rewards(ctx: ReplayContext, reference: np.ndarray | None, x: np.ndarray) -> np.ndarray:
+    """Reward per step from states x_0..x_n (n+1 rows) and the top reference."""
+    n = x.shape[0] - 1
+    top = states.STATE_NAMES.index(ctx.tracked[0])
+    if reference is None:
+        return np.full(n, np.nan)
+    r_next = reference[1:n + 1] if reference.shape[0] > n else reference[:n]
+    return -np.abs(r_next - x[1:, top])
+
+
+def episode_return(r: np.ndarray) -> float:
+    """Sequential sum, as a loop ``ret += r`` computes it (np.sum is pairwise: different bits)."""
+    return float(np.cumsum(r)[-1]) if r.size else 0.0
+
+
+def build_series(ctx: ReplayContext, x: np.ndarray, u: np.ndarray, reference: np.ndarray | None,
+                 actions: np.ndarray) -> dict[str, np.ndarray]:
+    """Columns of the episode's series; ``x`` holds x_0..x_n (n+1 rows), ``u`` (n, 2)."""
+    n = actions.shape[1]
+    cols: dict[str, np.ndarray] = {"t": np.arange(n) * ctx.dt_s}
+    for j, name in enumerate(states.STATE_NAMES):
+        cols[name] = x[:n, j]
+    refs = layer_references(ctx, reference, actions)
+    for i, layer in enumerate(ctx.layers):
+        c_ref, c_err, c_act = layer_columns(layer)
+        tracked = states.STATE_NAMES.index(ctx.tracked[i])
+        cols[c_ref] = refs[i]
+        cols[c_err] = refs[i] - x[:n, tracked]
+        cols[c_act] = np.asarray(ctx.action_values[i])[actions[i]]
+    cols["option"] = actions[0].astype(np.float64)
+    cols["T_cmd"] = u[:, states.T_CMD]
+    cols["delta_e_cmd"] = u[:, states.DELTA_E_CMD]
+    cols["reward"] = rewards(ctx, reference, x)
+    return cols

@@ -1,0 +1,323 @@
+"""Recorder -> MCAP: every record kind read back with the plain mcap package, crash safety
+with a real SIGKILL, recovery, and one-line errors on bad files."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap.records import Message
+
+from f16rl.errors import LogError
+from f16rl.plants import make_plant
+from f16rl.recording import schemas as S
+from f16rl.recording import synthetic as syn
+from f16rl.recording.reader import open_log
+from f16rl.recording.recorder import Recorder, make_run_id
+from f16rl.recording.records import EpisodeInfo, ReplayRecord
+from f16rl.recording.recover import recover
+
+MODEL = syn.demo_model()
+CTX = syn.context(MODEL, {"input_delay_steps": 1})
+N_STEPS = 400
+
+
+def _plant():
+    return make_plant("linear", trim=MODEL, input_delay_steps=1)
+
+
+def write_log(path: Path, n_train: int = 3, n_eval: int = 2, batch: bool = False) -> list:
+    """A small run: training episodes (maybe in one batch), then evaluation episodes with series."""
+    plant = _plant()
+    rng = np.random.default_rng(7)
+    played = []
+    with Recorder(path, {"run_id": "test-run", "config": {"bins": 25}, "trim_digest": "demo"}) as rec:
+        rec.event("stage_start", {"stage": "demo/h_gamma"})
+        eps = []
+        for i in range(n_train):
+            eps.append(syn.episode(plant, CTX, "training", 3, i * N_STEPS, syn.step_reference(N_STEPS, rng, hold_steps=100),
+                                   explore=0.2, rng=rng))
+        if batch:
+            with rec.batch():
+                for e in eps:
+                    played.append((rec.episode(*e), e))
+        else:
+            for e in eps:
+                played.append((rec.episode(*e), e))
+        for i in range(n_eval):
+            e = syn.episode(plant, CTX, "evaluation", 3, n_train * N_STEPS, syn.step_reference(N_STEPS, rng))
+            played.append((rec.episode(*e), e))
+        rec.attach("policy/demo.npz", syn.policy_arrays())
+    return played
+
+
+def plain_records(path: Path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        msgs = [(schema, channel, message) for schema, channel, message in reader.iter_messages(log_time_order=False)]
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        atts = list(reader.iter_attachments())
+    return summary, msgs, meta, atts
+
+
+def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
+    path = tmp_path / "run" / "run.mcap"
+    played = write_log(path)
+    summary, msgs, meta, atts = plain_records(path)
+    assert summary is not None and summary.statistics.message_count == len(msgs)
+    by_topic = {}
+    for schema, channel, message in msgs:
+        by_topic.setdefault(channel.topic, []).append((schema, channel, message))
+    # episode info: JSON, one per played episode, strictly finite
+    infos = [json.loads(m.data, parse_constant=lambda c: pytest.fail(f"non-finite {c} in JSON"))
+             for _, _, m in by_topic[S.TOPIC_EPISODE]]
+    assert [i["episode"] for i in infos] == [n for n, _ in played]
+    for i, (_, (info, _, _)) in zip(infos, played):
+        assert i["return"] == info.return_ and i["length"] == info.length and i["run_id"] == "test-run"
+        assert i["exploration"]["alpha_mean"] is None  # NaN went in, null came out
+        assert {"stage", "strategy", "layer", "plant", "seed", "samples", "termination", "kind"} <= set(i)
+    assert by_topic[S.TOPIC_EPISODE][0][0].encoding == "jsonschema"
+    # replay records: decode the documented binary layout by hand
+    raw = b"".join(m.data for _, _, m in by_topic[S.TOPIC_REPLAY])
+    assert by_topic[S.TOPIC_REPLAY][0][1].message_encoding == S.ENCODING_REPLAY
+    off, seen = 0, 0
+    for _, _, m in by_topic[S.TOPIC_REPLAY]:
+        d = m.data
+        (count,) = struct.unpack_from("<I", d, 0)
+        off = 4
+        for _ in range(count):
+            ep, cid, n, n_runs, n_extra, n_layers, ref_len = struct.unpack_from("<QIIIIBI", d, off)
+            off += struct.calcsize("<QIIIIBI")
+            x0 = np.frombuffer(d, "<f8", 9, off); off += 72
+            values = np.frombuffer(d, "<f8", n_runs, off); off += 8 * n_runs
+            starts = np.frombuffer(d, "<u4", n_runs, off); off += 4 * n_runs
+            acts = np.frombuffer(d, np.uint8, n_layers * n, off).reshape(n_layers, n); off += n_layers * n
+            off += n_extra
+            info, rec, _ = played[ep][1]
+            assert n == info.length and n_layers == 3 and ref_len == n + 1
+            np.testing.assert_array_equal(acts, rec.actions)
+            np.testing.assert_array_equal(x0, rec.x0)
+            ref = np.repeat(values, np.diff(np.append(starts, ref_len)))
+            assert ref.tobytes() == np.asarray(rec.reference).tobytes()
+            seen += 1
+        assert off == len(d)
+    assert seen == len(played) and raw
+    # context: JSON with the action tables, exact
+    ctx = json.loads(by_topic[S.TOPIC_CONTEXT][0][2].data)
+    assert ctx["action_values"][2] == list(CTX.action_values[2]) and ctx["layers"] == list(CTX.layers)
+    # series: ros1 float64 rows, sim-time stamps, only for evaluation episodes
+    topic = S.TOPIC_SERIES_PREFIX + "h_gamma_gamma_q_q_delta_e"
+    schema, channel, _ = by_topic[topic][0]
+    assert schema.encoding == "ros1msg" and channel.message_encoding == "ros1"
+    cols = [line.split()[1] for line in schema.data.decode().splitlines()]
+    assert cols[:2] == ["episode", "t"] and all(line.startswith("float64 ") for line in schema.data.decode().splitlines())
+    rows = np.array([np.frombuffer(m.data, "<f8") for _, _, m in by_topic[topic]])
+    evals = [(n, e) for n, e in played if e[0].kind == "evaluation"]
+    assert rows.shape == (sum(e[0].length for _, e in evals), len(cols))
+    assert set(rows[:, 0].astype(int)) == {n for n, _ in evals}
+    first = rows[rows[:, 0] == evals[0][0]]
+    np.testing.assert_array_equal(first[:, cols.index("h_gamma_ref")], evals[0][1][2]["h_gamma_ref"])
+    stamps = np.array([m.log_time for _, _, m in by_topic[topic]])
+    assert np.all(np.diff(stamps[: first.shape[0]]) == 10_000_000)  # 100 Hz in sim time
+    assert all(m.publish_time == m.log_time for _, _, m in by_topic[topic])
+    # metadata and attachments
+    run = meta[S.METADATA_RUN]
+    assert run["format_version"] == S.FORMAT_VERSION and run["run_id"] == "test-run" and run["trim_digest"] == "demo"
+    assert "numpy" in json.loads(run["package_versions"]) and run["git_revision"]
+    assert json.loads(meta[S.METADATA_CONFIG]["bins"]) == 25
+    assert meta[S.METADATA_END] == {"status": "complete", "episodes": str(len(played))}
+    (att,) = atts
+    assert att.name == "policy/demo.npz"
+    import io
+    with np.load(io.BytesIO(att.data)) as z:
+        np.testing.assert_array_equal(z["q_delta_e/policy"], syn.tables()["q_delta_e"][1])
+
+
+def test_own_reader_matches_and_batches_keep_per_episode_lookup(tmp_path):
+    path = tmp_path / "run.mcap"
+    played = write_log(path, n_train=4, batch=True)
+    _, msgs, _, _ = plain_records(path)
+    # the four batched training episodes share one replay message
+    assert sum(c.topic == S.TOPIC_REPLAY for _, c, _ in msgs) == 1 + 2
+    log = open_log(path)
+    assert log.counts() == {("demo/h_gamma", "training"): 4, ("demo/h_gamma", "evaluation"): 2}
+    assert len(log.infos) == len(played) and not log.truncated and log.end["status"] == "complete"
+    for n, (info, rec, series) in played:
+        ep = log.episode(n)
+        np.testing.assert_array_equal(ep.replay.actions, rec.actions)
+        assert ep.context == CTX and ep.info["return"] == info.return_
+        assert (ep.series is None) == (series is None)
+        if series is not None:
+            for k, v in series.items():
+                assert ep.series[k].tobytes() == np.asarray(v, np.float64).tobytes(), k
+    assert log.events[0]["kind"] == "stage_start"
+
+
+def test_reference_encoding_is_exact_for_any_signal(tmp_path):
+    rng = np.random.default_rng(1)
+    ref = np.concatenate([rng.normal(size=50), np.full(30, 2.5), [np.nan, np.inf, -0.0, 0.0]])
+    acts = rng.integers(0, 25, (3, ref.size - 1)).astype(np.uint8)
+    info = EpisodeInfo("validation", "s", "HRL", "h_gamma", "linear", 0, 0, ref.size - 1, float("-inf"))
+    with Recorder(tmp_path / "r.mcap", {}) as rec:
+        rec.episode(info, ReplayRecord(CTX, np.arange(9.0), acts, reference=ref))
+        rec.episode(info, ReplayRecord(CTX, np.zeros(9), acts[:, :0], reference=None, reference_params={"amp": 1.0}))
+    log = open_log(tmp_path / "r.mcap")
+    got = log.episode(0).replay
+    assert got.reference.tobytes() == ref.tobytes() and got.x0.tobytes() == np.arange(9.0).tobytes()
+    assert log.infos[0]["return"] is None
+    e1 = log.episode(1).replay
+    assert e1.reference is None and e1.extra["reference_params"] == {"amp": 1.0} and e1.actions.shape == (3, 0)
+
+
+def test_lifecycle_guard_and_status_on_error(tmp_path):
+    path = tmp_path / "r.mcap"
+    plant = _plant()
+    e = syn.episode(plant, CTX, "training", 0, 0, syn.step_reference(50, np.random.default_rng(0)))
+    with pytest.raises(RuntimeError):
+        with Recorder(path, {}) as rec:
+            rec.episode(*e)
+            raise RuntimeError("boom")
+    assert rec.closed
+    with pytest.raises(LogError, match="closed"):
+        rec.episode(*e)
+    log = open_log(path)  # still a complete, indexed file with the finished episode
+    assert log.end["status"] == "error: RuntimeError" and len(log.infos) == 1
+    with pytest.raises(ValueError, match="kind"):
+        with Recorder(tmp_path / "k.mcap", {}) as rec2:
+            rec2.episode(EpisodeInfo("warmup", "s", "HRL", "l", "linear", 0, 0, 0, 0.0), e[1])
+
+
+def test_run_id_encodes_what_seed_and_utc_time():
+    import datetime as dt
+
+    t = dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.timezone.utc)
+    assert make_run_id("paper quick/HRL", 42, t) == "paper-quick-HRL_s42_20260102T030405Z"
+
+
+CHILD = textwrap.dedent("""
+    import sys, numpy as np
+    from f16rl.plants import make_plant
+    from f16rl.recording import synthetic as syn
+    from f16rl.recording.recorder import Recorder
+    m = syn.demo_model(); ctx = syn.context(m, {"input_delay_steps": 1})
+    plant = make_plant("linear", trim=m, input_delay_steps=1)
+    rng = np.random.default_rng(0)
+    rec = Recorder(sys.argv[1], {"run_id": "killed"})
+    i = 0
+    while True:
+        kind = "evaluation" if i % 3 == 2 else "training"
+        rec.episode(*syn.episode(plant, ctx, kind, 0, i * 300, syn.step_reference(300, rng, hold_steps=100),
+                                 explore=0.1, rng=rng))
+        print(i, flush=True)
+        i += 1
+""")
+
+
+def test_sigkill_leaves_every_completed_episode_readable_and_recoverable(tmp_path):
+    path = tmp_path / "run.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, text=True)
+    try:
+        reported = -1
+        while reported < 7:
+            line = proc.stdout.readline()
+            assert line, "writer died before it was killed"
+            reported = int(line)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    from f16rl.recording.reader import MCAP_ERRORS
+
+    with open(path, "rb") as f:  # no summary or footer: the indexed reader refuses the file
+        with pytest.raises(MCAP_ERRORS):
+            make_reader(f).get_summary()
+    with pytest.raises(LogError, match="truncated"):
+        open_log(path)
+    # the plain stream reader reads every completed episode (up to the truncated tail)
+    infos = []
+    with open(path, "rb") as f:
+        try:
+            for rec in StreamReader(f).records:
+                if isinstance(rec, Message) and b'"kind"' in rec.data and b'"t_start_ns"' in rec.data:
+                    infos.append(json.loads(rec.data))
+        except Exception:  # the killed tail
+            pass
+    assert len(infos) >= reported + 1
+    assert [i["episode"] for i in infos] == list(range(len(infos)))
+    out, n = recover(path, tmp_path / "fixed.mcap")
+    assert n == len(infos)
+    summary, msgs, meta, _ = plain_records(out)
+    assert summary is not None and meta[S.METADATA_RECOVERED]["episodes"] == str(n)
+    assert sum(c.topic == S.TOPIC_EPISODE for _, c, _ in msgs) == n
+    log = open_log(out)
+    from f16rl.recording.replay import replay_episode
+
+    for k in (0, n - 1):
+        r = replay_episode(log, k)
+        assert r.ok, r.mismatches
+
+
+def _valid(tmp_path) -> Path:
+    path = tmp_path / "ok.mcap"
+    write_log(path, n_train=1, n_eval=1)
+    return path
+
+
+@pytest.mark.parametrize("case", ["missing", "empty", "truncated", "corrupt", "not_mcap", "text", "folder",
+                                  "version", "not_f16rl"])
+def test_bad_files_give_one_line_log_errors(tmp_path, case):
+    good = _valid(tmp_path)
+    data = good.read_bytes()
+    bad = tmp_path / "bad.mcap"
+    if case == "missing":
+        bad = tmp_path / "nope.mcap"
+    elif case == "empty":
+        bad.write_bytes(b"")
+    elif case == "truncated":
+        bad.write_bytes(data[: len(data) // 2])
+    elif case == "corrupt":
+        b = bytearray(data)
+        mid = len(b) // 3
+        b[mid:mid + 64] = bytes(64)
+        bad.write_bytes(bytes(b))
+    elif case == "not_mcap":
+        bad.write_bytes(os.urandom(4096))
+    elif case == "text":
+        bad.write_text("hello, this is not a log\n" * 20)
+    elif case == "folder":
+        bad = tmp_path / "empty_dir"
+        bad.mkdir()
+    elif case in ("version", "not_f16rl"):
+        from mcap.writer import Writer
+
+        with open(bad, "wb") as f:
+            w = Writer(f)
+            w.start()
+            if case == "version":
+                w.add_metadata(S.METADATA_RUN, {"format_version": "99.0", "run_id": "future"})
+            w.finish()
+    with pytest.raises(LogError) as exc:
+        open_log(bad)
+    msg = str(exc.value)
+    assert "\n" not in msg and len(msg) < 300
+    if case == "version":
+        assert "99.0" in msg
+    if case == "truncated":
+        assert "recover" in msg
+
+
+def test_recover_refuses_to_overwrite_its_input(tmp_path):
+    good = _valid(tmp_path)
+    with pytest.raises(LogError):
+        recover(good, good)
