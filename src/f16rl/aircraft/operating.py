@@ -16,6 +16,7 @@ from f16rl.aircraft.modes import eigenmodes
 from f16rl.aircraft.session import ELEVATOR_LAG_RAD_S, ELEVATOR_LIMIT_DEG, ELEVATOR_RATE_LIMIT_DEG_S, ENGINE_LAG_S, Session
 from f16rl.aircraft.trim import TrimCondition, trim_session
 from f16rl.model import trimfile
+from f16rl.model.states import FT_TO_M
 from f16rl.model.linear import LinearModel
 from f16rl.model.trimfile import TrimPoint
 
@@ -77,17 +78,36 @@ def _cached(cond: TrimCondition) -> LinearModel:
     return operating_point(cond).linear_model
 
 
-def linear_model_for(dynamics, trim_condition: TrimCondition | None = None) -> LinearModel:
-    """The 9-state model re-trimmed and re-linearised with ``dynamics`` (cached per process).
+def linear_model_for(
+    dynamics=None,
+    trim_condition: TrimCondition | None = None,
+    *,
+    h_m: float | None = None,
+    V_mps: float | None = None,
+    cg_shift_in: float | None = None,
+    mass_change_lb: float | None = None,
+    elevator_effectiveness: float | None = None,
+) -> LinearModel:
+    """The 9-state model re-trimmed and re-linearised with changed dynamics (cached per process).
 
     ``dynamics`` is an ``f16rl.plants.base.Dynamics`` (or anything with its three fields);
     ``trim_condition`` gives altitude and speed (default 15000 ft, 500 ft/s; its own dynamics
-    fields are replaced by ``dynamics``).
+    fields are replaced by ``dynamics``). The keywords override either: ``h_m``/``V_mps`` the
+    trim altitude (m) and true airspeed (m/s), the others single dynamics fields.
+    Raises TrimError if the changed aircraft cannot be trimmed there.
     """
     base = trim_condition or TrimCondition()
+    alt_ft = base.altitude_ft if h_m is None else round(h_m / FT_TO_M, 6)
+    speed_fps = base.speed_fps if V_mps is None else round(V_mps / FT_TO_M, 6)
+
+    def pick(explicit, name):
+        if explicit is not None:
+            return float(explicit)
+        return float(getattr(dynamics if dynamics is not None else base, name))
+
     cond = TrimCondition(
-        altitude_ft=float(base.altitude_ft), speed_fps=float(base.speed_fps),
-        cg_shift_in=float(dynamics.cg_shift_in), mass_change_lb=float(dynamics.mass_change_lb),
-        elevator_effectiveness=float(dynamics.elevator_effectiveness),
+        altitude_ft=float(alt_ft), speed_fps=float(speed_fps),
+        cg_shift_in=pick(cg_shift_in, "cg_shift_in"), mass_change_lb=pick(mass_change_lb, "mass_change_lb"),
+        elevator_effectiveness=pick(elevator_effectiveness, "elevator_effectiveness"),
     )
     return _cached(cond)

@@ -1,0 +1,216 @@
+"""The full nonlinear 6-DoF JSBSim F-16 as a plant, at 100 Hz.
+
+Inputs ``u = [T_cmd lbf, delta_e_cmd deg]`` are deviations from the trim. The thrust
+set-point goes through a first-order lag (``ENGINE_LAG_S``, exact discretisation) and the
+inverse of the static thrust map measured at the trim (T = idle + gain pos^2, clipped
+below afterburner) onto the throttle; the elevator command goes to the project's
+actuator (lag 20.2 rad/s, 60 deg/s, +/-25 deg). The reported state is the paper's 9-state
+deviation from trim in the units of :mod:`f16rl.model.states`, with
+
+- gamma = theta - alpha and gamma_dot = q - alpha_dot (alpha_dot from this frame's body
+  accelerations), as the linear model defines them,
+- T = the engine-lag state (the thrust the throttle is set for); the engine's actual
+  thrust, which also lapses with Mach and altitude, is :attr:`JSBSimPlant.engine_thrust_lbf`,
+- delta_e = the actuator output.
+
+Reset: JSBSim reset to a cold level IC, every setting re-applied, JSBSim's trim: bitwise
+identical to a fresh plant. Dynamics changes act through properties (effectiveness gain,
+point masses, see :mod:`f16rl.aircraft.session`); at reset the aircraft is re-trimmed with
+them and the state is relative to that trim, mid-episode the old trim stays the reference.
+JSBSim never stops by itself: the plant checks the limits every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from f16rl.aircraft import properties as P
+from f16rl.aircraft.session import ELEVATOR_FULL_SCALE_DEG, ENGINE_LAG_S, Session
+from f16rl.aircraft.trim import TrimCondition, run_trim, trim_session
+from f16rl.errors import PlantError
+from f16rl.model import states as S
+from f16rl.plants.base import Dynamics, Limits, Plant, Termination
+
+_RAD2DEG = 180.0 / math.pi
+_FT2M = S.FT_TO_M
+_array = np.array
+#: below this altitude above the terrain the gear contacts are read as well (ft)
+_GEAR_CHECK_AGL_FT = 50.0
+
+
+class JSBSimPlant(Plant):
+    """JSBSim's F-16 with the direct elevator, reset to a trim, stepped at 100 Hz."""
+
+    name = "jsbsim"
+
+    def __init__(self, trim=None, dynamics: Dynamics | None = None, limits: Limits | None = None) -> None:
+        if trim is None:
+            from f16rl.model.trimfile import load_trim
+
+            trim = load_trim()
+        cond = getattr(trim, "condition", None) if not isinstance(trim, TrimCondition) else trim
+        if cond is None:
+            point = getattr(trim, "point", trim)
+            try:
+                cond = TrimCondition(float(point.altitude_ft), float(point.speed_fps))
+            except AttributeError:
+                raise PlantError(f"the jsbsim plant needs a trim file, TrimPoint or TrimCondition, got {type(trim).__name__}") from None
+        self._condition = TrimCondition(cond.altitude_ft, cond.speed_fps)
+        self.limits = limits or Limits()
+        self._dynamics = dynamics or Dynamics()
+        self.session = Session(dynamics=self._dynamics, dt_s=S.DT_S)
+        self._maps: dict = {}  # dynamics -> trim point with its thrust map
+        self._lag_keep = math.exp(-S.DT_S / ENGINE_LAG_S)
+        self._run = self.session.fdm.run
+        lim = self.limits
+        self._gear_check_ft = _GEAR_CHECK_AGL_FT + lim.h_min_m / S.FT_TO_M
+        # the limits in JSBSim's units, so the per-step test needs no conversion
+        self._fast_limits = (
+            math.radians(lim.alpha_min_deg), math.radians(lim.alpha_max_deg), lim.nz_min_g, lim.nz_max_g,
+            lim.v_min_mps / S.FT_TO_M, lim.v_max_mps / S.FT_TO_M, self._gear_check_ft,
+        )
+        self._bind_nodes()
+        self.reset()
+
+    # --- set-up ------------------------------------------------------------------------
+    def _bind_nodes(self) -> None:
+        n = self.session.node
+        self._n_throttle = n(P.THROTTLE_CMD_NORM)
+        self._n_elevator = n(P.ELEVATOR_CMD_NORM)
+        self._set_throttle = self._n_throttle.set_double_value
+        self._set_elevator = self._n_elevator.set_double_value
+        self._reads = tuple(
+            n(p).get_double_value
+            for p in (P.H_SL_FT, P.THETA_RAD, P.VT_FPS, P.ALPHA_RAD, P.Q_RAD_SEC, P.U_FPS, P.W_FPS,
+                      P.UDOT_FPS2, P.WDOT_FPS2, P.NZ_G, P.ELEVATOR_POS_DEG)
+        )
+        self._n_agl = n(P.H_AGL_FT)
+        self._n_wow = tuple(n(P.WOW_FMT.format(i)) for i in range(P.N_GEAR_UNITS))
+        self._n_thrust = n(P.THRUST_LBS)
+
+    def _condition_for(self, dynamics: Dynamics) -> TrimCondition:
+        c = self._condition
+        return TrimCondition(c.altitude_ft, c.speed_fps, dynamics.cg_shift_in, dynamics.mass_change_lb,
+                             dynamics.elevator_effectiveness)
+
+    # --- Plant interface -----------------------------------------------------------------
+    def reset(self, dynamics: Dynamics | None = None) -> np.ndarray:
+        if dynamics is not None:
+            if not isinstance(dynamics, Dynamics):
+                raise PlantError(f"dynamics must be a Dynamics, got {type(dynamics).__name__}")
+            self._dynamics = dynamics
+        cond = self._condition_for(self._dynamics)
+        point = self._maps.get(self._dynamics)
+        if point is None:
+            # first time at these dynamics: trim, measure the thrust map, trim again
+            point = trim_session(self.session, cond)
+            self._maps[self._dynamics] = point
+        else:
+            run_trim(self.session, cond)
+        self.trim_point = point
+        self._thrust_lag = point.thrust_lbf
+        self._n_elevator.set_double_value(0.0)
+        self._n_throttle.set_double_value(point.throttle_cmd_norm)
+        self._termination = Termination.NONE
+        self._xt = (0.0,) * S.N_STATES
+        self._const = (
+            point.h_ft, point.theta_rad, point.V_fps, point.alpha_rad, point.theta_rad - point.alpha_rad,
+            point.thrust_lbf, point.elevator_deg, point.thrust_map_idle_lbf, point.thrust_map_gain_lbf,
+            self._lag_keep, 1.0 / ELEVATOR_FULL_SCALE_DEG,
+        )
+        self._alive = True
+        return np.zeros(S.N_STATES)
+
+    def step(self, u) -> np.ndarray:
+        # hot path (target >= 80 % of JSBSim's raw run() rate): plain floats, cached property
+        # nodes, trim values and limits pre-packed in JSBSim units, one array per step
+        h0, th0, v0, al0, gam0, t0, de0, idle, gain, keep, per_deg = self._const
+        t_cmd = t0 + float(u[0])
+        de_cmd = float(u[1])
+        if not -1e300 < t_cmd + de_cmd < 1e300:  # NaN fails the comparison too
+            raise PlantError(f"non-finite action {u!r}")
+        # exact first-order lag of the set-point held over the step
+        lag = t_cmd + (self._thrust_lag - t_cmd) * keep
+        self._thrust_lag = lag
+        ratio = (lag - idle) / gain  # inverse static map, idle..military power
+        pos = ratio**0.5 if ratio > 0.0 else 0.0
+        self._set_throttle(0.5 * pos if pos < 1.0 else 0.5)
+        self._set_elevator(de_cmd * per_deg)
+        self._run()
+        r_h, r_th, r_vt, r_al, r_q, r_u, r_w, r_udot, r_wdot, r_nz, r_de = self._reads
+        h, th, vt, al, q = r_h(), r_th(), r_vt(), r_al(), r_q()
+        uu, ww, udot, wdot = r_u(), r_w(), r_udot(), r_wdot()
+        nz, de = r_nz(), r_de()
+        alpha_dot = (uu * wdot - ww * udot) / (uu * uu + ww * ww)
+        xt = (
+            (h - h0) * _FT2M, (th - th0) * _RAD2DEG, (vt - v0) * _FT2M, (al - al0) * _RAD2DEG,
+            q * _RAD2DEG, (th - al - gam0) * _RAD2DEG, (q - alpha_dot) * _RAD2DEG, lag - t0, de - de0,
+        )
+        self._xt = xt
+        if self._alive:
+            a_lo, a_hi, n_lo, n_hi, v_lo, v_hi, h_lo = self._fast_limits
+            # NaN fails every comparison, so these also catch a non-finite state
+            if not (
+                a_lo <= al <= a_hi and n_lo <= nz <= n_hi and v_lo <= vt <= v_hi and h > h_lo
+                and -1e12 < th + q + alpha_dot + de < 1e12
+            ):
+                self._termination = self._check(h, vt, al, nz, sum(xt))
+                self._alive = self._termination == Termination.NONE
+        return _array(xt)
+
+    def _check(self, h_ft: float, vt_fps: float, alpha_rad: float, nz: float, x_sum: float) -> Termination:
+        lim = self.limits
+        # a sum is non-finite if any term is (inf - inf is nan): one test for the whole state
+        if not (math.isfinite(x_sum) and math.isfinite(nz)):
+            return Termination.NON_FINITE
+        if h_ft < self._gear_check_ft:
+            agl = self._n_agl.get_double_value()
+            if agl * S.FT_TO_M <= lim.h_min_m or any(w.get_double_value() > 0.5 for w in self._n_wow):
+                return Termination.GROUND
+        alpha_deg = alpha_rad * _RAD2DEG
+        if not lim.alpha_min_deg <= alpha_deg <= lim.alpha_max_deg:
+            return Termination.ALPHA_LIMIT
+        if not lim.nz_min_g <= nz <= lim.nz_max_g:
+            return Termination.LOAD_FACTOR
+        if not lim.v_min_mps <= vt_fps * S.FT_TO_M <= lim.v_max_mps:
+            return Termination.SPEED
+        return Termination.NONE
+
+    def set_dynamics(self, dynamics: Dynamics) -> None:
+        if not isinstance(dynamics, Dynamics):
+            raise PlantError(f"dynamics must be a Dynamics, got {type(dynamics).__name__}")
+        self._dynamics = dynamics
+        self.session.set_dynamics(dynamics)
+
+    @property
+    def state(self) -> np.ndarray:
+        return np.array(self._xt)
+
+    @property
+    def termination(self) -> Termination:
+        return self._termination
+
+    @property
+    def dynamics(self) -> Dynamics:
+        return self._dynamics
+
+    # --- extras ----------------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        """Time since the last reset, s."""
+        return self.session.fdm[P.SIM_TIME_S]
+
+    @property
+    def engine_thrust_lbf(self) -> float:
+        """JSBSim's engine thrust now (absolute, lbf)."""
+        return self._n_thrust.get_double_value()
+
+    @property
+    def condition(self) -> TrimCondition:
+        return self._condition_for(self._dynamics)
+
+    def get_property(self, name: str) -> float:
+        """Any JSBSim property (for diagnostics and tests)."""
+        return self.session.fdm[name]
