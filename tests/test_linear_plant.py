@@ -309,14 +309,36 @@ def test_cg_and_mass_changes_relinearise():
     assert plant.model.A[S.Q, S.DELTA_E] == pytest.approx(0.8 * -4.0)
 
 
-def test_cg_change_without_relinearisation_is_a_plant_error(monkeypatch):
-    import f16rl.aircraft as aircraft
+def test_failed_relinearisation_leaves_the_plant_as_it_was():
+    def untrimmable(d: Dynamics) -> LinearModel:
+        raise PlantError("cannot trim with that CG")
 
-    monkeypatch.delattr(aircraft, "linear_model_for", raising=False)
-    plant = LinearPlant(toy_model())
-    with pytest.raises(PlantError, match="re-linearisation"):
+    plant = LinearPlant(toy_model(), relinearise=untrimmable)
+    ref = run(plant, doublet(200))
+    with pytest.raises(PlantError, match="cannot trim"):
         plant.reset(Dynamics(mass_change_lb=500.0))
-    assert plant.dynamics.is_nominal  # a failed change leaves the plant as it was
+    with pytest.raises(PlantError, match="cannot trim"):
+        plant.set_dynamics(Dynamics(cg_shift_in=2.0))
+    assert plant.dynamics.is_nominal
+    np.testing.assert_array_equal(run(plant, doublet(200)), ref)
+
+
+@pytest.mark.jsbsim
+def test_cg_shift_relinearises_through_jsbsim():
+    trimfile = pytest.importorskip("f16rl.model.trimfile")
+    pytest.importorskip("jsbsim")
+    model = trimfile.load_trim().linear_model
+    plant = LinearPlant(model)
+    plant.reset(Dynamics(cg_shift_in=4.0))  # aft: less static stability, less nose-down moment
+    aft = plant.model
+    assert aft.A[S.Q, S.ALPHA] > model.A[S.Q, S.ALPHA]
+    assert aft.elevator_trim_deg != pytest.approx(model.elevator_trim_deg, abs=1e-3)
+    assert np.abs(run(plant, np.zeros((100, 2)))).max() < 1e-9  # re-trimmed: in equilibrium
+    # mid-episode the nominal trim is no longer an equilibrium of the aft-CG aircraft
+    plant.reset(Dynamics())
+    plant.set_dynamics(Dynamics(cg_shift_in=4.0))
+    drift = np.array([plant.step(np.zeros(2)) for _ in range(200)])
+    assert np.abs(drift[:, S.Q]).max() > 1e-3
 
 
 def test_registry():

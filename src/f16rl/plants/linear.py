@@ -259,8 +259,6 @@ def _default_relinearise(nominal: LinearModel):
         return unavailable
 
     def relinearise(dynamics: Dynamics) -> LinearModel:
-        return linear_model_for(
-            h_m=nominal.h_trim_m, V_mps=nominal.V_trim_mps,
-            cg_shift_in=dynamics.cg_shift_in, mass_change_lb=dynamics.mass_change_lb,
-        )
+        # re-trimmed and re-linearised by JSBSim (cached per process by linear_model_for)
+        return linear_model_for(dynamics, h_m=nominal.h_trim_m, V_mps=nominal.V_trim_mps)
     return relinearise
