@@ -1,0 +1,85 @@
+"""``f16rl trim``: trim and linearise JSBSim's F-16, write trim/<name>.json, print Tables 1-2."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from f16rl.errors import ConfigError
+
+
+def _default_out_dir() -> Path:
+    from f16rl.model.trimfile import _REPO_TRIM_DIR
+
+    return _REPO_TRIM_DIR if _REPO_TRIM_DIR.is_dir() else Path("trim")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "trim",
+        help="trim straight and level flight, linearise, write trim/<name>.json",
+        description=(
+            "Trim JSBSim's F-16 (direct elevator, fixed flaps) in straight and level flight, "
+            "linearise it into the paper's 9-state model and write trim/<name>.json with the trim "
+            "state (Table 1 layout), the linear model and the eigenmodes (Table 2 layout)."
+        ),
+    )
+    p.add_argument("--altitude-ft", type=float, default=15000.0, help="altitude above sea level, ft (default 15000)")
+    p.add_argument("--speed-fps", type=float, default=500.0, help="true airspeed, ft/s (default 500)")
+    p.add_argument("--cg-shift-in", type=float, default=0.0, help="CG shift along body x, in, positive aft (default 0)")
+    p.add_argument("--mass-change-lb", type=float, default=0.0, help="mass added (+) or removed (-), lb (default 0)")
+    p.add_argument("--name", default=None, help="file name without .json (default f16_h<alt>ft_v<speed>fps[...])")
+    p.add_argument("--out-dir", type=Path, default=None, help="output folder (default: the repository's trim/)")
+    p.set_defaults(func=run)
+
+
+def format_table1(rows: list[dict]) -> str:
+    head = f"{'Variable':<10} {'Value':>12} {'Unit':<6} {'SI value':>12} {'Unit':<6} Description"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['variable']:<10} {r['value']:12.4f} {r['unit']:<6} {r['si_value']:12.4f} {r['si_unit']:<6} {r['description']}"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    for flag, value in (("--altitude-ft", args.altitude_ft), ("--speed-fps", args.speed_fps),
+                        ("--cg-shift-in", args.cg_shift_in), ("--mass-change-lb", args.mass_change_lb)):
+        if not math.isfinite(value):
+            raise ConfigError(f"{flag} must be a finite number (got {value})")
+    if not abs(args.cg_shift_in) <= 20.0:
+        raise ConfigError(f"--cg-shift-in must be within +/-20 in (got {args.cg_shift_in:g})")
+    if not -5000.0 <= args.mass_change_lb <= 10000.0:
+        raise ConfigError(f"--mass-change-lb must be within [-5000, 10000] lb (got {args.mass_change_lb:g})")
+    if args.name is not None and (not args.name or "/" in args.name or args.name.startswith(".")):
+        raise ConfigError(f"--name must be a plain file name without folders (got {args.name!r})")
+
+    from f16rl.aircraft.modes import format_table2
+    from f16rl.aircraft.operating import operating_point, trim_data, trim_name
+    from f16rl.aircraft.trim import TrimCondition
+    from f16rl.model import trimfile
+
+    cond = TrimCondition(args.altitude_ft, args.speed_fps, args.cg_shift_in, args.mass_change_lb)
+    op = operating_point(cond)  # TrimError (exit 2, no file) if untrimmable
+    name = args.name or trim_name(cond)
+    out_dir = args.out_dir if args.out_dir is not None else _default_out_dir()
+    data = trim_data(op, name)
+    path = trimfile.write_trim(out_dir / f"{name}.json", data)
+
+    p = op.point
+    print(f"Trim: {name}  (jsbsim {data['jsbsim_version']}, aircraft {op.aircraft_digest[:16]})")
+    print()
+    print("Table 1  Longitudinal aircraft trim state")
+    print(format_table1(data["trim_state"]))
+    print(
+        f"elevator {p.elevator_deg:.4f} deg, throttle-cmd-norm {p.throttle_cmd_norm:.4f}, thrust {p.thrust_lbf:.2f} lbf, "
+        f"Mach {p.mach:.4f}, qbar {p.qbar_psf:.2f} psf, weight {p.weight_lbs:.1f} lb, CG x {p.cg_x_in:.2f} in"
+    )
+    print()
+    print("Table 2  Eigenmodes of the longitudinal model (ours | thesis)")
+    print(format_table2(op.modes))
+    print()
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,104 @@
+"""Trim: known values, untrimmable conditions, trim files and the ``f16rl trim`` command."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from f16rl.errors import ConfigError, TrimError
+from f16rl.model import trimfile
+
+pytestmark = pytest.mark.jsbsim
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT = REPO / "trim" / "f16_h15000ft_v500fps.json"
+
+
+def test_default_trim_values():
+    t = trimfile.load_trim()
+    # measured on this F-16 (notes/jsbsim-f16.md): flaps fixed do not move the trim at 4.1 deg
+    assert t.alpha_deg == pytest.approx(4.112, abs=0.005)
+    assert t.theta_deg == pytest.approx(t.alpha_deg, abs=1e-9)
+    assert t.elevator_deg == pytest.approx(-1.351, abs=0.005)
+    assert t.thrust_lbf == pytest.approx(2188.6, abs=1.0)
+    assert t.mach == pytest.approx(0.473, abs=0.001) and t.qbar_psf == pytest.approx(187.0, abs=0.1)
+    assert t.linear_model.V_trim_mps == pytest.approx(152.4)
+    assert [r["variable"] for r in json.loads(DEFAULT.read_text())["trim_state"]] == [
+        "h", "theta", "V", "alpha", "q", "gamma", "gamma_dot", "T", "delta_e"]
+
+
+def test_packaged_copy_is_identical():
+    assert trimfile.PACKAGED_TRIM_PATH.read_bytes() == DEFAULT.read_bytes()
+    assert trimfile.default_trim_path() == DEFAULT
+
+
+@pytest.mark.parametrize("alt_ft, speed_fps", [(15000.0, 150.0), (60000.0, 500.0)])
+def test_untrimmable_raises_one_line(alt_ft, speed_fps):
+    from f16rl.aircraft.trim import TrimCondition, trim
+
+    with pytest.raises(TrimError) as err:
+        trim(TrimCondition(alt_ft, speed_fps))
+    msg = str(err.value)
+    assert "\n" not in msg and f"h = {alt_ft:g} ft" in msg and f"V = {speed_fps:g} ft/s" in msg
+
+
+def test_cli_regenerates_default_identically_and_prints_tables(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "f16rl", "trim", "--out-dir", str(tmp_path)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "f16_h15000ft_v500fps.json").read_bytes() == DEFAULT.read_bytes()
+    assert "Table 1" in r.stdout and "Table 2" in r.stdout and "-0.7621" in r.stdout
+    assert r.stderr == ""  # JSBSim silenced
+    assert "JSBSim" not in r.stdout.split("Trim:")[0]  # no banner before our output
+
+
+@pytest.mark.parametrize("flags", [["--speed-fps", "150"], ["--altitude-ft", "60000"]])
+def test_cli_untrimmable_exit_2_no_file(tmp_path, flags):
+    r = subprocess.run([sys.executable, "-m", "f16rl", "trim", "--out-dir", str(tmp_path), *flags],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stdout == "" and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert "cannot trim" in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_options_change_the_trim(tmp_path):
+    from f16rl.cli import main
+
+    assert main(["trim", "--cg-shift-in", "2", "--mass-change-lb", "1000", "--out-dir", str(tmp_path), "--name", "x"]) == 0
+    t = trimfile.load_trim(tmp_path / "x.json")
+    d = trimfile.load_trim()
+    assert t.weight_lbs == pytest.approx(d.weight_lbs + 1000.0)
+    assert t.cg_x_in == pytest.approx(d.cg_x_in + 2.0, abs=1e-6)
+    assert t.alpha_deg > d.alpha_deg  # heavier: more lift needed
+    assert main(["trim", "--cg-shift-in", "50", "--out-dir", str(tmp_path)]) == 2
+
+
+def test_round_trip_and_bad_files(tmp_path):
+    t = trimfile.load_trim()
+    data = json.loads(DEFAULT.read_text())
+    again = trimfile.from_dict(data)
+    np.testing.assert_array_equal(again.linear_model.A, t.linear_model.A)
+    assert again.point == t.point and again.aircraft_digest == t.aircraft_digest
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(ConfigError):
+        trimfile.load_trim(tmp_path / "bad.json")
+    with pytest.raises(ConfigError):
+        trimfile.load_trim(tmp_path / "missing.json")
+    data["format"] = "other"
+    with pytest.raises(ConfigError):
+        trimfile.from_dict(data)
+
+
+def test_linear_model_for_relinearises():
+    from f16rl.aircraft import linear_model_for
+    from f16rl.plants.base import Dynamics
+
+    nominal = trimfile.load_trim().linear_model
+    heavy = linear_model_for(Dynamics(mass_change_lb=2000.0))
+    assert heavy.alpha_trim_deg > nominal.alpha_trim_deg
+    assert linear_model_for(Dynamics(mass_change_lb=2000.0)) is heavy  # cached
+    same = linear_model_for(h_m=nominal.h_trim_m, V_mps=nominal.V_trim_mps, cg_shift_in=0.0, mass_change_lb=0.0)
+    np.testing.assert_allclose(same.A, nominal.A, rtol=1e-9, atol=1e-12)
