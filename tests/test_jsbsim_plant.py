@@ -136,3 +136,14 @@ def test_terminations():
     assert p.termination == Termination.GROUND
     with pytest.raises(PlantError):
         p.step((float("nan"), 0.0))
+
+
+def test_velocity_hold_matches_base_law(plant):
+    from f16rl.plants.base import velocity_hold_thrust_lbf
+
+    plant.reset()
+    for _ in range(50):
+        plant.step((plant.velocity_hold_thrust_lbf(), 0.5))
+    assert plant.velocity_hold_thrust_lbf() == velocity_hold_thrust_lbf(plant.state)
+    v = plant.state[S.V]
+    assert v != 0 and np.sign(plant.velocity_hold_thrust_lbf()) == -np.sign(v)  # slower -> more thrust

@@ -197,6 +197,10 @@ class JSBSimPlant(Plant):
         return self._dynamics
 
     # --- extras ----------------------------------------------------------------------------
+    def velocity_hold_thrust_lbf(self) -> float:
+        # same law as plants.base.velocity_hold_thrust_lbf, without building a state array
+        return -S.VELOCITY_HOLD_GAIN_LBF_PER_MPS * self._xt[S.V]
+
     @property
     def time_s(self) -> float:
         """Time since the last reset, s."""
