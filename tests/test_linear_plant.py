@@ -132,6 +132,8 @@ def test_reset_returns_to_trim_and_is_repeatable(model):
     assert np.array_equal(run(plant, doublet(300)), first)
     with pytest.raises(PlantError, match="shape"):
         plant.step(np.zeros(3))
+    with pytest.raises(PlantError, match="non-finite action"):
+        plant.step(np.array([np.nan, 0.0]))
 
 
 def test_termination_reasons_from_absolute_state():
@@ -169,11 +171,17 @@ def test_termination_reasons_from_absolute_state():
         (Limits(alpha_max_deg=6.0), [0.0, -2.0], Termination.ALPHA_LIMIT),
         (Limits(nz_max_g=1.2), [0.0, -2.0], Termination.LOAD_FACTOR),
         (Limits(v_max_mps=153.0), [3000.0, 0.0], Termination.SPEED),
-        (Limits(), [np.nan, 0.0], Termination.NON_FINITE),
+        # no limits at all, an unstable pitch mode: the state overflows to inf/nan
+        (Limits(-np.inf, np.inf, -np.inf, np.inf, -np.inf, np.inf, -np.inf), [0.0, -2.0],
+         Termination.NON_FINITE),
     ],
 )
+@pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
 def test_plant_reports_and_latches_termination(limits, u, reason):
-    plant = LinearPlant(toy_model(), limits=limits)
+    model = toy_model()
+    if reason is Termination.NON_FINITE:
+        model.A[S.Q, S.Q] = 2e4  # exp(200) per step: inf within a few steps
+    plant = LinearPlant(model, limits=limits)
     for _ in range(1000):
         plant.step(np.array(u))
         if plant.termination is not Termination.NONE:

@@ -208,6 +208,8 @@ class LinearPlant(Plant):
         u = np.array(u, dtype=np.float64)
         if u.shape != (states.N_INPUTS,):
             raise PlantError(f"action must be [T_cmd_lbf, delta_e_cmd_deg], got shape {u.shape}")
+        if not -1e300 < u[0] + u[1] < 1e300:  # NaN fails the comparison too; as the jsbsim plant
+            raise PlantError(f"non-finite action {u!r}")
         if self._u_queue:
             self._u_queue.append(u)
             u = self._u_queue.popleft()
