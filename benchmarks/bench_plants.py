@@ -4,9 +4,9 @@
 
 Linear: ``LinearPlant.step`` (validation, delay queue, termination check) beside the bare
 ``Phi @ x + Gam @ u`` loop it wraps. JSBSim: ``JSBSimPlant.step`` beside raw ``fdm.run()``
-on a second instance of the same assembled aircraft (measured by
-``benchmarks/bench_jsbsim_plant.py``, which owns that part). The host is noisy, so
-variants are interleaved and medians of the repeats are reported.
+on the plant's own FGFDMExec (as ``benchmarks/bench_jsbsim_plant.py`` does, which also
+times the velocity-hold loop), with the linear plant timed in the same interleaved loop.
+The host is noisy, so variants are interleaved and medians of the repeats are reported.
 """
 
 from __future__ import annotations
@@ -78,21 +78,30 @@ def bench_linear(n_steps: int, repeats: int) -> dict:
         rates["plant+hold"].append(hold_loop())
         rates["raw"].append(raw_loop())
     med = {k: statistics.median(v) for k, v in rates.items()}
-    return {"source": source, **med}
+    return {"source": source, "plant_loop": plant_loop, **med}
 
 
-def bench_jsbsim(n_steps: int, repeats: int) -> dict | None:
-    try:
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        import bench_jsbsim_plant  # the JSBSim engineer's benchmark owns the JSBSim part
-    except ImportError as exc:
-        print(f"jsbsim: skipped ({exc})")
-        return None
-    run = getattr(bench_jsbsim_plant, "measure", None) or getattr(bench_jsbsim_plant, "bench", None)
-    if run is None:
-        print("jsbsim: skipped (bench_jsbsim_plant has no measure()/bench())")
-        return None
-    return run(n_steps=n_steps, repeats=repeats)
+def bench_jsbsim(n_steps: int, repeats: int, linear_plant_rate) -> dict:
+    """JSBSimPlant.step, raw fdm.run() on the plant's own FGFDMExec, and the linear plant,
+    interleaved in one loop so that all three see the same host load."""
+    from f16rl.plants.jsbsim import JSBSimPlant
+
+    plant = JSBSimPlant()
+    fdm = plant.session.fdm
+    step = plant.step
+    rates = {"plant": [], "raw": [], "linear": []}
+    for _ in range(repeats):
+        plant.reset()
+        t0 = time.perf_counter()
+        for k in range(n_steps):
+            step((0.0, 0.1 if (k // 200) % 2 else -0.1))
+        rates["plant"].append(n_steps / (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        for _k in range(n_steps):
+            fdm.run()
+        rates["raw"].append(n_steps / (time.perf_counter() - t0))
+        rates["linear"].append(linear_plant_rate())
+    return {k: statistics.median(v) for k, v in rates.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,14 +118,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  bare Phi@x + Gam@u loop     {lin['raw']:>10,.0f} steps/s"
           f"   (plant = {100 * lin['plant'] / lin['raw']:.0f} % of bare)")
     if not args.linear_only:
-        js = bench_jsbsim(min(args.steps, 10000), args.repeats)
-        if js:
-            plant, raw = js.get("plant"), js.get("raw")
-            print(f"jsbsim plant, medians of {args.repeats} interleaved repeats:")
-            print(f"  JSBSimPlant.step            {plant:>10,.0f} steps/s")
-            print(f"  raw fdm.run()               {raw:>10,.0f} steps/s"
-                  f"   (plant = {100 * plant / raw:.0f} % of raw; required >= 80 %)")
-            print(f"linear / jsbsim plant speed ratio: {lin['plant'] / plant:.1f}x")
+        n_js = min(args.steps, 4000)
+        js = bench_jsbsim(n_js, args.repeats, lin["plant_loop"])
+        plant, raw = js["plant"], js["raw"]
+        print(f"jsbsim plant, medians of {args.repeats} interleaved repeats x {n_js} steps:")
+        print(f"  JSBSimPlant.step            {plant:>10,.0f} steps/s")
+        print(f"  raw fdm.run()               {raw:>10,.0f} steps/s"
+              f"   (plant = {100 * plant / raw:.0f} % of raw; required >= 80 %)")
+        print(f"  LinearPlant.step, same loop {js['linear']:>10,.0f} steps/s"
+              f"   (linear / jsbsim plant = {js['linear'] / plant:.1f}x)")
     return 0
 
 

@@ -5,6 +5,12 @@ states are compared sample by sample. The linear plant mimics JSBSim's one-sampl
 delay by default (see :mod:`f16rl.plants.linear`), so that the comparison measures the
 linearisation error, not a timing convention. Errors are reported per state, absolute
 and as a percentage of the *reference* (nonlinear) plant's peak deviation from trim.
+
+Measured (``f16rl compare``, 0.25 deg doublet, 10 s): with the one-sample delay the body
+states agree to 0.6-2 % (q 0.6 %, theta 0.7 %, h 2.1 %); without it q is off 2.8 %, with
+two samples 1.7 %. ``delta_e`` itself keeps a max error of ~18 % of its peak right after
+each command step (RMS ~1 %): JSBSim's actuator lag is Tustin-discretised, so its first
+step moves half as far as the exact lag, half a sample between the two delay settings.
 """
 
 from __future__ import annotations
