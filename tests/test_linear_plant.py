@@ -111,11 +111,11 @@ def test_trajectory_keeps_gamma_and_gamma_dot_consistent(model):
 def test_one_step_input_delay_shifts_the_response(model):
     u_seq = doublet(400)
     plain = run(LinearPlant(model, input_delay_steps=0), u_seq)
-    delayed = run(LinearPlant(model), u_seq)  # default mimics JSBSim's one-sample delay
+    delayed = run(LinearPlant(model, input_delay_steps=1), u_seq)  # JSBSim's one-sample delay
     assert np.array_equal(delayed[0], np.zeros(9))
     np.testing.assert_allclose(delayed[1:], plain[:-1], rtol=0, atol=1e-12)
     # a caller that reuses one action array must not rewrite the queued (delayed) input
-    plant, u = LinearPlant(model), np.zeros(2)
+    plant, u = LinearPlant(model, input_delay_steps=1), np.zeros(2)
     reused = []
     for row in u_seq:
         u[:] = row

@@ -6,11 +6,12 @@
 Input delay. JSBSim's ``run()`` integrates the equations of motion *before* its flight
 controls and aerodynamics run, so a command set before step k first moves the states
 after step k+1: one sample later than a plain discrete model (measured, see
-``shared/notes/jsbsim-f16.md``). The linear plant mimics this by default
-(``input_delay_steps=1``), so that the same action sequence produces the same timing on
-both plants: an agent trained here meets no extra delay on JSBSim, and ``f16rl compare``
-compares responses, not a one-sample shift. ``input_delay_steps=0`` is the thesis's
-plain RK4 model.
+``shared/notes/jsbsim-f16.md``). The default here is the thesis's plain RK4 model
+(``input_delay_steps=0``), which is exactly what the compiled training kernels step, so a
+policy trained there flies identically on ``make_plant("linear")`` and its logs replay
+bit for bit. ``input_delay_steps=1`` mimics JSBSim's timing; ``f16rl compare`` uses it so
+that it compares responses, not a one-sample shift (peak q error for a 0.25 deg doublet:
+2.8 % without, 0.6 % with the delay).
 
 Dynamics changes (:class:`f16rl.plants.base.Dynamics`):
 
@@ -141,7 +142,7 @@ class LinearPlant(Plant):
         *,
         dynamics: Dynamics | None = None,
         limits: Limits | None = None,
-        input_delay_steps: int = 1,
+        input_delay_steps: int = 0,
         relinearise=None,
         dt_s: float = states.DT_S,
     ) -> None:
