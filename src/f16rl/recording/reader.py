@@ -132,10 +132,13 @@ def iter_records(path: Path, allow_truncated: bool):
                     raise LogError(f"{path} is not an MCAP file") from None
                 if name == "CRCValidationError":
                     raise LogError(f"{path} is corrupt (CRC mismatch)") from None
-                if allow_truncated and name in ("EndOfFile", "RecordLengthLimitExceeded", "error", "EOFError"):
-                    yield None  # marks the truncation
+                # a killed writer leaves a record cut short (EndOfFile); a length beyond any
+                # real record means the bytes themselves are damaged
+                cut_short = name in ("EndOfFile", "EOFError", "error")
+                if allow_truncated and (cut_short or name == "RecordLengthLimitExceeded"):
+                    yield None  # marks where the salvage stops
                     return
-                if name in ("EndOfFile", "RecordLengthLimitExceeded", "EOFError", "error"):
+                if cut_short:
                     raise LogError(f"{path} is truncated (killed run?): salvage it with "
                                    f"`f16rl logs recover {path}`") from None
                 raise LogError(f"{path} is corrupt ({name}: {str(exc)[:80]})") from None

@@ -16,6 +16,7 @@ import datetime as _dt
 import hashlib
 import io
 import json
+import math
 import os
 import re
 import subprocess
@@ -85,7 +86,7 @@ class Recorder:
     ``trim_digest`` are recognised, every other value is stored as JSON text.
     """
 
-    def __init__(self, path: str | os.PathLike, run_meta: dict | None = None, *,
+    def __init__(self, path: str | os.PathLike, run_meta: dict | None = None, *, chunked: bool = False,
                  compression: CompressionType = CompressionType.ZSTD, chunk_size: int = 4 << 20):
         self.path = Path(path)
         meta = dict(run_meta or {})
@@ -105,7 +106,15 @@ class Recorder:
             self._file = open(self.path, "wb")
         except OSError as exc:
             raise LogError(f"cannot write log {self.path}: {exc.strerror}") from None
-        self._w = Writer(self._file, chunk_size=chunk_size, compression=compression)
+        # Unchunked by default: every record goes straight to the file, so the flush after each
+        # episode is one write() (~3 us) instead of closing, compressing and indexing a chunk
+        # (~20-40 us, measured in benchmarks/bench_recording.py): that is what lets every
+        # training episode be flushed and still cost a few per cent of the compiled loop.
+        # The summary still indexes metadata and attachments; readers stream the messages.
+        # The data-section CRC (checked by the reader at DataEnd) catches corrupted bytes.
+        self._w = Writer(self._file, chunk_size=chunk_size, compression=compression, use_chunking=chunked,
+                         enable_data_crcs=True)
+        self._info_prefix: dict[tuple, str] = {}
         self._w.start(profile=S.PROFILE, library=f"f16rl {package_versions()['f16rl']}")
         self._ch_episode = self._channel(S.TOPIC_EPISODE, S.SCHEMA_EPISODE, S.SCHEMA_ENCODING_JSON,
                                          S.EPISODE_JSON_SCHEMA, S.ENCODING_JSON)
@@ -217,12 +226,28 @@ class Recorder:
         if series is not None:
             self._series(ep, t0, dt_ns, replay.context.layers, series)
         # the info goes last: a reader counts an episode only once its info is there
-        self._w.add_message(self._ch_episode, t0, info.to_json(self.run_id, ep, t0), t0)
+        self._w.add_message(self._ch_episode, t0, self._info_json(info, ep, t0), t0)
         self._episode += 1
         self._t_ns = t0 + max(info.length, replay.length, 1) * dt_ns + S.EPISODE_GAP_NS
         if self._batch_depth == 0:
             self._write_pending()
         return ep
+
+    def _info_json(self, info: EpisodeInfo, ep: int, t0: int) -> bytes:
+        """``info.to_json`` with the fields that stay fixed over a stage rendered once (JSON is
+        the largest per-episode cost otherwise); the bytes decode to the same object."""
+        key = (info.kind, info.stage, info.strategy, info.layer, info.plant, int(info.seed))
+        prefix = self._info_prefix.get(key)
+        if prefix is None:
+            prefix = self._info_prefix[key] = dumps(
+                {"run_id": self.run_id, "kind": info.kind, "stage": info.stage, "strategy": info.strategy,
+                 "layer": info.layer, "plant": info.plant, "seed": int(info.seed)}).decode()[:-1]
+        ret = float(info.return_)
+        return (f'{prefix},"episode":{ep},"samples":{int(info.samples)},"length":{int(info.length)},'
+                f'"return":{repr(ret) if math.isfinite(ret) else "null"},'
+                f'"termination":{json.dumps(str(info.termination))},"t_start_ns":{t0},'
+                f'"exploration":{dumps(info.exploration).decode() if info.exploration else "{}"},'
+                f'"extra":{dumps(info.extra).decode() if info.extra else "{}"}}}').encode()
 
     def _series(self, ep: int, t0: int, dt_ns: int, layers: tuple[str, ...], series: dict) -> None:
         cols = {S.field_name(k): np.asarray(v, dtype=np.float64) for k, v in series.items()}

@@ -56,7 +56,10 @@ def finite_json(value):
 
 
 def dumps(value) -> bytes:
-    return json.dumps(finite_json(value), allow_nan=False, separators=(",", ":")).encode()
+    try:  # the common case has nothing to replace: skip the recursive walk
+        return json.dumps(value, allow_nan=False, separators=(",", ":")).encode()
+    except (ValueError, TypeError):
+        return json.dumps(finite_json(value), allow_nan=False, separators=(",", ":")).encode()
 
 
 @dataclass(frozen=True)
@@ -174,6 +177,9 @@ class ReplayRecord:
     #: of step k uses r[k+1]) or 0..length-1
     reference: np.ndarray | None = None
     reference_params: dict | None = None  # generator parameters, when the reference is generated
+    #: the same reference as run-length (values, start steps, total length): what a held-step
+    #: generator gives directly, without building the per-step array
+    reference_runs: tuple | None = None
     rng: dict | None = None  # random state used by the episode (e.g. SeedSequence entropy, spawn key)
     dynamics_changes: tuple = ()  # ((step, {field: value}), ...) applied before that step
 
@@ -207,7 +213,13 @@ def encode_episode(episode: int, context_id: int, rec: ReplayRecord) -> bytes:
         raise ValueError("ReplayRecord.actions must be uint8 of shape (n_layers, length)")
     n = actions.shape[1]
     values, starts, ref_len = np.empty(0), np.empty(0, np.uint32), 0
-    if rec.reference is not None:
+    if rec.reference_runs is not None:
+        values, starts, ref_len = rec.reference_runs
+        values = np.ascontiguousarray(values, dtype=np.float64)
+        starts = np.ascontiguousarray(starts, dtype=np.uint32)
+        if values.shape != starts.shape or ref_len not in (n, n + 1) or (starts.size and starts[0] != 0):
+            raise ValueError("reference_runs must be (values, starts from 0, length n or n + 1)")
+    elif rec.reference is not None:
         ref = np.asarray(rec.reference, dtype=np.float64)
         if ref.shape not in ((n,), (n + 1,)):
             raise ValueError(f"reference has shape {ref.shape}, expected ({n},) or ({n + 1},)")
@@ -217,7 +229,7 @@ def encode_episode(episode: int, context_id: int, rec: ReplayRecord) -> bytes:
     extra = {}
     if rec.reference_params is not None:
         extra["reference_params"] = rec.reference_params
-    if rec.reference is None:
+    if rec.reference is None and rec.reference_runs is None:
         extra["no_reference"] = True
     if rec.rng is not None:
         extra["rng"] = rec.rng

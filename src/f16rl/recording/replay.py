@@ -206,6 +206,8 @@ def check_policy(log: RunLog, result: ReplayResult) -> int:
     ref = ep.replay.reference
     if ref is None:
         raise LogError(f"episode {result.episode} has no logged reference to re-decide on")
+    if ctx.layers == ("flat",):
+        return _check_flat(arrays, name, result, acts, ref)
     layers = []
     for i, layer in enumerate(ctx.layers):
         try:
@@ -239,3 +241,23 @@ def check_policy(log: RunLog, result: ReplayResult) -> int:
 
 def _commanded(ctx: ReplayContext, i: int) -> str:
     return ctx.tracked[i + 1] if i + 1 < len(ctx.tracked) else "delta_e"
+
+
+def _check_flat(arrays, name, result, acts, ref) -> int:
+    """Flat agent: state (h_err, q, gamma) bins flattened row-major, as the kernels index it."""
+    try:
+        edges = [[float(e) for e in arrays[f"flat/edges_{v}"]] for v in ("h", "q", "gamma")]
+        pol = arrays["flat/policy"].astype(np.int64)
+    except KeyError:
+        raise LogError(f"policy attachment {name!r} lacks flat/edges_h, _q, _gamma or flat/policy") from None
+    nq, ng = len(edges[1]) + 1, len(edges[2]) + 1
+    for k in range(acts.shape[1]):
+        x = result.x[k]
+        ih = bisect.bisect_right(edges[0], float(ref[k]) - float(x[states.H]))
+        iq = bisect.bisect_right(edges[1], float(x[states.Q]))
+        ig = bisect.bisect_right(edges[2], float(x[states.GAMMA]))
+        a = int(pol.ravel()[(ih * nq + iq) * ng + ig])
+        if a != int(acts[0, k]):
+            raise ReplayMismatch(f"episode {result.episode}: at step {k} the flat policy chooses action {a}, "
+                                 f"the log has {int(acts[0, k])}")
+    return acts.shape[1]

@@ -1,0 +1,123 @@
+"""Cost of recording: logged vs unlogged training on the compiled linear path, and replay speed.
+
+Run: /work/venv/bin/python benchmarks/bench_recording.py [--samples N] [--repeats R]
+
+Prints, per task, the median wall time of train() without and with a TrainingLog recording
+every episode (interleaved repeats, same process: the host is noisy), the overhead in %
+(target <= 5 %), bytes per episode; then the time to replay one 6000-step linear episode
+(target < 100 ms) on the kernel stepper and on the LinearPlant, and the cost of a 100 Hz
+series row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def bench_training(samples: int, repeats: int) -> None:
+    from f16rl.learning.config import default_config
+    from f16rl.learning.trainer import train
+    from f16rl.model.trimfile import load_trim
+    from f16rl.recording import Recorder, open_log
+    from f16rl.recording.adapters import TrainingLog
+
+    cfg = default_config()
+    model = load_trim().linear_model
+    lower = {}
+    tmp = Path(tempfile.mkdtemp())
+    print(f"training, {samples} samples per run, {repeats} interleaved repeats (medians)")
+    print(f"{'task/strategy':<24}{'unlogged s':>11}{'logged s':>10}{'overhead':>10}{'M samples/s':>13}"
+          f"{'episodes':>10}{'B/episode':>11}")
+    for task, strategy in (("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl25")):
+        low = lower if task != "flat" else None
+        train(task, strategy, cfg, seed=0, model=model, lower_policies=low, max_samples=2000)  # compile/warm
+        plain, logged = [], []
+        size = episodes = 0
+        for r in range(repeats):
+            t0 = time.perf_counter()
+            res = train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples)
+            plain.append(time.perf_counter() - t0)
+            path = tmp / f"{task}_{strategy}_{r}.mcap"
+            with Recorder(path, {"run_id": "bench"}) as rec:
+                t0 = time.perf_counter()
+                tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=r, model=model,
+                                 lower_policies=low)
+                res_l = train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples,
+                              on_episode=tl.on_episode, on_evaluation=tl.on_evaluation)
+                tl._close_batch()
+                logged.append(time.perf_counter() - t0)
+            assert res_l.samples == res.samples and np.array_equal(res_l.final_q, res.final_q)
+            size, episodes = path.stat().st_size, res.episodes
+            assert len(open_log(path).infos) == episodes
+        a, b = statistics.median(plain), statistics.median(logged)
+        print(f"{task + '/' + strategy:<24}{a:>11.3f}{b:>10.3f}{100 * (b - a) / a:>9.1f}%"
+              f"{res.samples / a / 1e6:>13.2f}{episodes:>10}{size / max(episodes, 1):>11.0f}")
+        if task == "q_delta_e":
+            lower["q_delta_e"] = res.best_policy
+        if task == "gamma_q" and strategy == "hrl":
+            lower["gamma_q"] = res.best_policy
+
+
+def bench_replay(repeats: int) -> None:
+    from f16rl.plants import make_plant
+    from f16rl.recording import Recorder, open_log, replay_episode
+    from f16rl.recording import synthetic as syn
+    from f16rl.recording._kernel_replay import replay_linear
+    from f16rl.recording.records import ReplayContext
+
+    model = syn.demo_model()
+    tmp = Path(tempfile.mkdtemp())
+    rng = np.random.default_rng(0)
+    ref = syn.step_reference(6000, rng)
+    phi, gam = model.rk4()
+    results = {}
+    for stepper in ("plant", "kernel-linear"):
+        opts = {"input_delay_steps": 1 if stepper == "plant" else 0}
+        ctx = syn.context(model, opts)
+        if stepper == "kernel-linear":
+            import dataclasses
+
+            ctx = dataclasses.replace(ctx, stepper="kernel-linear", phi=tuple(phi.ravel()), gam=tuple(gam.ravel()))
+        plant = make_plant("linear", trim=model, **opts)
+        info, rec, series = syn.episode(plant, ctx, "evaluation", 0, 0, ref)
+        if stepper == "kernel-linear":  # the kernels' arithmetic produced it
+            de = np.asarray(ctx.action_values[-1])[rec.actions[-1]]
+            xs, us = replay_linear(phi, gam, ctx.velocity_hold_gain, True, np.zeros(9), de)
+            series = syn.build_series(ctx, xs, us, rec.reference, rec.actions)
+            info = dataclasses.replace(info, return_=syn.episode_return(series["reward"]))
+        path = tmp / f"{stepper}.mcap"
+        t0 = time.perf_counter()
+        with Recorder(path, {}) as r:
+            r.episode(info, rec, series)
+        t_write = time.perf_counter() - t0
+        log = open_log(path)
+        replay_episode(log, 0)  # warm (numba cache load)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = replay_episode(log, 0)
+            times.append(time.perf_counter() - t0)
+            assert res.ok, res.mismatches
+        results[stepper] = (statistics.median(times), t_write, info.length)
+    for stepper, (t, t_write, n) in results.items():
+        print(f"replay {n}-step episode, stepper {stepper:<14}: {1e3 * t:7.1f} ms (target < 100 ms); "
+              f"writing it with its series: {1e6 * t_write / n:.2f} us/step")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--samples", type=int, default=1_000_000)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    bench_training(args.samples, args.repeats)
+    bench_replay(args.repeats)
+
+
+if __name__ == "__main__":
+    main()

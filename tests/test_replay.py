@@ -1,0 +1,129 @@
+"""Replay: logged episodes re-driven on their plant are bitwise identical; any difference is caught;
+the logged greedy policy makes the logged decisions; CSV/plot exports."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from f16rl.errors import LogError, ReplayMismatch
+from f16rl.plants import make_plant
+from f16rl.recording import Recorder, check_policy, open_log, replay_episode
+from f16rl.recording import synthetic as syn
+from f16rl.recording._kernel_replay import replay_linear
+from f16rl.recording.export import write_csv
+from f16rl.recording.series import build_series, episode_return
+
+MODEL = syn.demo_model()
+
+
+def _log(tmp_path, ctx, plant, n=3, steps=600, name="run.mcap", attach=None):
+    rng = np.random.default_rng(11)
+    path = tmp_path / name
+    with Recorder(path, {"run_id": "replay-test"}) as rec:
+        for i in range(n):
+            kind = "evaluation" if i == n - 1 else "training"
+            e = syn.episode(plant, ctx, kind, 5, i * steps, syn.step_reference(steps, rng, hold_steps=150),
+                            explore=0.0 if kind == "evaluation" else 0.3, rng=rng)
+            rec.episode(*e)
+        rec.attach("policy/demo.npz", attach if attach is not None else syn.policy_arrays())
+    return open_log(path)
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_plant_replay_is_bitwise_for_training_and_evaluation(tmp_path, delay):
+    ctx = syn.context(MODEL, {"input_delay_steps": delay})
+    log = _log(tmp_path, ctx, make_plant("linear", trim=MODEL, input_delay_steps=delay))
+    for n in range(len(log.infos)):
+        r = replay_episode(log, n)
+        assert r.ok, r.mismatches
+        assert r.checks["return"] and r.checks["x0"] and r.checks["termination"]
+        assert r.replay_return == log.infos[n]["return"]
+    evaluation = replay_episode(log, 2)
+    series_checks = [k for k in evaluation.checks if k.startswith("series.")]
+    assert len(series_checks) >= 9 + 3 * 3 and all(evaluation.checks[k] for k in series_checks)
+
+
+def test_a_different_plant_is_caught(tmp_path):
+    # flown with a one-step input delay, logged as if without: replay must notice
+    ctx_logged = syn.context(MODEL, {"input_delay_steps": 0})
+    log = _log(tmp_path, ctx_logged, make_plant("linear", trim=MODEL, input_delay_steps=1))
+    r = replay_episode(log, 2)
+    assert not r.ok and any("series column h" in m for m in r.mismatches)
+    assert not r.checks["return"]
+    with pytest.raises(ReplayMismatch, match="episode 2"):
+        r.raise_on_mismatch()
+
+
+def _kernel_ctx():
+    phi, gam = MODEL.rk4()
+    return dataclasses.replace(syn.context(MODEL, {"input_delay_steps": 0}), stepper="kernel-linear",
+                               phi=tuple(phi.ravel()), gam=tuple(gam.ravel()))
+
+
+def test_kernel_stepper_replays_the_kernels_arithmetic_and_checks_the_plant(tmp_path):
+    ctx = _kernel_ctx()
+    rng = np.random.default_rng(3)
+    acts = rng.integers(0, 25, (3, 800)).astype(np.uint8)
+    ref = syn.step_reference(800, rng)
+    de = np.asarray(ctx.action_values[-1])[acts[-1]]
+    xs, us = replay_linear(np.asarray(ctx.phi).reshape(9, 9), np.asarray(ctx.gam).reshape(9, 2),
+                           ctx.velocity_hold_gain, True, np.zeros(9), de)
+    series = build_series(ctx, xs, us, ref, acts)
+    info = syn.EpisodeInfo("evaluation", "k", "HRL", "h_gamma", "linear", 0, 800, 800,
+                           episode_return(series["reward"]))
+    wrong = dataclasses.replace(ctx, phi=tuple(np.asarray(ctx.phi) * (1 + 1e-15)))
+    with Recorder(tmp_path / "k.mcap", {}) as rec:
+        rec.episode(info, syn.ReplayRecord(ctx, np.zeros(9), acts, reference=ref), series)
+        rec.episode(info, syn.ReplayRecord(wrong, np.zeros(9), acts, reference=ref), series)
+    log = open_log(tmp_path / "k.mcap")
+    r = replay_episode(log, 0)
+    assert r.ok, r.mismatches
+    assert np.array_equal(r.x, xs)
+    bad = replay_episode(log, 1)
+    assert any("RK4 matrices" in m for m in bad.mismatches)
+
+
+def test_check_policy_confirms_and_refutes_the_logged_decisions(tmp_path):
+    ctx = syn.context(MODEL, {"input_delay_steps": 0})
+    plant = make_plant("linear", trim=MODEL, input_delay_steps=0)
+    log = _log(tmp_path, ctx, plant)
+    r = replay_episode(log, 2)
+    assert check_policy(log, r) == log.infos[2]["length"]
+    with pytest.raises(LogError, match="no policy"):
+        check_policy(log, replay_episode(log, 0))  # a training episode carries none
+    # change the policy in the most visited error bin of the bottom layer
+    tampered = syn.policy_arrays()
+    pol = tampered["q_delta_e/policy"].copy()
+    s = np.bincount(np.searchsorted(tampered["q_delta_e/edges"], r.series["q_delta_e_err"], side="right")).argmax()
+    pol[s] = (pol[s] + 5) % 25
+    tampered["q_delta_e/policy"] = pol
+    log2 = _log(tmp_path, ctx, plant, name="t.mcap", attach=tampered)
+    with pytest.raises(ReplayMismatch, match="q_delta_e"):
+        check_policy(log2, replay_episode(log2, 2))
+
+
+def test_csv_is_exact_and_plot_is_written(tmp_path):
+    ctx = syn.context(MODEL, {"input_delay_steps": 0})
+    log = _log(tmp_path, ctx, make_plant("linear", trim=MODEL, input_delay_steps=0), n=1)
+    r = replay_episode(log, 0)
+    write_csv(r.series, tmp_path / "e.csv")
+    back = np.genfromtxt(tmp_path / "e.csv", delimiter=",", names=True)
+    for name, col in r.series.items():
+        assert back[name].tobytes() == np.asarray(col, np.float64).tobytes(), name
+    from f16rl.recording.plot import plot_episode
+
+    plot_episode(r, tmp_path / "e.png")
+    assert (tmp_path / "e.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_missing_episode_is_a_log_error(tmp_path):
+    ctx = syn.context(MODEL, {"input_delay_steps": 0})
+    log = _log(tmp_path, ctx, make_plant("linear", trim=MODEL, input_delay_steps=0), n=2)
+    with pytest.raises(LogError, match="episode 7 is not in"):
+        replay_episode(log, 7)
+    with pytest.raises(LogError, match="episode -1 is not in"):
+        replay_episode(log, -1)
