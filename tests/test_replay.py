@@ -127,3 +127,30 @@ def test_missing_episode_is_a_log_error(tmp_path):
         replay_episode(log, 7)
     with pytest.raises(LogError, match="episode -1 is not in"):
         replay_episode(log, -1)
+
+
+def test_a_validation_flight_of_the_controller_is_logged_and_replays_bitwise(tmp_path):
+    from f16rl.learning.discretise import Discretiser
+    from f16rl.recording.adapters import record_flight
+    from f16rl.tasks.controller import HierarchicalController, LayerPolicy, fly, proportional_policy
+
+    spec = (("h_gamma", 250.0, 5.0, 0.03), ("gamma_q", 10.0, 10.0, 1.0), ("q_delta_e", 10.0, 12.4, -1.2))
+    layers = []
+    for name, dom, act, gain in spec:
+        state, action = Discretiser(25, dom), Discretiser(25, act)
+        layers.append(LayerPolicy(name, state, action.values, proportional_policy(state, action, gain)))
+    plant = make_plant("linear", trim=MODEL, input_delay_steps=1)
+    ref = np.concatenate([np.zeros(100), np.full(700, 60.0)])
+    flight = fly(HierarchicalController(layers), plant, ref)
+    assert flight.n_steps == ref.size
+    with Recorder(tmp_path / "v.mcap", {}) as rec:
+        n = record_flight(rec, flight, stage="validation/test1", strategy="HRL", layer="h_gamma", seed=0,
+                          action_values=[lp.action_values for lp in layers], tracked=("h", "gamma", "q"),
+                          plant_options={"input_delay_steps": 1}, model=MODEL, extra={"policy": "pol.npz"})
+        rec.attach("pol.npz", {f"{lp.name}/edges": lp.binning.edges for lp in layers}
+                   | {f"{lp.name}/policy": lp.policy for lp in layers})
+    log = open_log(tmp_path / "v.mcap")
+    r = replay_episode(log, n)
+    assert r.ok, r.mismatches
+    assert np.array_equal(r.x[1:], flight.x_next) and np.array_equal(r.u, flight.u)
+    assert check_policy(log, r) == flight.n_steps
