@@ -321,3 +321,17 @@ def test_recover_refuses_to_overwrite_its_input(tmp_path):
     good = _valid(tmp_path)
     with pytest.raises(LogError):
         recover(good, good)
+
+
+def test_for_run_names_the_folder_by_run_id_and_digests_the_trim_file(tmp_path):
+    trim = tmp_path / "trim.json"
+    trim.write_text('{"a": 1}')
+    with Recorder.for_run("paper quick", 3, {"trim_path": trim}, root=tmp_path / "logs") as rec:
+        pass
+    (path,) = (tmp_path / "logs").glob("*/run.mcap")
+    assert path.parent.name == rec.run_id and rec.run_id.startswith("paper-quick_s3_")
+    log = open_log(path)
+    import hashlib
+
+    assert log.run["trim_digest"] == "sha256:" + hashlib.sha256(trim.read_bytes()).hexdigest()
+    assert log.run["seed"] == "3" and log.infos == []

@@ -82,9 +82,17 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 class Recorder:
     """Context manager writing one run's MCAP log.
 
-    ``run_meta`` is stored as metadata; its keys ``run_id``, ``config`` (dict) and
-    ``trim_digest`` are recognised, every other value is stored as JSON text.
+    ``run_meta`` is stored as metadata; its keys ``run_id``, ``config`` (dict of sections),
+    ``trim_digest`` (or ``trim_path``, digested here) and ``git_revision`` are recognised,
+    every other value is stored as text (JSON for non-strings).
     """
+
+    @classmethod
+    def for_run(cls, what: str, seed: int, run_meta: dict | None = None, root: str | os.PathLike = "logs",
+                **kwargs) -> "Recorder":
+        """The recorder of a new run: ``<root>/<run id>/run.mcap`` with a run id from :func:`make_run_id`."""
+        run_id = make_run_id(what, seed)
+        return cls(run_log_path(run_id, root), {**(run_meta or {}), "run_id": run_id, "seed": int(seed)}, **kwargs)
 
     def __init__(self, path: str | os.PathLike, run_meta: dict | None = None, *, chunked: bool = False,
                  compression: CompressionType = CompressionType.ZSTD, chunk_size: int = 4 << 20):
@@ -125,6 +133,12 @@ class Recorder:
         self._ch_replay = self._channel(S.TOPIC_REPLAY, S.SCHEMA_REPLAY, S.SCHEMA_ENCODING_REPLAY,
                                         (_records.__doc__ or "").encode(), S.ENCODING_REPLAY)
         config = meta.pop("config", {})
+        trim_path = meta.pop("trim_path", None)
+        if trim_path is not None and "trim_digest" not in meta:
+            try:
+                meta["trim_digest"] = file_digest(trim_path)
+            except OSError as exc:
+                raise LogError(f"cannot read trim file {trim_path}: {exc.strerror}") from None
         run = {
             "format_version": S.FORMAT_VERSION, "run_id": self.run_id,
             "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
