@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "compare": "f16rl.cli.compare",
     "logs": "f16rl.cli.logs",
     "replay": "f16rl.cli.replay",
+    "paper": "f16rl.cli.paper",
 }
 
 EXIT_USAGE = 2

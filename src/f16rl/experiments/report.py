@@ -1,0 +1,345 @@
+"""The report of `f16rl paper`: logs/<run-id>/report.md, one CSV per table, the figures.
+
+Every number is computed from the run's persisted stages and the paper's published values
+(``data/paper_results.toml``); the gaps are computed, never written by hand.
+
+Sample counts: a run's *samples* are all agent updates until it stopped (convergence or
+cap), as the paper's Table 7 counts them; *samples to best* is the count at its best
+evaluation. Table 9 follows the paper: HRL samples = sum over layers of the mean samples
+of the runs of that layer; error = the Table 8 average; sample efficiency =
+(samples_FRL25 / samples) * (error_FRL25 / error), with our FRL25 when it ran, else the
+paper's FRL25 (said in the table).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import tempfile
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from f16rl.experiments import figures
+from f16rl.experiments.paper_log import STRATEGY_LABEL
+from f16rl.learning.config import LAYERS
+
+PAPER_KEY = {"frl25": "FRL25", "frl97711": "FRL97711", "hrl": "HRL", "hrl_options": "HRL_options"}
+PAPER_LAYER = {"q_delta_e": "q_de", "gamma_q": "gamma_q", "h_gamma": "h_gamma"}
+LAYER_LABEL = {"q_delta_e": "q - delta_e", "gamma_q": "gamma - q", "h_gamma": "h - gamma"}
+
+
+def paper_results() -> dict:
+    return tomllib.loads(resources.files("f16rl").joinpath("data/paper_results.toml").read_text())
+
+
+def _write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(header)
+    for r in rows:
+        w.writerow(["" if v is None else repr(float(v)) if isinstance(v, (float, np.floating)) else v for v in r])
+    _write_text(path, buf.getvalue())
+
+
+def gap_text(ours: float, paper: float, higher_is_better: bool = True, unit: str = "") -> str:
+    """'better/worse by X (Y %)' of ``ours`` against ``paper``."""
+    if ours is None or not np.isfinite(ours):
+        return "not available"
+    d = ours - paper
+    better = d >= 0 if higher_is_better else d <= 0
+    pct = abs(d) / abs(paper) * 100 if paper else float("inf")
+    return f"{'meets' if better else 'misses'} the paper's {paper:g}{unit} by {abs(d):.4g}{unit} ({pct:.1f} %)"
+
+
+def _fmt(v, nd=2) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "-"
+    return f"{v:.{nd}f}" if isinstance(v, float) else str(v)
+
+
+def _md_table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_fmt(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+# -- tables ----------------------------------------------------------------------------
+
+def table6(run, paper) -> tuple[list[str], list[list]]:
+    header = ["controller", "ours_score", "ours_samples_to_best", "ours_samples", "paper_score", "paper_samples"]
+    rows = []
+    for s in ("frl25", "frl97711"):
+        st = run.best(s, "flat")
+        p = paper["table6"][PAPER_KEY[s]]
+        rows.append([STRATEGY_LABEL[s], st.best_score if st else None, st.samples_to_best if st else None,
+                     st.samples if st else None, p["score"], p["samples"]])
+    return header, rows
+
+
+def layer_stats(run, strategy: str, layer: str) -> dict | None:
+    runs = run.runs(strategy, layer)
+    if not runs:
+        return None
+    sc = np.array([r.best_score for r in runs])
+    sa = np.array([r.samples for r in runs], float)
+    return {"n": len(runs), "score": float(sc.mean()), "score_std": float(sc.std(ddof=1)) if len(runs) > 1 else 0.0,
+            "samples": float(sa.mean()), "samples_std": float(sa.std(ddof=1)) if len(runs) > 1 else 0.0,
+            "best": max(r.best_score for r in runs)}
+
+
+def table7(run, paper) -> tuple[list[str], list[list]]:
+    header = ["strategy", "layer", "runs", "ours_score_mean", "ours_score_std", "ours_samples_mean",
+              "ours_samples_std", "paper_score", "paper_score_std", "paper_samples", "paper_samples_std"]
+    rows = []
+    for s in ("hrl", "hrl_options"):
+        p = paper["table7"][PAPER_KEY[s]]
+        tot, tot_std = 0.0, 0.0
+        have = True
+        for layer in reversed(LAYERS):
+            st = layer_stats(run, s, layer)
+            pl = p[PAPER_LAYER[layer]]
+            if st is None:
+                have = False
+            else:
+                tot += st["samples"]
+                tot_std += st["samples_std"]  # the paper's total std is the sum of the layer stds
+            rows.append([STRATEGY_LABEL[s], LAYER_LABEL[layer], st["n"] if st else 0, st and st["score"],
+                         st and st["score_std"], st and st["samples"], st and st["samples_std"], pl["score"],
+                         pl["score_std"], pl["samples"], pl["samples_std"]])
+        rows.append([STRATEGY_LABEL[s], "total", "", None, None, tot if have else None, tot_std if have else None,
+                     None, None, p["total_samples"], p["total_samples_std"]])
+    return header, rows
+
+
+def validation_scores(run, plant: str) -> dict[str, dict]:
+    return run.validation.get(plant, {}).get("controllers", {})
+
+
+def table8(run, paper) -> tuple[list[str], list[list]]:
+    header = ["strategy", "source", "plant"] + [f"test{i}" for i in range(1, 7)] + ["average"]
+    rows = []
+    plant = run.plant if run.plant in run.validation else next(iter(run.validation), run.plant)
+    scores = validation_scores(run, plant)
+    for s in ("frl25", "frl97711", "hrl", "hrl_options"):
+        label = STRATEGY_LABEL[s]
+        c = scores.get(label)
+        if c is not None:
+            rows.append([label, "ours", plant] + [c["scores"].get(str(i)) for i in range(1, 7)] + [c["mean"]])
+        rows.append([label, "paper", "Stevens&Lewis linear"] + list(paper["table8"][PAPER_KEY[s]]))
+    return header, rows
+
+
+def hier_samples(run, s: str) -> float | None:
+    stats = [layer_stats(run, s, layer) for layer in LAYERS]
+    return None if any(x is None for x in stats) else float(sum(x["samples"] for x in stats))
+
+
+def table9(run, paper) -> tuple[list[str], list[list], str]:
+    header = ["strategy", "source", "samples", "error", "sample_efficiency"]
+    plant = run.plant if run.plant in run.validation else next(iter(run.validation), run.plant)
+    scores = validation_scores(run, plant)
+    ours = {}
+    for s in ("frl25", "frl97711", "hrl", "hrl_options"):
+        c = scores.get(STRATEGY_LABEL[s])
+        if s in ("frl25", "frl97711"):
+            st = run.best(s, "flat")
+            samples = float(st.samples) if st else None
+        else:
+            samples = hier_samples(run, s)
+        if samples is not None and c is not None:
+            ours[s] = (samples, c["mean"])
+    if "frl25" in ours:
+        base, base_note = ours["frl25"], "our FRL25"
+    else:
+        p = paper["table9"]["FRL25"]
+        base, base_note = (float(p["samples"]), p["error"]), "the paper's FRL25 (ours not run)"
+    rows = []
+    for s in ("frl25", "frl97711", "hrl", "hrl_options"):
+        if s in ours:
+            n, e = ours[s]
+            rows.append([STRATEGY_LABEL[s], "ours", n, e, (base[0] / n) * (base[1] / e)])
+        p = paper["table9"][PAPER_KEY[s]]
+        rows.append([STRATEGY_LABEL[s], "paper", float(p["samples"]), p["error"], p["efficiency"]])
+    return header, rows, base_note
+
+
+# -- evidence on the model differences -------------------------------------------------
+
+def model_evidence(paper) -> list[str]:
+    """Our linear model's longitudinal modes and elevator sign beside the thesis' Table 2."""
+    try:
+        from f16rl.model import states
+        from f16rl.model.trimfile import load_trim
+
+        model = load_trim().linear_model
+    except Exception as exc:  # noqa: BLE001 - the report still gets written without the trim
+        return [f"- (trim file unavailable: {exc})"]
+    idx = [states.V, states.ALPHA, states.THETA, states.Q]
+    ev = np.linalg.eigvals(model.A[np.ix_(idx, idx)])
+    pairs = sorted({(round(e.real, 6), round(abs(e.imag), 6)) for e in ev if abs(e.imag) > 1e-9},
+                   key=lambda p: -np.hypot(*p))
+    lines = []
+    t2 = paper["table2"]
+    if len(pairs) >= 2:
+        (sr, si), (pr, pi) = pairs[0], pairs[1]
+        wn_sp, wn_ph = np.hypot(sr, si), np.hypot(pr, pi)
+        lines.append(f"- short period: ours {sr:.4f} +/- {si:.4f}j (wn {wn_sp:.3f} rad/s, zeta {-sr / wn_sp:.3f}); "
+                     f"thesis {t2['short_period']['real']} +/- {t2['short_period']['imag']}j "
+                     f"(wn {t2['short_period']['wn']}, zeta {t2['short_period']['damping']}): natural frequency "
+                     f"{(wn_sp / t2['short_period']['wn'] - 1) * 100:+.0f} %")
+        lines.append(f"- phugoid: ours {pr:.4f} +/- {pi:.4f}j (zeta {-pr / wn_ph:.3f}); thesis "
+                     f"{t2['phugoid']['real']} +/- {t2['phugoid']['imag']}j (zeta {t2['phugoid']['damping']})")
+    else:
+        lines.append(f"- eigenvalues of our 4-state (V, alpha, theta, q) model: {np.round(ev, 4).tolist()}")
+    a_qde = model.A[states.Q, states.DELTA_E]
+    lines.append(f"- pitch acceleration per elevator, A[q, delta_e] = {a_qde:.3f} 1/s^2 "
+                 f"({'positive' if a_qde > 0 else 'negative'}): JSBSim's F-16 lift falls with positive elevator "
+                 "(dCL/d(de) ~ -0.19 /rad), the opposite sign to the thesis' Stevens & Lewis model, so the learned "
+                 "policies are mirrored and not comparable table by table")
+    return lines
+
+
+# -- the report ------------------------------------------------------------------------
+
+def write_report(run) -> Path:
+    paper = paper_results()
+    d = run.run_dir
+    h6, r6 = table6(run, paper)
+    h7, r7 = table7(run, paper)
+    h8, r8 = table8(run, paper)
+    h9, r9, base_note = table9(run, paper)
+    write_csv(d / "table6.csv", h6, r6)
+    write_csv(d / "table7.csv", h7, r7)
+    write_csv(d / "table8.csv", h8, r8)
+    write_csv(d / "table9.csv", h9, r9)
+    stage_rows = [[s.name, s.strategy, s.task, s.run, s.seed, s.samples, s.steps, s.episodes, s.wall_time_s,
+                   s.samples_per_s, s.best_score, s.samples_to_best, s.converged] for s in run.stages.values()]
+    stage_header = ["stage", "strategy", "task", "run", "seed", "samples", "steps", "episodes", "wall_time_s",
+                    "samples_per_s", "best_score", "samples_to_best", "converged"]
+    write_csv(d / "stages.csv", stage_header, stage_rows)
+    plants = list(run.validation)
+    vrows = []
+    labels = [STRATEGY_LABEL[s] for s in run.controllers()]
+    for label in labels:
+        for t in sorted({int(k) for p in plants for k in validation_scores(run, p).get(label, {}).get("scores", {})}):
+            vrows.append([label, t] + [validation_scores(run, p).get(label, {}).get("scores", {}).get(str(t))
+                                       for p in plants])
+        vrows.append([label, "average"] + [validation_scores(run, p).get(label, {}).get("mean") for p in plants])
+    write_csv(d / "validation_plants.csv", ["strategy", "test"] + plants, vrows)
+    figs = _figures(run)
+
+    total_samples = sum(s.samples for s in run.stages.values())
+    train_time = sum(s.wall_time_s for s in run.stages.values())
+    md = [f"# f16rl paper: run {run.run_id}", "",
+          f"Seed {run.seed}, training plant {run.plant}, settings `{run.settings.name}` "
+          f"({run.settings.runs_per_layer} runs per layer, strategies {', '.join(run.settings.strategies)}), "
+          f"validation on {', '.join(plants) or 'no plant'}.",
+          f"Total training samples {total_samples} in {train_time:.1f} s of training "
+          f"({total_samples / train_time / 1e6 if train_time else float('nan'):.2f} M samples/s); "
+          f"this invocation's wall time {run.wall_time_s:.1f} s"
+          + (f" (resumed: {len(run.resumed_stages)} stages loaded from disk)" if run.resumed_stages else "") + ".",
+          "", "## Results against the paper's targets", ""]
+    md += _targets(run, paper, r8, r9)
+    md += ["", "## Table 6: FRL, policy evaluation score and samples", "", _md_table(h6, r6),
+           "", "## Table 7: HRL and HRL+options per layer (mean and std over runs)", "", _md_table(h7, r7),
+           "", f"## Table 8: validation tracking scores (Eq. 10, % of 250 m) on the {run.plant} plant", "",
+           _md_table(h8, r8),
+           "", f"## Table 9: samples, tracking error, sample efficiency (baseline: {base_note})", "",
+           _md_table(h9, r9),
+           "", "## Validation scores by plant (same controllers)", "", _md_table(["strategy", "test"] + plants, vrows),
+           "", "## Wall time and samples/s per stage", "", _md_table(
+               ["stage", "samples", "steps", "wall_time_s", "M samples/s", "M steps/s", "best_score", "converged"],
+               [[s.name, s.samples, s.steps, s.wall_time_s, s.samples_per_s / 1e6,
+                 s.steps / s.wall_time_s / 1e6 if s.wall_time_s else None, s.best_score, str(s.converged)]
+                for s in run.stages.values()]
+               + [[f"validation/{p}", "-", run.validation[p].get("steps"), run.validation[p].get("wall_time_s"),
+                   None, None, None, "-"] for p in plants]),
+           "", "## Why our numbers differ from the paper's", "",
+           "The thesis trained on the Stevens & Lewis F-16 linearised at its trim; we train on the linearisation "
+           "of JSBSim's F-16 at h = 15000 ft, V = 500 ft/s (shared/notes/jsbsim-f16.md). Measured on our model:", ""]
+    md += model_evidence(paper)
+    md += ["- the thesis' episode details (training signal generator, test signals, validation tasks of Fig. 10, "
+           "discount, initial Q) are only partly specified: ours are documented in data/learning_default.toml, "
+           "learning/signals.py and data/validation_tasks.toml, so test-by-test comparisons are indicative only",
+           "- JSBSim validation adds the nonlinear effects the linear model lacks (leading-edge flap switch at "
+           "alpha = 5 deg near the 4.1 deg trim, engine rate limits, table kinks)", "",
+           "## Figures", ""] + [f"![{f}]({f})" for f in figs]
+    md += ["", "Every training episode (replayable on the kernel stepper), every evaluation (event) and every "
+           "validation flight (with its 100 Hz series) is in the run's MCAP log(s): "
+           + ", ".join(sorted(p.name for p in d.glob("*.mcap"))) + "."]
+    path = d / "report.md"
+    _write_text(path, "\n".join(md) + "\n")
+    return path
+
+
+def _targets(run, paper, r8, r9) -> list[str]:
+    out = []
+    ours9 = {r[0]: r for r in r9 if r[1] == "ours"}
+    for s, label in (("hrl", "HRL"), ("hrl_options", "HRL+options")):
+        p = paper["table9"][PAPER_KEY[s]]
+        r = ours9.get(label)
+        if r is None:
+            out.append(f"- {label}: not run or not validated")
+            continue
+        out.append(f"- {label}: average tracking error {r[3]:.2f}, {gap_text(r[3], p['error'])}; samples "
+                   f"{r[2] / 1e6:.3f} M, {gap_text(r[2] / 1e6, p['samples'] / 1e6, higher_is_better=False, unit=' M')}")
+    if "frl25" in run.settings.strategies:
+        st = run.best("frl25", "flat")
+        c = validation_scores(run, run.plant).get("FRL25")
+        if st is not None:
+            terms = sorted(set(c["terminations"].values())) if c else ["not validated"]
+            found = c is not None and terms == ["NONE"]
+            out.append(f"- FRL25 {'found' if found else 'did not find'} a policy that flies every validation task "
+                       f"without leaving the envelope (terminations: {', '.join(terms)}); best evaluation score "
+                       f"{st.best_score:.2f} after {st.samples_to_best} samples, "
+                       f"{gap_text(st.best_score, paper['table6']['FRL25']['score'])}")
+    else:
+        out.append("- FRL25: not run in these settings (the paper's FRL25 is the Table 9 baseline)")
+    return out
+
+
+def _figures(run) -> list[str]:
+    d = run.run_dir
+    names = []
+    for layer, fig in (("q_delta_e", 15), ("gamma_q", 16), ("h_gamma", 17)):
+        by = {s: run.runs(s, layer) for s in ("hrl", "hrl_options")}
+        if any(by.values()):
+            n = f"fig{fig}_curves_{layer}.png"
+            figures.plot_layer_curves(by, d / n, f"Fig. {fig}: {LAYER_LABEL[layer]} learning curves")
+            names.append(n)
+    for s, fig, hfig in (("frl25", 11, 12), ("frl97711", 13, 14)):
+        st = run.best(s, "flat")
+        if st is not None:
+            n = f"fig{fig}_curve_{s}.png"
+            figures.plot_flat_curve(st, d / n, f"Fig. {fig}: {STRATEGY_LABEL[s]} learning process")
+            names.append(n)
+            v = run.config.flat[s]
+            shape = (v["h"].bins, v["q"].bins, v["gamma"].bins)
+            n = f"fig{hfig}_visits_{s}.png"
+            figures.plot_flat_visits(st, shape, d / n, f"Fig. {hfig}: {STRATEGY_LABEL[s]} state and action visits")
+            names.append(n)
+    bottoms = {STRATEGY_LABEL[s]: run.best(s, "q_delta_e") for s in ("hrl", "hrl_options") if run.best(s, "q_delta_e")}
+    if bottoms:
+        q = run.config.discretisation["q"].discretiser()
+        n = "fig6_visits_q_err.png"
+        figures.plot_layer_visits(bottoms, np.asarray(q.values), d / n,
+                                  "Fig. 6: q_err state visits of the best q - delta_e runs", "q_err bin centre [deg/s]")
+        names.append(n)
+    for p in run.validation.values():
+        names += p.get("figures", [])
+    return names

@@ -1,0 +1,152 @@
+"""`f16rl paper` on a tiny configuration: report numbers, resume, MCAP log, CLI errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from f16rl.cli import main
+from f16rl.experiments import paper
+from f16rl.experiments.report import paper_results
+from f16rl.learning.config import LAYERS
+from f16rl.learning.qtable_io import load_qtable
+
+TINY = paper.PaperSettings(runs_per_layer=2, strategies=("frl97711", "hrl"),
+                           max_samples={"frl97711": 24_000, "hrl": 24_000}, validation_plants=("linear",),
+                           validation_tasks=(3,), name="paper-test")
+
+
+def _run(out: Path, settings=TINY, **kw) -> paper.PaperRun:
+    run = paper.prepare_run(out, seed=7, settings=settings)
+    return paper.execute(run, progress=False, **kw)
+
+
+def _csv(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> paper.PaperRun:
+    return _run(tmp_path_factory.mktemp("paper"))
+
+
+def test_stage_seeds_are_named_streams():
+    a = paper.stage_seed(3, "hrl/q_delta_e/run0")
+    assert a == paper.stage_seed(3, "hrl/q_delta_e/run0")
+    assert a != paper.stage_seed(3, "hrl/q_delta_e/run1") != paper.stage_seed(4, "hrl/q_delta_e/run1")
+
+
+def test_protocol_layers_bottom_up_on_best_run(tiny_run):
+    names = [n for n, *_ in paper.training_stages(TINY)]
+    assert names == ["frl97711"] + [f"hrl/{layer}/run{k}" for layer in LAYERS for k in range(2)]
+    assert list(tiny_run.stages) == names
+    for layer in LAYERS:
+        runs = tiny_run.runs("hrl", layer)
+        assert tiny_run.best("hrl", layer).best_score == max(r.best_score for r in runs)
+        assert len({r.seed for r in runs}) == len(runs)
+
+
+def test_report_csvs_hold_the_computed_numbers(tiny_run):
+    d = tiny_run.run_dir
+    for name in ("report.md", "table6.csv", "table7.csv", "table8.csv", "table9.csv", "stages.csv",
+                 "validation_plants.csv", "fig15_curves_q_delta_e.png", "fig13_curve_frl97711.png",
+                 "fig14_visits_frl97711.png", "fig6_visits_q_err.png", "fig18_validation_linear.png"):
+        assert (d / name).stat().st_size > 0, name
+    stages = {r["stage"]: r for r in _csv(d / "stages.csv")}
+    for name, st in tiny_run.stages.items():
+        saved = json.loads((d / "stages" / (name.replace("/", "__") + ".json")).read_text())
+        assert int(stages[name]["samples"]) == saved["samples"] == st.samples
+    t7 = {(r["strategy"], r["layer"]): r for r in _csv(d / "table7.csv")}
+    layer_means = [np.mean([r.samples for r in tiny_run.runs("hrl", layer)]) for layer in LAYERS]
+    assert float(t7[("HRL", "total")]["ours_samples_mean"]) == pytest.approx(sum(layer_means), rel=1e-12)
+    assert float(t7[("HRL", "q - delta_e")]["ours_score_mean"]) == pytest.approx(
+        np.mean([r.best_score for r in tiny_run.runs("hrl", "q_delta_e")]))
+    val = tiny_run.validation["linear"]["controllers"]
+    t8 = [r for r in _csv(d / "table8.csv") if r["source"] == "ours"]
+    assert {r["strategy"] for r in t8} == {"FRL97711", "HRL"}
+    for r in t8:
+        assert float(r["test3"]) == pytest.approx(val[r["strategy"]]["scores"]["3"])
+        assert float(r["average"]) == pytest.approx(val[r["strategy"]]["mean"])
+    # Table 9 efficiency against the paper's FRL25 (ours did not run): (N25/N)*(e25/e)
+    p25 = paper_results()["table9"]["FRL25"]
+    t9 = {r["strategy"]: r for r in _csv(d / "table9.csv") if r["source"] == "ours"}
+    n, e = sum(layer_means), val["HRL"]["mean"]
+    assert float(t9["HRL"]["samples"]) == pytest.approx(n, rel=1e-12)
+    assert float(t9["HRL"]["sample_efficiency"]) == pytest.approx(p25["samples"] / n * p25["error"] / e)
+    md = (d / "report.md").read_text()
+    gap = abs(e - paper_results()["table9"]["HRL"]["error"])
+    assert f"by {gap:.4g}" in md  # the gap is computed, not written by hand
+    assert "A[q, delta_e]" in md
+
+
+def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
+    from f16rl.recording import open_log, replay_episode
+
+    log = open_log(tiny_run.run_dir / "run.mcap")
+    counts = log.counts()
+    for name, st in tiny_run.stages.items():
+        assert counts[(name, "training")] == st.episodes
+    assert sum(v for (s, k), v in counts.items() if k == "validation") == 2  # 2 controllers x task 3
+    evals = [e for e in log.events if e["kind"] == "evaluation"]
+    assert len(evals) == sum(len(st.curve) for st in tiny_run.stages.values())
+    kinds = [i["kind"] for i in log.infos]
+    for kind in ("training", "validation"):
+        n = kinds.index(kind) if kind == "validation" else kinds.index(kind) + 3
+        assert replay_episode(log, n).ok, kind
+    # an upper-layer training episode (three layers logged, top first)
+    n = next(i for i, info in enumerate(log.infos) if info["stage"] == "hrl/h_gamma/run0")
+    r = replay_episode(log, n)
+    assert r.ok and r.context.layers == ("h_gamma", "gamma_q", "q_delta_e")
+
+
+def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run):
+    class Stop(KeyboardInterrupt):
+        pass
+
+    def stop_after_third(name):
+        if name == "hrl/q_delta_e/run1":
+            raise Stop
+
+    run = paper.prepare_run(tmp_path, seed=7, settings=TINY)
+    with pytest.raises(Stop):
+        paper.execute(run, progress=False, on_stage_done=stop_after_third)
+    assert not (run.run_dir / "report.md").exists()
+    resumed = paper.execute(paper.prepare_run(tmp_path, resume=run.run_id), progress=False)
+    assert resumed.resumed_stages == ["frl97711", "hrl/q_delta_e/run0", "hrl/q_delta_e/run1"]
+    assert (run.run_dir / "run.resume1.mcap").exists()
+    for name, st in tiny_run.stages.items():
+        other = resumed.stages[name]
+        assert other.seed == st.seed and other.samples == st.samples and other.best_score == st.best_score
+        a = load_qtable(tiny_run.run_dir / "stages" / (name.replace("/", "__") + ".npz"))
+        b = load_qtable(run.run_dir / "stages" / (name.replace("/", "__") + ".npz"))
+        np.testing.assert_array_equal(a.q, b.q)
+        np.testing.assert_array_equal(a.policy, b.policy)
+    for c in ("HRL", "FRL97711"):
+        assert resumed.validation["linear"]["controllers"][c]["scores"] == \
+            tiny_run.validation["linear"]["controllers"][c]["scores"]
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["paper", "--plant", "moon"], "unknown plant"),
+    (["paper", "--plant", "jsbsim"], "not available"),
+    (["paper", "--resume", "nope"], "no run 'nope'"),
+    (["paper", "--runs", "0"], "--runs"),
+])
+def test_cli_errors_exit_2(tmp_path, capsys, argv, needle):
+    assert main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def test_cli_bad_config_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[training]\nmax_samples = -1\n")
+    assert main(["paper", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "error" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
