@@ -92,10 +92,10 @@ def bench_replay(repeats: int) -> None:
             series = syn.build_series(ctx, xs, us, rec.reference, rec.actions)
             info = dataclasses.replace(info, return_=syn.episode_return(series["reward"]))
         path = tmp / f"{stepper}.mcap"
-        t0 = time.perf_counter()
         with Recorder(path, {}) as r:
+            t0 = time.perf_counter()
             r.episode(info, rec, series)
-        t_write = time.perf_counter() - t0
+            t_write = time.perf_counter() - t0
         log = open_log(path)
         replay_episode(log, 0)  # warm (numba cache load)
         times = []

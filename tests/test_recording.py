@@ -335,3 +335,19 @@ def test_for_run_names_the_folder_by_run_id_and_digests_the_trim_file(tmp_path):
 
     assert log.run["trim_digest"] == "sha256:" + hashlib.sha256(trim.read_bytes()).hexdigest()
     assert log.run["seed"] == "3" and log.infos == []
+
+
+def test_bulk_series_rows_equal_the_writers_own_messages(tmp_path):
+    plant = _plant()
+    e = syn.episode(plant, CTX, "validation", 0, 0, syn.step_reference(300, np.random.default_rng(4)))
+    rows = {}
+    for chunked in (False, True):  # chunked goes through mcap's add_message, row by row
+        path = tmp_path / f"c{chunked}.mcap"
+        with Recorder(path, {}, chunked=chunked) as rec:
+            rec.episode(*e)
+        summary, msgs, _, _ = plain_records(path)
+        series = [(m.log_time, m.publish_time, m.data) for _, c, m in msgs if c.topic.startswith(S.TOPIC_SERIES_PREFIX)]
+        assert summary.statistics.message_count == len(msgs)
+        assert summary.statistics.channel_message_counts[[c.id for _, c, _ in msgs if c.topic.startswith("/series")][0]] == 300
+        rows[chunked] = series
+    assert rows[False] == rows[True] and len(rows[False]) == 300

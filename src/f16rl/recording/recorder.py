@@ -123,6 +123,7 @@ class Recorder:
         self._w = Writer(self._file, chunk_size=chunk_size, compression=compression, use_chunking=chunked,
                          enable_data_crcs=True)
         self._info_prefix: dict[tuple, str] = {}
+        self._chunked = bool(chunked)
         self._w.start(profile=S.PROFILE, library=f"f16rl {package_versions()['f16rl']}")
         self._ch_episode = self._channel(S.TOPIC_EPISODE, S.SCHEMA_EPISODE, S.SCHEMA_ENCODING_JSON,
                                          S.EPISODE_JSON_SCHEMA, S.ENCODING_JSON)
@@ -288,11 +289,39 @@ class Recorder:
             ch = self._channel(topic, S.SCHEMA_SERIES_PREFIX + topic[len(S.TOPIC_SERIES_PREFIX):],
                                S.SCHEMA_ENCODING_ROS1, S.ros1_float64_schema(names), S.ENCODING_ROS1)
             self._series_channels[names] = ch
-        add = self._w.add_message
-        # row k is the state after step k: time (k+1) dt from the episode's start
-        for k, row in enumerate(table):
-            t = t0 + (k + 1) * dt_ns
-            add(ch, t, row.tobytes(), t)
+        # row k is step k, at time k dt from the episode's start (the state the controller saw)
+        times = t0 + np.arange(n, dtype=np.int64) * dt_ns
+        self._add_rows(ch, times, table)
+
+    def _add_rows(self, ch: int, times: np.ndarray, table: np.ndarray) -> None:
+        """One message per row. Unchunked, the records are built with numpy in one block and
+        handed to the writer's own record buffer (so its data CRC and statistics stay right):
+        ~0.1 us per row against ~5 us through ``add_message`` (bench_recording.py)."""
+        w = self._w
+        rb = getattr(w, "_Writer__record_builder", None)
+        st = getattr(w, "_Writer__statistics", None)
+        flush = getattr(w, "_Writer__flush", None)
+        n, k = table.shape
+        if self._chunked or rb is None or st is None or flush is None or n == 0:
+            for t, row in zip(times.tolist(), table):
+                w.add_message(ch, t, row.tobytes(), t)
+            return
+        rec = np.empty(n, dtype=np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"),
+                                           ("log", "<u8"), ("pub", "<u8"), ("row", "<f8", (k,))]))
+        rec["op"] = 0x05  # MCAP Message record
+        rec["len"] = 2 + 4 + 8 + 8 + 8 * k
+        rec["ch"] = ch
+        rec["seq"] = 0
+        rec["log"] = times
+        rec["pub"] = times
+        rec["row"] = table
+        rb.write(rec.tobytes())
+        flush()
+        t_min, t_max = int(times.min()), int(times.max())
+        st.message_start_time = t_min if st.message_count == 0 else min(st.message_start_time, t_min)
+        st.message_end_time = max(st.message_end_time, t_max)
+        st.message_count += n
+        st.channel_message_counts[ch] += n
 
     def event(self, kind: str, data: dict | None = None) -> None:
         """A run event (stage start, dynamics change...) at the current sim time."""
