@@ -154,3 +154,18 @@ def test_a_validation_flight_of_the_controller_is_logged_and_replays_bitwise(tmp
     assert r.ok, r.mismatches
     assert np.array_equal(r.x[1:], flight.x_next) and np.array_equal(r.u, flight.u)
     assert check_policy(log, r) == flight.n_steps
+
+
+@pytest.mark.jsbsim
+def test_jsbsim_episode_replays_bitwise(tmp_path):
+    """JSBSim is deterministic: a logged closed-loop flight is reproduced bit for bit by a fresh plant."""
+    plant = make_plant("jsbsim")
+    ctx = dataclasses.replace(syn.context(MODEL), plant="jsbsim", extra=(), plant_options=())
+    ref = np.concatenate([np.zeros(50), np.full(251, 20.0)])
+    e = syn.episode(plant, ctx, "validation", 0, 0, ref)
+    with Recorder(tmp_path / "j.mcap", {}) as rec:
+        rec.episode(*e)
+    r = replay_episode(open_log(tmp_path / "j.mcap"), 0)  # default factory: make_plant("jsbsim")
+    assert r.ok, r.mismatches
+    assert r.checks["series.h"] and r.checks["series.q"] and r.checks["return"]
+    assert np.any(r.series["q"] != 0.0)  # it did fly
