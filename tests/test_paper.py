@@ -92,11 +92,12 @@ def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
     for name, st in tiny_run.stages.items():
         assert counts[(name, "training")] == st.episodes
     assert sum(v for (s, k), v in counts.items() if k == "validation") == 2  # 2 controllers x task 3
+    assert sum(v for (s, k), v in counts.items() if k == "evaluation") == 4 * len(tiny_run.stages)
     evals = [e for e in log.events if e["kind"] == "evaluation"]
     assert len(evals) == sum(len(st.curve) for st in tiny_run.stages.values())
     kinds = [i["kind"] for i in log.infos]
-    for kind in ("training", "validation"):
-        n = kinds.index(kind) if kind == "validation" else kinds.index(kind) + 3
+    for kind in ("training", "evaluation", "validation"):
+        n = kinds.index(kind) + (3 if kind == "training" else 0)
         assert replay_episode(log, n).ok, kind
     # an upper-layer training episode (three layers logged, top first)
     n = next(i for i, info in enumerate(log.infos) if info["stage"] == "hrl/h_gamma/run0")

@@ -341,7 +341,7 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                 prog.done(f"{name}: finished earlier, loaded")
             else:
                 rec and rec.event("stage_start", {"stage": name})
-                res = paper_validate.validate(run, plant, rec)
+                res = paper_validate.validate(run, plant, rec, model)
                 write_json_atomic(path, res)
                 run.validation[plant] = res
                 rec and rec.event("stage_done", {"stage": name})
@@ -369,36 +369,35 @@ def lower_policies(run: PaperRun, strategy: str, task: str) -> dict[str, np.ndar
 
 
 def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec, prog: Progress, model):
-    from f16rl.experiments.paper_log import StageLogger
-    from f16rl.learning.problem import build_problem
     from f16rl.learning.trainer import train
+    from f16rl.recording.adapters import TrainingLog
 
     seed = stage_seed(run.seed, name)
     lower = lower_policies(run, strategy, task)
     cap = run.settings.cap(strategy, run.config)
-    logger = StageLogger(rec, build_problem(run.config, task, strategy, model, lower), run.config, name, seed) \
-        if rec is not None else None
-    if rec is not None:
-        rec.event("stage_start", {"stage": name, "seed": seed, "max_samples": cap})
+    # one replay message and one flush per evaluation interval: a Ctrl-C still writes the
+    # pending episodes (the recorder's close), only a SIGKILL loses up to one interval
+    log = TrainingLog(rec, task=task, strategy=strategy, config=run.config, seed=seed, model=model,
+                      lower_policies=lower, stage=name, batch_until_evaluation=True) if rec is not None else None
     prog.start(name, cap)
     last = [0]
 
     def on_episode(info):
         prog.update(info.total_samples - last[0])
         last[0] = info.total_samples
-        if logger is not None:
-            logger.episode(info)
+        if log is not None:
+            log.on_episode(info)
 
     def on_evaluation(point):
         prog.score(point.score)
-        if logger is not None:
-            logger.evaluation(point)
+        if log is not None:
+            log.on_evaluation(point)
 
     result = train(task, strategy, run.config, seed=seed, plant=run.plant, lower_policies=lower, model=model,
                    max_samples=cap, on_episode=on_episode, on_evaluation=on_evaluation)
     st = save_stage(run.run_dir, result, name, k)
-    if rec is not None:
-        rec.attach(f"policy/{name}.npz", {"policy": st.best_policy, "visits": st.visits})
+    if log is not None:
+        log.finish(result)
         rec.event("stage_done", {"stage": name, "samples": st.samples, "best_score": st.best_score})
     prog.done(f"{name}: {st.samples} samples ({st.steps} steps) in {st.wall_time_s:.1f} s, "
               f"{st.samples_per_s / 1e6:.2f} M samples/s; best {st.best_score:.2f} at {st.samples_to_best}"

@@ -38,7 +38,7 @@ def selected_tasks(run):
     return tuple(t for t in tasks if t.id in run.settings.validation_tasks)
 
 
-def validate(run, plant_name: str, recorder) -> dict:
+def validate(run, plant_name: str, recorder, model=None) -> dict:
     t0 = time.perf_counter()
     tasks = selected_tasks(run)
     plant = make_plant(plant_name)
@@ -59,7 +59,7 @@ def validate(run, plant_name: str, recorder) -> dict:
                 "terminations": {str(r.task.id): r.termination.name for r in v.results},
                 "mean": v.mean_score, "steps": steps, "wall_time_s": time.perf_counter() - tc,
             }
-            log_validation(recorder, v, f"validation/{plant_name}/{strategy}", label, ctrl, run.seed)
+            log_validation(recorder, v, f"validation/{plant_name}/{strategy}", label, ctrl, run.seed, model)
             for r in v.results:
                 if r.task.id == INTERNALS_TASK:
                     name = f"fig_internals_test{INTERNALS_TASK}_{strategy}_{plant_name}.png"
