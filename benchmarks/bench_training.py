@@ -15,7 +15,7 @@ import numpy as np
 
 from f16rl.learning import kernels as K
 from f16rl.learning.config import default_config
-from f16rl.learning.problem import build_problem
+from f16rl.learning.problem import AgentArrays, build_problem, run_key
 from f16rl.learning.reference_episode import make_agent, run_episode
 from f16rl.learning.trainer import evaluate_policy, greedy_policy
 
@@ -35,26 +35,17 @@ def _model():
         return hand_model(), "hand-built stand-in"
 
 
-def _kernel_run(p, n_episodes, state):
-    Q, V, Vs, N, ts, ta, te = state
-    samples = 0
-    t0 = time.perf_counter()
-    for ep in range(n_episodes):
-        inp = p.episode_inputs(0, ep)
-        acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
-        _, _, ns, *_ = K.train_episode(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges, p.lv_vals,
-                                       p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges, p.fl_nbins,
-                                       p.act_vals, Q, V, Vs, N, p.hyper, ts, ta, te, inp.ref_amps, p.hold_steps,
-                                       p.n_steps, inp.u_explore, inp.u_action, acts)
-        samples += ns
-    return samples / (time.perf_counter() - t0)
-
-
-def _state(p):
-    Q = np.zeros((p.n_states, p.n_actions))
-    return (Q, np.zeros_like(Q), np.zeros(p.n_states), np.zeros(Q.shape, dtype=np.int64),
-            np.zeros(p.trace_capacity, dtype=np.int64), np.zeros(p.trace_capacity, dtype=np.int64),
-            np.zeros(p.trace_capacity))
+def _kernel_run(p, n_episodes, ag, ep0):
+    """n_episodes in one train_batch call (the trainer's loop between evaluations)."""
+    tables, traces = ag.kernel_args()
+    amps = np.zeros(p.n_segments)
+    acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
+    t0 = time.process_time()
+    _, ns, *_ = K.train_batch(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges, p.lv_vals,
+                              p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges, p.fl_nbins, p.act_vals,
+                              *tables, p.hyper, p.tab, *traces, run_key(0), ep0, n_episodes, p.ref_domain,
+                              p.hold_steps, p.n_steps, 0, 0, 1 << 62, 1 << 62, amps, acts)
+    return ns / (time.process_time() - t0)
 
 
 def main() -> None:
@@ -73,21 +64,21 @@ def main() -> None:
         p = build_problem(cfg, task, strat, model, {k: v for k, v in lower.items()
                                                     if task != "flat" and k != task})
         n_ep = max(1, 400_000 // p.n_steps)
-        st = _state(p)
-        _kernel_run(p, 1, st)  # compile / load cache, and warm the tables
+        ag = AgentArrays.new(p)
+        _kernel_run(p, 1, ag, 0)  # compile / load cache, and warm the tables
         agent = make_agent(p)
         kern, py = [], []
         for rep in range(args.repeats):
-            kern.append(_kernel_run(p, n_ep, st))
-            t0 = time.perf_counter()
+            kern.append(_kernel_run(p, n_ep, ag, 1 + rep * n_ep))
+            t0 = time.process_time()
             _, _, ns, _ = run_episode(p, agent, p.episode_inputs(1, rep))
-            py.append(ns / (time.perf_counter() - t0))
+            py.append(ns / (time.process_time() - t0))
         # the whole loop with one evaluation per 12000 samples (what the trainer does)
         t_eval = []
         for _ in range(3):
-            t0 = time.perf_counter()
-            evaluate_policy(p, greedy_policy(st[0]))
-            t_eval.append(time.perf_counter() - t0)
+            t0 = time.process_time()
+            evaluate_policy(p, greedy_policy(ag.Q))
+            t_eval.append(time.process_time() - t0)
         k_med, p_med = statistics.median(kern), statistics.median(py)
         with_eval = 12000 / (12000 / k_med + statistics.median(t_eval))
         print(f"{task:10s} {strat:12s} {k_med:17,.0f} {p_med:17,.0f} {k_med / p_med:6.0f}x {with_eval:12,.0f}")

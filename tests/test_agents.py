@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from f16rl.learning.problem import greedy_policy
-from f16rl.learning.reference import QLambdaAgent, SMDPAgent, schedule
+import pytest
+
+from f16rl.learning.reference import QLambdaAgent, SMDPAgent, schedule, schedule_tables
 
 HYPER = dict(alpha0=1.0, alpha_min=0.05, lambda_alpha=0.01, eps0=0.5, eps_min=0.0, lambda_epsilon=0.02,
              discount=0.95)
@@ -91,7 +93,24 @@ def test_visits_grow_by_eligibility_and_alpha_follows_eq_9():
     agent.update(1, 0, -1.0, 2, 0, False)
     d = HYPER["discount"] * 0.5
     assert agent.V[0][0] == 1.0 + d and agent.V[1][0] == 1.0 and agent.Vs[0] == 1.0 + d
-    assert agent.alpha(0, 0) == max(0.5 ** ((1.0 + d) * 0.01), 0.05)
+    # Eq. 9 kept multiplicatively: one factor per growth of v, equal to the closed form up
+    # to rounding
+    assert agent.alpha(0, 0) == max(1.0 * 0.5 ** (1.0 * 0.01) * 0.5 ** (d * 0.01), 0.05)
+    assert agent.alpha(0, 0) == pytest.approx(max(0.5 ** ((1.0 + d) * 0.01), 0.05), rel=1e-14)
+    assert agent.epsilon(0) == pytest.approx(0.5 * 0.5 ** ((1.0 + d) / 2 * 0.02), rel=1e-14)
+
+
+def test_schedule_tables_follow_the_closed_form_and_flush():
+    agent = QLambdaAgent(2, 5, trace_lambda=0.9, **{**HYPER, "alpha_min": 0.0, "lambda_alpha": 0.5})
+    for _ in range(3000):  # v(0,0) grows by 1 each update: 0.5**(0.5 v) would go subnormal
+        agent.update(0, 0, -1.0, 0, 0, True)
+        a = agent.alpha(0, 0)
+        assert a == 0.0 or a >= 1e-300
+        assert a == 0.0 or a == pytest.approx(0.5 ** (0.5 * agent.V[0][0]), rel=1e-9)
+    assert agent.alpha(0, 0) == 0.0
+    es, fa, fe = schedule_tables(0.01, 0.02, 5, 0.891, 0.01)
+    assert es[0] == 1.0 and es[-1] >= 0.01 > es[-1] * 0.891 and len(es) == len(fa) == len(fe)
+    assert fa[3] == 0.5 ** (es[3] * 0.01) and fe[3] == 0.5 ** ((es[3] / 5) * 0.02)
 
 
 def test_schedule_floor_decay_and_subnormal_flush():

@@ -12,7 +12,7 @@ import pytest
 from f16rl.errors import ConfigError
 from f16rl.learning import kernels as K
 from f16rl.learning.config import default_config
-from f16rl.learning.problem import build_problem, greedy_policy
+from f16rl.learning.problem import AgentArrays, build_problem, greedy_policy, run_key
 from f16rl.learning.reference_episode import make_agent, run_episode
 from f16rl.learning.trainer import train
 from f16rl.model.linear import LinearModel
@@ -50,30 +50,62 @@ def _lower(task, seed=3):
     return {"q_delta_e": {}, "gamma_q": {"q_delta_e": pols["q_delta_e"]}, "h_gamma": pols, "flat": {}}[task]
 
 
+def run_kernel_episode(p, ag, seed, ep):
+    """One kernel episode on AgentArrays ``ag``: (steps, term, samples, amps, actions)."""
+    tables, traces = ag.kernel_args()
+    amps = np.zeros(p.n_segments)
+    acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
+    n, term, ns, *_ = K.train_episode(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges,
+                                      p.lv_vals, p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges,
+                                      p.fl_nbins, p.act_vals, *tables, p.hyper, p.tab, *traces,
+                                      np.uint64(K.episode_key(run_key(seed), ep)), p.ref_domain, p.hold_steps, p.n_steps,
+                                      amps, acts)
+    return n, term, ns, amps, acts
+
+
 @pytest.mark.parametrize("task,strategy", ALL)
 def test_kernel_matches_python_reference_bit_for_bit(task, strategy):
     cfg = default_config()
     p = build_problem(cfg, task, strategy, hand_model(), _lower(task))
     agent = make_agent(p)
-    Q = np.zeros((p.n_states, p.n_actions)); V = np.zeros_like(Q); Vs = np.zeros(p.n_states)
-    N = np.zeros(Q.shape, dtype=np.int64)
-    ts = np.zeros(p.trace_capacity, dtype=np.int64); ta = ts.copy(); te = np.zeros(p.trace_capacity)
-    n_ep = 3 if task in ("q_delta_e", "flat") else 1
+    ag = AgentArrays.new(p)
+    n_ep = 2 if task == "h_gamma" else 3
     for ep in range(n_ep):
         inp = p.episode_inputs(11, ep)
-        acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
-        n, term, ns, *_ = K.train_episode(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges,
-                                          p.lv_vals, p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges,
-                                          p.fl_nbins, p.act_vals, Q, V, Vs, N, p.hyper, ts, ta, te, inp.ref_amps,
-                                          p.hold_steps, p.n_steps, inp.u_explore, inp.u_action, acts)
+        n, term, ns, amps, acts = run_kernel_episode(p, ag, 11, ep)
+        np.testing.assert_array_equal(amps, inp.ref_amps)  # in-kernel stream == numpy mirror
         rn, rterm, rns, racts = run_episode(p, agent, inp)
         assert (n, term, ns) == (rn, rterm, rns)
         np.testing.assert_array_equal(acts[:, :n], np.array(racts, dtype=np.uint8)[:, :n])
     rQ, rV, rVs, rN = agent.arrays()
-    assert np.count_nonzero(Q) > 5  # the run did learn something
-    assert np.array_equal(Q, rQ) and np.array_equal(V, rV) and np.array_equal(Vs, rVs) and np.array_equal(N, rN)
+    rA, rE = agent.schedule_arrays()
+    assert np.count_nonzero(ag.Q) > 5  # the run did learn something
+    assert np.array_equal(ag.Q, rQ) and np.array_equal(ag.V, rV) and np.array_equal(ag.Vs, rVs)
+    assert np.array_equal(ag.N, rN) and np.array_equal(ag.A, rA) and np.array_equal(ag.E, rE)
+    assert ag.A.min() < p.hyper[K.HY_ALPHA0]  # the schedules moved
     if p.options:
         assert ns < n  # options hold actions over several steps
+
+
+def test_episode_inputs_are_uniform_and_independent_per_episode():
+    p = build_problem(default_config(), "q_delta_e", "hrl", hand_model())
+    a, b = p.episode_inputs(1, 0), p.episode_inputs(1, 1)
+    u = np.concatenate([a.u_explore, a.u_action, b.u_explore])
+    assert 0.0 <= u.min() and u.max() < 1.0 and abs(u.mean() - 0.5) < 0.01
+    assert abs(np.corrcoef(a.u_explore, b.u_explore)[0, 1]) < 0.05
+    assert abs(np.corrcoef(a.u_explore, a.u_action)[0, 1]) < 0.05
+    assert not np.array_equal(p.episode_inputs(2, 0).u_explore, a.u_explore)
+    assert np.all(np.abs(a.ref_amps) <= p.ref_domain) and a.ref_amps.size == p.n_segments
+
+
+def test_batched_and_per_episode_training_agree():
+    m = hand_model()
+    a = train("q_delta_e", "hrl", seed=4, model=m, max_samples=24000)
+    eps = []
+    b = train("q_delta_e", "hrl", seed=4, model=m, max_samples=24000, on_episode=eps.append)
+    assert np.array_equal(a.final_q, b.final_q) and a.curve == b.curve and len(eps) == a.episodes
+    inp = build_problem(default_config(), "q_delta_e", "hrl", m).episode_inputs(4, 3)
+    np.testing.assert_array_equal(eps[3].ref_amps, inp.ref_amps)
 
 
 def test_same_seed_same_result_and_other_seed_differs():

@@ -10,8 +10,17 @@ operations in the same order) reproduce the Q-tables bit for bit.
 Levels (lowest first): 0 = q-delta_e (observes q_err, commands delta_e), 1 = gamma-q
 (gamma_err -> q_ref), 2 = h-gamma (h_err -> gamma_ref). ``kind`` 0..2 trains that level
 with the levels below it frozen; ``kind`` 3 is the flat task (state h_err, q, gamma;
-action delta_e). Random numbers come in as per-episode arrays (drawn in Python from the
-run's SeedSequence), so an episode is replayable from its seed alone.
+action delta_e). Random numbers are drawn inside the kernel from a counter-based
+splitmix64 stream keyed per episode (:func:`episode_key`), so an episode is replayable from
+(run key, episode) alone and no per-episode arrays cross the Python boundary;
+:meth:`f16rl.learning.problem.Problem.episode_inputs` draws the same numbers with numpy.
+
+Eq. 9 schedules are kept as multiplicative tables: ``A[s,a] = alpha0 * prod 0.5**(e*lam)``
+over the eligibilities ``e`` that ``v(s,a)`` grew by, ``E[s]`` likewise for epsilon
+(``v(s)`` grows by ``e / n_actions``), each flushed to 0 below 1e-300 and floored when
+read. The factor of a trace of age k is looked up in ``tab`` (an eligibility of age k is
+always ``(discount*lambda)**k`` computed by repeated multiplication), so the hot loop has
+no ``pow``.
 
 Options (``options=True``): every level holds its action until one of its terminations:
 beta_S (its discrete state differs from the one the option started in), beta_T (held for
@@ -43,12 +52,18 @@ N_PLANT_PAR = 11
 HY_ALPHA0, HY_ALPHA_MIN, HY_LAM_ALPHA, HY_EPS0, HY_EPS_MIN, HY_LAM_EPS = 0, 1, 2, 3, 4, 5
 HY_DISCOUNT, HY_TRACE_LAMBDA, HY_TRACE_CUT, HY_BOUND, HY_MAX_STEPS, HY_MAX_ERR = 6, 7, 8, 9, 10, 11
 N_HYPER = 12
+#: schedule table rows (see reference.schedule_tables): eligibility of age k, alpha and
+#: epsilon factors of an update by that eligibility
+TAB_E, TAB_ALPHA, TAB_EPS = 0, 1, 2
 #: level -> observed variable (its error is command - this) and commanded variable (beta_B)
 LEVEL_VAR_IN = np.array([_Q, _GAMMA, _H], dtype=np.int64)
 LEVEL_VAR_OUT = np.array([_DELTA_E, _Q, _GAMMA], dtype=np.int64)
 MAX_BINS = 256
 
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
+#: hot-loop helpers are inlined in numba's IR: as separate LLVM functions the calls, each
+#: passing a dozen array structs, cost more than the work (measured 1.6x on the kernel)
+_jit_inline = nb.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 
 @_jit
@@ -65,7 +80,7 @@ def bin_index(x, edges, n_edges):
     return lo
 
 
-@_jit
+@_jit_inline
 def plant_step(x, xn, phi, gam, u0, u1):
     """xn = Phi x + Gam u, summed in index order (bit-identical to the Python reference)."""
     for i in range(9):
@@ -77,7 +92,7 @@ def plant_step(x, xn, phi, gam, u0, u1):
         xn[i] = acc
 
 
-@_jit
+@_jit_inline
 def envelope(x, pp):
     """Termination code (plants.base.Termination) of deviation state x, in the order and
     with the load factor of plants.linear.termination_of (trim gamma = 0)."""
@@ -90,9 +105,13 @@ def envelope(x, pp):
     if not (pp[PP_ALPHA_MIN] <= alpha <= pp[PP_ALPHA_MAX]):
         return 1
     v = pp[PP_V_TRIM] + x[_V]
-    nz = math.cos(x[_GAMMA] * _DEG2RAD) + v * x[_GAMMA_DOT] * _DEG2RAD / _G0
-    if not (pp[PP_NZ_MIN] <= nz <= pp[PP_NZ_MAX]):
-        return 2
+    w = v * x[_GAMMA_DOT] * _DEG2RAD / _G0
+    # nz = cos(gamma) + w with cos in [-1, 1]; rounded addition is monotone, so when both
+    # w - 1 and w + 1 are inside, nz is too and the cos (the costliest op here) is skipped
+    if not (pp[PP_NZ_MIN] <= w - 1.0 and w + 1.0 <= pp[PP_NZ_MAX]):
+        nz = math.cos(x[_GAMMA] * _DEG2RAD) + w
+        if not (pp[PP_NZ_MIN] <= nz <= pp[PP_NZ_MAX]):
+            return 2
     if not (pp[PP_V_MIN] <= v <= pp[PP_V_MAX]):
         return 3
     return 0
@@ -100,7 +119,8 @@ def envelope(x, pp):
 
 @_jit
 def schedule(base, floor, visits, lam):
-    """Eq. 9: base * 0.5**(visits*lam), flushed to 0 before it goes subnormal, floored."""
+    """Eq. 9 in closed form: base * 0.5**(visits*lam), flushed to 0 before it goes
+    subnormal, floored (statistics and tests; the kernels use the tables)."""
     e = visits * lam
     val = 0.0
     if e < _FLUSH_EXPONENT:
@@ -112,7 +132,39 @@ def schedule(base, floor, visits, lam):
     return val
 
 
+# --- counter-based random stream (splitmix64): u_i = mix(key + (i+1) * golden) ----------
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_GOLDEN_EP = np.uint64(0xD1B54A32D192ED03)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S11, _S27, _S30, _S31 = np.uint64(11), np.uint64(27), np.uint64(30), np.uint64(31)
+_ONE = np.uint64(1)
+_TWO_M53 = 2.0 ** -53
+#: counter offset of the reference amplitudes (decisions use counters 0 .. 2*n_steps+1)
+AMP_COUNTER = 1 << 40
+
+
 @_jit
+def mix64(z):
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@_jit
+def episode_key(base_key, episode):
+    # np.uint64(): a key that arrives as a Python int is typed int64, and int64 + uint64
+    # would be float arithmetic in numba
+    return mix64(np.uint64(base_key) + (np.uint64(episode) + _ONE) * _GOLDEN_EP)
+
+
+@_jit
+def uniform(key, i):
+    """i-th uniform [0, 1) double of stream ``key`` (53 random bits)."""
+    return np.float64(mix64(np.uint64(key) + (np.uint64(i) + _ONE) * _GOLDEN) >> _S11) * _TWO_M53
+
+
+@_jit_inline
 def argmax_first(Q, s, n_a):
     best = 0
     bv = Q[s, 0]
@@ -123,24 +175,26 @@ def argmax_first(Q, s, n_a):
     return best
 
 
-@_jit
-def select_action(Q, Vs, s, n_a, hy, ue, ua):
-    """epsilon-greedy with Eq. 9 epsilon on v(s) = mean visits; returns (action, explored)."""
-    eps = schedule(hy[HY_EPS0], hy[HY_EPS_MIN], Vs[s] / n_a, hy[HY_LAM_EPS])
-    if ue < eps:
-        a = int(ua * n_a)
+@_jit_inline
+def select_action(E, s, n_a, eps_min, greedy, key, d):
+    """epsilon-greedy on decision ``d`` with the tabled Eq. 9 epsilon of state s;
+    ``greedy`` = argmax_first(Q, s). Returns (action, explored)."""
+    eps = E[s]
+    if eps < eps_min:
+        eps = eps_min
+    if uniform(key, 2 * d) < eps:
+        a = int(uniform(key, 2 * d + 1) * n_a)
         if a >= n_a:
             a = n_a - 1
         return a, True
-    return argmax_first(Q, s, n_a), False
+    return greedy, False
 
 
-@_jit
-def qlambda_update(Q, V, Vs, N, s, a, r, s2, a2, terminal, hy, ts, ta, te, n_tr):
-    """Watkins Q(lambda), replacing traces in a bounded buffer (oldest first). Returns
-    (new live count, td error)."""
+@_jit_inline
+def qlambda_update(Q, V, Vs, N, A, E, tab, s, a, r, s2, a2, a_star, terminal, hy, ts, ta, te, tk, n_tr):
+    """Watkins Q(lambda), replacing traces in a bounded buffer (oldest first); ``a_star`` =
+    argmax_first(Q, s2) before this update. Returns (new live count, td error)."""
     n_a = Q.shape[1]
-    a_star = argmax_first(Q, s2, n_a)
     if Q[s2, a2] == Q[s2, a_star]:
         a_star = a2
     target = r
@@ -154,6 +208,7 @@ def qlambda_update(Q, V, Vs, N, s, a, r, s2, a2, terminal, hy, ts, ta, te, n_tr)
             ts[w] = ts[i]
             ta[w] = ta[i]
             te[w] = te[i]
+            tk[w] = tk[i]
             w += 1
     n_tr = w
     cap = ts.shape[0]
@@ -162,50 +217,84 @@ def qlambda_update(Q, V, Vs, N, s, a, r, s2, a2, terminal, hy, ts, ta, te, n_tr)
             ts[i - 1] = ts[i]
             ta[i - 1] = ta[i]
             te[i - 1] = te[i]
+            tk[i - 1] = tk[i]
         n_tr -= 1
     ts[n_tr] = s
     ta[n_tr] = a
     te[n_tr] = 1.0
+    tk[n_tr] = 0
     n_tr += 1
     N[s, a] += 1
     decay = 0.0
     if a2 == a_star and not terminal:
         decay = hy[HY_DISCOUNT] * hy[HY_TRACE_LAMBDA]
     cut = hy[HY_TRACE_CUT]
+    a_floor = hy[HY_ALPHA_MIN]
+    n_tab = tab.shape[1]
     w = 0
     for i in range(n_tr):
         si = ts[i]
         ai = ta[i]
         ei = te[i]
-        alpha = schedule(hy[HY_ALPHA0], hy[HY_ALPHA_MIN], V[si, ai], hy[HY_LAM_ALPHA])
+        ki = tk[i]
+        av = A[si, ai]
+        alpha = av
+        if alpha < a_floor:
+            alpha = a_floor
         Q[si, ai] += alpha * delta * ei
         V[si, ai] += ei
         Vs[si] += ei
+        if ki < n_tab:
+            fa = tab[TAB_ALPHA, ki]
+            fe = tab[TAB_EPS, ki]
+        else:  # a trace older than the table (decay ~ 1): the factors in closed form
+            fa = 0.5 ** (ei * hy[HY_LAM_ALPHA])
+            fe = 0.5 ** ((ei / n_a) * hy[HY_LAM_EPS])
+        av *= fa
+        if av < 1e-300:
+            av = 0.0
+        A[si, ai] = av
+        ev = E[si] * fe
+        if ev < 1e-300:
+            ev = 0.0
+        E[si] = ev
         ne = ei * decay
         if ne >= cut:
             ts[w] = si
             ta[w] = ai
             te[w] = ne
+            tk[w] = ki + 1
             w += 1
     return w, delta
 
 
-@_jit
-def smdp_update(Q, V, Vs, N, s, o, ret, disc_tau, s2, terminal, hy):
-    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces."""
+@_jit_inline
+def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy):
+    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1)."""
     target = ret
     if not terminal:
         target = ret + disc_tau * Q[s2, argmax_first(Q, s2, Q.shape[1])]
     delta = target - Q[s, o]
-    alpha = schedule(hy[HY_ALPHA0], hy[HY_ALPHA_MIN], V[s, o], hy[HY_LAM_ALPHA])
+    av = A[s, o]
+    alpha = av
+    if alpha < hy[HY_ALPHA_MIN]:
+        alpha = hy[HY_ALPHA_MIN]
     Q[s, o] += alpha * delta
     V[s, o] += 1.0
     Vs[s] += 1.0
     N[s, o] += 1
+    av *= tab[TAB_ALPHA, 0]
+    if av < 1e-300:
+        av = 0.0
+    A[s, o] = av
+    ev = E[s] * tab[TAB_EPS, 0]
+    if ev < 1e-300:
+        ev = 0.0
+    E[s] = ev
     return delta
 
 
-@_jit
+@_jit_inline
 def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                  options, hold, out_actions, t):
     """Run frozen levels top-1 .. 0 from command ``cmd``; return the elevator command.
@@ -232,7 +321,7 @@ def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv
     return cmd
 
 
-@_jit
+@_jit_inline
 def observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
     """Learner state index and tracking error for reference ``ref``."""
     if kind == 3:
@@ -247,19 +336,23 @@ def observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
 
 @_jit
 def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                  fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, hy, ts, ta, te,
-                  ref_amps, hold_steps, n_steps, u_explore, u_action, out_actions):
-    """One training episode from trim. Returns (steps, termination, samples, explorations,
-    return, sum |td error|)."""
+                  fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
+                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions):
+    """One training episode from trim, random stream ``key``; writes the reference
+    amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
+    samples, explorations, return, sum |td error|)."""
     n_a = Q.shape[1]
+    eps_min = hy[HY_EPS_MIN]
+    for j in range(n_steps // hold_steps + 1):
+        out_amps[j] = ref_domain * (2.0 * uniform(key, AMP_COUNTER + j) - 1.0)
     top = 0 if kind == 3 else kind
     out_row = 0 if kind == 3 else kind
     x = np.zeros(9)
     xn = np.zeros(9)
     hold = np.zeros((3, 4), dtype=np.int64)
-    s, err = observe(kind, ref_amps[0], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
-    d = 0  # decisions taken (index into the random arrays)
-    a, expl = select_action(Q, Vs, s, n_a, hy, u_explore[d], u_action[d])
+    s, err = observe(kind, out_amps[0], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+    d = 0  # decisions taken (counter of the random stream)
+    a, expl = select_action(E, s, n_a, eps_min, argmax_first(Q, s, n_a), key, d)
     d += 1
     n_expl = 1 if expl else 0
     n_tr = 0
@@ -273,6 +366,7 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     disc_k = 1.0
     k = 0
     max_steps = int(hy[HY_MAX_STEPS])
+    vh_gain = pp[PP_VH_GAIN]
     steps = 0
     for t in range(n_steps):
         out_actions[out_row, t] = a
@@ -281,11 +375,11 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
         if kind != 3:
             de_cmd = drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                                   options, hold, out_actions, t)
-        plant_step(x, xn, phi, gam, -pp[PP_VH_GAIN] * x[_V], de_cmd)
+        plant_step(x, xn, phi, gam, -vh_gain * x[_V], de_cmd)
         for i in range(9):
             x[i] = xn[i]
         steps = t + 1
-        ref = ref_amps[steps // hold_steps]
+        ref = out_amps[steps // hold_steps]
         s2, err = observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
         r = -abs(err)
         term = envelope(x, pp)
@@ -294,9 +388,12 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             r = -hy[HY_MAX_ERR]  # a diverged state scores the domain edge, never NaN
         ret += r
         if not options:
-            a2, expl = select_action(Q, Vs, s2, n_a, hy, u_explore[d], u_action[d])
+            # one greedy search of s' serves both the selection and Watkins' a*
+            g2 = argmax_first(Q, s2, n_a)
+            a2, expl = select_action(E, s2, n_a, eps_min, g2, key, d)
             d += 1
-            n_tr, delta = qlambda_update(Q, V, Vs, N, s, a, r, s2, a2, terminal, hy, ts, ta, te, n_tr)
+            n_tr, delta = qlambda_update(Q, V, Vs, N, A, E, tab, s, a, r, s2, a2, g2, terminal, hy,
+                                         ts, ta, te, tk, n_tr)
             td_abs += abs(delta)
             n_samples += 1
             if terminal:
@@ -313,12 +410,12 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             ended = (terminal or steps == n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
                      or abs(lv_var - act_vals[a]) <= hy[HY_BOUND])
             if ended:
-                delta = smdp_update(Q, V, Vs, N, s0, a, opt_ret, disc_k, s2, terminal, hy)
+                delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy)
                 td_abs += abs(delta)
                 n_samples += 1
                 if terminal or steps == n_steps:
                     break
-                a, expl = select_action(Q, Vs, s2, n_a, hy, u_explore[d], u_action[d])
+                a, expl = select_action(E, s2, n_a, eps_min, argmax_first(Q, s2, n_a), key, d)
                 d += 1
                 if expl:
                     n_expl += 1
@@ -327,6 +424,43 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
                 disc_k = 1.0
                 k = 0
     return steps, term, n_samples, n_expl, ret, td_abs
+
+
+@_jit
+def train_batch(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
+                base_key, ep0, max_episodes, ref_domain, hold_steps, n_steps, samples0, last_eval,
+                eval_every, cap, out_amps, out_actions):
+    """Episodes ep0, ep0+1, ... (stream episode_key(base_key, ep)) until an evaluation is due
+    (``samples - last_eval >= eval_every``), the cap is reached or ``max_episodes`` ran: the
+    trainer's loop between evaluations without Python per episode. out_amps/out_actions
+    hold the last episode. Returns (episodes, samples, steps, explorations, decisions,
+    sum |td|, last steps, last termination, last samples, last return)."""
+    ep = 0
+    samples = samples0
+    steps_sum = 0
+    n_expl = 0
+    n_dec = 0
+    td_sum = 0.0
+    n = 0
+    term = 0
+    ns = 0
+    ret = 0.0
+    while ep < max_episodes:
+        key = episode_key(base_key, ep0 + ep)
+        n, term, ns, ne, ret, td = train_episode(
+            kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+            fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
+            key, ref_domain, hold_steps, n_steps, out_amps, out_actions)
+        ep += 1
+        samples += ns
+        steps_sum += n
+        n_expl += ne
+        n_dec += ns if not options else max(ns, 1)
+        td_sum += td
+        if samples - last_eval >= eval_every or samples >= cap:
+            break
+    return ep, samples - samples0, steps_sum, n_expl, n_dec, td_sum, n, term, ns, ret
 
 
 @_jit

@@ -2,9 +2,12 @@
 the plain-Python reference run from (discretisers, frozen lower policies, hyper-parameters,
 plant matrices), plus the per-episode random inputs drawn from the run's seed.
 
-Random streams: episode ``k`` of a run with seed ``seed`` draws from
-``SeedSequence(seed, spawn_key=(STREAM_EPISODES, k))`` (= ``SeedSequence(seed).spawn(1)[0]
-.spawn(k + 1)[k]``), so any single episode can be regenerated from (seed, k).
+Random streams: a run with seed ``seed`` has the 64-bit key
+``SeedSequence(seed, spawn_key=(STREAM_EPISODES,)).generate_state(1, uint64)``; episode
+``k`` draws from the counter-based splitmix64 stream ``kernels.episode_key(key, k)``
+(decision d: u_explore = u(2d), u_action = u(2d+1); reference segment j: u(AMP_COUNTER+j)).
+The kernels draw these numbers in place; :meth:`Problem.episode_inputs` draws the same
+ones with numpy, so any single episode can be regenerated from (seed, k).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from f16rl.learning import kernels as K
 from f16rl.learning import signals
 from f16rl.learning.config import LAYERS, LearningConfig, check_task_strategy
 from f16rl.learning.discretise import Discretiser
+from f16rl.learning.reference import schedule_tables
 from f16rl.model import states
 from f16rl.model.linear import LinearModel
 from f16rl.plants.base import Limits
@@ -65,6 +69,12 @@ class Problem:
     n_steps: int
     hold_steps: int
     trace_capacity: int
+    tab: np.ndarray  # (3, ages) Eq. 9 schedule factors, rows kernels.TAB_*
+
+    @property
+    def n_segments(self) -> int:
+        """Training reference amplitudes per episode."""
+        return self.n_steps // self.hold_steps + 1
 
     @property
     def n_levels(self) -> int:
@@ -72,11 +82,35 @@ class Problem:
         return 1 if self.kind == 3 else self.kind + 1
 
     def episode_inputs(self, seed: int, episode: int) -> EpisodeInputs:
-        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(STREAM_EPISODES, episode))))
-        amps = signals.training_amplitudes(rng, self.ref_domain, self.n_steps, self.hold_steps)
-        ue = rng.random(self.n_steps + 1)
-        ua = rng.random(self.n_steps + 1)
-        return EpisodeInputs(seed, episode, amps, ue, ua)
+        """The random numbers the kernels draw in episode ``episode`` of run ``seed``."""
+        key = _episode_key_np(run_key(seed), episode)
+        u = _uniforms_np(key, np.arange(2 * (self.n_steps + 1), dtype=np.uint64))
+        amps = self.ref_domain * (2.0 * _uniforms_np(key, K.AMP_COUNTER + np.arange(self.n_segments, dtype=np.uint64))
+                                  - 1.0)
+        return EpisodeInputs(seed, episode, amps, u[0::2].copy(), u[1::2].copy())
+
+
+def run_key(seed: int) -> np.uint64:
+    """The run's 64-bit stream key (from its SeedSequence)."""
+    return np.random.SeedSequence(int(seed), spawn_key=(STREAM_EPISODES,)).generate_state(1, np.uint64)[0]
+
+
+def _mix64_np(z: np.ndarray) -> np.ndarray:
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def _episode_key_np(base: np.uint64, episode: int) -> np.uint64:
+    z = np.array([base], dtype=np.uint64) + (np.array([episode], dtype=np.uint64) + np.uint64(1)) * np.uint64(
+        0xD1B54A32D192ED03)
+    return _mix64_np(z)[0]
+
+
+def _uniforms_np(key: np.uint64, counters: np.ndarray) -> np.ndarray:
+    """kernels.uniform(key, i) for every i in ``counters`` (uint64 arithmetic wraps)."""
+    z = _mix64_np(np.uint64(key) + (counters + np.uint64(1)) * np.uint64(0x9E3779B97F4A7C15))
+    return (z >> np.uint64(11)).astype(np.float64) * 2.0 ** -53
 
 
 def _plant_par(model: LinearModel, limits: Limits) -> np.ndarray:
@@ -167,6 +201,9 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
     hy[K.HY_MAX_ERR] = ref_domain
     lv_bound = np.where(lv_bound > 0.0, lv_bound, -1.0)
 
+    tab = np.array(schedule_tables(agent.lambda_alpha, agent.lambda_epsilon, action_d.n_bins,
+                                   hy[K.HY_DISCOUNT] * hy[K.HY_TRACE_LAMBDA], config.training.trace_cut),
+                   dtype=np.float64)
     task_cfg = config.tasks[task]
     n_steps = int(round(task_cfg.episode_s / states.DT_S))
     return Problem(
@@ -174,8 +211,39 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
         lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges, fl_nbins,
         np.array(action_d.values, dtype=np.float64), hy, n_states, action_d.n_bins, state_d, action_d,
         float(ref_domain), task_cfg.timescale_s, n_steps, signals.hold_steps(task_cfg.timescale_s),
-        config.training.trace_capacity,
+        config.training.trace_capacity, tab,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class AgentArrays:
+    """A learner's mutable tables, as the kernels take them: Q, visits v(s,a) and the sum
+    over actions, update counts, the Eq. 9 alpha/epsilon tables (before their floors) and
+    the trace buffer (state, action, eligibility, age)."""
+
+    Q: np.ndarray
+    V: np.ndarray
+    Vs: np.ndarray
+    N: np.ndarray
+    A: np.ndarray
+    E: np.ndarray
+    ts: np.ndarray
+    ta: np.ndarray
+    te: np.ndarray
+    tk: np.ndarray
+
+    @classmethod
+    def new(cls, p: Problem) -> AgentArrays:
+        shape = (p.n_states, p.n_actions)
+        cap = p.trace_capacity
+        return cls(np.zeros(shape), np.zeros(shape), np.zeros(p.n_states), np.zeros(shape, dtype=np.int64),
+                   np.full(shape, p.hyper[K.HY_ALPHA0]), np.full(p.n_states, p.hyper[K.HY_EPS0]),
+                   np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros(cap),
+                   np.zeros(cap, dtype=np.int64))
+
+    def kernel_args(self) -> tuple:
+        """(Q, V, Vs, N, A, E) and (ts, ta, te, tk) around the hyper/table arguments."""
+        return (self.Q, self.V, self.Vs, self.N, self.A, self.E), (self.ts, self.ta, self.te, self.tk)
 
 
 def greedy_policy(Q: np.ndarray) -> np.ndarray:

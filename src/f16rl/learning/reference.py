@@ -7,6 +7,13 @@ rules and the yardstick of the kernels' speed; nothing trains with it.
   buffer (oldest first, dropped below ``trace_cut``, cut after an exploratory action),
   Eq. 9 visit-dependent alpha and epsilon with ``v(s,a) += e``.
 * :class:`SMDPAgent`: Q-learning over options (Eq. 5), no traces.
+
+Eq. 9 is kept multiplicatively: ``A[s][a]`` starts at alpha0 and is multiplied by
+``0.5**(e*lambda_alpha)`` whenever ``v(s,a)`` grows by ``e`` (``E[s]`` by
+``0.5**((e/n_actions)*lambda_epsilon)``), flushed to 0 below 1e-300, floored when read.
+That equals ``alpha0 * 0.5**(v*lambda_alpha)`` up to rounding and needs no ``pow`` per
+update: the factors of the eligibilities a trace can have (1, d, d*d, ... with
+d = discount*lambda, down to the cut) come from :func:`schedule_tables`.
 """
 
 from __future__ import annotations
@@ -18,6 +25,27 @@ import numpy as np
 FLUSH_EXPONENT = 1000.0
 _DEG2RAD = math.pi / 180.0
 _G0 = 9.80665
+
+
+#: longest schedule table; older traces (decay close to 1) use the closed form
+MAX_TABLE = 1024
+FLUSH = 1e-300
+
+
+def schedule_tables(lambda_alpha: float, lambda_epsilon: float, n_actions: int, decay: float,
+                    trace_cut: float) -> tuple[list[float], list[float], list[float]]:
+    """(eligibility, alpha factor, epsilon factor) for trace ages 0, 1, ...: the age-k
+    eligibility is ``decay`` multiplied k times onto 1.0 (what a kept trace holds); the
+    table ends at the first age a trace never reaches (below ``trace_cut``)."""
+    es = [1.0]
+    while len(es) < MAX_TABLE:
+        ne = es[-1] * decay
+        if not ne >= trace_cut:
+            break
+        es.append(ne)
+    fa = [0.5 ** (e * lambda_alpha) for e in es]
+    fe = [0.5 ** ((e / n_actions) * lambda_epsilon) for e in es]
+    return es, fa, fe
 
 
 def schedule(base: float, floor: float, visits: float, lam: float) -> float:
@@ -42,6 +70,23 @@ class _TabularAgent:
         self.alpha0, self.alpha_min, self.lambda_alpha = alpha0, alpha_min, lambda_alpha
         self.eps0, self.eps_min, self.lambda_epsilon = eps0, eps_min, lambda_epsilon
         self.discount = discount
+        self.A = [[alpha0] * n_actions for _ in range(n_states)]  # Eq. 9 alpha before the floor
+        self.E = [eps0] * n_states  # Eq. 9 epsilon before the floor
+        self._set_tables(0.0, 1.0)  # SMDP: every update has e = 1 (age 0 only)
+
+    def _set_tables(self, decay: float, trace_cut: float) -> None:
+        _, self.fa, self.fe = schedule_tables(self.lambda_alpha, self.lambda_epsilon, self.n_actions, decay, trace_cut)
+
+    def _grow(self, s: int, a: int, e: float, k: int) -> None:
+        """v(s,a) and v(s) grew by eligibility e of trace age k: update the tables."""
+        if k < len(self.fa):
+            fa, fe = self.fa[k], self.fe[k]
+        else:
+            fa, fe = 0.5 ** (e * self.lambda_alpha), 0.5 ** ((e / self.n_actions) * self.lambda_epsilon)
+        av = self.A[s][a] * fa
+        self.A[s][a] = 0.0 if av < FLUSH else av
+        ev = self.E[s] * fe
+        self.E[s] = 0.0 if ev < FLUSH else ev
 
     def greedy(self, s: int) -> int:
         row = self.Q[s]
@@ -53,16 +98,27 @@ class _TabularAgent:
 
     def select(self, s: int, u_explore: float, u_action: float) -> tuple[int, bool]:
         """epsilon-greedy with epsilon from v(s) = mean visits over actions."""
-        eps = schedule(self.eps0, self.eps_min, self.Vs[s] / self.n_actions, self.lambda_epsilon)
+        eps = self.E[s]
+        if eps < self.eps_min:
+            eps = self.eps_min
         if u_explore < eps:
             return min(int(u_action * self.n_actions), self.n_actions - 1), True
         return self.greedy(s), False
 
     def alpha(self, s: int, a: int) -> float:
-        return schedule(self.alpha0, self.alpha_min, self.V[s][a], self.lambda_alpha)
+        av = self.A[s][a]
+        return self.alpha_min if av < self.alpha_min else av
+
+    def epsilon(self, s: int) -> float:
+        ev = self.E[s]
+        return self.eps_min if ev < self.eps_min else ev
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return np.array(self.Q), np.array(self.V), np.array(self.Vs), np.array(self.N, dtype=np.int64)
+
+    def schedule_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, E): the alpha and epsilon tables before their floors."""
+        return np.array(self.A), np.array(self.E)
 
 
 class QLambdaAgent(_TabularAgent):
@@ -70,7 +126,8 @@ class QLambdaAgent(_TabularAgent):
                  trace_capacity: int = 64, **kw):
         super().__init__(n_states, n_actions, **kw)
         self.trace_lambda, self.trace_cut, self.trace_capacity = trace_lambda, trace_cut, trace_capacity
-        self.traces: list[list] = []  # [state, action, eligibility], oldest first
+        self.traces: list[list] = []  # [state, action, eligibility, age], oldest first
+        self._set_tables(self.discount * trace_lambda, trace_cut)
 
     def reset_traces(self) -> None:
         self.traces = []
@@ -86,18 +143,19 @@ class QLambdaAgent(_TabularAgent):
         tr = [t for t in self.traces if t[0] != s]  # replacing: e(s, .) <- 0, e(s, a) <- 1
         if len(tr) == self.trace_capacity:
             tr.pop(0)
-        tr.append([s, a, 1.0])
+        tr.append([s, a, 1.0, 0])
         self.N[s][a] += 1
         decay = self.discount * self.trace_lambda if (a2 == a_star and not terminal) else 0.0
         kept = []
-        for si, ai, ei in tr:
+        for si, ai, ei, ki in tr:
             alpha = self.alpha(si, ai)
             Q[si][ai] += alpha * delta * ei
             self.V[si][ai] += ei
             self.Vs[si] += ei
+            self._grow(si, ai, ei, ki)
             ne = ei * decay
             if ne >= self.trace_cut:
-                kept.append([si, ai, ne])
+                kept.append([si, ai, ne, ki + 1])
         self.traces = kept
         return delta
 
@@ -112,4 +170,5 @@ class SMDPAgent(_TabularAgent):
         self.V[s][o] += 1.0
         self.Vs[s] += 1.0
         self.N[s][o] += 1
+        self._grow(s, o, 1.0, 0)
         return delta

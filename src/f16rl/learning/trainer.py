@@ -19,7 +19,7 @@ from f16rl.errors import ConfigError
 from f16rl.learning import kernels as K
 from f16rl.learning import signals
 from f16rl.learning.config import LearningConfig, check_plant, default_config
-from f16rl.learning.problem import Problem, build_problem, greedy_policy
+from f16rl.learning.problem import AgentArrays, Problem, build_problem, greedy_policy, run_key
 from f16rl.learning.scoring import ConvergenceMonitor, policy_change, signal_score
 from f16rl.model.linear import LinearModel
 
@@ -27,7 +27,9 @@ from f16rl.model.linear import LinearModel
 @dataclass(frozen=True)
 class EpisodeInfo:
     """One training episode, enough to log and replay it: regenerate the random inputs with
-    ``problem.episode_inputs(seed, episode)``."""
+    ``problem.episode_inputs(seed, episode)``. On the linear plant the kernels run a batch
+    of episodes per call when no callback is given; with one, one episode per call (the
+    result is the same)."""
 
     episode: int
     seed: int
@@ -94,31 +96,46 @@ def _kernel_args(p: Problem) -> tuple:
 
 def evaluate_policy(problem: Problem, policy: np.ndarray) -> tuple[float, ...]:
     """Eq. 10 score of ``policy`` (for the problem's learning level) on the four signals."""
-    lv_pol = problem.lv_pol.copy()
-    fl_pol = np.zeros(1, dtype=np.int64)
-    if problem.kind == 3:
-        fl_pol = np.asarray(policy, dtype=np.int64)
-    else:
-        lv_pol[problem.kind, : problem.n_states] = policy
-    args = _kernel_args(problem)
-    args = args[:8] + (lv_pol,) + args[9:]
-    scores = []
-    for name, ref in signals.evaluation_set(problem.ref_domain, problem.timescale_s).items():
-        out = np.zeros((problem.n_levels, ref.size - 1), dtype=np.uint8)
-        steps, _term, err = K.eval_episode(*args, problem.act_vals, fl_pol, ref, out)
-        scores.append(signal_score(err, steps, ref.size - 1, problem.ref_domain))
-    return tuple(scores)
+    return _Evaluator(problem).scores(policy)
 
 
-def _schedule_stats(V: np.ndarray, Vs: np.ndarray, hy: np.ndarray) -> tuple[float, float, float, float]:
-    def sched(base, floor, visits, lam):
-        e = visits * lam
-        with np.errstate(under="ignore"):
-            val = np.where(e < 1000.0, base * 0.5 ** np.minimum(e, 1000.0), 0.0)
-        return np.maximum(val, floor)
+class _Evaluator:
+    """evaluate_policy with the signals and buffers built once per run, and the scores of
+    the last policy kept: an evaluation is deterministic, so an unchanged greedy policy
+    (common near convergence) has the same scores without flying it again."""
 
-    alpha = sched(hy[K.HY_ALPHA0], hy[K.HY_ALPHA_MIN], V, hy[K.HY_LAM_ALPHA])
-    eps = sched(hy[K.HY_EPS0], hy[K.HY_EPS_MIN], Vs / V.shape[1], hy[K.HY_LAM_EPS])
+    def __init__(self, problem: Problem) -> None:
+        self.p = problem
+        self.refs = list(signals.evaluation_set(problem.ref_domain, problem.timescale_s).values())
+        self.outs = [np.zeros((problem.n_levels, r.size - 1), dtype=np.uint8) for r in self.refs]
+        self.lv_pol = problem.lv_pol.copy()
+        args = _kernel_args(problem)
+        self.args = args[:8] + (self.lv_pol,) + args[9:]
+        self._last: tuple[np.ndarray, tuple[float, ...]] | None = None
+
+    def scores(self, policy: np.ndarray) -> tuple[float, ...]:
+        p = self.p
+        policy = np.asarray(policy, dtype=np.int64)
+        if self._last is not None and np.array_equal(self._last[0], policy):
+            return self._last[1]
+        fl_pol = np.zeros(1, dtype=np.int64)
+        if p.kind == 3:
+            fl_pol = policy
+        else:
+            self.lv_pol[p.kind, : p.n_states] = policy
+        out = []
+        for ref, buf in zip(self.refs, self.outs):
+            steps, _term, err = K.eval_episode(*self.args, p.act_vals, fl_pol, ref, buf)
+            out.append(signal_score(err, steps, ref.size - 1, p.ref_domain))
+        res = tuple(out)
+        self._last = (policy.copy(), res)
+        return res
+
+
+def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray) -> tuple[float, float, float, float]:
+    """Mean and minimum of the floored Eq. 9 alpha(s,a) and epsilon(s) tables."""
+    alpha = np.maximum(A, hy[K.HY_ALPHA_MIN])
+    eps = np.maximum(E, hy[K.HY_EPS_MIN])
     return float(alpha.mean()), float(alpha.min()), float(eps.mean()), float(eps.min())
 
 
@@ -145,17 +162,19 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
         raise ConfigError(f"max_samples must be >= 1 (got {cap})")
     p = build_problem(config, task, strategy, model, lower_policies)
     t0 = time.perf_counter()
-    Q = np.zeros((p.n_states, p.n_actions))
-    V = np.zeros_like(Q)
-    Vs = np.zeros(p.n_states)
-    N = np.zeros((p.n_states, p.n_actions), dtype=np.int64)
-    ts = np.zeros(p.trace_capacity, dtype=np.int64)
-    ta = np.zeros(p.trace_capacity, dtype=np.int64)
-    te = np.zeros(p.trace_capacity)
+    ag = AgentArrays.new(p)
+    tables, traces = ag.kernel_args()
     kargs = _kernel_args(p)
+    key = run_key(int(seed))
+    every = config.training.eval_every_samples
+    # without a per-episode callback the kernel runs all episodes up to the next evaluation
+    batch = 1 if on_episode is not None else 1 << 62
+    amps = np.zeros(p.n_segments)
+    acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
+    evaluator = _Evaluator(p)
     monitor = ConvergenceMonitor(config.training.convergence_threshold, config.training.min_evaluations)
-    pi_prev = greedy_policy(Q)
-    best = (-np.inf, pi_prev, Q.copy(), 0)
+    pi_prev = greedy_policy(ag.Q)
+    best = (-np.inf, pi_prev, ag.Q.copy(), 0)
     curve: list[EvaluationPoint] = []
     samples = steps = ep = 0
     last_eval = 0
@@ -164,41 +183,40 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
     win_samples = 0
     converged = False
     while samples < cap and not converged:
-        inp = p.episode_inputs(int(seed), ep)
-        acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
-        n, term, ns, nexp, ret, td = K.train_episode(
-            *kargs, p.act_vals, Q, V, Vs, N, p.hyper, ts, ta, te,
-            inp.ref_amps, p.hold_steps, p.n_steps, inp.u_explore, inp.u_action, acts)
-        ep += 1
+        n_ep, ns, n, nexp, ndec, td, last_n, term, last_ns, ret = K.train_batch(
+            *kargs, p.act_vals, *tables, p.hyper, p.tab, *traces, key, ep, batch, p.ref_domain, p.hold_steps,
+            p.n_steps, samples, last_eval, every, cap, amps, acts)
+        ep += n_ep
         samples += ns
         steps += n
         win_expl += nexp
-        win_dec += ns if not p.options else max(ns, 1)
+        win_dec += ndec
         win_td += td
         win_samples += ns
         if on_episode is not None:
-            on_episode(EpisodeInfo(ep - 1, int(seed), inp.ref_amps, p.hold_steps, acts[:, :n], int(term),
-                                   float(ret), int(n), int(ns), samples))
-        if samples - last_eval >= config.training.eval_every_samples or samples >= cap:
+            on_episode(EpisodeInfo(ep - 1, int(seed), amps.copy(), p.hold_steps, acts[:, :last_n].copy(), int(term),
+                                   float(ret), int(last_n), int(last_ns), samples))
+        if samples - last_eval >= every or samples >= cap:
             last_eval = samples
-            pi = greedy_policy(Q)
-            sc = evaluate_policy(p, pi)
+            pi = greedy_policy(ag.Q)
+            sc = evaluator.scores(pi)
             score = float(np.mean(sc))
             change = policy_change(pi, pi_prev)
             conv = monitor.update(change)
-            a_mean, a_min, e_mean, e_min = _schedule_stats(V, Vs, p.hyper)
+            a_mean, a_min, e_mean, e_min = _schedule_stats(ag.A, ag.E, p.hyper)
             point = EvaluationPoint(samples, steps, ep, score, sc, change, conv,
                                     100.0 * win_expl / max(win_dec, 1), win_td / max(win_samples, 1),
                                     a_mean, a_min, e_mean, e_min)
             curve.append(point)
             if score > best[0]:
-                best = (score, pi, Q.copy(), samples)
+                best = (score, pi, ag.Q.copy(), samples)
             pi_prev = pi
             win_expl = win_dec = win_samples = 0
             win_td = 0.0
             converged = monitor.converged(conv)
             if on_evaluation is not None:
                 on_evaluation(point)
-    return TrainResult(task, strategy, int(seed), plant, config, tuple(curve), N, best[1], best[2], float(best[0]),
+    Q = ag.Q
+    return TrainResult(task, strategy, int(seed), plant, config, tuple(curve), ag.N, best[1], best[2], float(best[0]),
                        int(best[3]), Q, greedy_policy(Q), converged, samples, steps, ep,
                        time.perf_counter() - t0)
