@@ -1,5 +1,7 @@
 """Training speed on the linear plant: samples/s of the compiled episode kernel for each
-layer and the flat agent, beside the plain-Python reference, interleaved, medians.
+layer and the flat agent, beside the plain-Python reference, interleaved, medians; and one
+layer trained on the JSBSim plant. Rates are per CPU second (time.process_time): the host
+is shared, and wall-clock rates swing with the other jobs on it.
 
 Run: /work/venv/bin/python benchmarks/bench_training.py [--repeats 5]
 Uses the committed trim's linear model when available, else a stable stand-in.
@@ -51,6 +53,7 @@ def _kernel_run(p, n_episodes, ag, ep0):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--no-jsbsim", action="store_true", help="skip the JSBSim row")
     args = ap.parse_args()
     model, src = _model()
     cfg = default_config()
@@ -82,6 +85,32 @@ def main() -> None:
         k_med, p_med = statistics.median(kern), statistics.median(py)
         with_eval = 12000 / (12000 / k_med + statistics.median(t_eval))
         print(f"{task:10s} {strat:12s} {k_med:17,.0f} {p_med:17,.0f} {k_med / p_med:6.0f}x {with_eval:12,.0f}")
+    if not args.no_jsbsim:
+        bench_jsbsim(cfg, args.repeats)
+
+
+def bench_jsbsim(cfg, repeats: int) -> None:
+    """One layer (q_delta_e, Q(lambda)) trained on JSBSim: the Python agent around run()."""
+    from f16rl.learning.reference_episode import PlantStepper
+    from f16rl.model.trimfile import load_trim
+    from f16rl.plants import make_plant
+
+    trim = load_trim()
+    p = build_problem(cfg, "q_delta_e", "hrl", trim.linear_model)
+    stepper = PlantStepper(make_plant("jsbsim", trim=trim))
+    agent = make_agent(p)
+    rates, plant_rates = [], []
+    for rep in range(repeats):
+        t0 = time.process_time()
+        _, _, ns, _ = run_episode(p, agent, p.episode_inputs(0, rep), plant=stepper)
+        rates.append(ns / (time.process_time() - t0))
+        x = stepper.reset()
+        t0 = time.process_time()
+        for _ in range(2000):  # the plant alone under the same velocity-hold law, elevator fixed
+            x, _ = stepper(-p.pp[K.PP_VH_GAIN] * x[2], 0.0)
+        plant_rates.append(2000 / (time.process_time() - t0))
+    print(f"{'q_delta_e':10s} {'hrl/jsbsim':12s} {statistics.median(rates):17,.0f}"
+          f"   (JSBSim plant alone {statistics.median(plant_rates):,.0f} steps/s)")
 
 
 if __name__ == "__main__":

@@ -168,3 +168,41 @@ def test_qtable_round_trip(tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"nope")
     with pytest.raises(ConfigError, match="not a saved Q-table"):
         load_qtable(tmp_path / "bad.npz")
+
+
+def test_python_plant_evaluation_matches_kernel_evaluation_on_linear_plant():
+    # the JSBSim path's greedy loop, flown on the linear plant, scores like the kernel
+    from f16rl.learning.trainer import evaluate_policy, evaluate_policy_on_plant
+    from f16rl.plants import make_plant
+
+    m = hand_model()
+    for task, strategy in (("gamma_q", "hrl_options"), ("flat", "frl25")):
+        p = build_problem(default_config(), task, strategy, m, _lower(task))
+        pol = np.random.default_rng(0).integers(0, p.n_actions, p.n_states)
+        if task != "flat":
+            pol = np.clip(np.arange(25) + np.random.default_rng(1).integers(-1, 2, 25), 0, 24)
+        k = evaluate_policy(p, pol)
+        py = evaluate_policy_on_plant(p, pol, make_plant("linear", trim=m, input_delay_steps=0))
+        np.testing.assert_allclose(py, k, rtol=1e-6, atol=1e-6)
+
+
+def test_jsbsim_training_is_deterministic_and_has_a_curve():
+    from dataclasses import replace
+
+    pytest.importorskip("jsbsim")
+    cfg = default_config()
+    cfg = replace(cfg, training=replace(cfg.training, eval_every_samples=2000))
+    episodes = []
+    a = train("q_delta_e", "hrl", config=cfg, seed=3, plant="jsbsim", max_samples=4000, on_episode=episodes.append)
+    b = train("q_delta_e", "hrl", config=cfg, seed=3, plant="jsbsim", max_samples=4000)
+    assert a.plant == "jsbsim" and a.samples == 4000 and a.visits.sum() == 4000
+    assert np.array_equal(a.final_q, b.final_q) and a.curve == b.curve
+    assert [p.samples for p in a.curve] == [2000, 4000] and all(-100.0 <= p.score < 0.0 for p in a.curve)
+    assert np.count_nonzero(a.final_q) > 20 and a.curve[-1].alpha_mean < 1.0
+    assert len(episodes) == a.episodes == 2 and episodes[0].actions.shape == (1, 2000)
+    # the same random stream as the kernels: episode 0's references are problem.episode_inputs'
+    p = build_problem(cfg, "q_delta_e", "hrl", hand_model())
+    np.testing.assert_array_equal(episodes[0].ref_amps, p.episode_inputs(3, 0).ref_amps)
+    # and a different plant than the linear one: the same seed learns a different table
+    lin = train("q_delta_e", "hrl", config=cfg, seed=3, max_samples=4000)
+    assert not np.array_equal(lin.final_q, a.final_q)

@@ -55,8 +55,29 @@ def _envelope(x: list[float], pp: list[float]) -> int:
     return 0
 
 
-def run_episode(p: Problem, agent, inp: EpisodeInputs) -> tuple[int, int, int, list[list[int]]]:
-    """One training episode; returns (steps, termination, samples, actions per level)."""
+class PlantStepper:
+    """Steps a :class:`f16rl.plants.base.Plant` for the Python episode loops: the plant does
+    the dynamics and the envelope, the loop the rest (an F-16 JSBSim run() costs ~8 us,
+    so a Python agent step beside it is affordable)."""
+
+    def __init__(self, plant) -> None:
+        self.plant = plant
+        self._step = plant.step
+
+    def reset(self) -> list[float]:
+        return self.plant.reset().tolist()
+
+    def __call__(self, u0: float, cmd: float) -> tuple[list[float], int]:
+        x = self._step((u0, cmd)).tolist()
+        return x, int(self.plant.termination)
+
+
+def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | None = None,
+                stats: dict | None = None) -> tuple[int, int, int, list[list[int]]]:
+    """One training episode; returns (steps, termination, samples, actions per level).
+    ``plant`` None: the linear plant of ``p`` in the kernels' arithmetic; else that plant
+    (reset here). ``stats``, if given, receives explorations, return and sum |td error|
+    as the kernels count them."""
     phi = p.phi.tolist()
     gam = p.gam.tolist()
     pp = p.pp.tolist()
@@ -83,11 +104,13 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs) -> tuple[int, int, int, l
         err = ref - x[_VAR_IN[kind]]
         return _bisect(err, edges[kind]), err
 
-    x = [0.0] * 9
+    x = [0.0] * 9 if plant is None else plant.reset()
     s, err = observe(amps[0], x)
     d = 0
-    a, _ = agent.select(s, ue[d], ua[d])
+    a, expl = agent.select(s, ue[d], ua[d])
     d += 1
+    n_expl = 1 if expl else 0
+    ret = td_abs = 0.0
     if not options:
         agent.reset_traces()
     s0, opt_ret, disc_k, k = s, 0.0, 1.0, 0
@@ -111,30 +134,36 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs) -> tuple[int, int, int, l
                 acts[l][t] = h[2]
                 cmd = vals[l][h[2]]
         u0 = -vh * x[2]
-        xn = []
-        for i in range(9):
-            acc = 0.0
-            pi = phi[i]
-            for j in range(9):
-                acc += pi[j] * x[j]
-            acc += gam[i][0] * u0
-            acc += gam[i][1] * cmd
-            xn.append(acc)
-        x = xn
+        if plant is None:
+            xn = []
+            for i in range(9):
+                acc = 0.0
+                pi = phi[i]
+                for j in range(9):
+                    acc += pi[j] * x[j]
+                acc += gam[i][0] * u0
+                acc += gam[i][1] * cmd
+                xn.append(acc)
+            x = xn
+            term = _envelope(x, pp)
+        else:
+            x, term = plant(u0, cmd)
         steps = t + 1
         s2, err = observe(amps[steps // hold_n], x)
         r = -abs(err)
-        term = _envelope(x, pp)
         terminal = term != 0
         if terminal and not abs(err) < math.inf:
             r = -hy[K.HY_MAX_ERR]
+        ret += r
         if not options:
-            a2, _ = agent.select(s2, ue[d], ua[d])
+            a2, expl = agent.select(s2, ue[d], ua[d])
             d += 1
-            agent.update(s, a, r, s2, a2, terminal)
+            td_abs += abs(agent.update(s, a, r, s2, a2, terminal))
             samples += 1
             if terminal:
                 break
+            if expl and steps < p.n_steps:
+                n_expl += 1
             s, a = s2, a2
         else:
             opt_ret += disc_k * r
@@ -143,11 +172,58 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs) -> tuple[int, int, int, l
             lv_var = x[_VAR_OUT[kind]] if kind != 3 else x[8]
             if (terminal or steps == p.n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
                     or abs(lv_var - act[a]) <= hy[K.HY_BOUND]):
-                agent.update(s0, a, opt_ret, disc_k, s2, terminal)
+                td_abs += abs(agent.update(s0, a, opt_ret, disc_k, s2, terminal))
                 samples += 1
                 if terminal or steps == p.n_steps:
                     break
-                a, _ = agent.select(s2, ue[d], ua[d])
+                a, expl = agent.select(s2, ue[d], ua[d])
                 d += 1
+                n_expl += 1 if expl else 0
                 s0, opt_ret, disc_k, k = s2, 0.0, 1.0, 0
+    if stats is not None:
+        stats.update(explorations=n_expl, episode_return=ret, td_abs=td_abs)
     return steps, term, samples, acts
+
+
+def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: list[float],
+                 plant: PlantStepper) -> tuple[int, int, float]:
+    """Greedy run of the frozen policies on ``plant`` (the kernels' eval_episode, in
+    Python): level ``p.kind`` on top, or the flat policy. Returns (steps, termination,
+    sum of |error| after each step)."""
+    edges = [p.lv_edges[l, : p.lv_nedges[l]].tolist() for l in range(3)]
+    vals = p.lv_vals.tolist()
+    bound = p.lv_bound.tolist()
+    tmax = p.lv_tmax.tolist()
+    fl_edges = [p.fl_edges[i, : p.fl_nedges[i]].tolist() for i in range(3)]
+    nq, ng = int(p.fl_nbins[1]), int(p.fl_nbins[2])
+    fl_vals = p.act_vals.tolist()
+    kind, options = p.kind, p.options
+    vh = float(p.pp[K.PP_VH_GAIN])
+    hold = [[0, 0, 0, 0] for _ in range(3)]
+    x = plant.reset()
+    err_sum = 0.0
+    steps = term = 0
+    var = 0 if kind == 3 else _VAR_IN[kind]
+    for t in range(len(ref) - 1):
+        if kind == 3:
+            cmd = fl_vals[fl_pol[(_bisect(ref[t] - x[0], fl_edges[0]) * nq + _bisect(x[4], fl_edges[1])) * ng
+                                 + _bisect(x[5], fl_edges[2])]]
+        else:
+            cmd = ref[t]
+            for l in range(kind, -1, -1):
+                ls = _bisect(cmd - x[_VAR_IN[l]], edges[l])
+                h = hold[l]
+                decide = True
+                if options and h[0] == 1:
+                    decide = (ls != h[1] or (tmax[l] > 0 and h[3] >= tmax[l])
+                              or abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l])
+                if decide:
+                    h[0], h[1], h[2], h[3] = 1, ls, lv_pol[l][ls], 0
+                h[3] += 1
+                cmd = vals[l][h[2]]
+        x, term = plant(-vh * x[2], cmd)
+        steps = t + 1
+        if term != 0:
+            break
+        err_sum += abs(ref[steps] - x[var])
+    return steps, term, err_sum

@@ -20,6 +20,8 @@ from f16rl.learning import kernels as K
 from f16rl.learning import signals
 from f16rl.learning.config import LearningConfig, check_plant, default_config
 from f16rl.learning.problem import AgentArrays, Problem, build_problem, greedy_policy, run_key
+from f16rl.learning.reference_episode import PlantStepper, make_agent, run_episode
+from f16rl.learning.reference_episode import eval_episode as eval_episode_py
 from f16rl.learning.scoring import ConvergenceMonitor, policy_change, signal_score
 from f16rl.model.linear import LinearModel
 
@@ -139,22 +141,113 @@ def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray) -> tuple[float
     return float(alpha.mean()), float(alpha.min()), float(eps.mean()), float(eps.min())
 
 
+class _kernel_runner:
+    """Compiled episodes on the linear plant: without a per-episode callback one call runs
+    every episode up to the next evaluation."""
+
+    def __init__(self, p: Problem, seed: int, every: int, cap: int, per_episode: bool) -> None:
+        self.p, self.every, self.cap = p, every, cap
+        self.ag = AgentArrays.new(p)
+        self.key = run_key(seed)
+        self.batch = 1 if per_episode else 1 << 62
+        self.amps = np.zeros(p.n_segments)
+        self.acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
+        tables, traces = self.ag.kernel_args()
+        self.args = _kernel_args(p) + (p.act_vals,) + tables + (p.hyper, p.tab) + traces
+
+    def __call__(self, ep: int, samples: int, last_eval: int) -> tuple:
+        p = self.p
+        out = K.train_batch(*self.args, self.key, ep, self.batch, p.ref_domain, p.hold_steps, p.n_steps, samples,
+                            last_eval, self.every, self.cap, self.amps, self.acts)
+        return out + (self.amps.copy(), self.acts[:, : out[6]].copy())
+
+    def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.ag.Q, self.ag.A, self.ag.E
+
+    def visits(self) -> np.ndarray:
+        return self.ag.N
+
+
+class _python_runner:
+    """One episode per call of the Python agent around a plant (JSBSim): the same random
+    stream, step order and update as the kernels."""
+
+    def __init__(self, p: Problem, seed: int, stepper: PlantStepper) -> None:
+        self.p, self.seed, self.stepper = p, seed, stepper
+        self.agent = make_agent(p)
+
+    def __call__(self, ep: int, samples: int, last_eval: int) -> tuple:
+        p = self.p
+        inp = p.episode_inputs(self.seed, ep)
+        st: dict = {}
+        n, term, ns, acts = run_episode(p, self.agent, inp, plant=self.stepper, stats=st)
+        ndec = ns if not p.options else max(ns, 1)
+        return (1, ns, n, st["explorations"], ndec, st["td_abs"], n, term, ns, st["episode_return"],
+                inp.ref_amps, np.array(acts, dtype=np.uint8)[:, :n])
+
+    def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        Q = self.agent.arrays()[0]
+        A, E = self.agent.schedule_arrays()
+        return Q, A, E
+
+    def visits(self) -> np.ndarray:
+        return self.agent.arrays()[3]
+
+
+class _PlantEvaluator:
+    """evaluate_policy flown on a plant (JSBSim) by the Python greedy loop."""
+
+    def __init__(self, p: Problem, stepper: PlantStepper) -> None:
+        self.p, self.stepper = p, stepper
+        self.refs = [r.tolist() for r in signals.evaluation_set(p.ref_domain, p.timescale_s).values()]
+        self._last: tuple[np.ndarray, tuple[float, ...]] | None = None
+
+    def scores(self, policy: np.ndarray) -> tuple[float, ...]:
+        p = self.p
+        policy = np.asarray(policy, dtype=np.int64)
+        if self._last is not None and np.array_equal(self._last[0], policy):
+            return self._last[1]
+        lv_pol = p.lv_pol.copy()
+        fl_pol = [0]
+        if p.kind == 3:
+            fl_pol = policy.tolist()
+        else:
+            lv_pol[p.kind, : p.n_states] = policy
+        lv = lv_pol.tolist()
+        out = []
+        for ref in self.refs:
+            steps, _term, err = eval_episode_py(p, lv, fl_pol, ref, self.stepper)
+            out.append(signal_score(err, steps, len(ref) - 1, p.ref_domain))
+        res = tuple(out)
+        self._last = (policy.copy(), res)
+        return res
+
+
+def evaluate_policy_on_plant(problem: Problem, policy: np.ndarray, plant) -> tuple[float, ...]:
+    """Eq. 10 scores of ``policy`` on the four signals flown on ``plant`` (any
+    :class:`f16rl.plants.base.Plant`, e.g. make_plant("jsbsim"))."""
+    return _PlantEvaluator(problem, PlantStepper(plant)).scores(policy)
+
+
 def train(task: str, strategy: str, config: LearningConfig | None = None, seed: int = 0,
           plant: str | None = None, lower_policies: dict[str, np.ndarray] | None = None,
           model: LinearModel | None = None, max_samples: int | None = None,
           on_episode: Callable[[EpisodeInfo], None] | None = None,
           on_evaluation: Callable[[EvaluationPoint], None] | None = None) -> TrainResult:
     """Train ``task`` (q_delta_e, gamma_q, h_gamma, flat) with ``strategy`` (hrl, hrl_options;
-    frl25, frl97711 for flat). ``model`` defaults to the committed trim's linear model."""
+    frl25, frl97711 for flat). ``model`` defaults to the committed trim's linear model.
+    ``plant`` "linear" runs compiled kernels; "jsbsim" steps the Python agent (same random
+    stream, update and evaluation semantics) around the JSBSim F-16 at the committed trim,
+    evaluations flown on JSBSim too."""
     config = config or default_config()
     plant = plant or config.plant
     check_plant(plant)
-    if plant != "linear":
-        raise ConfigError(f"training on plant {plant!r} is not available yet; allowed here: linear")
-    if model is None:
+    trim = None
+    if model is None or plant == "jsbsim":
         from f16rl.model.trimfile import load_trim
 
-        model = load_trim().linear_model
+        trim = load_trim()
+        model = model or trim.linear_model
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed must be an integer >= 0 (got {seed!r})")
     cap = int(max_samples if max_samples is not None else config.training.max_samples)
@@ -162,19 +255,19 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
         raise ConfigError(f"max_samples must be >= 1 (got {cap})")
     p = build_problem(config, task, strategy, model, lower_policies)
     t0 = time.perf_counter()
-    ag = AgentArrays.new(p)
-    tables, traces = ag.kernel_args()
-    kargs = _kernel_args(p)
-    key = run_key(int(seed))
     every = config.training.eval_every_samples
-    # without a per-episode callback the kernel runs all episodes up to the next evaluation
-    batch = 1 if on_episode is not None else 1 << 62
-    amps = np.zeros(p.n_segments)
-    acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
-    evaluator = _Evaluator(p)
+    if plant == "jsbsim":
+        from f16rl.plants import make_plant
+
+        stepper = PlantStepper(make_plant("jsbsim", trim=trim))
+        run, evaluator = _python_runner(p, int(seed), stepper), _PlantEvaluator(p, stepper)
+    else:
+        run = _kernel_runner(p, int(seed), every, cap, on_episode is not None)
+        evaluator = _Evaluator(p)
     monitor = ConvergenceMonitor(config.training.convergence_threshold, config.training.min_evaluations)
-    pi_prev = greedy_policy(ag.Q)
-    best = (-np.inf, pi_prev, ag.Q.copy(), 0)
+    Q = np.zeros((p.n_states, p.n_actions))
+    pi_prev = greedy_policy(Q)
+    best = (-np.inf, pi_prev, Q.copy(), 0)
     curve: list[EvaluationPoint] = []
     samples = steps = ep = 0
     last_eval = 0
@@ -183,9 +276,7 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
     win_samples = 0
     converged = False
     while samples < cap and not converged:
-        n_ep, ns, n, nexp, ndec, td, last_n, term, last_ns, ret = K.train_batch(
-            *kargs, p.act_vals, *tables, p.hyper, p.tab, *traces, key, ep, batch, p.ref_domain, p.hold_steps,
-            p.n_steps, samples, last_eval, every, cap, amps, acts)
+        n_ep, ns, n, nexp, ndec, td, last_n, term, last_ns, ret, amps, acts = run(ep, samples, last_eval)
         ep += n_ep
         samples += ns
         steps += n
@@ -194,29 +285,31 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
         win_td += td
         win_samples += ns
         if on_episode is not None:
-            on_episode(EpisodeInfo(ep - 1, int(seed), amps.copy(), p.hold_steps, acts[:, :last_n].copy(), int(term),
+            on_episode(EpisodeInfo(ep - 1, int(seed), amps, p.hold_steps, acts[:, :last_n], int(term),
                                    float(ret), int(last_n), int(last_ns), samples))
         if samples - last_eval >= every or samples >= cap:
             last_eval = samples
-            pi = greedy_policy(ag.Q)
+            Q, A, E = run.tables()
+            pi = greedy_policy(Q)
             sc = evaluator.scores(pi)
             score = float(np.mean(sc))
             change = policy_change(pi, pi_prev)
             conv = monitor.update(change)
-            a_mean, a_min, e_mean, e_min = _schedule_stats(ag.A, ag.E, p.hyper)
+            a_mean, a_min, e_mean, e_min = _schedule_stats(A, E, p.hyper)
             point = EvaluationPoint(samples, steps, ep, score, sc, change, conv,
                                     100.0 * win_expl / max(win_dec, 1), win_td / max(win_samples, 1),
                                     a_mean, a_min, e_mean, e_min)
             curve.append(point)
             if score > best[0]:
-                best = (score, pi, ag.Q.copy(), samples)
+                best = (score, pi, Q.copy(), samples)
             pi_prev = pi
             win_expl = win_dec = win_samples = 0
             win_td = 0.0
             converged = monitor.converged(conv)
             if on_evaluation is not None:
                 on_evaluation(point)
-    Q = ag.Q
-    return TrainResult(task, strategy, int(seed), plant, config, tuple(curve), ag.N, best[1], best[2], float(best[0]),
+    Q, _, _ = run.tables()
+    return TrainResult(task, strategy, int(seed), plant, config, tuple(curve), run.visits(), best[1], best[2],
+                       float(best[0]),
                        int(best[3]), Q, greedy_policy(Q), converged, samples, steps, ep,
                        time.perf_counter() - t0)
