@@ -32,32 +32,52 @@ def bench_training(samples: int, repeats: int) -> None:
     lower = {}
     tmp = Path(tempfile.mkdtemp())
     print(f"training, {samples} samples per run, {repeats} interleaved repeats (medians)")
-    print(f"{'task/strategy':<24}{'unlogged s':>11}{'logged s':>10}{'overhead':>10}{'M samples/s':>13}"
-          f"{'episodes':>10}{'B/episode':>11}")
+    print("  unlogged: no callback (the kernel runs every episode up to the next evaluation in one call);")
+    print("  callback: a no-op on_episode (the trainer then calls the kernel once per episode);")
+    print("  logged: TrainingLog writing every episode; 'in recorder' = time spent inside the callbacks,")
+    print("  as a share of the logged run (the robust figure on a noisy host) and per episode")
+    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'in recorder':>12}{'us/ep':>7}"
+          f"{'M samples/s':>12}{'episodes':>9}{'B/episode':>10}")
     for task, strategy in (("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl25")):
         low = lower if task != "flat" else None
         train(task, strategy, cfg, seed=0, model=model, lower_policies=low, max_samples=2000)  # compile/warm
-        plain, logged = [], []
+        plain, noop, logged, share, per_ep = [], [], [], [], []
         size = episodes = 0
         for r in range(repeats):
             t0 = time.perf_counter()
             res = train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples)
             plain.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples,
+                  on_episode=lambda ep: None)
+            noop.append(time.perf_counter() - t0)
             path = tmp / f"{task}_{strategy}_{r}.mcap"
             with Recorder(path, {"run_id": "bench"}) as rec:
                 t0 = time.perf_counter()
                 tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=r, model=model,
                                  lower_policies=low)
+                spent = [0.0]
+
+                def timed(fn):
+                    def call(*a):
+                        t = time.perf_counter()
+                        fn(*a)
+                        spent[0] += time.perf_counter() - t
+                    return call
+
                 res_l = train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples,
-                              on_episode=tl.on_episode, on_evaluation=tl.on_evaluation)
+                              on_episode=timed(tl.on_episode), on_evaluation=timed(tl.on_evaluation))
                 tl._close_batch()
                 logged.append(time.perf_counter() - t0)
+                share.append(spent[0] / logged[-1])
+                per_ep.append(spent[0] / res_l.episodes)
             assert res_l.samples == res.samples and np.array_equal(res_l.final_q, res.final_q)
             size, episodes = path.stat().st_size, res.episodes
             assert len(open_log(path).infos) == episodes
-        a, b = statistics.median(plain), statistics.median(logged)
-        print(f"{task + '/' + strategy:<24}{a:>11.3f}{b:>10.3f}{100 * (b - a) / a:>9.1f}%"
-              f"{res.samples / a / 1e6:>13.2f}{episodes:>10}{size / max(episodes, 1):>11.0f}")
+        a, c, b = statistics.median(plain), statistics.median(noop), statistics.median(logged)
+        print(f"{task + '/' + strategy:<22}{a:>11.3f}{c:>11.3f}{b:>10.3f}{100 * statistics.median(share):>11.1f}%"
+              f"{1e6 * statistics.median(per_ep):>7.1f}{res.samples / a / 1e6:>12.2f}{episodes:>9}"
+              f"{size / max(episodes, 1):>10.0f}")
         if task == "q_delta_e":
             lower["q_delta_e"] = res.best_policy
         if task == "gamma_q" and strategy == "hrl":

@@ -351,3 +351,42 @@ def test_bulk_series_rows_equal_the_writers_own_messages(tmp_path):
         assert summary.statistics.channel_message_counts[[c.id for _, c, _ in msgs if c.topic.startswith("/series")][0]] == 300
         rows[chunked] = series
     assert rows[False] == rows[True] and len(rows[False]) == 300
+
+
+@pytest.mark.parametrize("task,strategy,cap", [("q_delta_e", "hrl", 24000), ("gamma_q", "hrl_options", 5000),
+                                               ("flat", "frl97711", 12000)])
+def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, strategy, cap):
+    from f16rl.learning.config import default_config
+    from f16rl.learning.problem import build_problem
+    from f16rl.learning.trainer import train
+    from f16rl.model.trimfile import load_trim
+    from f16rl.recording.adapters import TrainingLog
+    from f16rl.recording.replay import check_policy, replay_episode
+
+    cfg = default_config()
+    model = load_trim().linear_model
+    lower = None
+    if task == "gamma_q":  # a frozen bottom layer: the stand-in proportional table of the controller module
+        p0 = build_problem(cfg, "q_delta_e", "hrl", model)
+        lower = {"q_delta_e": np.abs(p0.act_vals[None, :] + 0.8 * np.linspace(-10, 10, p0.n_states)[:, None]).argmin(1)}
+    path = tmp_path / "train.mcap"
+    with Recorder(path, {"run_id": "train-test"}) as rec:
+        tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=2, model=model, lower_policies=lower)
+        res = train(task, strategy, cfg, seed=2, model=model, lower_policies=lower, max_samples=cap,
+                    on_episode=tl.on_episode, on_evaluation=tl.on_evaluation)
+        evals = tl.finish(res)
+    log = open_log(path)
+    kinds = [i["kind"] for i in log.infos]
+    assert kinds.count("training") == res.episodes and kinds.count("evaluation") == 4
+    assert sum(i["length"] for i in log.infos if i["kind"] == "training") == res.steps
+    assert [i["samples"] for i in log.infos if i["kind"] == "training"][-1] == res.samples
+    assert len([e for e in log.events if e["kind"] == "evaluation"]) == len(res.curve)
+    best = log.attachment(f"{tl.stage}/best_policy.npz").arrays()
+    assert np.array_equal(best["q"], res.best_q)
+    for n in range(len(log.infos)):
+        r = replay_episode(log, n)
+        assert r.ok, (n, r.mismatches)
+    for n in evals.values():
+        r = replay_episode(log, n)
+        assert r.checks["return"] and len([k for k in r.checks if k.startswith("series.")]) > 15
+        assert check_policy(log, r) == r.u.shape[0]

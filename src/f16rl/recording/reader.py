@@ -227,7 +227,8 @@ def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLo
     version = log.run.get("format_version", "")
     if version.split(".")[0] != S.FORMAT_MAJOR:
         raise LogError(f"{path} has log format {version or '?'}, this f16rl reads {S.FORMAT_VERSION}")
-    # an episode counts once its info is in; replay records of unfinished episodes are dropped
-    log.infos.sort(key=lambda i: i.get("episode", -1))
+    # an episode counts once its info and its replay record are in (a killed run may have cut
+    # between them); replay records without info are dropped the same way
+    log.infos = sorted((i for i in log.infos if i.get("episode") in log._replay_at), key=lambda i: i["episode"])
     log.time_span_ns = None if t_min is None else (t_min, t_max)
     return log

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import re
+import struct
 import subprocess
 from importlib import metadata as _md
 from pathlib import Path
@@ -30,6 +31,9 @@ from f16rl.errors import LogError
 from f16rl.recording import records as _records
 from f16rl.recording import schemas as S
 from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_batch, encode_episode
+
+#: MCAP Message record head: opcode, record length, channel id, sequence, log time, publish time
+_MSG_HEAD = struct.Struct("<BQHIQQ")
 
 _PACKAGES = ("f16rl", "numpy", "numba", "jsbsim", "mcap", "scipy", "gymnasium", "control")
 
@@ -108,6 +112,7 @@ class Recorder:
         self._series_channels: dict[tuple[str, ...], int] = {}
         self._series_topics: set[str] = set()
         self._pending: list[bytes] = []
+        self._pending_infos: list[tuple[int, int, bytes]] = []
         self._pending_t_ns = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
@@ -203,11 +208,38 @@ class Recorder:
                 self._write_pending()
 
     def _write_pending(self) -> None:
+        """Replay batch first, then the infos of its episodes, then one flush: a reader (and
+        recover) counts an episode only when its info is there, and then its replay is too."""
+        msgs = []
         if self._pending:
-            data = encode_batch(self._pending)
+            msgs.append((self._ch_replay, self._pending_t_ns, encode_batch(self._pending)))
             self._pending = []
-            self._w.add_message(self._ch_replay, self._pending_t_ns, data, self._pending_t_ns)
+        msgs.extend(self._pending_infos)
+        self._pending_infos = []
+        self._emit(msgs)
         self._w.flush()
+
+    def _emit(self, msgs: list[tuple[int, int, bytes]]) -> None:
+        """Messages written as raw records in one block (unchunked), else through add_message.
+
+        Building the records here avoids mcap's per-message object and small writes: the
+        per-episode cost is then dominated by one write() at the flush."""
+        if not msgs:
+            return
+        w = self._w
+        rb = getattr(w, "_Writer__record_builder", None)
+        st = getattr(w, "_Writer__statistics", None)
+        if self._chunked or rb is None or st is None:
+            for ch, t, data in msgs:
+                w.add_message(ch, t, data, t)
+            return
+        pack = _MSG_HEAD.pack
+        rb.write(b"".join(pack(0x05, 22 + len(d), ch, 0, t, t) + d for ch, t, d in msgs))
+        for ch, t, _ in msgs:
+            st.message_start_time = t if st.message_count == 0 else min(st.message_start_time, t)
+            st.message_end_time = max(st.message_end_time, t)
+            st.message_count += 1
+            st.channel_message_counts[ch] += 1
 
     def _context_id(self, ctx: ReplayContext) -> int:
         # by identity first: callers reuse one context object per stage, and hashing it
@@ -240,8 +272,7 @@ class Recorder:
         dt_ns = int(round(replay.context.dt_s * 1e9))
         if series is not None:
             self._series(ep, t0, dt_ns, replay.context.layers, series)
-        # the info goes last: a reader counts an episode only once its info is there
-        self._w.add_message(self._ch_episode, t0, self._info_json(info, ep, t0), t0)
+        self._pending_infos.append((self._ch_episode, t0, self._info_json(info, ep, t0)))
         self._episode += 1
         self._t_ns = t0 + max(info.length, replay.length, 1) * dt_ns + S.EPISODE_GAP_NS
         if self._batch_depth == 0:
