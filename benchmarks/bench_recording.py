@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 
-def bench_training(samples: int, repeats: int) -> None:
+def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
     from f16rl.learning.config import default_config
     from f16rl.learning.trainer import train
     from f16rl.model.trimfile import load_trim
@@ -31,7 +31,8 @@ def bench_training(samples: int, repeats: int) -> None:
     model = load_trim().linear_model
     lower = {}
     tmp = Path(tempfile.mkdtemp())
-    print(f"training, {samples} samples per run, {repeats} interleaved repeats (medians)")
+    print(f"training, {samples} samples per run, {repeats} interleaved repeats (medians), "
+          f"{'one flush per evaluation interval' if batch else 'flush after every episode'}")
     print("  unlogged: no callback (the kernel runs every episode up to the next evaluation in one call);")
     print("  callback: a no-op on_episode (the trainer then calls the kernel once per episode);")
     print("  logged: TrainingLog writing every episode; 'in recorder' = time spent inside the callbacks,")
@@ -55,7 +56,7 @@ def bench_training(samples: int, repeats: int) -> None:
             with Recorder(path, {"run_id": "bench"}) as rec:
                 t0 = time.perf_counter()
                 tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=r, model=model,
-                                 lower_policies=low)
+                                 lower_policies=low, batch_until_evaluation=batch)
                 spent = [0.0]
 
                 def timed(fn):
@@ -134,8 +135,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--batch", action="store_true",
+                    help="TrainingLog(batch_until_evaluation=True): one replay message and flush per evaluation")
     args = ap.parse_args()
-    bench_training(args.samples, args.repeats)
+    bench_training(args.samples, args.repeats, args.batch)
     bench_replay(args.repeats)
 
 

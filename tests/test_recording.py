@@ -390,3 +390,22 @@ def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, stra
         r = replay_episode(log, n)
         assert r.checks["return"] and len([k for k in r.checks if k.startswith("series.")]) > 15
         assert check_policy(log, r) == r.u.shape[0]
+
+
+def test_compact_episode_writes_what_episode_writes(tmp_path):
+    rng = np.random.default_rng(9)
+    acts = rng.integers(0, 25, (3, 700)).astype(np.uint8)
+    amps, starts = rng.uniform(-50, 50, 3), np.array([0, 300, 600], np.uint32)
+    payload = {}
+    for how in ("episode", "compact"):
+        with Recorder(tmp_path / f"{how}.mcap", {"run_id": "same"}) as rec:
+            if how == "episode":
+                info = EpisodeInfo("training", "st", "HRL", "h_gamma", "linear", 4, 7000, 700, -12.5,
+                                   extra={"stage_episode": 3})
+                rec.episode(info, ReplayRecord(CTX, np.zeros(9), acts, reference_runs=(amps, starts, 701)))
+            else:
+                rec.compact_episode(CTX, ("training", "st", "HRL", "h_gamma", "linear", 4), 7000, -12.5, "NONE",
+                                    '{"stage_episode":3}', acts, amps, starts, 701)
+        _, msgs, _, _ = plain_records(tmp_path / f"{how}.mcap")
+        payload[how] = [(c.topic, m.log_time, m.data) for _, c, m in msgs]
+    assert payload["episode"] == payload["compact"]

@@ -78,6 +78,9 @@ class TrainingLog:
         self.task, self.strategy, self.seed, self.plant = task, strategy, int(seed), plant
         self.stage = stage or f"{strategy}/s{seed}/{task}"
         self.batch_until_evaluation = bool(batch_until_evaluation)
+        self._key = ("training", self.stage, STRATEGY_NAMES.get(strategy, strategy), task, plant, int(seed))
+        p = self.problem
+        self._starts = np.arange(p.n_steps // max(p.hold_steps, 1) + 2, dtype=np.uint32) * np.uint32(p.hold_steps)
         self._evals = 0
         self._batch = None
         self.episodes = 0
@@ -86,23 +89,23 @@ class TrainingLog:
 
     # -- trainer callbacks -------------------------------------------------------------
     def on_episode(self, ep) -> None:
+        """Record one training episode (the trainer's EpisodeInfo; its action buffer may be reused)."""
         if self._batch is None and self.batch_until_evaluation:
             self._batch = self.rec.batch()
             self._batch.__enter__()
         n = int(ep.steps)
         hold = int(ep.hold_steps)
-        amps = np.asarray(ep.ref_amps, dtype=np.float64)
         nseg = n // hold + 1
-        runs = (amps[:nseg], np.arange(nseg, dtype=np.uint32) * hold, n + 1)
-        acts = ep.actions[::-1] if ep.actions.shape[0] > 1 else ep.actions
-        info = EpisodeInfo(
-            kind="training", stage=self.stage, strategy=STRATEGY_NAMES.get(self.strategy, self.strategy),
-            layer=self.task, plant=self.plant, seed=self.seed, samples=int(ep.total_samples), length=n,
-            return_=float(ep.episode_return), termination=termination_name(int(ep.termination)),
-            extra={"stage_episode": int(ep.episode), "episode_samples": int(ep.samples)})
-        self.recorder_episodes.append(
-            self.rec.episode(info, ReplayRecord(self.context, np.zeros(states.N_STATES),
-                                                np.ascontiguousarray(acts), reference_runs=runs)))
+        acts = ep.actions
+        # top layer first (the trainer's rows are levels, bottom first); the copy also detaches
+        # the record from the trainer's reused buffer
+        acts = np.ascontiguousarray(acts[::-1]) if acts.shape[0] > 1 else np.ascontiguousarray(acts)
+        values = np.ascontiguousarray(ep.ref_amps[:nseg], dtype=np.float64)
+        self.recorder_episodes.append(self.rec.compact_episode(
+            self.context, self._key, int(ep.total_samples), float(ep.episode_return),
+            termination_name(int(ep.termination)),
+            f'{{"stage_episode":{int(ep.episode)},"episode_samples":{int(ep.samples)}}}',
+            acts, values, self._starts[:nseg], n + 1))
         self.episodes += 1
 
     def on_evaluation(self, point, q=None, policy=None) -> None:

@@ -30,7 +30,10 @@ from mcap.writer import CompressionType, Writer
 from f16rl.errors import LogError
 from f16rl.recording import records as _records
 from f16rl.recording import schemas as S
-from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_batch, encode_episode
+from f16rl.recording.records import _EP_HEAD, EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_batch, encode_episode
+
+_ZERO_X0 = bytes(8 * 9)
+_BATCH_ONE = struct.pack("<I", 1)
 
 #: MCAP Message record head: opcode, record length, channel id, sequence, log time, publish time
 _MSG_HEAD = struct.Struct("<BQHIQQ")
@@ -278,6 +281,50 @@ class Recorder:
         if self._batch_depth == 0:
             self._write_pending()
         return ep
+
+    def compact_episode(self, ctx: ReplayContext, key: tuple, samples: int, ret: float, termination: str,
+                        extra_json: str, actions: np.ndarray, ref_values: np.ndarray, ref_starts: np.ndarray,
+                        ref_len: int) -> int:
+        """:meth:`episode` for the hot training loop, without the intermediate record objects.
+
+        ``key = (kind, stage, strategy, layer, plant, seed)``; ``actions`` (n_layers, n) uint8
+        C-contiguous, top layer first; the reference as runs (values f64, starts u32 from 0);
+        x0 is the trim (zeros). Writes the same bytes :meth:`episode` would."""
+        self._guard()
+        ep = self._episode
+        t0 = self._t_ns
+        hit = self._ctx_by_id.get(id(ctx))
+        cid = hit[1] if hit is not None and hit[0] is ctx else self._context_id(ctx)
+        n_layers, n = actions.shape
+        if actions.dtype != np.uint8 or n_layers != len(ctx.layers):
+            raise ValueError("actions must be uint8 of shape (n_layers, length)")
+        rep = b"".join((_EP_HEAD.pack(ep, cid, n, ref_values.shape[0], 0, n_layers, ref_len), _ZERO_X0,
+                        ref_values.tobytes(), ref_starts.tobytes(), actions.tobytes()))
+        prefix = self._info_prefix.get(key)
+        if prefix is None:
+            kind, stage, strategy, layer, plant, seed = key
+            prefix = self._info_prefix[key] = dumps(
+                {"run_id": self.run_id, "kind": kind, "stage": stage, "strategy": strategy, "layer": layer,
+                 "plant": plant, "seed": int(seed)}).decode()[:-1]
+        info = (f'{prefix},"episode":{ep},"samples":{samples},"length":{n},'
+                f'"return":{repr(ret) if math.isfinite(ret) else "null"},"termination":"{termination}",'
+                f'"t_start_ns":{t0},"exploration":{{}},"extra":{extra_json}}}').encode()
+        self._episode = ep + 1
+        self._t_ns = t0 + max(n, 1) * self._dt_ns_of(ctx) + S.EPISODE_GAP_NS
+        if self._batch_depth == 0 and not self._pending:
+            self._emit([(self._ch_replay, t0, _BATCH_ONE + rep), (self._ch_episode, t0, info)])
+            self._w.flush()
+        else:
+            if not self._pending:
+                self._pending_t_ns = t0
+            self._pending.append(rep)
+            self._pending_infos.append((self._ch_episode, t0, info))
+            if self._batch_depth == 0:
+                self._write_pending()
+        return ep
+
+    def _dt_ns_of(self, ctx: ReplayContext) -> int:
+        return int(round(ctx.dt_s * 1e9))
 
     def _info_json(self, info: EpisodeInfo, ep: int, t0: int) -> bytes:
         """``info.to_json`` with the fields that stay fixed over a stage rendered once (JSON is
