@@ -191,84 +191,6 @@ def select_action(E, s, n_a, eps_min, greedy, key, d):
 
 
 @_jit_inline
-def qlambda_update(Q, V, Vs, N, A, E, tab, s, a, r, s2, a2, a_star, terminal, hy, ts, ta, te, tk, n_tr):
-    """Watkins Q(lambda), replacing traces in a bounded buffer (oldest first); ``a_star`` =
-    argmax_first(Q, s2) before this update. Returns (new live count, td error)."""
-    n_a = Q.shape[1]
-    if Q[s2, a2] == Q[s2, a_star]:
-        a_star = a2
-    target = r
-    if not terminal:
-        target = r + hy[HY_DISCOUNT] * Q[s2, a_star]
-    delta = target - Q[s, a]
-    # replacing traces: the visited state's traces (all actions) are replaced by e(s,a) = 1
-    w = 0
-    for i in range(n_tr):
-        if ts[i] != s:
-            ts[w] = ts[i]
-            ta[w] = ta[i]
-            te[w] = te[i]
-            tk[w] = tk[i]
-            w += 1
-    n_tr = w
-    cap = ts.shape[0]
-    if n_tr == cap:  # buffer full: drop the oldest (smallest) trace
-        for i in range(1, n_tr):
-            ts[i - 1] = ts[i]
-            ta[i - 1] = ta[i]
-            te[i - 1] = te[i]
-            tk[i - 1] = tk[i]
-        n_tr -= 1
-    ts[n_tr] = s
-    ta[n_tr] = a
-    te[n_tr] = 1.0
-    tk[n_tr] = 0
-    n_tr += 1
-    N[s, a] += 1
-    decay = 0.0
-    if a2 == a_star and not terminal:
-        decay = hy[HY_DISCOUNT] * hy[HY_TRACE_LAMBDA]
-    cut = hy[HY_TRACE_CUT]
-    a_floor = hy[HY_ALPHA_MIN]
-    n_tab = tab.shape[1]
-    w = 0
-    for i in range(n_tr):
-        si = ts[i]
-        ai = ta[i]
-        ei = te[i]
-        ki = tk[i]
-        av = A[si, ai]
-        alpha = av
-        if alpha < a_floor:
-            alpha = a_floor
-        Q[si, ai] += alpha * delta * ei
-        V[si, ai] += ei
-        Vs[si] += ei
-        if ki < n_tab:
-            fa = tab[TAB_ALPHA, ki]
-            fe = tab[TAB_EPS, ki]
-        else:  # a trace older than the table (decay ~ 1): the factors in closed form
-            fa = 0.5 ** (ei * hy[HY_LAM_ALPHA])
-            fe = 0.5 ** ((ei / n_a) * hy[HY_LAM_EPS])
-        av *= fa
-        if av < 1e-300:
-            av = 0.0
-        A[si, ai] = av
-        ev = E[si] * fe
-        if ev < 1e-300:
-            ev = 0.0
-        E[si] = ev
-        ne = ei * decay
-        if ne >= cut:
-            ts[w] = si
-            ta[w] = ai
-            te[w] = ne
-            tk[w] = ki + 1
-            w += 1
-    return w, delta
-
-
-@_jit_inline
 def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy):
     """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1)."""
     target = ret
@@ -343,6 +265,14 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     samples, explorations, return, sum |td error|)."""
     n_a = Q.shape[1]
     eps_min = hy[HY_EPS_MIN]
+    discount = hy[HY_DISCOUNT]
+    trace_decay = hy[HY_DISCOUNT] * hy[HY_TRACE_LAMBDA]
+    cut = hy[HY_TRACE_CUT]
+    a_floor = hy[HY_ALPHA_MIN]
+    lam_a = hy[HY_LAM_ALPHA]
+    lam_e = hy[HY_LAM_EPS]
+    n_tab = tab.shape[1]
+    cap = ts.shape[0]
     for j in range(n_steps // hold_steps + 1):
         out_amps[j] = ref_domain * (2.0 * uniform(key, AMP_COUNTER + j) - 1.0)
     top = 0 if kind == 3 else kind
@@ -392,8 +322,79 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             g2 = argmax_first(Q, s2, n_a)
             a2, expl = select_action(E, s2, n_a, eps_min, g2, key, d)
             d += 1
-            n_tr, delta = qlambda_update(Q, V, Vs, N, A, E, tab, s, a, r, s2, a2, g2, terminal, hy,
-                                         ts, ta, te, tk, n_tr)
+            # --- Watkins Q(lambda), replacing traces in a bounded buffer (oldest first) ---
+            # Written out in the loop on purpose: as a called function (even numba-inlined)
+            # it ran at half this kernel's speed (4.4 vs 9 M samples/s).
+            # The visited state's traces (all actions) are replaced by e(s,a) = 1; after
+            # that replacement a state has at most one trace, so finding it and closing the
+            # gap is the whole filter.
+            a_star = g2
+            if Q[s2, a2] == Q[s2, a_star]:
+                a_star = a2
+            target = r
+            if not terminal:
+                target = r + discount * Q[s2, a_star]
+            delta = target - Q[s, a]
+            for i in range(n_tr):
+                if ts[i] == s:
+                    for j in range(i + 1, n_tr):
+                        ts[j - 1] = ts[j]
+                        ta[j - 1] = ta[j]
+                        te[j - 1] = te[j]
+                        tk[j - 1] = tk[j]
+                    n_tr -= 1
+                    break
+            if n_tr == cap:  # buffer full: drop the oldest (smallest) trace
+                for i in range(1, n_tr):
+                    ts[i - 1] = ts[i]
+                    ta[i - 1] = ta[i]
+                    te[i - 1] = te[i]
+                    tk[i - 1] = tk[i]
+                n_tr -= 1
+            ts[n_tr] = s
+            ta[n_tr] = a
+            te[n_tr] = 1.0
+            tk[n_tr] = 0
+            n_tr += 1
+            N[s, a] += 1
+            decay = 0.0
+            if a2 == a_star and not terminal:
+                decay = trace_decay
+            w = 0
+            for i in range(n_tr):
+                si = ts[i]
+                ai = ta[i]
+                ei = te[i]
+                ki = tk[i]
+                av = A[si, ai]
+                alpha = av
+                if alpha < a_floor:
+                    alpha = a_floor
+                Q[si, ai] += alpha * delta * ei
+                V[si, ai] += ei
+                Vs[si] += ei
+                if ki < n_tab:
+                    fa = tab[TAB_ALPHA, ki]
+                    fe = tab[TAB_EPS, ki]
+                else:  # a trace older than the table (decay ~ 1): closed form
+                    fa = 0.5 ** (ei * lam_a)
+                    fe = 0.5 ** ((ei / n_a) * lam_e)
+                av *= fa
+                if av < 1e-300:
+                    av = 0.0
+                A[si, ai] = av
+                ev = E[si] * fe
+                if ev < 1e-300:
+                    ev = 0.0
+                E[si] = ev
+                ne = ei * decay
+                if ne >= cut:
+                    ts[w] = si
+                    ta[w] = ai
+                    te[w] = ne
+                    tk[w] = ki + 1
+                    w += 1
+            n_tr = w
             td_abs += abs(delta)
             n_samples += 1
             if terminal:
@@ -463,6 +464,30 @@ def train_batch(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_po
     return ep, samples - samples0, steps_sum, n_expl, n_dec, td_sum, n, term, ns, ret
 
 
+# The evaluation loop runs faster calling these than with the helpers inlined into it
+# (11 vs 9 M steps/s measured), the training loop the other way round.
+@_jit
+def _observe_call(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
+    return observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+
+
+@_jit
+def _envelope_call(x, pp):
+    return envelope(x, pp)
+
+
+@_jit
+def _plant_step_call(x, xn, phi, gam, u0, u1):
+    plant_step(x, xn, phi, gam, u0, u1)
+
+
+@_jit
+def _drive_levels_call(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, options, hold,
+                       out_actions, t):
+    return drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, options, hold,
+                        out_actions, t)
+
+
 @_jit
 def eval_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                  fl_edges, fl_nedges, fl_nbins, fl_vals, fl_pol, ref, out_actions):
@@ -478,14 +503,14 @@ def eval_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_p
     term = 0
     for t in range(n_steps):
         if kind == 3:
-            s, err = observe(3, ref[t], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+            s, err = _observe_call(3, ref[t], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
             a = fl_pol[s]
             out_actions[0, t] = a
             de_cmd = fl_vals[a]
         else:
-            de_cmd = drive_levels(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
-                                  lv_tmax, options, hold, out_actions, t)
-        plant_step(x, xn, phi, gam, -pp[PP_VH_GAIN] * x[_V], de_cmd)
+            de_cmd = _drive_levels_call(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
+                                        lv_tmax, options, hold, out_actions, t)
+        _plant_step_call(x, xn, phi, gam, -pp[PP_VH_GAIN] * x[_V], de_cmd)
         for i in range(9):
             x[i] = xn[i]
         steps = t + 1
@@ -493,7 +518,7 @@ def eval_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_p
             err = ref[steps] - x[_H]
         else:
             err = ref[steps] - x[LEVEL_VAR_IN[kind]]
-        term = envelope(x, pp)
+        term = _envelope_call(x, pp)
         if term != 0:
             break
         err_sum += abs(err)
