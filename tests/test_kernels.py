@@ -51,3 +51,18 @@ def test_schedule_matches_reference(v):
     from f16rl.learning.reference import schedule
 
     assert K.schedule(1.0, 0.0, v, 0.001) == schedule(1.0, 0.0, v, 0.001)
+
+
+def test_in_kernel_random_stream_matches_numpy_mirror():
+    from f16rl.learning.problem import _episode_key_np, _uniforms_np, run_key
+
+    base = run_key(7)
+    for ep in (0, 1, 12345):
+        key = _episode_key_np(base, ep)
+        assert K.episode_key(base, ep) == int(key)
+        # a key above 2**63 passed as a Python int must still use uint64 arithmetic
+        counters = np.array([0, 1, 2, 999, K.AMP_COUNTER, K.AMP_COUNTER + 7], dtype=np.uint64)
+        want = _uniforms_np(key, counters)
+        got = [K.uniform(np.uint64(key), int(c)) for c in counters]
+        assert got == want.tolist()
+    assert int(_episode_key_np(base, 3)) != int(_episode_key_np(base, 4))
