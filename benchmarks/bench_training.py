@@ -3,7 +3,16 @@ layer and the flat agent, beside the plain-Python reference, interleaved, median
 layer trained on the JSBSim plant. Rates are per CPU second (time.process_time): the host
 is shared, and wall-clock rates swing with the other jobs on it.
 
-Run: /work/venv/bin/python benchmarks/bench_training.py [--repeats 5]
+Measured here (--repeats 3, samples per CPU second, medians; q_delta_e / gamma_q /
+h_gamma / flat frl25 / flat frl97711, Q(lambda)):
+  before (commit 6eb988a): 3.56 / 3.45 / 3.39 / 3.25 / 3.80 M, 35-40x the reference
+  after:                   8.8 / 7.7 / 7.2 / 7.3 / 9.9 M, 82-100x the reference
+  jsbsim q_delta_e: ~42 k samples/s (the plant alone ~63 k steps/s)
+The 2x step came from writing the Q(lambda) update out inside the episode loop instead
+of calling it (even numba-inlined); pow-free Eq. 9 tables, the in-kernel random stream and
+batching episodes between evaluations gave the rest.
+
+Run: /work/venv/bin/python benchmarks/bench_training.py [--repeats 5] [--no-jsbsim]
 Uses the committed trim's linear model when available, else a stable stand-in.
 """
 
