@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "logs": "f16rl.cli.logs",
     "replay": "f16rl.cli.replay",
     "paper": "f16rl.cli.paper",
+    "adapt": "f16rl.cli.adapt",
 }
 
 EXIT_USAGE = 2

@@ -1,0 +1,71 @@
+"""``f16rl adapt``: change the aircraft under a trained controller, keep learning, measure recovery."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("adapt", help="adaptation study: change the dynamics under a trained controller",
+                       description="Take the trained controllers of an `f16rl paper` run, score them on the six "
+                                   "validation tasks before and right after a dynamics change (scenario), keep "
+                                   "learning online on the changed plant and report the recovery, beside a fresh "
+                                   "agent. Writes <out>/<run-id>/report.md, summary.json, figures and run.mcap.")
+    p.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    p.add_argument("--from", dest="from_run", metavar="RUN", help="paper run folder (e.g. logs/paper_s0_...)")
+    p.add_argument("--scenario", metavar="NAME", help="scenario name (see --list)")
+    p.add_argument("--scenarios", metavar="FILE", help="scenarios TOML (default: the shipped data/scenarios.toml)")
+    p.add_argument("--controller", default="hrl", help="hrl, hrl_options, frl25 or frl97711 (default hrl)")
+    p.add_argument("--layers", default="all", help="layers that keep learning: all or a comma list "
+                                                  "(q_delta_e,gamma_q,h_gamma; flat for FRL)")
+    p.add_argument("--plant", default="linear", help="plant flown before the change: linear (default) or jsbsim")
+    p.add_argument("--max-samples", type=int, default=None,
+                   help="online samples after the change (default 1000000 linear, 200000 jsbsim)")
+    p.add_argument("--fresh-max-samples", type=int, default=None,
+                   help="cap of the fresh comparison agent (default: --max-samples; 0 = no fresh agent)")
+    p.add_argument("--round-samples", type=int, default=48_000, help="samples per layer turn (default 48000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the online learning streams")
+    p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from f16rl.errors import ConfigError
+    from f16rl.experiments import adapt
+    from f16rl.experiments.adapt_scenarios import Condition, get_scenario, load_scenarios
+
+    if args.list:
+        scenarios = load_scenarios(args.scenarios)
+        width = max(map(len, scenarios), default=0)
+        for s in scenarios.values():
+            print(f"{s.name:<{width}}  {s.description}")
+        return 0
+    if not args.from_run or not args.scenario:
+        raise ConfigError("give --from RUN and --scenario NAME (or --list)")
+    scenario = get_scenario(args.scenario, args.scenarios)
+    cap = args.max_samples if args.max_samples is not None else (1_000_000 if args.plant == "linear" else 200_000)
+    trained = adapt.load_controller(args.from_run, args.controller)
+    settings = adapt.AdaptSettings(strategy=args.controller, plant=args.plant,
+                                   layers=adapt.parse_layers(args.layers, args.controller), max_samples=cap,
+                                   fresh_max_samples=args.fresh_max_samples, round_samples=args.round_samples,
+                                   seed=args.seed)
+    scenario.apply(Condition(plant=args.plant))  # e.g. to-jsbsim from jsbsim: refuse before any work
+    from f16rl.recording import make_run_id
+
+    out = Path(args.out)
+    run_id = make_run_id(f"adapt-{scenario.name}-{args.controller}-{args.plant}", args.seed)
+    out_dir = out / run_id
+    k = 1
+    while out_dir.exists():
+        out_dir = out / f"{run_id}-{k}"
+        k += 1
+    print(f"[adapt] run {out_dir.name}: {scenario.name} on {args.controller} from {args.from_run}",
+          file=sys.stderr, flush=True)
+    s = adapt.run_adaptation(trained, scenario, settings, out_dir, stream=sys.stderr)
+    print(f"[adapt] before {s['score_before']:.2f}, right after {s['score_right_after']:.2f}, final "
+          f"{s['score_final']:.2f}; back within 5 %: {'not within the cap' if s['samples_to_recover'] is None else s['samples_to_recover']}; "
+          f"fresh: {'not within its cap' if s['fresh_samples_to_target'] is None else s['fresh_samples_to_target']}", file=sys.stderr)
+    print(out_dir / "report.md")
+    return 0
