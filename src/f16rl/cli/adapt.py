@@ -26,6 +26,10 @@ def add_parser(sub) -> None:
     p.add_argument("--fresh-max-samples", type=int, default=None,
                    help="cap of the fresh comparison agent (default: --max-samples; 0 = no fresh agent)")
     p.add_argument("--round-samples", type=int, default=48_000, help="samples per layer turn (default 48000)")
+    p.add_argument("--alpha-restart", type=float, default=0.05,
+                   help="learning rate the adapting agent's Eq. 9 table restarts at (default 0.05)")
+    p.add_argument("--eps-restart", type=float, default=0.02,
+                   help="exploration rate the adapting agent's Eq. 9 table restarts at (default 0.02)")
     p.add_argument("--seed", type=int, default=0, help="seed of the online learning streams")
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
     p.set_defaults(func=run)
@@ -50,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
     settings = adapt.AdaptSettings(strategy=args.controller, plant=args.plant,
                                    layers=adapt.parse_layers(args.layers, args.controller), max_samples=cap,
                                    fresh_max_samples=args.fresh_max_samples, round_samples=args.round_samples,
-                                   seed=args.seed)
+                                   seed=args.seed, alpha_restart=args.alpha_restart,
+                                   eps_restart=args.eps_restart)
     scenario.apply(Condition(plant=args.plant))  # e.g. to-jsbsim from jsbsim: refuse before any work
     from f16rl.recording import make_run_id
 

@@ -16,9 +16,14 @@ deploys the best evaluated policy (the deployed one included, so a turn never ma
 layer worse by its own evaluation). The six-task validation score of the whole controller
 is taken after every turn: that is the recovery curve.
 
-Schedules of alpha and epsilon (Eq. 9) restart from alpha0 and epsilon0: the trained
-visit counts would leave the learning rate of the visited states at its floor and no
-exploration, which is what makes a trained agent unable to adapt. Q-values are kept.
+Schedules of alpha and epsilon (Eq. 9). The trained visit counts leave the learning rate
+of the visited states at its floor (0.01) and no exploration: the agent cannot adapt.
+Restarting them at the config's alpha0 = epsilon0 = 1 overwrites the trained Q-values within
+one evaluation interval (measured: the q_delta_e layer score fell from -12 to -30..-70 and
+stayed there for 300k samples). So the adapting agent keeps its Q-values and restarts both
+tables at ``alpha_restart`` / ``eps_restart`` (default 0.05 / 0.02; probed 0.1/0.1 and
+0.02/0.05 as worse), from where Eq. 9 decays them per visit as in training. A fresh agent
+uses the config's own schedules (training from scratch, as in the paper).
 """
 
 from __future__ import annotations
@@ -167,8 +172,10 @@ class Env:
 class Layer:
     """A layer's learner (tables, episode counter, random stream) and its deployed policy."""
 
-    def __init__(self, task: str, q0: np.ndarray, seed: int, learn: bool) -> None:
+    def __init__(self, task: str, q0: np.ndarray, seed: int, learn: bool,
+                 restart: tuple[float, float] | None = None) -> None:
         self.task, self.learn, self.seed = task, learn, int(seed)
+        self.restart = restart  # (alpha, epsilon) the Eq. 9 tables restart at; None: config's
         self.q0 = np.array(q0, dtype=np.float64)
         self.policy = greedy_policy(self.q0)
         self.key = run_key(self.seed)
@@ -185,11 +192,17 @@ class Layer:
 
             self._agent = make_agent(p)
             self._agent.Q = self.Q().tolist()
+            if self.restart is not None:
+                self._agent.A = [[self.restart[0]] * p.n_actions for _ in range(p.n_states)]
+                self._agent.E = [self.restart[1]] * p.n_states
             self._kernel = None
         elif not python and self._kernel is None:
             q = self.Q()
             self._kernel = AgentArrays.new(p)  # fresh Eq. 9 schedules (module docstring)
             self._kernel.Q[:] = q
+            if self.restart is not None:
+                self._kernel.A[:] = self.restart[0]
+                self._kernel.E[:] = self.restart[1]
             self._agent = None
 
     def Q(self) -> np.ndarray:
@@ -325,7 +338,7 @@ class OnlineLearner:
 
 
 def make_layers(trained: TrainedController, learn: tuple[str, ...], seed: int, stream: str,
-                fresh: bool = False) -> dict[str, Layer]:
+                fresh: bool = False, restart: tuple[float, float] | None = (0.05, 0.02)) -> dict[str, Layer]:
     """Layers from the trained Q-tables (or zero tables for a fresh agent), each with its
     own named random stream of ``seed``."""
     from f16rl.experiments.paper import stage_seed
@@ -333,7 +346,7 @@ def make_layers(trained: TrainedController, learn: tuple[str, ...], seed: int, s
     out = {}
     for task in trained.tasks:
         q = np.zeros_like(trained.q[task]) if fresh else trained.q[task]
-        out[task] = Layer(task, q, stage_seed(seed, f"{stream}/{task}"), task in learn)
+        out[task] = Layer(task, q, stage_seed(seed, f"{stream}/{task}"), task in learn, None if fresh else restart)
     return out
 
 
@@ -421,6 +434,8 @@ class AdaptSettings:
     fresh_max_samples: int | None = None  # fresh agent's cap (None: max_samples; 0: no fresh agent)
     round_samples: int = 48_000  # samples per layer turn
     seed: int = 0
+    alpha_restart: float = 0.05  # Eq. 9 tables of the adapting agent restart here (module docstring)
+    eps_restart: float = 0.02
     trace_task: int = 6  # validation task of the time-trace figure
 
     def __post_init__(self) -> None:
@@ -433,6 +448,10 @@ class AdaptSettings:
             raise ConfigError(f"fresh-max-samples must be an integer >= 0 (got {self.fresh_max_samples!r})")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed must be an integer >= 0 (got {self.seed!r})")
+        for name in ("alpha_restart", "eps_restart"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ConfigError(f"{name.replace('_', '-')} must be within [0, 1] (got {v!r})")
         if self.plant not in ("linear", "jsbsim"):
             raise ConfigError(f"unknown plant {self.plant!r}; allowed: linear, jsbsim")
 
@@ -499,7 +518,8 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
         def log_val(v, ctrl, stage, env):
             R.log_validation(rec, v, stage, strat, ctrl, settings.seed, env.model if env.stepper is None else None)
 
-        learner = OnlineLearner(cfg, strat, make_layers(trained, learn, settings.seed, "adapt"),
+        learner = OnlineLearner(cfg, strat, make_layers(trained, learn, settings.seed, "adapt",
+                                                            restart=(settings.alpha_restart, settings.eps_restart)),
                                 settings.round_samples, rec, "adapt")
         pre = _Curve(learner, before, 0, f"{strat} before the change", log_val, stream)
         pre.add()

@@ -1,0 +1,222 @@
+"""`f16rl adapt`: scenarios and changes, continuation from trained Q-tables, the study on a
+tiny paper run (report, summary, figures, MCAP), mid-flight changes, CLI errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from f16rl.cli import main
+from f16rl.errors import ConfigError
+from f16rl.experiments import adapt, paper
+from f16rl.experiments.adapt_scenarios import Condition, get_scenario, load_scenarios
+from f16rl.model import states
+from f16rl.plants.base import Dynamics
+from f16rl.plants.linear import scale_elevator_effectiveness
+
+TINY = paper.PaperSettings(runs_per_layer=1, strategies=("hrl",), max_samples={"hrl": 36_000},
+                           validation_plants=(), name="paper-adapt-test")
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    run = paper.prepare_run(tmp_path_factory.mktemp("paper"), seed=3, settings=TINY)
+    return paper.execute(run, progress=False, record=False).run_dir
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_run):
+    return adapt.load_controller(tiny_run, "hrl")
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "scen.toml"
+    p.write_text(text)
+    return p
+
+
+# -- scenarios ----------------------------------------------------------------------
+
+def test_shipped_scenarios_parse_and_list(capsys):
+    sc = load_scenarios()
+    assert len(sc) >= 4
+    assert {"elevator-half", "cg-aft", "heavy", "trim-20000ft-600fps", "to-jsbsim"} <= set(sc)
+    assert main(["adapt", "--list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == len(sc)
+    for line, s in zip(out, sc.values()):
+        assert line.startswith(s.name) and s.description in line
+
+
+def test_changes_compose_into_the_condition():
+    base = Condition(plant="linear")
+    assert get_scenario("elevator-half").apply(base).dynamics == Dynamics(elevator_effectiveness=0.5)
+    assert get_scenario("cg-aft").apply(base).dynamics.cg_shift_in == 3.0
+    t = get_scenario("trim-20000ft-600fps").apply(base)
+    assert (t.altitude_ft, t.speed_fps, t.dynamics) == (20000.0, 600.0, Dynamics())
+    assert get_scenario("to-jsbsim").apply(base).plant == "jsbsim"
+    with pytest.raises(ConfigError, match="already flies"):
+        get_scenario("to-jsbsim").apply(Condition(plant="jsbsim"))
+
+
+@pytest.mark.parametrize("change, message", [
+    ('{ change = "elevator_effectiveness", factor = 0.0 }', "factor must be > 0"),
+    ('{ change = "elevator_effectiveness", factor = -1.0 }', "factor must be > 0"),
+    ('{ change = "wing_loss", factor = 0.5 }', "unknown change 'wing_loss'"),
+    ('{ change = "cg_shift", inch = 2.0 }', "takes exactly inches"),
+    ('{ change = "mass_change", lb = 1e6 }', "lb must be"),
+])
+def test_bad_changes_are_config_errors(tmp_path, change, message):
+    path = _write(tmp_path, f'[[scenario]]\nname = "x"\nchanges = [{change}]\n')
+    with pytest.raises(ConfigError, match=message):
+        load_scenarios(path)
+
+
+def test_elevator_change_builds_the_scaled_linear_model():
+    from f16rl.learning.config import default_config
+    from f16rl.model.trimfile import load_trim
+
+    env = adapt.Env(Condition(dynamics=Dynamics(elevator_effectiveness=0.5)), default_config(), "hrl")
+    want = scale_elevator_effectiveness(load_trim().linear_model, 0.5)
+    np.testing.assert_array_equal(env.model.A, want.A)
+    np.testing.assert_array_equal(env.model.B, want.B)
+    p = env.problem("q_delta_e", {})
+    np.testing.assert_array_equal(p.phi, want.rk4(states.DT_S)[0])
+
+
+# -- learning -----------------------------------------------------------------------
+
+def test_continuation_starts_from_the_trained_policy_and_never_gets_worse(trained):
+    layers = adapt.make_layers(trained, ("q_delta_e",), seed=1, stream="t")
+    for task in trained.tasks:
+        np.testing.assert_array_equal(layers[task].policy, trained.policy[task])
+    env = adapt.Env(Condition(dynamics=Dynamics(elevator_effectiveness=0.5)), trained.config, "hrl")
+    learner = adapt.OnlineLearner(trained.config, "hrl", layers, round_samples=24_000)
+    p = env.problem("q_delta_e", {})
+    before = np.mean(env.layer_scores(p, layers["q_delta_e"].policy))
+    learner.run(env, 24_000)
+    assert learner.samples >= 24_000
+    assert not np.array_equal(layers["q_delta_e"].Q(), trained.q["q_delta_e"])  # it learned
+    assert np.mean(env.layer_scores(p, layers["q_delta_e"].policy)) >= before
+    # frozen layers stayed as trained
+    np.testing.assert_array_equal(layers["h_gamma"].policy, trained.policy["h_gamma"])
+    evals = [e for e in learner.evaluations if e[1] == "q_delta_e"]
+    assert len(evals) == 2  # every 12000 samples, as in training
+
+    # same seed, same stream: the same tables
+    again = adapt.make_layers(trained, ("q_delta_e",), seed=1, stream="t")
+    adapt.OnlineLearner(trained.config, "hrl", again, round_samples=24_000).run(env, 24_000)
+    np.testing.assert_array_equal(again["q_delta_e"].Q(), layers["q_delta_e"].Q())
+
+
+def test_change_at_step_hits_mid_flight():
+    from f16rl.plants import make_plant
+
+    plant = make_plant("linear")
+    proxy = adapt.ChangeAtStep(plant, Dynamics(elevator_effectiveness=0.5), at_step=50)
+    u = np.array([0.0, -0.5])
+    proxy.reset()
+    xs = [proxy.step(u) for _ in range(100)]
+    ref = make_plant("linear")
+    ys = [ref.step(u) for _ in range(100)]
+    np.testing.assert_array_equal(xs[49], ys[49])
+    assert not np.allclose(xs[60], ys[60])
+    assert plant.dynamics.elevator_effectiveness == 0.5
+    proxy.reset()  # back to nominal for the next flight
+    assert plant.dynamics == Dynamics()
+
+
+def test_recovery_metrics():
+    pts = [adapt.CurvePoint(0, -40.0, (), ""), adapt.CurvePoint(10, -33.0, (), "q"),
+           adapt.CurvePoint(20, -31.0, (), "g")]
+    target = adapt.recovery_target(-30.0)
+    assert target == pytest.approx(-31.5)
+    assert adapt.samples_to_reach(pts, target) == 20
+    assert adapt.samples_to_reach(pts, -20.0) is None
+    assert adapt.recovered_fraction(-31.0, -30.0, -40.0) == pytest.approx(0.9)
+    assert adapt.recovered_fraction(-25.0, -30.0, -20.0) == 1.0  # nothing lost
+
+
+# -- the study ----------------------------------------------------------------------
+
+def test_study_writes_report_summary_figures_and_log(tiny_run, tmp_path):
+    from f16rl.recording.reader import open_log
+
+    out = tmp_path / "out"
+    rc = main(["adapt", "--from", str(tiny_run), "--scenario", "elevator-half", "--max-samples", "60000",
+               "--fresh-max-samples", "36000", "--round-samples", "24000", "--out", str(out)])
+    assert rc == 0
+    (run_dir,) = out.iterdir()
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert s["after"]["elevator_effectiveness"] == 0.5 and s["before"]["elevator_effectiveness"] == 1.0
+    assert s["curve"][0]["samples"] == 0 and s["curve"][0]["score"] == s["score_right_after"]
+    assert s["curve"][-1]["samples"] == s["samples_online"] >= 60_000
+    assert [p["layer"] for p in s["curve"][1:4]] == ["q_delta_e", "gamma_q", "h_gamma"]
+    assert s["score_right_after"] != s["score_before"]  # the change matters to the controller
+    assert s["recovery_target"] == pytest.approx(s["score_before"] - 0.05 * abs(s["score_before"]))
+    if s["samples_to_recover"] is None:
+        assert all(p["score"] < s["recovery_target"] for p in s["curve"])
+    assert s["fresh_curve"] and s["fresh_curve"][0]["samples"] == 0
+    for f in s["figures"]:
+        assert (run_dir / f).stat().st_size > 1000
+    report = (run_dir / "report.md").read_text()
+    assert "samples to get back within 5 %" in report and f"{s['score_before']:.2f}" in report
+
+    log = open_log(run_dir / "run.mcap")
+    changes = [e for e in log.events if e["kind"] == "change"]
+    assert len(changes) == 1
+    assert changes[0]["after"]["elevator_effectiveness"] == 0.5
+    assert changes[0]["at_samples"] == 0
+    assert any(e["kind"] == "change_mid_flight" for e in log.events)
+    training = [i for i in log.infos if i["kind"] == "training"]
+    adapt_eps = [i for i in training if i["stage"].startswith("adapt/")]
+    assert sum(i["extra"]["episode_samples"] for i in adapt_eps) == s["samples_online"]
+    # the tiny run is poor: the fresh agent may meet the target before learning at all
+    fresh_eps = [i for i in training if i["stage"].startswith("fresh/")]
+    assert sum(i["extra"]["episode_samples"] for i in fresh_eps) == s["fresh_curve"][-1]["samples"]
+    assert sum(1 for i in log.infos if i["kind"] == "validation") >= 6 * 3
+
+
+def test_change_after_samples_learns_on_the_nominal_plant_first(trained, tmp_path):
+    path = _write(tmp_path, '[[scenario]]\nname = "late"\nat_samples = 24000\n'
+                            'changes = [{ change = "elevator_effectiveness", factor = 0.5 }]\n')
+    sc = get_scenario("late", path)
+    st = adapt.AdaptSettings(max_samples=24_000, fresh_max_samples=0, round_samples=24_000,
+                             layers=("q_delta_e",))
+    s = adapt.run_adaptation(trained, sc, st, tmp_path / "run")
+    assert s["change_at_samples"] == 24_000
+    assert s["samples_online"] == 24_000 and not s["fresh_curve"]
+
+
+# -- CLI errors ---------------------------------------------------------------------
+
+def _fails(capsys, argv, message):
+    assert main(["adapt", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_cli_bad_input_exits_2_and_writes_nothing(tiny_run, tmp_path, capsys):
+    out = tmp_path / "out"
+    common = ["--out", str(out)]
+    _fails(capsys, ["--from", str(tiny_run), "--scenario", "nope", *common], "unknown scenario 'nope'")
+    bad = _write(tmp_path, '[[scenario]]\nname = "x"\nchanges = [{ change = "elevator_effectiveness", '
+                           'factor = 0.0 }]\n')
+    _fails(capsys, ["--from", str(tiny_run), "--scenario", "x", "--scenarios", str(bad), *common],
+           "factor must be > 0")
+    unk = _write(tmp_path, '[[scenario]]\nname = "x"\nchanges = [{ change = "flaps", factor = 1.0 }]\n')
+    _fails(capsys, ["--from", str(tiny_run), "--scenario", "x", "--scenarios", str(unk), *common],
+           "unknown change 'flaps'")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _fails(capsys, ["--from", str(empty), "--scenario", "elevator-half", *common], "is not a paper run folder")
+    _fails(capsys, ["--from", str(tiny_run), "--scenario", "elevator-half", "--controller", "frl25", *common],
+           "has no trained frl25 controller")
+    _fails(capsys, ["--from", str(tiny_run), "--scenario", "elevator-half", "--layers", "wings", *common],
+           "--layers for hrl")
+    _fails(capsys, ["--from", str(tiny_run), "--scenario", "to-jsbsim", "--plant", "jsbsim", *common],
+           "already flies")
+    assert not out.exists()
