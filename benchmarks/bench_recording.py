@@ -32,10 +32,11 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
     lower = {}
     tmp = Path(tempfile.mkdtemp())
     print(f"training, {samples} samples per run, {repeats} interleaved repeats (medians), "
-          f"{'one flush per evaluation interval' if batch else 'flush after every episode'}")
+          f"{'on_episode, one flush per evaluation interval' if batch else 'on_episodes, one flush per kernel call'}")
     print("  unlogged: no callback (the kernel runs every episode up to the next evaluation in one call);")
-    print("  callback: a no-op on_episode (the trainer then calls the kernel once per episode);")
-    print("  logged: TrainingLog writing every episode; 'in recorder' = time spent inside the callbacks,")
+    print("  callback: a no-op on_episodes (the kernel stays batched, keeping every episode's actions);")
+    print("  logged: TrainingLog writing every episode (on_episodes, one flush per kernel call) and the")
+    print("  evaluation tables (evaluation_tables=True); 'in recorder' = time spent inside the callbacks,")
     print("  as a share of the logged run (the robust figure on a noisy host) and per episode")
     print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'in recorder':>12}{'us/ep':>7}"
           f"{'M samples/s':>12}{'episodes':>9}{'B/episode':>10}")
@@ -50,7 +51,7 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
             plain.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
             train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples,
-                  on_episode=lambda ep: None)
+                  on_episodes=lambda b: None)
             noop.append(time.perf_counter() - t0)
             path = tmp / f"{task}_{strategy}_{r}.mcap"
             with Recorder(path, {"run_id": "bench"}) as rec:
@@ -60,15 +61,20 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
                 spent = [0.0]
 
                 def timed(fn):
-                    def call(*a):
+                    def call(*a, **k):
                         t = time.perf_counter()
-                        fn(*a)
+                        fn(*a, **k)
                         spent[0] += time.perf_counter() - t
                     return call
 
+                if batch:
+                    kw = {"on_episode": timed(tl.on_episode)}
+                else:
+                    kw = {"on_episodes": timed(tl.on_episodes), "evaluation_tables": True}
                 res_l = train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples,
-                              on_episode=timed(tl.on_episode), on_evaluation=timed(tl.on_evaluation))
-                tl._close_batch()
+                              on_evaluation=timed(tl.on_evaluation), **kw)
+                timed(tl._close_batch)()
+                timed(tl._write_tables)()
                 logged.append(time.perf_counter() - t0)
                 share.append(spent[0] / logged[-1])
                 per_ep.append(spent[0] / res_l.episodes)
@@ -136,7 +142,8 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--batch", action="store_true",
-                    help="TrainingLog(batch_until_evaluation=True): one replay message and flush per evaluation")
+                    help="the old path: on_episode (one kernel call per episode) with "
+                         "TrainingLog(batch_until_evaluation=True)")
     args = ap.parse_args()
     bench_training(args.samples, args.repeats, args.batch)
     bench_replay(args.repeats)

@@ -353,9 +353,11 @@ def test_bulk_series_rows_equal_the_writers_own_messages(tmp_path):
     assert rows[False] == rows[True] and len(rows[False]) == 300
 
 
-@pytest.mark.parametrize("task,strategy,cap", [("q_delta_e", "hrl", 24000), ("gamma_q", "hrl_options", 5000),
-                                               ("flat", "frl97711", 12000)])
-def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, strategy, cap):
+@pytest.mark.parametrize("task,strategy,cap,bulk", [("q_delta_e", "hrl", 24000, True),
+                                                    ("q_delta_e", "hrl", 24000, False),
+                                                    ("gamma_q", "hrl_options", 5000, True),
+                                                    ("flat", "frl97711", 12000, True)])
+def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, strategy, cap, bulk):
     from f16rl.learning.config import default_config
     from f16rl.learning.problem import build_problem
     from f16rl.learning.trainer import train
@@ -372,10 +374,14 @@ def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, stra
     path = tmp_path / "train.mcap"
     with Recorder(path, {"run_id": "train-test"}) as rec:
         tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=2, model=model, lower_policies=lower)
+        kw = dict(on_episodes=tl.on_episodes, evaluation_tables=True) if bulk else dict(on_episode=tl.on_episode)
         res = train(task, strategy, cfg, seed=2, model=model, lower_policies=lower, max_samples=cap,
-                    on_episode=tl.on_episode, on_evaluation=tl.on_evaluation)
+                    on_evaluation=tl.on_evaluation, **kw)
         evals = tl.finish(res)
     log = open_log(path)
+    with open(path, "rb") as f:  # the plain reader sees every episode too
+        plain = sum(1 for _, c, _ in make_reader(f).iter_messages(log_time_order=False) if c.topic == S.TOPIC_EPISODE)
+    assert plain == len(log.infos)
     kinds = [i["kind"] for i in log.infos]
     assert kinds.count("training") == res.episodes and kinds.count("evaluation") == 4
     assert sum(i["length"] for i in log.infos if i["kind"] == "training") == res.steps
@@ -385,10 +391,10 @@ def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, stra
     assert np.array_equal(best["q"], res.best_q)
     for n in range(len(log.infos)):
         r = replay_episode(log, n)
-        assert r.ok, (n, r.mismatches)
+        assert r.ok and r.checks["termination"], (n, r.mismatches)
     for n in evals.values():
         r = replay_episode(log, n)
-        assert r.checks["return"] and len([k for k in r.checks if k.startswith("series.")]) > 15
+        assert r.checks["return"] and len([k for k in r.checks if k.startswith("series.")]) >= 15
         assert check_policy(log, r) == r.u.shape[0]
 
 
@@ -409,3 +415,35 @@ def test_compact_episode_writes_what_episode_writes(tmp_path):
         _, msgs, _, _ = plain_records(tmp_path / f"{how}.mcap")
         payload[how] = [(c.topic, m.log_time, m.data) for _, c, m in msgs]
     assert payload["episode"] == payload["compact"]
+    if bulk:  # the greedy policy (and the small Q-table) of every evaluation point, in stacks
+        ev = [e for e in log.events if e["kind"] == "evaluation"]
+        pols, qs = [], []
+        for name in dict.fromkeys(e["tables"] for e in ev):
+            arr = log.attachment(name).arrays()
+            pols.extend(arr["policy"])
+            qs.extend(arr.get("q", []))
+        assert len(pols) == len(res.curve) and np.array_equal(pols[-1], res.final_policy)
+        assert [int(e["tables_index"]) for e in ev[:3]] == [0, 1, 2]
+        if task != "flat":
+            assert len(qs) == len(res.curve) and np.array_equal(qs[-1], res.final_q)
+
+
+def test_kernel_envelope_agrees_with_the_linear_plants_termination():
+    """The training kernels end episodes as LinearPlant does: same reason on states around every limit."""
+    from f16rl.learning import kernels as K
+    from f16rl.learning.problem import _plant_par
+    from f16rl.model.trimfile import load_trim
+    from f16rl.plants.base import Limits
+    from f16rl.plants.linear import termination_of
+
+    model, lim = load_trim().linear_model, Limits()
+    pp = _plant_par(model, lim)
+    rng = np.random.default_rng(3)
+    x = rng.normal(0.0, 1.0, (20000, 9)) * np.array([50, 5, 30, 10, 20, 30, 40, 1000, 5])
+    x[::7, 3] = lim.alpha_max_deg - model.alpha_trim_deg + rng.normal(0, 1e-9, x[::7].shape[0])
+    x[1::7, 6] = (lim.nz_max_g - 1.0) * 9.80665 / (model.V_trim_mps * np.pi / 180) + rng.normal(0, 1e-6, x[1::7].shape[0])
+    x[2::7, 2] = lim.v_min_mps - model.V_trim_mps + rng.normal(0, 1e-9, x[2::7].shape[0])
+    x[3::97, 4] = np.nan
+    codes = [K._envelope_call(row, pp) for row in x]
+    assert codes == [int(termination_of(row, model, lim)) for row in x]
+    assert len(set(codes)) >= 4  # several reasons were exercised

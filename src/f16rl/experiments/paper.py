@@ -375,26 +375,28 @@ def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec
     seed = stage_seed(run.seed, name)
     lower = lower_policies(run, strategy, task)
     cap = run.settings.cap(strategy, run.config)
-    # one replay message and one flush per evaluation interval: a Ctrl-C still writes the
-    # pending episodes (the recorder's close), only a SIGKILL loses up to one interval
+    # every episode written and flushed as soon as the trainer hands it over (in bulk, per
+    # kernel call), with the greedy policy and Q-table of every evaluation point
     log = TrainingLog(rec, task=task, strategy=strategy, config=run.config, seed=seed, model=model,
-                      lower_policies=lower, stage=name, batch_until_evaluation=True) if rec is not None else None
+                      lower_policies=lower, stage=name) if rec is not None else None
     prog.start(name, cap)
     last = [0]
 
-    def on_episode(info):
-        prog.update(info.total_samples - last[0])
-        last[0] = info.total_samples
+    def on_episodes(batch):
+        total = int(batch.total_samples[-1])
+        prog.update(total - last[0])
+        last[0] = total
         if log is not None:
-            log.on_episode(info)
+            log.on_episodes(batch)
 
-    def on_evaluation(point):
+    def on_evaluation(point, q=None, policy=None):
         prog.score(point.score)
         if log is not None:
-            log.on_evaluation(point)
+            log.on_evaluation(point, q=q, policy=policy)
 
     result = train(task, strategy, run.config, seed=seed, plant=run.plant, lower_policies=lower, model=model,
-                   max_samples=cap, on_episode=on_episode, on_evaluation=on_evaluation)
+                   max_samples=cap, on_episodes=on_episodes, on_evaluation=on_evaluation,
+                   evaluation_tables=log is not None)
     st = save_stage(run.run_dir, result, name, k)
     if log is not None:
         log.finish(result)

@@ -523,3 +523,46 @@ def eval_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_p
             break
         err_sum += abs(err)
     return steps, term, err_sum
+
+
+@_jit
+def train_batch_logged(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                       fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
+                       base_key, ep0, ref_domain, hold_steps, n_steps, samples0, last_eval, eval_every, cap,
+                       out_amps, out_actions, out_stats, out_return, td0):
+    """:func:`train_batch` keeping every episode for a logger: episode i of the call writes its
+    reference amplitudes to out_amps[i], its action indices to out_actions[i] (levels, steps)
+    and (steps, termination, samples) to out_stats[i], its return to out_return[i]. Runs at
+    most ``out_actions.shape[0]`` episodes. Returns what train_batch returns, except that the
+    sum of |td| continues from ``td0`` (so an interval split over calls sums in the order one
+    train_batch call would)."""
+    ep = 0
+    samples = samples0
+    steps_sum = 0
+    n_expl = 0
+    n_dec = 0
+    td_sum = td0
+    n = 0
+    term = 0
+    ns = 0
+    ret = 0.0
+    max_episodes = out_actions.shape[0]
+    while ep < max_episodes:
+        key = episode_key(base_key, ep0 + ep)
+        n, term, ns, ne, ret, td = train_episode(
+            kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+            fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
+            key, ref_domain, hold_steps, n_steps, out_amps[ep], out_actions[ep])
+        out_stats[ep, 0] = n
+        out_stats[ep, 1] = term
+        out_stats[ep, 2] = ns
+        out_return[ep] = ret
+        ep += 1
+        samples += ns
+        steps_sum += n
+        n_expl += ne
+        n_dec += ns if not options else max(ns, 1)
+        td_sum += td
+        if samples - last_eval >= eval_every or samples >= cap:
+            break
+    return ep, samples - samples0, steps_sum, n_expl, n_dec, td_sum, n, term, ns, ret

@@ -45,6 +45,36 @@ class EpisodeInfo:
     total_samples: int
 
 
+@dataclass(frozen=True, eq=False)
+class EpisodeBatch:
+    """Consecutive training episodes ``first_episode ..`` as one kernel call left them, for a
+    logger (``train(on_episodes=...)``): per episode i its step count, termination, samples,
+    return and the stage's sample counter after it, reference amplitudes ``ref_amps[i]`` and
+    action indices ``actions[i, :, :steps[i]]`` (levels bottom first, as EpisodeInfo). The
+    arrays are the trainer's reused buffers: valid during the callback only (copy to keep)."""
+
+    first_episode: int
+    seed: int
+    hold_steps: int
+    steps: np.ndarray  # int64 (k,)
+    termination: np.ndarray  # int64 (k,) plants.base.Termination values
+    samples: np.ndarray  # int64 (k,) samples of each episode
+    total_samples: np.ndarray  # int64 (k,) stage sample counter after each episode
+    returns: np.ndarray  # float64 (k,)
+    ref_amps: np.ndarray  # float64 (k, segments)
+    actions: np.ndarray  # uint8 (k, levels, >= max steps)
+
+    def __len__(self) -> int:
+        return int(self.steps.shape[0])
+
+    def episode(self, i: int) -> EpisodeInfo:
+        """Episode i of the batch as the per-episode callback gets it (arrays copied)."""
+        n = int(self.steps[i])
+        return EpisodeInfo(self.first_episode + i, self.seed, self.ref_amps[i].copy(), self.hold_steps,
+                           self.actions[i, :, :n].copy(), int(self.termination[i]), float(self.returns[i]), n,
+                           int(self.samples[i]), int(self.total_samples[i]))
+
+
 @dataclass(frozen=True)
 class EvaluationPoint:
     samples: int
@@ -141,25 +171,50 @@ def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray) -> tuple[float
     return float(alpha.mean()), float(alpha.min()), float(eps.mean()), float(eps.min())
 
 
+#: episodes one logged kernel call keeps at most (its action buffer is this many episodes)
+LOGGED_BATCH_EPISODES = 64
+
+
 class _kernel_runner:
     """Compiled episodes on the linear plant: without a per-episode callback one call runs
-    every episode up to the next evaluation."""
+    every episode up to the next evaluation; with a bulk logger (``logged``) too, keeping
+    up to LOGGED_BATCH_EPISODES episodes' actions per call."""
 
-    def __init__(self, p: Problem, seed: int, every: int, cap: int, per_episode: bool) -> None:
-        self.p, self.every, self.cap = p, every, cap
+    def __init__(self, p: Problem, seed: int, every: int, cap: int, per_episode: bool,
+                 logged: bool = False) -> None:
+        self.p, self.every, self.cap, self.seed = p, every, cap, seed
         self.ag = AgentArrays.new(p)
         self.key = run_key(seed)
-        self.batch = 1 if per_episode else 1 << 62
+        self.batch = 1 if per_episode and not logged else 1 << 62
+        self.logged = self.td_is_total = logged
         self.amps = np.zeros(p.n_segments)
         self.acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
+        if logged:
+            k = LOGGED_BATCH_EPISODES
+            self.b_amps = np.zeros((k, p.n_segments))
+            self.b_acts = np.zeros((k, p.n_levels, p.n_steps), dtype=np.uint8)
+            self.b_stats = np.zeros((k, 3), dtype=np.int64)
+            self.b_ret = np.zeros(k)
         tables, traces = self.ag.kernel_args()
         self.args = _kernel_args(p) + (p.act_vals,) + tables + (p.hyper, p.tab) + traces
 
-    def __call__(self, ep: int, samples: int, last_eval: int) -> tuple:
+    def __call__(self, ep: int, samples: int, last_eval: int, win_td: float = 0.0) -> tuple:
+        """(episodes, samples, steps, explorations, decisions, td, last steps, last termination,
+        last samples, last return, last amps, last actions, EpisodeBatch or None); ``td`` is
+        the window's new |td| total when logged (see ``td_is_total``), else this call's sum."""
         p = self.p
+        if self.logged:
+            out = K.train_batch_logged(*self.args, self.key, ep, p.ref_domain, p.hold_steps, p.n_steps, samples,
+                                       last_eval, self.every, self.cap, self.b_amps, self.b_acts, self.b_stats,
+                                       self.b_ret, win_td)
+            k = out[0]
+            ns = self.b_stats[:k, 2]
+            batch = EpisodeBatch(ep, self.seed, p.hold_steps, self.b_stats[:k, 0], self.b_stats[:k, 1], ns,
+                                 samples + np.cumsum(ns), self.b_ret[:k], self.b_amps[:k], self.b_acts[:k])
+            return out + (self.b_amps[k - 1].copy(), self.b_acts[k - 1, :, : out[6]].copy(), batch)
         out = K.train_batch(*self.args, self.key, ep, self.batch, p.ref_domain, p.hold_steps, p.n_steps, samples,
                             last_eval, self.every, self.cap, self.amps, self.acts)
-        return out + (self.amps.copy(), self.acts[:, : out[6]].copy())
+        return out + (self.amps.copy(), self.acts[:, : out[6]].copy(), None)
 
     def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.ag.Q, self.ag.A, self.ag.E
@@ -176,14 +231,20 @@ class _python_runner:
         self.p, self.seed, self.stepper = p, seed, stepper
         self.agent = make_agent(p)
 
-    def __call__(self, ep: int, samples: int, last_eval: int) -> tuple:
+    td_is_total = False
+
+    def __call__(self, ep: int, samples: int, last_eval: int, win_td: float = 0.0) -> tuple:
         p = self.p
         inp = p.episode_inputs(self.seed, ep)
         st: dict = {}
         n, term, ns, acts = run_episode(p, self.agent, inp, plant=self.stepper, stats=st)
         ndec = ns if not p.options else max(ns, 1)
+        acts = np.array(acts, dtype=np.uint8)[:, :n]
+        batch = EpisodeBatch(ep, self.seed, p.hold_steps, np.array([n]), np.array([int(term)]), np.array([ns]),
+                             np.array([samples + ns]), np.array([float(st["episode_return"])]),
+                             np.asarray(inp.ref_amps, dtype=np.float64)[None], acts[None])
         return (1, ns, n, st["explorations"], ndec, st["td_abs"], n, term, ns, st["episode_return"],
-                inp.ref_amps, np.array(acts, dtype=np.uint8)[:, :n])
+                inp.ref_amps, acts, batch)
 
     def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         Q = self.agent.arrays()[0]
@@ -233,12 +294,21 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
           plant: str | None = None, lower_policies: dict[str, np.ndarray] | None = None,
           model: LinearModel | None = None, max_samples: int | None = None,
           on_episode: Callable[[EpisodeInfo], None] | None = None,
-          on_evaluation: Callable[[EvaluationPoint], None] | None = None) -> TrainResult:
+          on_evaluation: Callable[[EvaluationPoint], None] | None = None,
+          on_episodes: Callable[[EpisodeBatch], None] | None = None,
+          evaluation_tables: bool = False) -> TrainResult:
     """Train ``task`` (q_delta_e, gamma_q, h_gamma, flat) with ``strategy`` (hrl, hrl_options;
     frl25, frl97711 for flat). ``model`` defaults to the committed trim's linear model.
     ``plant`` "linear" runs compiled kernels; "jsbsim" steps the Python agent (same random
     stream, update and evaluation semantics) around the JSBSim F-16 at the committed trim,
-    evaluations flown on JSBSim too."""
+    evaluations flown on JSBSim too.
+
+    Callbacks: ``on_episode(EpisodeInfo)`` after every episode (alone, it makes the linear
+    path call the kernel once per episode); ``on_episodes(EpisodeBatch)`` with the episodes
+    of each kernel call in bulk (the kernel path stays batched; with both, on_episode is fed
+    from the batches); ``on_evaluation(point)`` at every evaluation, or, with
+    ``evaluation_tables=True``, ``on_evaluation(point, q=Q, policy=pi)`` with the learner's
+    live Q-table (copy to keep) and the evaluated greedy policy."""
     config = config or default_config()
     plant = plant or config.plant
     check_plant(plant)
@@ -262,7 +332,7 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
         stepper = PlantStepper(make_plant("jsbsim", trim=trim))
         run, evaluator = _python_runner(p, int(seed), stepper), _PlantEvaluator(p, stepper)
     else:
-        run = _kernel_runner(p, int(seed), every, cap, on_episode is not None)
+        run = _kernel_runner(p, int(seed), every, cap, on_episode is not None, on_episodes is not None)
         evaluator = _Evaluator(p)
     monitor = ConvergenceMonitor(config.training.convergence_threshold, config.training.min_evaluations)
     Q = np.zeros((p.n_states, p.n_actions))
@@ -276,15 +346,20 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
     win_samples = 0
     converged = False
     while samples < cap and not converged:
-        n_ep, ns, n, nexp, ndec, td, last_n, term, last_ns, ret, amps, acts = run(ep, samples, last_eval)
+        n_ep, ns, n, nexp, ndec, td, last_n, term, last_ns, ret, amps, acts, batch = run(ep, samples, last_eval, win_td)
         ep += n_ep
         samples += ns
         steps += n
         win_expl += nexp
         win_dec += ndec
-        win_td += td
+        win_td = td if run.td_is_total else win_td + td
         win_samples += ns
-        if on_episode is not None:
+        if on_episodes is not None:
+            on_episodes(batch)
+            if on_episode is not None:
+                for i in range(len(batch)):
+                    on_episode(batch.episode(i))
+        elif on_episode is not None:
             on_episode(EpisodeInfo(ep - 1, int(seed), amps, p.hold_steps, acts[:, :last_n], int(term),
                                    float(ret), int(last_n), int(last_ns), samples))
         if samples - last_eval >= every or samples >= cap:
@@ -307,7 +382,10 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
             win_td = 0.0
             converged = monitor.converged(conv)
             if on_evaluation is not None:
-                on_evaluation(point)
+                if evaluation_tables:
+                    on_evaluation(point, q=Q, policy=pi)
+                else:
+                    on_evaluation(point)
     Q, _, _ = run.tables()
     return TrainResult(task, strategy, int(seed), plant, config, tuple(curve), run.visits(), best[1], best[2],
                        float(best[0]),

@@ -8,10 +8,24 @@
 - :func:`record_flight`: one :class:`f16rl.tasks.controller.Flight` (validation on any
   plant) as an episode with series.
 
-Cost: every training episode is written and flushed as it ends (one replay record, one
-info record; see benchmarks/bench_recording.py for the measured overhead). ``batch_until_
-evaluation=True`` instead groups the episodes of an evaluation interval into one replay
-message and one flush: cheaper still, but a crash then loses up to that interval.
+Use ``train(..., on_episodes=log.on_episodes, on_evaluation=log.on_evaluation,
+evaluation_tables=True)``: the compiled trainer then stays batched and hands over the
+episodes of each kernel call at once, which are written as one replay message and one
+flush (one compressed chunk) as soon as they exist; see benchmarks/bench_recording.py for
+the measured overhead. ``on_episode`` (one episode per call, e.g. from a Python loop) is
+flushed after every episode. ``batch_until_evaluation=True`` instead holds on_episode's
+episodes until the next evaluation: no longer needed for speed, kept for old callers.
+
+Evaluation tables (``on_evaluation(point, q=..., policy=...)``): the greedy policy of every
+evaluation point, and its Q-table when that is at most :data:`SMALL_Q_BYTES`, are stacked
+in memory and attached as ``<stage>/evaluations<g>.npz`` (arrays ``samples`` (k,),
+``policy`` (k, states) and ``q`` (k, states, actions)) every :data:`EVALUATIONS_PER_ATTACHMENT`
+evaluations and at :meth:`TrainingLog.finish`: one npz costs ~170 us here, one per
+evaluation would be several per cent of training. A larger Q-table (FRL25: 3 MB) is
+attached alone, as ``<stage>/eval<k>_q.npz``, at evaluations 1, 4, 16, 64, ... (4**j), and
+at the end with the best and final policies. Each evaluation event names the attachment
+that holds its policy (``tables``, ``tables_index``). A SIGKILL can lose the tables of the
+evaluations since the last attachment, never an episode.
 """
 
 from __future__ import annotations
@@ -64,6 +78,16 @@ def _action_counts(config) -> dict[int, int]:
     return {lv: config.discretisation[av].discretiser().n_bins for lv, (_sv, av) in LEVEL_VARIABLES.items()}
 
 
+#: Q-tables up to this size are kept at every evaluation point
+SMALL_Q_BYTES = 64 * 1024
+#: evaluation points stacked into one attachment
+EVALUATIONS_PER_ATTACHMENT = 32
+
+
+def _is_power_of_4(k: int) -> bool:
+    return k > 0 and k & (k - 1) == 0 and (k.bit_length() - 1) % 2 == 0
+
+
 class TrainingLog:
     """Records one :func:`~f16rl.learning.trainer.train` call: pass ``on_episode`` and ``on_evaluation``."""
 
@@ -82,6 +106,7 @@ class TrainingLog:
         p = self.problem
         self._starts = np.arange(p.n_steps // max(p.hold_steps, 1) + 2, dtype=np.uint32) * np.uint32(p.hold_steps)
         self._evals = 0
+        self._tables: list[tuple[int, np.ndarray, np.ndarray | None]] = []
         self._batch = None
         self.episodes = 0
         self.recorder_episodes: list[int] = []
@@ -108,16 +133,70 @@ class TrainingLog:
             acts, values, self._starts[:nseg], n + 1))
         self.episodes += 1
 
-    def on_evaluation(self, point, q=None, policy=None) -> None:
-        """Evaluation point: an event with the curve values (and the policy/Q-table if given)."""
-        self._evals += 1
-        data = {k: getattr(point, k) for k in point.__dataclass_fields__}
-        data["signal_scores"] = list(data["signal_scores"])
-        self.rec.event("evaluation", {"stage": self.stage, **data})
-        if q is not None or policy is not None:
-            arrays = {k: np.asarray(v) for k, v in (("q", q), ("policy", policy)) if v is not None}
-            self.rec.attach(f"{self.stage}/eval{self._evals:04d}.npz", arrays)
+    def on_episodes(self, batch) -> None:
+        """Record every episode of a trainer :class:`~f16rl.learning.trainer.EpisodeBatch`
+        in one replay message and one flush (they completed together in one kernel call)."""
         self._close_batch()
+        rec, ctx, key, starts = self.rec, self.context, self._key, self._starts
+        hold = int(batch.hold_steps)
+        steps, total, term = batch.steps.tolist(), batch.total_samples.tolist(), batch.termination.tolist()
+        ns, rets = batch.samples.tolist(), batch.returns.tolist()
+        acts_all, amps = batch.actions, batch.ref_amps
+        flip = acts_all.shape[1] > 1
+        first = int(batch.first_episode)
+        with rec.batch():
+            for i, n in enumerate(steps):
+                nseg = n // hold + 1
+                a = acts_all[i, :, :n]
+                # top layer first (the trainer's rows are levels, bottom first), detached from
+                # the trainer's reused buffer
+                a = np.ascontiguousarray(a[::-1] if flip else a)
+                self.recorder_episodes.append(rec.compact_episode(
+                    ctx, key, total[i], rets[i], termination_name(term[i]),
+                    f'{{"stage_episode":{first + i},"episode_samples":{ns[i]}}}',
+                    a, amps[i, :nseg], starts[:nseg], n + 1))
+        self.episodes += len(steps)
+
+    def on_evaluation(self, point, q=None, policy=None) -> None:
+        """Evaluation point: an event with the curve values; with ``policy`` (and ``q``) the
+        evaluation tables as the module docstring describes."""
+        self._evals += 1
+        k = self._evals
+        data = {f: getattr(point, f) for f in point.__dataclass_fields__}
+        data["signal_scores"] = list(data["signal_scores"])
+        if policy is not None:
+            pol = np.asarray(policy)
+            pol = pol.astype(np.uint8 if pol.max(initial=0) < 256 else np.int32)
+            small = q is not None and np.asarray(q).nbytes <= SMALL_Q_BYTES
+            self._tables.append((int(point.samples), pol, np.array(q, dtype=np.float64) if small else None))
+            g = (k - 1) // EVALUATIONS_PER_ATTACHMENT
+            data["tables"] = self._tables_name(g)
+            data["tables_index"] = (k - 1) % EVALUATIONS_PER_ATTACHMENT
+            if q is not None and not small and _is_power_of_4(k):
+                data["q_attachment"] = f"{self.stage}/eval{k:05d}_q.npz"
+        # written with the next flush (the next episodes): one chunk fewer per evaluation; a
+        # SIGKILL can lose the last evaluation event, never an episode
+        self.rec.event("evaluation", {"stage": self.stage, **data}, flush=False)
+        self._close_batch()
+        if "q_attachment" in data:
+            self.rec.attach(data["q_attachment"], {"q": np.asarray(q, dtype=np.float64), "policy": pol,
+                                                   "samples": np.array(point.samples)}, compressed=True)
+        if len(self._tables) == EVALUATIONS_PER_ATTACHMENT:
+            self._write_tables()
+
+    def _tables_name(self, g: int) -> str:
+        return f"{self.stage}/evaluations{g:04d}.npz"
+
+    def _write_tables(self) -> None:
+        if not self._tables:
+            return
+        g = (self._evals - 1) // EVALUATIONS_PER_ATTACHMENT
+        arrays = {"samples": np.array([t[0] for t in self._tables], dtype=np.int64),
+                  "policy": np.stack([t[1] for t in self._tables])}
+        if all(t[2] is not None for t in self._tables):
+            arrays["q"] = np.stack([t[2] for t in self._tables])
+        self._tables = []
+        self.rec.attach(self._tables_name(g), arrays, compressed=True)
 
     def _close_batch(self) -> None:
         if self._batch is not None:
@@ -128,6 +207,7 @@ class TrainingLog:
     def finish(self, result) -> dict[str, int]:
         """Policies and Q-tables as attachments, and the best policy's evaluation episodes with series."""
         self._close_batch()
+        self._write_tables()
         p = self.problem
         name = f"{self.stage}/best_policy.npz"
         self.rec.attach(name, self.policy_arrays(result.best_policy) | {"q": result.best_q})

@@ -1,8 +1,9 @@
 """The one recording path of every f16rl run: ``Recorder`` writes logs/<run-id>/run.mcap.
 
-The file is written as a stream and flushed (the open chunk closed and written) after
-every episode or batch of episodes, so a run killed at any moment leaves every completed
-episode readable by MCAP's stream reader and by ``f16rl logs recover``. A clean close
+The file is written as a stream of zstd-compressed chunks, one per flush, and flushed
+after every episode, or after every batch of episodes that completed together (a bulk
+delivery of the compiled trainer), so a run killed at any moment leaves every completed
+episode readable by MCAP's stream reader and by ``f16rl logs recover`` (see chunks.py). A clean close
 (also on an exception or Ctrl-C, through the context manager) writes the summary and index.
 
 Log and publish times are simulation time in ns: episodes are laid back to back on one
@@ -21,6 +22,7 @@ import os
 import re
 import struct
 import subprocess
+import zipfile
 from importlib import metadata as _md
 from pathlib import Path
 
@@ -29,6 +31,7 @@ from mcap.writer import CompressionType, Writer
 
 from f16rl.errors import LogError
 from f16rl.recording import records as _records
+from f16rl.recording.chunks import ChunkWriter
 from f16rl.recording import schemas as S
 from f16rl.recording.records import _EP_HEAD, EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_batch, encode_episode
 
@@ -80,9 +83,22 @@ def file_digest(path: str | os.PathLike) -> str:
     return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+def npz_bytes(arrays: dict[str, np.ndarray], compressed: bool = False) -> bytes:
+    """npz bytes, ``compressed``: integer members deflated at level 1 (np.load reads it; MCAP
+    never compresses attachments itself), large float members stored."""
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    if not compressed:
+        np.savez(buf, **arrays)
+        return buf.getvalue()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as z:
+        for k, v in arrays.items():
+            v = np.asanyarray(v)
+            member = io.BytesIO()
+            np.lib.format.write_array(member, v, allow_pickle=False)
+            # float tables (Q) deflate by ~10 % at ~40 MB/s here: stored as they are
+            kind = zipfile.ZIP_STORED if v.dtype.kind == "f" and v.size > 64 else zipfile.ZIP_DEFLATED
+            z.writestr(zipfile.ZipInfo(k + ".npy", (1980, 1, 1, 0, 0, 0)), member.getvalue(), compress_type=kind,
+                       compresslevel=1)
     return buf.getvalue()
 
 
@@ -122,16 +138,16 @@ class Recorder:
             self._file = open(self.path, "wb")
         except OSError as exc:
             raise LogError(f"cannot write log {self.path}: {exc.strerror}") from None
-        # Unchunked by default: every record goes straight to the file, so the flush after each
-        # episode is one write() (~3 us) instead of closing, compressing and indexing a chunk
-        # (~20-40 us, measured in benchmarks/bench_recording.py): that is what lets every
-        # training episode be flushed and still cost a few per cent of the compiled loop.
-        # The summary still indexes metadata and attachments; readers stream the messages.
+        # mcap's Writer stays unchunked (schemas, channels, metadata, attachments, summary);
+        # every message goes into f16rl's own compressed chunk, one per flush (chunks.py:
+        # ~5x cheaper per flush than the Writer's chunking). ``chunked=True`` uses the Writer's
+        # own chunking instead (slower, kept as a reference path for tests).
         # The data-section CRC (checked by the reader at DataEnd) catches corrupted bytes.
         self._w = Writer(self._file, chunk_size=chunk_size, compression=compression, use_chunking=chunked,
                          enable_data_crcs=True)
         self._info_prefix: dict[tuple, str] = {}
         self._chunked = bool(chunked)
+        self._cw = None if chunked else ChunkWriter(self._w)
         self._w.start(profile=S.PROFILE, library=f"f16rl {package_versions()['f16rl']}")
         self._ch_episode = self._channel(S.TOPIC_EPISODE, S.SCHEMA_EPISODE, S.SCHEMA_ENCODING_JSON,
                                          S.EPISODE_JSON_SCHEMA, S.ENCODING_JSON)
@@ -220,29 +236,19 @@ class Recorder:
         msgs.extend(self._pending_infos)
         self._pending_infos = []
         self._emit(msgs)
+        if self._cw is not None:
+            self._cw.flush()
         self._w.flush()
 
     def _emit(self, msgs: list[tuple[int, int, bytes]]) -> None:
-        """Messages written as raw records in one block (unchunked), else through add_message.
-
-        Building the records here avoids mcap's per-message object and small writes: the
-        per-episode cost is then dominated by one write() at the flush."""
+        """Messages queued for the next chunk (or handed to mcap's chunking writer)."""
         if not msgs:
             return
-        w = self._w
-        rb = getattr(w, "_Writer__record_builder", None)
-        st = getattr(w, "_Writer__statistics", None)
-        if self._chunked or rb is None or st is None:
+        if self._cw is None:
             for ch, t, data in msgs:
-                w.add_message(ch, t, data, t)
+                self._w.add_message(ch, t, data, t)
             return
-        pack = _MSG_HEAD.pack
-        rb.write(b"".join(pack(0x05, 22 + len(d), ch, 0, t, t) + d for ch, t, d in msgs))
-        for ch, t, _ in msgs:
-            st.message_start_time = t if st.message_count == 0 else min(st.message_start_time, t)
-            st.message_end_time = max(st.message_end_time, t)
-            st.message_count += 1
-            st.channel_message_counts[ch] += 1
+        self._cw.add_many(msgs)
 
     def _context_id(self, ctx: ReplayContext) -> int:
         # by identity first: callers reuse one context object per stage, and hashing it
@@ -256,7 +262,7 @@ class Recorder:
         else:
             cid = len(self._contexts)
             self._contexts.append(ctx)
-            self._w.add_message(self._ch_context, self._t_ns, ctx.to_json(cid), self._t_ns)
+            self._emit([(self._ch_context, self._t_ns, ctx.to_json(cid))])
         self._ctx_by_id[id(ctx)] = (ctx, cid)
         return cid
 
@@ -313,7 +319,7 @@ class Recorder:
         self._t_ns = t0 + max(n, 1) * self._dt_ns_of(ctx) + S.EPISODE_GAP_NS
         if self._batch_depth == 0 and not self._pending:
             self._emit([(self._ch_replay, t0, _BATCH_ONE + rep), (self._ch_episode, t0, info)])
-            self._w.flush()
+            self._write_pending()
         else:
             if not self._pending:
                 self._pending_t_ns = t0
@@ -372,48 +378,30 @@ class Recorder:
         self._add_rows(ch, times, table)
 
     def _add_rows(self, ch: int, times: np.ndarray, table: np.ndarray) -> None:
-        """One message per row. Unchunked, the records are built with numpy in one block and
-        handed to the writer's own record buffer (so its data CRC and statistics stay right):
-        ~0.1 us per row against ~5 us through ``add_message`` (bench_recording.py)."""
-        w = self._w
-        rb = getattr(w, "_Writer__record_builder", None)
-        st = getattr(w, "_Writer__statistics", None)
-        flush = getattr(w, "_Writer__flush", None)
-        n, k = table.shape
-        if self._chunked or rb is None or st is None or flush is None or n == 0:
+        """One message per row, built with numpy in one block into the pending chunk (~0.1 us
+        per row against ~5 us through ``add_message``, bench_recording.py)."""
+        if self._cw is None:
             for t, row in zip(times.tolist(), table):
-                w.add_message(ch, t, row.tobytes(), t)
+                self._w.add_message(ch, t, row.tobytes(), t)
             return
-        rec = np.empty(n, dtype=np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"),
-                                           ("log", "<u8"), ("pub", "<u8"), ("row", "<f8", (k,))]))
-        rec["op"] = 0x05  # MCAP Message record
-        rec["len"] = 2 + 4 + 8 + 8 + 8 * k
-        rec["ch"] = ch
-        rec["seq"] = 0
-        rec["log"] = times
-        rec["pub"] = times
-        rec["row"] = table
-        rb.write(rec.tobytes())
-        flush()
-        t_min, t_max = int(times.min()), int(times.max())
-        st.message_start_time = t_min if st.message_count == 0 else min(st.message_start_time, t_min)
-        st.message_end_time = max(st.message_end_time, t_max)
-        st.message_count += n
-        st.channel_message_counts[ch] += n
+        self._cw.add_rows(ch, times, table)
 
-    def event(self, kind: str, data: dict | None = None) -> None:
-        """A run event (stage start, dynamics change...) at the current sim time."""
+    def event(self, kind: str, data: dict | None = None, flush: bool = True) -> None:
+        """A run event (stage start, dynamics change...) at the current sim time;
+        ``flush=False`` leaves it for the next flush (the next episode, attachment or close)."""
         self._guard()
         body = {"kind": kind, "episode": self._episode, **(data or {})}
-        self._w.add_message(self._ch_event, self._t_ns, dumps(body), self._t_ns)
-        if self._batch_depth == 0:
+        self._emit([(self._ch_event, self._t_ns, dumps(body))])
+        if self._batch_depth == 0 and flush:
             self._write_pending()
 
-    def attach(self, name: str, data: bytes | dict, media_type: str = S.ATTACHMENT_MEDIA_NPZ) -> None:
-        """An attachment (Q-table, policy: a dict of arrays is stored as npz bytes)."""
+    def attach(self, name: str, data: bytes | dict, media_type: str = S.ATTACHMENT_MEDIA_NPZ,
+               compressed: bool = True) -> None:
+        """An attachment (Q-table, policy: a dict of arrays is stored as npz bytes, deflated
+        unless ``compressed=False``)."""
         self._guard()
         if isinstance(data, dict):
-            data = npz_bytes(data)
+            data = npz_bytes(data, compressed)
         self._write_pending()
         self._w.add_attachment(create_time=0, log_time=self._t_ns, name=name, media_type=media_type, data=data)
         self._w.flush()

@@ -10,6 +10,13 @@ An episode is logged as three records:
   that map indices to commands) are a :class:`ReplayContext`, written once;
 - for evaluation/validation episodes, the 100 Hz series (see recorder.py).
 
+Decoding by documented means: the messages sit in standard zstd-compressed MCAP chunks (any
+MCAP reader, e.g. ``mcap.reader.make_reader(f).iter_messages()``, hands out the plain bytes
+below); a trainer's bulk delivery (the episodes of one kernel call) is one message.
+Actions are one uint8 per layer and step (an index into the context's action table); the
+chunk compression takes them to ~4.8 bits per learning-layer step (25 actions, exploring)
+and far less for held options and frozen layers, so no bit packing is done here.
+
 Replay batch message layout (little-endian), one message per batch of episodes::
 
     u32 n_episodes

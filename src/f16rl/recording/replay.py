@@ -159,8 +159,10 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
     checks["length"] = logged_len == rep.actions.shape[1]
     if not checks["length"]:
         mismatches.append(f"info says {logged_len} steps, the replay record has {rep.actions.shape[1]}")
-    if ctx.stepper == "plant":
-        checks["termination"] = term == ep.info.get("termination", term)
+    # the kernels' envelope follows plants.linear.termination_of (same order and load
+    # factor), so the kernel stepper's episodes are checked too
+    if "termination" in ep.info:
+        checks["termination"] = term == ep.info["termination"]
         if not checks["termination"]:
             mismatches.append(f"termination {term}, logged {ep.info.get('termination')}")
     series = build_series(ctx, xs, us, rep.reference, rep.actions)

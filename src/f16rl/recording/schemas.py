@@ -22,7 +22,7 @@ from __future__ import annotations
 import json
 import re
 
-FORMAT_VERSION = "1.0"
+FORMAT_VERSION = "1.1"  # 1.1: messages in zstd chunks (1.0 readers read it too)
 FORMAT_MAJOR = FORMAT_VERSION.split(".")[0]
 
 PROFILE = ""  # not a ROS bag: no ROS profile, Foxglove still decodes the ros1 channels

@@ -3,8 +3,10 @@
 Row k (k = 0 .. n-1) is step k at ``t = k dt``: the state x_k the controller saw
 (deviation from trim), per layer (top first) its reference, error (= reference - tracked
 state of x_k) and action value (reference handed down, or elevator command for the bottom
-layer), the top layer's action index (the active option), the input u_k, and the reward of
-the step, ``-|r[k+1] - x_{k+1}[tracked top]|`` (the kernels' convention).
+layer), the top layer's action index (the active option), and the reward of the step,
+``-|r[k+1] - x_{k+1}[tracked top]|`` (the kernels' convention). The input u_k is not a
+column: its elevator command is the bottom layer's action and its thrust the velocity
+hold's ``-gain * V`` (a noisy float64 column that was ~10 % of the compressed log).
 """
 
 from __future__ import annotations
@@ -61,7 +63,5 @@ def build_series(ctx: ReplayContext, x: np.ndarray, u: np.ndarray, reference: np
         cols[c_err] = refs[i] - x[:n, tracked]
         cols[c_act] = np.asarray(ctx.action_values[i])[actions[i]]
     cols["option"] = actions[0].astype(np.float64)
-    cols["T_cmd"] = u[:, states.T_CMD]
-    cols["delta_e_cmd"] = u[:, states.DELTA_E_CMD]
     cols["reward"] = rewards(ctx, reference, x)
     return cols

@@ -1,0 +1,132 @@
+"""One zstd-compressed MCAP chunk per flush, written beside mcap's own Writer.
+
+mcap's Writer compresses a chunk with ``zstandard.compress`` (a new level-3 context per
+call) and builds a Python object per message: ~120 us for a flush of six training
+episodes here, against ~25 us for the same bytes built as one block and compressed with a
+reused level-1 context (same size within 10 %; benchmarks/bench_recording.py). So the
+Recorder keeps mcap's Writer unchunked for schemas, channels, metadata, attachments and
+the summary, and every message goes into a Chunk record assembled here, written through
+the Writer's own record buffer (its data-section CRC and statistics stay right) and
+listed in its chunk index (so ``make_reader`` finds every message). Chunks carry no
+message indexes: readers then scan the (small) chunk, which the MCAP spec allows.
+
+Crash safety is unchanged by chunking: a chunk is written whole at each flush, so a
+killed run's file ends at the last complete chunk, which StreamReader and ``f16rl logs
+recover`` read up to.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections import Counter
+
+import numpy as np
+import zstandard
+from mcap.records import Chunk, ChunkIndex
+
+from f16rl.errors import LogError
+
+#: MCAP Message record head: opcode, record length, channel id, sequence, log time, publish time
+MSG_HEAD = struct.Struct("<BQHIQQ")
+#: zstd level of the chunks: level 1 is within a few per cent of level 3 on these records
+#: (float64 rows, small-integer actions) at ~1.5x the speed
+ZSTD_LEVEL = 1
+
+
+class ChunkWriter:
+    """Collects message records and writes them as one compressed chunk on :meth:`flush`."""
+
+    def __init__(self, writer) -> None:
+        self._w = writer
+        try:
+            self._rb = writer._Writer__record_builder
+            self._st = writer._Writer__statistics
+            self._flush_writer = writer._Writer__flush
+            self._indices = writer._Writer__chunk_indices
+            self._stream = writer._Writer__stream
+        except AttributeError:  # pragma: no cover - another mcap writer layout
+            raise LogError("this mcap package's Writer lacks the internals f16rl writes chunks through "
+                           "(tested with mcap 1.6): pin mcap==1.6.*") from None
+        self._zc = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+        self._parts: list[bytes] = []
+        self._counts: Counter = Counter()
+        self._n = 0
+        self._t_min: int | None = None
+        self._t_max = 0
+
+    @property
+    def pending(self) -> int:
+        """Messages waiting for the next flush."""
+        return self._n
+
+    def _times(self, t_min: int, t_max: int) -> None:
+        self._t_min = t_min if self._t_min is None else min(self._t_min, t_min)
+        self._t_max = max(self._t_max, t_max)
+
+    def add(self, ch: int, t_ns: int, data: bytes) -> None:
+        self._parts.append(MSG_HEAD.pack(0x05, 22 + len(data), ch, 0, t_ns, t_ns) + data)
+        self._counts[ch] += 1
+        self._n += 1
+        self._times(t_ns, t_ns)
+
+    def add_many(self, msgs: list[tuple[int, int, bytes]]) -> None:
+        if not msgs:
+            return
+        pack = MSG_HEAD.pack
+        self._parts.append(b"".join(pack(0x05, 22 + len(d), ch, 0, t, t) + d for ch, t, d in msgs))
+        for ch, t, _ in msgs:
+            self._counts[ch] += 1
+        self._n += len(msgs)
+        ts = [t for _, t, _ in msgs]
+        self._times(min(ts), max(ts))
+
+    def add_rows(self, ch: int, times: np.ndarray, table: np.ndarray) -> None:
+        """One message per row of ``table`` (float64 columns), built with numpy in one block."""
+        n, k = table.shape
+        if n == 0:
+            return
+        rec = np.empty(n, dtype=np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"),
+                                           ("log", "<u8"), ("pub", "<u8"), ("row", "<f8", (k,))]))
+        rec["op"] = 0x05
+        rec["len"] = 2 + 4 + 8 + 8 + 8 * k
+        rec["ch"] = ch
+        rec["seq"] = 0
+        rec["log"] = times
+        rec["pub"] = times
+        rec["row"] = table
+        self._parts.append(rec.tobytes())
+        self._counts[ch] += n
+        self._n += n
+        self._times(int(times.min()), int(times.max()))
+
+    def flush(self) -> None:
+        """Write the pending messages as one chunk (nothing when none are pending)."""
+        if not self._n:
+            return
+        records = b"".join(self._parts)
+        data = self._zc.compress(records)
+        chunk = Chunk(compression="zstd", data=data, message_start_time=self._t_min,
+                      message_end_time=self._t_max, uncompressed_crc=zlib.crc32(records),
+                      uncompressed_size=len(records))
+        self._flush_writer()  # empty the record buffer so tell() is the chunk's offset
+        offset = self._stream.tell()
+        chunk.write(self._rb)
+        length = self._rb.count
+        self._indices.append(ChunkIndex(
+            message_start_time=self._t_min, message_end_time=self._t_max, chunk_start_offset=offset,
+            chunk_length=length, message_index_offsets={}, message_index_length=0, compression="zstd",
+            compressed_size=len(data), uncompressed_size=len(records)))
+        self._flush_writer()
+        st = self._st
+        st.message_start_time = self._t_min if st.message_count == 0 else min(st.message_start_time, self._t_min)
+        st.message_end_time = max(st.message_end_time, self._t_max)
+        st.message_count += self._n
+        st.chunk_count += 1
+        for ch, c in self._counts.items():
+            st.channel_message_counts[ch] += c
+        self._parts = []
+        self._counts = Counter()
+        self._n = 0
+        self._t_min = None
+        self._t_max = 0
