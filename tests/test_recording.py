@@ -396,6 +396,17 @@ def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, stra
         r = replay_episode(log, n)
         assert r.checks["return"] and len([k for k in r.checks if k.startswith("series.")]) >= 15
         assert check_policy(log, r) == r.u.shape[0]
+    if bulk:  # the greedy policy (and the small Q-table) of every evaluation point, in stacks
+        ev = [e for e in log.events if e["kind"] == "evaluation"]
+        pols, qs = [], []
+        for name in dict.fromkeys(e["tables"] for e in ev):
+            arr = log.attachment(name).arrays()
+            pols.extend(arr["policy"])
+            qs.extend(arr.get("q", []))
+        assert len(pols) == len(res.curve) and np.array_equal(pols[-1], res.final_policy)
+        assert [int(e["tables_index"]) for e in ev] == list(range(len(ev)))  # fewer than 32: one stack
+        if task != "flat":
+            assert len(qs) == len(res.curve) and np.array_equal(qs[-1], res.final_q)
 
 
 def test_compact_episode_writes_what_episode_writes(tmp_path):
@@ -415,17 +426,6 @@ def test_compact_episode_writes_what_episode_writes(tmp_path):
         _, msgs, _, _ = plain_records(tmp_path / f"{how}.mcap")
         payload[how] = [(c.topic, m.log_time, m.data) for _, c, m in msgs]
     assert payload["episode"] == payload["compact"]
-    if bulk:  # the greedy policy (and the small Q-table) of every evaluation point, in stacks
-        ev = [e for e in log.events if e["kind"] == "evaluation"]
-        pols, qs = [], []
-        for name in dict.fromkeys(e["tables"] for e in ev):
-            arr = log.attachment(name).arrays()
-            pols.extend(arr["policy"])
-            qs.extend(arr.get("q", []))
-        assert len(pols) == len(res.curve) and np.array_equal(pols[-1], res.final_policy)
-        assert [int(e["tables_index"]) for e in ev[:3]] == [0, 1, 2]
-        if task != "flat":
-            assert len(qs) == len(res.curve) and np.array_equal(qs[-1], res.final_q)
 
 
 def test_kernel_envelope_agrees_with_the_linear_plants_termination():

@@ -95,8 +95,10 @@ def npz_bytes(arrays: dict[str, np.ndarray], compressed: bool = False) -> bytes:
             v = np.asanyarray(v)
             member = io.BytesIO()
             np.lib.format.write_array(member, v, allow_pickle=False)
-            # float tables (Q) deflate by ~10 % at ~40 MB/s here: stored as they are
-            kind = zipfile.ZIP_STORED if v.dtype.kind == "f" and v.size > 64 else zipfile.ZIP_DEFLATED
+            # a dense float table (Q) deflates by ~10 % at ~40 MB/s here: stored as it is; a
+            # mostly unvisited (zero) one deflates to almost nothing
+            dense = v.dtype.kind == "f" and v.size > 64 and np.count_nonzero(v) > v.size // 2
+            kind = zipfile.ZIP_STORED if dense else zipfile.ZIP_DEFLATED
             z.writestr(zipfile.ZipInfo(k + ".npy", (1980, 1, 1, 0, 0, 0)), member.getvalue(), compress_type=kind,
                        compresslevel=1)
     return buf.getvalue()
