@@ -147,3 +147,31 @@ def test_velocity_hold_matches_base_law(plant):
     assert plant.velocity_hold_thrust_lbf() == velocity_hold_thrust_lbf(plant.state)
     v = plant.state[S.V]
     assert v != 0 and np.sign(plant.velocity_hold_thrust_lbf()) == -np.sign(v)  # slower -> more thrust
+
+
+def test_returned_states_are_fresh_arrays(plant):
+    plant.reset()
+    a = plant.step((0.0, 1.0))
+    kept = a.copy()
+    b = plant.step((0.0, 1.0))
+    assert not np.shares_memory(a, b) and np.array_equal(a, kept)  # callers may store them
+    a[:] = 123.0
+    b_state = plant.state
+    b[:] = 456.0  # a caller modifying its array changes neither the plant nor other steps
+    assert np.array_equal(plant.state, b_state) and not np.any(b_state == 456.0)
+    assert plant.velocity_hold_thrust_lbf() == -S.VELOCITY_HOLD_GAIN_LBF_PER_MPS * b_state[S.V]
+
+
+def test_skipped_writes_and_action_types_change_nothing(plant):
+    # step() skips the throttle/elevator writes when they would write the same value, and
+    # turns an ndarray action into floats: both must be bitwise invisible
+    u = _doublet(250)
+    u[200:, S.T_CMD] = 0.0  # held thrust (writes skipped), then a step up and back (lag moving)
+    fast = _run(plant, u)
+    plant.reset()
+    forced = []
+    for a in u:
+        plant._throttle_for_lag = plant._de_cmd = float("nan")  # force every write
+        forced.append(plant.step(tuple(float(v) for v in a)))
+    assert np.array_equal(fast, np.array(forced))
+    assert np.max(np.abs(fast[:, S.Q])) > 0.2

@@ -23,6 +23,7 @@ JSBSim never stops by itself: the plant checks the limits every step.
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 
@@ -34,8 +35,15 @@ from f16rl.model import states as S
 from f16rl.plants.base import Dynamics, Limits, Plant, Termination
 
 _RAD2DEG = 180.0 / math.pi
-_FT2M = S.FT_TO_M
-_array = np.array
+if S.FT_TO_M != 0.3048 or _RAD2DEG != 57.29577951308232 or S.N_STATES != 9:  # literals in step()
+    raise ImportError("f16rl.plants.jsbsim: the unit literals in JSBSimPlant.step are stale")
+_HOLD_GAIN = S.VELOCITY_HOLD_GAIN_LBF_PER_MPS
+_ndarray = np.ndarray
+_empty = np.empty
+#: the returned state is packed into a fresh np.empty: measured ~0.2 us/step cheaper after
+#: run() than np.array(tuple) or a copy of a buffer (numpy's array-from-sequence path is
+#: long and its code is cold after JSBSim's frame)
+_pack_state = struct.Struct(f"{S.N_STATES}d").pack_into
 #: below this altitude above the terrain the gear contacts are read as well (ft)
 _GEAR_CHECK_AGL_FT = 50.0
 
@@ -113,20 +121,27 @@ class JSBSimPlant(Plant):
         self._thrust_lag = point.thrust_lbf
         self._n_elevator.set_double_value(0.0)
         self._n_throttle.set_double_value(point.throttle_cmd_norm)
+        # NaN differs from every value: the first step writes throttle and elevator again
+        self._throttle_for_lag = math.nan
+        self._de_cmd = math.nan
         self._termination = Termination.NONE
         self._xt = (0.0,) * S.N_STATES
         self._const = (
             point.h_ft, point.theta_rad, point.V_fps, point.alpha_rad, point.theta_rad - point.alpha_rad,
             point.thrust_lbf, point.elevator_deg, point.thrust_map_idle_lbf, point.thrust_map_gain_lbf,
             self._lag_keep, 1.0 / ELEVATOR_FULL_SCALE_DEG,
-        )
+        ) + self._fast_limits
         self._alive = True
         return np.zeros(S.N_STATES)
 
     def step(self, u) -> np.ndarray:
-        # hot path (target >= 80 % of JSBSim's raw run() rate): plain floats, cached property
-        # nodes, trim values and limits pre-packed in JSBSim units, one array per step
-        h0, th0, v0, al0, gam0, t0, de0, idle, gain, keep, per_deg = self._const
+        # hot path (target >= 80 % of JSBSim's raw run() rate; benchmarks/bench_jsbsim_plant.py):
+        # plain floats, cached property nodes, trim values and limits in JSBSim units in one
+        # tuple, unit factors as literals, writes skipped when they would write the same value
+        (h0, th0, v0, al0, gam0, t0, de0, idle, gain, keep, per_deg,
+         a_lo, a_hi, n_lo, n_hi, v_lo, v_hi, h_lo) = self._const
+        if type(u) is _ndarray:
+            u = u.tolist()  # the callers' usual action: cheaper than two numpy scalars
         t_cmd = t0 + float(u[0])
         de_cmd = float(u[1])
         if not -1e300 < t_cmd + de_cmd < 1e300:  # NaN fails the comparison too
@@ -134,31 +149,44 @@ class JSBSimPlant(Plant):
         # exact first-order lag of the set-point held over the step
         lag = t_cmd + (self._thrust_lag - t_cmd) * keep
         self._thrust_lag = lag
-        ratio = (lag - idle) / gain  # inverse static map, idle..military power
-        pos = ratio**0.5 if ratio > 0.0 else 0.0
-        self._set_throttle(0.5 * pos if pos < 1.0 else 0.5)
-        self._set_elevator(de_cmd * per_deg)
+        if lag != self._throttle_for_lag:  # the same lag maps to the same throttle
+            self._throttle_for_lag = lag
+            ratio = (lag - idle) / gain  # inverse static map, idle..military power
+            pos = ratio**0.5 if ratio > 0.0 else 0.0
+            self._set_throttle(0.5 * pos if pos < 1.0 else 0.5)
+        # equal non-zero floats have equal bits; a zero is always written (it keeps its sign)
+        if de_cmd != self._de_cmd or de_cmd == 0.0:
+            self._de_cmd = de_cmd
+            self._set_elevator(de_cmd * per_deg)
         self._run()
         r_h, r_th, r_vt, r_al, r_q, r_u, r_w, r_udot, r_wdot, r_nz, r_de = self._reads
         h, th, vt, al, q = r_h(), r_th(), r_vt(), r_al(), r_q()
         uu, ww, udot, wdot = r_u(), r_w(), r_udot(), r_wdot()
         nz, de = r_nz(), r_de()
         alpha_dot = (uu * wdot - ww * udot) / (uu * uu + ww * ww)
-        xt = (
-            (h - h0) * _FT2M, (th - th0) * _RAD2DEG, (vt - v0) * _FT2M, (al - al0) * _RAD2DEG,
-            q * _RAD2DEG, (th - al - gam0) * _RAD2DEG, (q - alpha_dot) * _RAD2DEG, lag - t0, de - de0,
-        )
-        self._xt = xt
-        if self._alive:
-            a_lo, a_hi, n_lo, n_hi, v_lo, v_hi, h_lo = self._fast_limits
-            # NaN fails every comparison, so these also catch a non-finite state
-            if not (
-                a_lo <= al <= a_hi and n_lo <= nz <= n_hi and v_lo <= vt <= v_hi and h > h_lo
-                and -1e12 < th + q + alpha_dot + de < 1e12
-            ):
-                self._termination = self._check(h, vt, al, nz, sum(xt))
-                self._alive = self._termination == Termination.NONE
-        return _array(xt)
+        # 0.3048 = S.FT_TO_M, 57.29577951308232 = 180/pi (checked at import)
+        x0 = (h - h0) * 0.3048
+        x1 = (th - th0) * 57.29577951308232
+        x2 = (vt - v0) * 0.3048
+        x3 = (al - al0) * 57.29577951308232
+        x4 = q * 57.29577951308232
+        x5 = (th - al - gam0) * 57.29577951308232
+        x6 = (q - alpha_dot) * 57.29577951308232
+        x7 = lag - t0
+        x8 = de - de0
+        # the plant's own copy (state, velocity hold) and a fresh array for the caller, who
+        # may keep or modify it
+        self._xt = (x0, x1, x2, x3, x4, x5, x6, x7, x8)
+        x = _empty(9)
+        _pack_state(x, 0, x0, x1, x2, x3, x4, x5, x6, x7, x8)
+        # NaN fails every comparison, so these also catch a non-finite state
+        if not (
+            a_lo <= al <= a_hi and n_lo <= nz <= n_hi and v_lo <= vt <= v_hi and h > h_lo
+            and -1e12 < th + q + alpha_dot + de < 1e12
+        ) and self._alive:
+            self._termination = self._check(h, vt, al, nz, sum(self._xt))
+            self._alive = self._termination == Termination.NONE
+        return x
 
     def _check(self, h_ft: float, vt_fps: float, alpha_rad: float, nz: float, x_sum: float) -> Termination:
         lim = self.limits
@@ -199,7 +227,7 @@ class JSBSimPlant(Plant):
     # --- extras ----------------------------------------------------------------------------
     def velocity_hold_thrust_lbf(self) -> float:
         # same law as plants.base.velocity_hold_thrust_lbf, without building a state array
-        return -S.VELOCITY_HOLD_GAIN_LBF_PER_MPS * self._xt[S.V]
+        return -_HOLD_GAIN * self._xt[S.V]
 
     @property
     def time_s(self) -> float:
