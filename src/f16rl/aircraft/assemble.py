@@ -30,6 +30,7 @@ from pathlib import Path
 import jsbsim
 
 from f16rl.errors import PlantError
+from f16rl.fileio import write_bytes_atomic
 
 MODEL_NAME = "f16rl_f16"
 STOCK_MODEL = "f16"
@@ -123,19 +124,6 @@ def assembled_xml(stock_xml: Path) -> tuple[bytes, dict]:
     return (header + body + "\n").encode("utf-8"), index
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 @functools.lru_cache(maxsize=4)
 def _assemble_into(root: Path) -> AssembledAircraft:
     stock = stock_root()
@@ -147,7 +135,7 @@ def _assemble_into(root: Path) -> AssembledAircraft:
     aircraft_dir = root / f"aircraft-{digest[:16]}"
     target = aircraft_dir / MODEL_NAME / f"{MODEL_NAME}.xml"
     if not target.is_file() or target.read_bytes() != data:
-        _write_atomic(target, data)
+        write_bytes_atomic(target, data)
     return AssembledAircraft(
         model_name=MODEL_NAME,
         aircraft_dir=aircraft_dir,

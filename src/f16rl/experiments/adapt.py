@@ -372,7 +372,7 @@ def recovered_fraction(score: float, before: float, after: float) -> float:
 
 
 def summary_json(path: Path, data: dict) -> None:
-    from f16rl.experiments.paper import write_json_atomic
+    from f16rl.fileio import write_json_atomic
 
     write_json_atomic(path, json.loads(json.dumps(data, default=_jsonable)))
 
@@ -536,7 +536,6 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
         target = recovery_target(v_before.mean_score)
         learner.run(after, settings.max_samples, on_turn=lambda t: curve.add(t) and False)
         v_final = curve.last_validation
-        ctrl_final = learner.controller()
         rec.event("adaptation_done", {"samples": learner.samples - change_samples, "score": v_final.mean_score})
 
         fresh_points: list[CurvePoint] = []

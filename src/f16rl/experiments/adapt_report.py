@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 
 from f16rl.model import states
+from f16rl.fileio import pyplot, save_figure, write_text_atomic
 
 SUMMARY_FILE = "summary.json"
 REPORT_FILE = "report.md"
@@ -91,16 +90,12 @@ def summarise(scenario, settings, trained, before_cond, after_cond, v_before, v_
 # -- figures ---------------------------------------------------------------------------
 
 def _save(fig, path: Path) -> str:
-    from f16rl.experiments.validation import _save as save
-
-    save(fig, path)
+    save_figure(fig, path)
     return path.name
 
 
 def figures(out_dir: Path, s: dict, curve, fresh_curve, v_before, v_after0, v_final, mid, trace_task: int) -> list[str]:
-    from f16rl.experiments.validation import _pyplot
-
-    plt = _pyplot()
+    plt = pyplot()
     out = []
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.step([p.samples for p in curve], [p.score for p in curve], where="post", marker="o", ms=3,
@@ -119,7 +114,6 @@ def figures(out_dir: Path, s: dict, curve, fresh_curve, v_before, v_after0, v_fi
     ax.legend(fontsize=7)
     fig.tight_layout()
     out.append(_save(fig, out_dir / "fig_recovery.png"))
-    plt.close(fig)
 
     flights = [("before the change", v_before), ("right after", v_after0), ("after online learning", v_final)]
     if mid is not None:
@@ -146,7 +140,6 @@ def figures(out_dir: Path, s: dict, curve, fresh_curve, v_before, v_after0, v_fi
     fig.suptitle(f"Validation test {trace_task}: {s['controller']}, {s['scenario']['name']}", fontsize=10)
     fig.tight_layout()
     out.append(_save(fig, out_dir / f"fig_traces_test{trace_task}.png"))
-    plt.close(fig)
     return out
 
 
@@ -166,7 +159,7 @@ def report_text(s: dict) -> str:
         "",
         f"- trained controller: `{s['from_run']}` ({', '.join(f'{k}: {v}' for k, v in s['stages'].items())})",
         f"- before: {s['before_text']}; after: {s['after_text']}",
-        f"- changes: " + "; ".join(f"{c['change']} " + ", ".join(f"{k}={v}" for k, v in c.items() if k != "change")
+        "- changes: " + "; ".join(f"{c['change']} " + ", ".join(f"{k}={v}" for k, v in c.items() if k != "change")
                                     for c in sc["changes"]),
         f"- change at {s['change_at_samples']:,} online samples; learning layers: "
         f"{', '.join(st['layers']) or 'all'}; {st['round_samples']:,} samples per layer turn; seed {st['seed']}",
@@ -188,7 +181,7 @@ def report_text(s: dict) -> str:
     ]
     if s["fresh_curve"]:
         fs = s["fresh_samples_to_target"]
-        lines.append(f"- fresh agent (empty Q-tables, same schedule) on the changed plant: "
+        lines.append("- fresh agent (empty Q-tables, same schedule) on the changed plant: "
                      + (f"reached the target after **{fs:,}** samples" if fs is not None
                         else f"**did not reach the target within {s['fresh_cap']:,} samples** "
                              f"(best {s['fresh_best_score']:.2f})"))
@@ -209,11 +202,4 @@ def write_outputs(out_dir: Path, summary: dict) -> None:
 
     summary_json(out_dir / SUMMARY_FILE, summary)
     text = report_text(summary)
-    fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=".report.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, out_dir / REPORT_FILE)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_text_atomic(out_dir / REPORT_FILE, text)

@@ -16,8 +16,6 @@ step moves half as far as the exact lag, half a sample between the two delay set
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,6 +24,7 @@ import numpy as np
 from f16rl.errors import ConfigError
 from f16rl.model import states
 from f16rl.plants.base import Plant, Termination
+from f16rl.fileio import pyplot, save_figure
 
 SIGNALS: tuple[str, ...] = ("doublet", "3211", "thrust-step")
 
@@ -183,13 +182,7 @@ def to_json(c: Comparison) -> dict:
 
 def plot(c: Comparison, path: str | Path, title: str = "") -> Path:
     """Both time traces, one panel per state plus the inputs, to a PNG (atomically)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    plt = pyplot()
     fig, axes = plt.subplots(5, 2, figsize=(11, 12), sharex=True)
     for i, ax in enumerate(axes.flat[: states.N_STATES]):
         ax.plot(c.t_s, c.x_reference[:, i], "k-", lw=1.3, label=c.reference_name)
@@ -208,16 +201,7 @@ def plot(c: Comparison, path: str | Path, title: str = "") -> Path:
     axes.flat[0].legend(loc="best", fontsize=8)
     fig.suptitle(title or f"{c.candidate_name} vs {c.reference_name}, open loop from trim")
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent, prefix=f".{path.name}.")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=90)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    finally:
-        plt.close(fig)
+    return save_figure(fig, path, dpi=90)
     return path
 
 

@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from f16rl.experiments.validation import _pyplot, _save
+from f16rl.fileio import pyplot as _pyplot, save_figure as _save
 
 _STYLE = {"hrl": ("tab:red", "x", "HRL"), "hrl_options": ("tab:blue", "+", "HRL+options")}
 
@@ -55,7 +55,6 @@ def plot_layer_curves(by_strategy: dict[str, Sequence], path: str | Path, title:
     ax.legend(fontsize=8)
     fig.tight_layout()
     out = _save(fig, path)
-    plt.close(fig)
     return out
 
 
@@ -86,7 +85,6 @@ def plot_flat_curve(stage, path: str | Path, title: str) -> Path:
     fig.suptitle(title)
     fig.tight_layout()
     out = _save(fig, path)
-    plt.close(fig)
     return out
 
 
@@ -107,7 +105,6 @@ def plot_layer_visits(stages: dict[str, object], edges_values: np.ndarray, path:
     ax.legend(fontsize=8)
     fig.tight_layout()
     out = _save(fig, path)
-    plt.close(fig)
     return out
 
 
@@ -131,5 +128,4 @@ def plot_flat_visits(stage, shape: tuple[int, int, int], path: str | Path, title
     fig.suptitle(title)
     fig.tight_layout()
     out = _save(fig, path)
-    plt.close(fig)
     return out

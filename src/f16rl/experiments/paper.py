@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 import time
 import tomllib
 import zlib
@@ -33,6 +32,7 @@ import numpy as np
 from f16rl.errors import ConfigError
 from f16rl.learning.config import LAYERS, LearningConfig, check_plant, config_from_dict, load_config
 from f16rl.learning.qtable_io import load_qtable, save_qtable
+from f16rl.fileio import write_json_atomic
 
 FLAT = ("frl25", "frl97711")
 HIER = ("hrl", "hrl_options")
@@ -136,18 +136,6 @@ class StageResult:
 
 def _file(run_dir: Path, name: str, ext: str) -> Path:
     return run_dir / "stages" / (name.replace("/", "__") + ext)
-
-
-def write_json_atomic(path: Path, data) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def save_stage(run_dir: Path, result, name: str, run: int) -> StageResult:

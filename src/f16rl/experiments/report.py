@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -26,6 +24,7 @@ import numpy as np
 from f16rl.experiments import figures
 from f16rl.experiments.paper_log import STRATEGY_LABEL
 from f16rl.learning.config import LAYERS
+from f16rl.fileio import write_text_atomic
 
 PAPER_KEY = {"frl25": "FRL25", "frl97711": "FRL97711", "hrl": "HRL", "hrl_options": "HRL_options"}
 PAPER_LAYER = {"q_delta_e": "q_de", "gamma_q": "gamma_q", "h_gamma": "h_gamma"}
@@ -36,24 +35,13 @@ def paper_results() -> dict:
     return tomllib.loads(resources.files("f16rl").joinpath("data/paper_results.toml").read_text())
 
 
-def _write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(header)
     for r in rows:
         w.writerow(["" if v is None else repr(float(v)) if isinstance(v, (float, np.floating)) else v for v in r])
-    _write_text(path, buf.getvalue())
+    write_text_atomic(path, buf.getvalue())
 
 
 def gap_text(ours: float, paper: float, higher_is_better: bool = True, unit: str = "") -> str:
@@ -283,7 +271,7 @@ def write_report(run) -> Path:
            "validation flight (with its 100 Hz series) is in the run's MCAP log(s): "
            + ", ".join(sorted(p.name for p in d.glob("*.mcap"))) + "."]
     path = d / "report.md"
-    _write_text(path, "\n".join(md) + "\n")
+    write_text_atomic(path, "\n".join(md) + "\n")
     return path
 
 

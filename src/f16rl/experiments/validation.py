@@ -8,8 +8,6 @@ not flown after an envelope exit counted at the full domain.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -21,6 +19,7 @@ from f16rl.model import states
 from f16rl.plants import Plant, Termination, make_plant
 from f16rl.tasks.altitude_tasks import AltitudeTask, load_validation_tasks
 from f16rl.tasks.controller import Controller, Flight, fly
+from f16rl.fileio import pyplot, save_figure
 
 #: Eq. 10 domain of the validation score (section VI.B: "percentage of 250 m")
 SCORE_DOMAIN_M = 250.0
@@ -88,33 +87,9 @@ def fly_validation(
 
 # -- figures ---------------------------------------------------------------------------
 
-def _save(fig, path: str | Path) -> Path:
-    """Write a figure atomically: temp file in the target folder, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_validation_traces(validations: Sequence[ValidationResult], path: str | Path) -> Path:
     """Fig. 18: altitude reference and each controller's response, one panel per task."""
-    plt = _pyplot()
+    plt = pyplot()
     tasks = validations[0].results
     ncol = 3
     nrow = -(-len(tasks) // ncol)
@@ -139,8 +114,7 @@ def plot_validation_traces(validations: Sequence[ValidationResult], path: str | 
         axes[j // ncol][j % ncol].axis("off")
     fig.suptitle(f"Validation tasks, {validations[0].plant_name} plant")
     fig.tight_layout()
-    out = _save(fig, path)
-    plt.close(fig)
+    out = save_figure(fig, path)
     return out
 
 
@@ -155,7 +129,7 @@ _LAYER_LABEL = {
 def plot_internals(result: TaskResult, path: str | Path, title: str = "") -> Path:
     """Fig. 19-22: per layer reference & response, error & discrete value, action; last
     row elevator command/response, thrust, velocity (all relative to trim)."""
-    plt = _pyplot()
+    plt = pyplot()
     f = result.flight
     t = f.t_s
     n_layers = len(f.layer_names)
@@ -194,6 +168,5 @@ def plot_internals(result: TaskResult, path: str | Path, title: str = "") -> Pat
     fig.suptitle(title or f"Test {result.task.id} internals ({f.plant_name} plant"
                  + (f", {f.termination.name}" if f.termination != Termination.NONE else "") + ")")
     fig.tight_layout()
-    out = _save(fig, path)
-    plt.close(fig)
+    out = save_figure(fig, path)
     return out

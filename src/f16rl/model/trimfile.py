@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import numpy as np
 from f16rl.errors import ConfigError
 from f16rl.model import states
 from f16rl.model.linear import LinearModel
+from f16rl.fileio import write_text_atomic
 
 FORMAT = "f16rl-trim/1"
 DEFAULT_TRIM_NAME = "f16_h15000ft_v500fps"
@@ -173,18 +173,7 @@ def dumps(data: dict) -> str:
 
 def write_trim(path: Path, data: dict) -> Path:
     """Write atomically (temp name, then os.replace): never a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(dumps(data))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(path, dumps(data))
 
 
 def linear_model_from(point: TrimPoint, A, B, meta: dict | None = None, description: str = "") -> LinearModel:
