@@ -89,7 +89,7 @@ def load_controller(run_dir: str | Path, strategy: str) -> TrainedController:
             have = ", ".join(run.controllers()) or "none"
             raise ConfigError(f"{run_dir} has no trained {strategy} controller ({task} not trained); "
                               f"trained controllers: {have}")
-        saved = load_qtable(paper._file(run_dir, best.name, ".npz"))
+        saved = load_qtable(paper.stage_path(run_dir, best.name, ".npz"))
         q[task], pol[task], names[task] = np.asarray(saved.q), np.asarray(saved.policy), best.name
     return TrainedController(strategy, run.config, q, pol, names, run_dir, run.seed)
 

@@ -134,13 +134,13 @@ class StageResult:
         return d
 
 
-def _file(run_dir: Path, name: str, ext: str) -> Path:
+def stage_path(run_dir: Path, name: str, ext: str) -> Path:
     return run_dir / "stages" / (name.replace("/", "__") + ext)
 
 
 def save_stage(run_dir: Path, result, name: str, run: int) -> StageResult:
     """Persist a TrainResult (npz first, json last = done) and return its StageResult."""
-    npz = _file(run_dir, name, ".npz")
+    npz = stage_path(run_dir, name, ".npz")
     npz.parent.mkdir(parents=True, exist_ok=True)
     save_qtable(npz, result)
     st = StageResult(name, result.strategy, result.task, run, result.seed, float(result.best_score),
@@ -148,7 +148,7 @@ def save_stage(run_dir: Path, result, name: str, run: int) -> StageResult:
                      bool(result.converged), float(result.wall_time_s),
                      tuple(_point_dict(p) for p in result.curve), np.asarray(result.best_policy),
                      np.asarray(result.visits))
-    write_json_atomic(_file(run_dir, name, ".json"), st.summary())
+    write_json_atomic(stage_path(run_dir, name, ".json"), st.summary())
     return st
 
 
@@ -159,11 +159,11 @@ def _point_dict(p) -> dict:
 
 
 def load_stage(run_dir: Path, name: str) -> StageResult | None:
-    js = _file(run_dir, name, ".json")
+    js = stage_path(run_dir, name, ".json")
     if not js.exists():
         return None
     d = json.loads(js.read_text())
-    saved = load_qtable(_file(run_dir, name, ".npz"))
+    saved = load_qtable(stage_path(run_dir, name, ".npz"))
     return StageResult(d["name"], d["strategy"], d["task"], int(d["run"]), int(d["seed"]), float(d["best_score"]),
                        int(d["samples_to_best"]), int(d["samples"]), int(d["steps"]), int(d["episodes"]),
                        bool(d["converged"]), float(d["wall_time_s"]), tuple(d["curve"]),
@@ -322,7 +322,7 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
 
         for plant in run.settings.validation_plants:
             name = f"validation/{plant}"
-            path = _file(run.run_dir, name, ".json")
+            path = stage_path(run.run_dir, name, ".json")
             if path.exists():
                 run.validation[plant] = json.loads(path.read_text())
                 run.resumed_stages.append(name)
