@@ -7,7 +7,7 @@ import numpy as np
 from f16rl.learning.problem import greedy_policy
 import pytest
 
-from f16rl.learning.reference import QLambdaAgent, SMDPAgent, schedule, schedule_tables
+from f16rl.learning.reference import QLambdaAgent, SMDPAgent, crash_value, schedule, schedule_tables
 
 HYPER = dict(alpha0=1.0, alpha_min=0.05, lambda_alpha=0.01, eps0=0.5, eps_min=0.0, lambda_epsilon=0.02,
              discount=0.95)
@@ -126,3 +126,51 @@ def test_policy_extraction_eq_3():
     Q = np.array([[0.0, -3.0, -1.0], [0.0, 0.0, 0.0], [-2.0, 0.0, -4.0]])
     # max over non-zero entries (not the unexplored zeros); first action when none explored
     assert list(greedy_policy(Q)) == [2, 0, 0]
+
+
+def _crash_chain(terminal_value_of, episodes=300, seed=0):
+    """One state; action 0 flies on (-0.5 per step), action 1 leaves the envelope (-0.5, and
+    the episode ends); 100 steps per episode, the time limit bootstraps (not terminal), as
+    the training episodes do. Returns the learned Q row."""
+    rng = np.random.default_rng(seed)
+    agent = QLambdaAgent(1, 2, trace_lambda=0.9, trace_cut=0.01, trace_capacity=8,
+                         **{**HYPER, "eps_min": 0.1})
+    n_steps = 100
+    for _ in range(episodes):
+        agent.reset_traces()
+        a, _ = agent.select(0, rng.random(), rng.random())
+        for t in range(n_steps):
+            crashed = a == 1
+            a2, _ = agent.select(0, rng.random(), rng.random())
+            agent.update(0, a, -0.5, 0, a2, crashed, terminal_value_of(n_steps - (t + 1)) if crashed else None)
+            if crashed:
+                break
+            a = a2
+    return agent.arrays()[0][0]
+
+
+def test_termination_penalty_makes_the_agent_avoid_the_crash():
+    g = HYPER["discount"]
+    # without it a crash ends the stream of negative rewards: the agent learns to crash
+    q = _crash_chain(lambda remaining: None)
+    assert q[1] > q[0] and greedy_policy(q[None])[0] == 1
+    # with it the crash is worth the rest of the episode at the maximum error (1.0)
+    q = _crash_chain(lambda remaining: crash_value(1.0, g, remaining))
+    assert q[0] > q[1] and greedy_policy(q[None])[0] == 0
+    assert abs(q[0] - (-0.5 / (1 - g))) < 0.5  # flying on: -0.5 for ever
+
+
+def test_crash_value_is_the_discounted_rest_of_the_episode_at_max_error():
+    g = 0.99
+    for remaining in (0, 1, 2, 50, 6000):
+        assert crash_value(250.0, g, remaining) == pytest.approx(-250.0 * sum(g ** k for k in range(remaining)),
+                                                                 rel=1e-12, abs=0.0)
+    assert crash_value(3.0, 1.0, 7) == -21.0 and crash_value(3.0, 0.9, -1) == 0.0
+
+
+def test_smdp_terminal_value_enters_the_target_discounted_by_the_option_length():
+    agent = SMDPAgent(2, 2, **HYPER)
+    agent.update(0, 1, -2.0, 0.9, 1, True, terminal_value=-10.0)
+    assert agent.Q[0][1] == 1.0 * (-2.0 + 0.9 * -10.0)  # alpha0 = 1
+    agent.update(1, 0, -2.0, 0.9, 0, True)
+    assert agent.Q[1][0] == -2.0

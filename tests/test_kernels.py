@@ -66,3 +66,11 @@ def test_in_kernel_random_stream_matches_numpy_mirror():
         got = [K.uniform(np.uint64(key), int(c)) for c in counters]
         assert got == want.tolist()
     assert int(_episode_key_np(base, 3)) != int(_episode_key_np(base, 4))
+
+
+@pytest.mark.parametrize("discount", [0.99, 0.95, 1.0, 0.0])
+def test_crash_value_matches_reference_bit_for_bit(discount):
+    from f16rl.learning.reference import crash_value
+
+    for remaining in (-1, 0, 1, 2, 17, 1999, 6000, 17770):
+        assert K.crash_value(250.0, discount, remaining) == crash_value(250.0, discount, remaining)

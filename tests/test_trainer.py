@@ -206,3 +206,121 @@ def test_jsbsim_training_is_deterministic_and_has_a_curve():
     # and a different plant than the linear one: the same seed learns a different table
     lin = train("q_delta_e", "hrl", config=cfg, seed=3, max_samples=4000)
     assert not np.array_equal(lin.final_q, a.final_q)
+
+
+# --- termination penalty and best-policy selection -----------------------------------------
+
+def _tight():
+    """An envelope tight enough that every task/strategy leaves it within a few episodes."""
+    from f16rl.plants.base import Limits
+
+    return Limits(alpha_min_deg=4.0, alpha_max_deg=5.0, nz_min_g=0.7, nz_max_g=1.3)
+
+
+def _with_penalty(penalty):
+    from dataclasses import replace
+
+    cfg = default_config()
+    return replace(cfg, training=replace(cfg.training, termination_penalty=penalty))
+
+
+class _KernelArithmeticStepper:
+    """A PlantStepper stand-in with the kernels' plant arithmetic and envelope: run_episode's
+    plant branch (the JSBSim path) on it must reproduce the kernels bit for bit."""
+
+    def __init__(self, p):
+        from f16rl.learning.reference_episode import _envelope
+
+        self.phi, self.gam, self.pp, self._env = p.phi.tolist(), p.gam.tolist(), p.pp.tolist(), _envelope
+        self.x = [0.0] * 9
+
+    def reset(self):
+        self.x = [0.0] * 9
+        return list(self.x)
+
+    def __call__(self, u0, cmd):
+        xn = []
+        for i in range(9):
+            acc = 0.0
+            for j in range(9):
+                acc += self.phi[i][j] * self.x[j]
+            acc += self.gam[i][0] * u0
+            acc += self.gam[i][1] * cmd
+            xn.append(acc)
+        self.x = xn
+        return list(xn), self._env(xn, self.pp)
+
+
+@pytest.mark.parametrize("task,strategy", ALL)
+def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strategy):
+    qs = {}
+    for penalty in ("remaining", "none"):
+        p = build_problem(_with_penalty(penalty), task, strategy, hand_model(), _lower(task), limits=_tight())
+        assert p.hyper[K.HY_TERM_PENALTY] == (1.0 if penalty == "remaining" else 0.0)
+        ag, agent, agent_pl = AgentArrays.new(p), make_agent(p), make_agent(p)
+        stepper = _KernelArithmeticStepper(p)
+        terms = []
+        for ep in range(3):
+            inp = p.episode_inputs(11, ep)
+            n, term, ns, _, acts = run_kernel_episode(p, ag, 11, ep)
+            for out in (run_episode(p, agent, inp), run_episode(p, agent_pl, inp, plant=stepper)):
+                assert out[:3] == (n, term, ns)
+                np.testing.assert_array_equal(acts[:, :n], np.array(out[3], dtype=np.uint8)[:, :n])
+            terms.append(term)
+        assert any(terms), "the tight envelope must end some episodes"
+        for ref in (agent, agent_pl):
+            rQ, rV, rVs, rN = ref.arrays()
+            rA, rE = ref.schedule_arrays()
+            assert np.array_equal(ag.Q, rQ) and np.array_equal(ag.V, rV) and np.array_equal(ag.N, rN)
+            assert np.array_equal(ag.A, rA) and np.array_equal(ag.E, rE)
+        qs[penalty] = ag.Q.copy()
+    # the penalty is what made the difference: crashes are valued below flying on
+    assert not np.array_equal(qs["remaining"], qs["none"])
+    assert qs["remaining"].min() < qs["none"].min()
+
+
+def test_termination_penalty_is_validated():
+    from f16rl.learning.config import config_from_dict
+    import tomllib
+    from importlib import resources
+
+    raw = tomllib.loads(resources.files("f16rl").joinpath("data/learning_default.toml").read_text())
+    raw["training"]["termination_penalty"] = "forever"
+    with pytest.raises(ConfigError, match="termination_penalty.*allowed: remaining, none"):
+        config_from_dict(raw)
+    raw["training"]["termination_penalty"] = "none"
+    assert config_from_dict(raw).training.termination_penalty == "none"
+
+
+def test_best_policy_rule_prefers_completing_policies():
+    from f16rl.learning.trainer import better_evaluation
+
+    assert better_evaluation(True, -300.0, False, -20.0)  # flies everything, badly
+    assert not better_evaluation(False, -20.0, True, -300.0)
+    assert better_evaluation(False, -20.0, False, -30.0) and not better_evaluation(True, -30.0, True, -20.0)
+    assert better_evaluation(False, -500.0, False, -np.inf)  # the first evaluation always counts
+
+
+def test_trainer_selects_the_best_completing_evaluation(monkeypatch):
+    from f16rl.learning import trainer as T
+
+    # scripted evaluations: a crashing policy scores best, the completing ones below it
+    script = iter([((-50.0,) * 4, (1, 0, 0, 0)), ((-150.0,) * 4, (0, 0, 0, 0)),
+                   ((-40.0,) * 4, (0, 2, 0, 0)), ((-160.0,) * 4, (0, 0, 0, 0))])
+    monkeypatch.setattr(T._Evaluator, "evaluate", lambda self, pol: next(script))
+    r = T.train("q_delta_e", "hrl", seed=2, model=hand_model(), max_samples=48000)
+    assert [p.completed for p in r.curve] == [False, True, False, True]
+    assert r.best_completed and r.best_score == -150.0 and r.samples_to_best == 24000
+
+
+def test_evaluation_reports_terminations():
+    from f16rl.learning.trainer import evaluate_policy, evaluate_policy_terminations
+
+    p = build_problem(default_config(), "flat", "frl25", hand_model(), limits=_tight())
+    full_nose = np.full(p.n_states, p.n_actions - 1)  # the elevator held at one edge
+    sc, terms = evaluate_policy_terminations(p, full_nose)
+    assert all(t != 0 for t in terms) and sc == evaluate_policy(p, full_nose)
+    q = build_problem(default_config(), "q_delta_e", "hrl", hand_model())
+    r = train("q_delta_e", "hrl", seed=2, model=hand_model(), max_samples=24000)
+    sc, terms = evaluate_policy_terminations(q, r.best_policy)
+    assert r.best_completed == (not any(terms)) == r.curve[[p.samples for p in r.curve].index(r.samples_to_best)].completed

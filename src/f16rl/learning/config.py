@@ -27,6 +27,10 @@ LAYER_STRATEGIES: tuple[str, ...] = ("hrl", "hrl_options")
 STRATEGIES: tuple[str, ...] = FLAT_STRATEGIES + LAYER_STRATEGIES
 PLANTS: tuple[str, ...] = ("linear", "jsbsim")
 VARIABLES: tuple[str, ...] = ("h", "gamma", "q", "delta_e")
+#: training.termination_penalty: what an envelope exit bootstraps in the learner's update
+#: ("remaining": the discounted return of the rest of the episode at the maximum error, as
+#: Eq. 10 scores the steps not flown; "none": 0, the plain terminal update)
+TERMINATION_PENALTIES: tuple[str, ...] = ("remaining", "none")
 
 
 @dataclass(frozen=True)
@@ -67,6 +71,7 @@ class TrainingConfig:
     max_samples: int = 3_000_000
     trace_cut: float = 0.01
     trace_capacity: int = 64
+    termination_penalty: str = "remaining"  # one of TERMINATION_PENALTIES
 
 
 @dataclass(frozen=True)
@@ -204,6 +209,12 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
         tkw["convergence_threshold"] = float(_num(tr, "convergence_threshold", "training", 0.0, 1.0))
     if "trace_cut" in tr:
         tkw["trace_cut"] = float(_num(tr, "trace_cut", "training", 0.0, 1.0, lo_open=True))
+    if "termination_penalty" in tr:
+        tp = tr["termination_penalty"]
+        if not isinstance(tp, str) or tp not in TERMINATION_PENALTIES:
+            raise ConfigError(f"training.termination_penalty = {tp!r} is unknown; allowed: "
+                              f"{', '.join(TERMINATION_PENALTIES)}")
+        tkw["termination_penalty"] = tp
     training = TrainingConfig(**tkw)
 
     disc_raw = _table(raw["discretisation"], "discretisation")

@@ -51,7 +51,9 @@ N_PLANT_PAR = 11
 #: hyper layout
 HY_ALPHA0, HY_ALPHA_MIN, HY_LAM_ALPHA, HY_EPS0, HY_EPS_MIN, HY_LAM_EPS = 0, 1, 2, 3, 4, 5
 HY_DISCOUNT, HY_TRACE_LAMBDA, HY_TRACE_CUT, HY_BOUND, HY_MAX_STEPS, HY_MAX_ERR = 6, 7, 8, 9, 10, 11
-N_HYPER = 12
+#: 1.0: an envelope exit bootstraps crash_value (training.termination_penalty = "remaining"); 0.0: none
+HY_TERM_PENALTY = 12
+N_HYPER = 13
 #: schedule table rows (see reference.schedule_tables): eligibility of age k, alpha and
 #: epsilon factors of an update by that eligibility
 TAB_E, TAB_ALPHA, TAB_EPS = 0, 1, 2
@@ -132,6 +134,18 @@ def schedule(base, floor, visits, lam):
     return val
 
 
+@_jit_inline
+def crash_value(max_err, discount, remaining):
+    """Value of the state an envelope exit leaves: the discounted return of ``remaining``
+    more steps at the maximum error, -max_err * (1 + g + ... + g**(remaining-1)), the way
+    Eq. 10 counts the steps not flown. Same expression as reference.crash_value."""
+    if remaining <= 0:
+        return 0.0
+    if discount == 1.0:
+        return -max_err * remaining
+    return -max_err * (1.0 - math.pow(discount, float(remaining))) / (1.0 - discount)
+
+
 # --- counter-based random stream (splitmix64): u_i = mix(key + (i+1) * golden) ----------
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _GOLDEN_EP = np.uint64(0xD1B54A32D192ED03)
@@ -191,11 +205,14 @@ def select_action(E, s, n_a, eps_min, greedy, key, d):
 
 
 @_jit_inline
-def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy):
-    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1)."""
+def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term):
+    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1); a
+    terminal s' bootstraps ``v_term`` when the termination penalty is on, else nothing."""
     target = ret
     if not terminal:
         target = ret + disc_tau * Q[s2, argmax_first(Q, s2, Q.shape[1])]
+    elif hy[HY_TERM_PENALTY] != 0.0:
+        target = ret + disc_tau * v_term
     delta = target - Q[s, o]
     av = A[s, o]
     alpha = av
@@ -273,6 +290,9 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     lam_e = hy[HY_LAM_EPS]
     n_tab = tab.shape[1]
     cap = ts.shape[0]
+    # leaving the envelope must not look like a reward: all rewards are < 0 and a terminal
+    # state otherwise bootstraps 0, so the learner would prefer crashing to flying on
+    penalty = hy[HY_TERM_PENALTY] != 0.0
     for j in range(n_steps // hold_steps + 1):
         out_amps[j] = ref_domain * (2.0 * uniform(key, AMP_COUNTER + j) - 1.0)
     top = 0 if kind == 3 else kind
@@ -334,6 +354,8 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             target = r
             if not terminal:
                 target = r + discount * Q[s2, a_star]
+            elif penalty:
+                target = r + discount * crash_value(hy[HY_MAX_ERR], discount, n_steps - steps)
             delta = target - Q[s, a]
             for i in range(n_tr):
                 if ts[i] == s:
@@ -411,7 +433,10 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             ended = (terminal or steps == n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
                      or abs(lv_var - act_vals[a]) <= hy[HY_BOUND])
             if ended:
-                delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy)
+                v_term = 0.0
+                if terminal and penalty:
+                    v_term = crash_value(hy[HY_MAX_ERR], discount, n_steps - steps)
+                delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy, v_term)
                 td_abs += abs(delta)
                 n_samples += 1
                 if terminal or steps == n_steps:

@@ -199,6 +199,7 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
     hy[K.HY_BOUND] = agent.bound if (options and agent.bound > 0.0) else -1.0
     hy[K.HY_MAX_STEPS] = agent.max_steps if options else 0
     hy[K.HY_MAX_ERR] = ref_domain
+    hy[K.HY_TERM_PENALTY] = 1.0 if config.training.termination_penalty == "remaining" else 0.0
     lv_bound = np.where(lv_bound > 0.0, lv_bound, -1.0)
 
     tab = np.array(schedule_tables(agent.lambda_alpha, agent.lambda_epsilon, action_d.n_bins,

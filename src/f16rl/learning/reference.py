@@ -59,6 +59,17 @@ def schedule(base: float, floor: float, visits: float, lam: float) -> float:
     return floor if val < floor else val
 
 
+def crash_value(max_err: float, discount: float, remaining: int) -> float:
+    """Value of the state an envelope exit leaves when the termination penalty is on: the
+    discounted return of ``remaining`` more steps at the maximum error (Eq. 10 counts the
+    steps not flown at the maximum error), -max_err * (1 + g + ... + g**(remaining-1))."""
+    if remaining <= 0:
+        return 0.0
+    if discount == 1.0:
+        return -max_err * remaining
+    return -max_err * (1.0 - math.pow(discount, float(remaining))) / (1.0 - discount)
+
+
 class _TabularAgent:
     def __init__(self, n_states: int, n_actions: int, alpha0: float, alpha_min: float, lambda_alpha: float,
                  eps0: float, eps_min: float, lambda_epsilon: float, discount: float):
@@ -132,13 +143,20 @@ class QLambdaAgent(_TabularAgent):
     def reset_traces(self) -> None:
         self.traces = []
 
-    def update(self, s: int, a: int, r: float, s2: int, a2: int, terminal: bool) -> float:
-        """One Watkins Q(lambda) step for (s, a, r, s', a'); returns the TD error."""
+    def update(self, s: int, a: int, r: float, s2: int, a2: int, terminal: bool,
+               terminal_value: float | None = None) -> float:
+        """One Watkins Q(lambda) step for (s, a, r, s', a'); returns the TD error. A terminal
+        s' bootstraps ``terminal_value`` (None: nothing, the target is r)."""
         Q = self.Q
         a_star = self.greedy(s2)
         if Q[s2][a2] == Q[s2][a_star]:
             a_star = a2
-        target = r if terminal else r + self.discount * Q[s2][a_star]
+        if not terminal:
+            target = r + self.discount * Q[s2][a_star]
+        elif terminal_value is not None:
+            target = r + self.discount * terminal_value
+        else:
+            target = r
         delta = target - Q[s][a]
         tr = [t for t in self.traces if t[0] != s]  # replacing: e(s, .) <- 0, e(s, a) <- 1
         if len(tr) == self.trace_capacity:
@@ -161,10 +179,16 @@ class QLambdaAgent(_TabularAgent):
 
 
 class SMDPAgent(_TabularAgent):
-    def update(self, s: int, o: int, ret: float, disc_tau: float, s2: int, terminal: bool) -> float:
+    def update(self, s: int, o: int, ret: float, disc_tau: float, s2: int, terminal: bool,
+               terminal_value: float | None = None) -> float:
         """Eq. 5 after an option from s ran tau steps with discounted return ``ret``;
-        ``disc_tau = discount**tau``."""
-        target = ret if terminal else ret + disc_tau * self.Q[s2][self.greedy(s2)]
+        ``disc_tau = discount**tau``; a terminal s' bootstraps ``terminal_value`` (None: 0)."""
+        if not terminal:
+            target = ret + disc_tau * self.Q[s2][self.greedy(s2)]
+        elif terminal_value is not None:
+            target = ret + disc_tau * terminal_value
+        else:
+            target = ret
         delta = target - self.Q[s][o]
         self.Q[s][o] += self.alpha(s, o) * delta
         self.V[s][o] += 1.0

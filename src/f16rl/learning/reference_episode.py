@@ -7,7 +7,7 @@ import math
 
 from f16rl.learning import kernels as K
 from f16rl.learning.problem import EpisodeInputs, Problem
-from f16rl.learning.reference import QLambdaAgent, SMDPAgent
+from f16rl.learning.reference import QLambdaAgent, SMDPAgent, crash_value
 
 _VAR_IN = (4, 5, 0)  # q, gamma, h
 _VAR_OUT = (8, 4, 5)  # delta_e, q, gamma
@@ -115,6 +115,7 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
         agent.reset_traces()
     s0, opt_ret, disc_k, k = s, 0.0, 1.0, 0
     max_steps = int(hy[K.HY_MAX_STEPS])
+    penalty = hy[K.HY_TERM_PENALTY] != 0.0
     steps = term = samples = 0
     row = 0 if kind == 3 else kind
     for t in range(p.n_steps):
@@ -155,10 +156,14 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
         if terminal and not abs(err) < math.inf:
             r = -hy[K.HY_MAX_ERR]
         ret += r
+        # the kernels' termination penalty: an envelope exit bootstraps the crash value
+        v_term = None
+        if terminal and penalty:
+            v_term = crash_value(hy[K.HY_MAX_ERR], hy[K.HY_DISCOUNT], p.n_steps - steps)
         if not options:
             a2, expl = agent.select(s2, ue[d], ua[d])
             d += 1
-            td_abs += abs(agent.update(s, a, r, s2, a2, terminal))
+            td_abs += abs(agent.update(s, a, r, s2, a2, terminal, v_term))
             samples += 1
             if terminal:
                 break
@@ -172,7 +177,7 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
             lv_var = x[_VAR_OUT[kind]] if kind != 3 else x[8]
             if (terminal or steps == p.n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
                     or abs(lv_var - act[a]) <= hy[K.HY_BOUND]):
-                td_abs += abs(agent.update(s0, a, opt_ret, disc_k, s2, terminal))
+                td_abs += abs(agent.update(s0, a, opt_ret, disc_k, s2, terminal, v_term))
                 samples += 1
                 if terminal or steps == p.n_steps:
                     break

@@ -90,6 +90,9 @@ class EvaluationPoint:
     alpha_min: float
     eps_mean: float
     eps_min: float
+    #: the greedy policy flew all four signals without leaving the envelope (None: not
+    #: recorded, e.g. points made outside the trainer)
+    completed: bool | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,6 +115,7 @@ class TrainResult:
     steps: int
     episodes: int
     wall_time_s: float
+    best_completed: bool = False  # the best policy flew all four evaluation signals
 
     @property
     def state_visits(self) -> np.ndarray:
@@ -131,6 +135,21 @@ def evaluate_policy(problem: Problem, policy: np.ndarray) -> tuple[float, ...]:
     return _Evaluator(problem).scores(policy)
 
 
+def evaluate_policy_terminations(problem: Problem, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+    """(Eq. 10 scores, termination code per signal; 0 = flown to the end) of ``policy``."""
+    return _Evaluator(problem).evaluate(policy)
+
+
+def better_evaluation(completed: bool, score: float, best_completed: bool, best_score: float) -> bool:
+    """Best-policy rule: a policy that flies all four evaluation signals inside the envelope
+    beats every one that leaves it; between equals the higher Eq. 10 score wins. (Eq. 10
+    alone would not do: it is unbounded below, so a policy that flies the whole signal
+    more than one domain off scores below one that crashes early.)"""
+    if completed != best_completed:
+        return completed
+    return score > best_score
+
+
 class _Evaluator:
     """evaluate_policy with the signals and buffers built once per run, and the scores of
     the last policy kept: an evaluation is deterministic, so an unchanged greedy policy
@@ -146,6 +165,10 @@ class _Evaluator:
         self._last: tuple[np.ndarray, tuple[float, ...]] | None = None
 
     def scores(self, policy: np.ndarray) -> tuple[float, ...]:
+        return self.evaluate(policy)[0]
+
+    def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        """(scores, termination code per signal)."""
         p = self.p
         policy = np.asarray(policy, dtype=np.int64)
         if self._last is not None and np.array_equal(self._last[0], policy):
@@ -155,11 +178,12 @@ class _Evaluator:
             fl_pol = policy
         else:
             self.lv_pol[p.kind, : p.n_states] = policy
-        out = []
+        out, terms = [], []
         for ref, buf in zip(self.refs, self.outs):
-            steps, _term, err = K.eval_episode(*self.args, p.act_vals, fl_pol, ref, buf)
+            steps, term, err = K.eval_episode(*self.args, p.act_vals, fl_pol, ref, buf)
             out.append(signal_score(err, steps, ref.size - 1, p.ref_domain))
-        res = tuple(out)
+            terms.append(int(term))
+        res = (tuple(out), tuple(terms))
         self._last = (policy.copy(), res)
         return res
 
@@ -264,6 +288,10 @@ class _PlantEvaluator:
         self._last: tuple[np.ndarray, tuple[float, ...]] | None = None
 
     def scores(self, policy: np.ndarray) -> tuple[float, ...]:
+        return self.evaluate(policy)[0]
+
+    def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        """(scores, termination code per signal)."""
         p = self.p
         policy = np.asarray(policy, dtype=np.int64)
         if self._last is not None and np.array_equal(self._last[0], policy):
@@ -275,11 +303,12 @@ class _PlantEvaluator:
         else:
             lv_pol[p.kind, : p.n_states] = policy
         lv = lv_pol.tolist()
-        out = []
+        out, terms = [], []
         for ref in self.refs:
-            steps, _term, err = eval_episode_py(p, lv, fl_pol, ref, self.stepper)
+            steps, term, err = eval_episode_py(p, lv, fl_pol, ref, self.stepper)
             out.append(signal_score(err, steps, len(ref) - 1, p.ref_domain))
-        res = tuple(out)
+            terms.append(int(term))
+        res = (tuple(out), tuple(terms))
         self._last = (policy.copy(), res)
         return res
 
@@ -337,7 +366,7 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
     monitor = ConvergenceMonitor(config.training.convergence_threshold, config.training.min_evaluations)
     Q = np.zeros((p.n_states, p.n_actions))
     pi_prev = greedy_policy(Q)
-    best = (-np.inf, pi_prev, Q.copy(), 0)
+    best = (-np.inf, pi_prev, Q.copy(), 0, False)
     curve: list[EvaluationPoint] = []
     samples = steps = ep = 0
     last_eval = 0
@@ -366,17 +395,18 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
             last_eval = samples
             Q, A, E = run.tables()
             pi = greedy_policy(Q)
-            sc = evaluator.scores(pi)
+            sc, terms = evaluator.evaluate(pi)
             score = float(np.mean(sc))
+            completed = not any(terms)
             change = policy_change(pi, pi_prev)
             conv = monitor.update(change)
             a_mean, a_min, e_mean, e_min = _schedule_stats(A, E, p.hyper)
             point = EvaluationPoint(samples, steps, ep, score, sc, change, conv,
                                     100.0 * win_expl / max(win_dec, 1), win_td / max(win_samples, 1),
-                                    a_mean, a_min, e_mean, e_min)
+                                    a_mean, a_min, e_mean, e_min, completed)
             curve.append(point)
-            if score > best[0]:
-                best = (score, pi, Q.copy(), samples)
+            if better_evaluation(completed, score, best[4], best[0]):
+                best = (score, pi, Q.copy(), samples, completed)
             pi_prev = pi
             win_expl = win_dec = win_samples = 0
             win_td = 0.0
@@ -390,4 +420,4 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
     return TrainResult(task, strategy, int(seed), plant, config, tuple(curve), run.visits(), best[1], best[2],
                        float(best[0]),
                        int(best[3]), Q, greedy_policy(Q), converged, samples, steps, ep,
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, bool(best[4]))
