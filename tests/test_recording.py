@@ -71,9 +71,37 @@ def plain_records(path: Path):
     return summary, msgs, meta, atts
 
 
+def _decode_v2_by_hand(d: bytes, played) -> int:
+    """Check one v2 replay batch against the played episodes, with struct and numpy only."""
+    (count,) = struct.unpack_from("<I", d, 0)
+    row = struct.Struct("<QIIIIBI9d")
+    heads = [row.unpack_from(d, 4 + i * row.size) for i in range(count)]
+    off = 4 + count * row.size
+    runs = [h[3] for h in heads]
+    values = np.frombuffer(d, "<f8", sum(runs), off)
+    off += 8 * sum(runs)
+    starts = np.frombuffer(d, "<u4", sum(runs), off)
+    off += 4 * sum(runs)
+    r0 = 0
+    for ep, cid, n, n_runs, n_extra, n_layers, ref_len, *x0 in heads:
+        acts = np.frombuffer(d, np.uint8, n_layers * n, off).reshape(n_layers, n)
+        off += n_layers * n
+        info, rec, _ = played[ep][1]
+        assert n == info.length and n_layers == 3 and ref_len == n + 1 and cid == 0
+        np.testing.assert_array_equal(acts, rec.actions)
+        np.testing.assert_array_equal(x0, rec.x0)
+        v, st = values[r0:r0 + n_runs], starts[r0:r0 + n_runs]
+        r0 += n_runs
+        ref = np.repeat(v, np.diff(np.append(st, ref_len)))
+        assert ref.tobytes() == np.asarray(rec.reference).tobytes()
+    off += sum(h[4] for h in heads)  # extras
+    assert off == len(d)
+    return count
+
+
 def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
     path = tmp_path / "run" / "run.mcap"
-    played = write_log(path)
+    played = write_log(path, batch=True)
     summary, msgs, meta, atts = plain_records(path)
     assert summary is not None and summary.statistics.message_count == len(msgs)
     by_topic = {}
@@ -88,31 +116,14 @@ def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
         assert i["exploration"]["alpha_mean"] is None  # NaN went in, null came out
         assert {"stage", "strategy", "layer", "plant", "seed", "samples", "termination", "kind"} <= set(i)
     assert by_topic[S.TOPIC_EPISODE][0][0].encoding == "jsonschema"
-    # replay records: decode the documented binary layout by hand
+    # replay records: decode the documented columnar layout (records.py, v2) by hand
     raw = b"".join(m.data for _, _, m in by_topic[S.TOPIC_REPLAY])
-    assert by_topic[S.TOPIC_REPLAY][0][1].message_encoding == S.ENCODING_REPLAY
-    off, seen = 0, 0
+    assert by_topic[S.TOPIC_REPLAY][0][1].message_encoding == S.ENCODING_REPLAY == "f16rl-replay-v2"
+    seen = 0
     for _, _, m in by_topic[S.TOPIC_REPLAY]:
-        d = m.data
-        (count,) = struct.unpack_from("<I", d, 0)
-        off = 4
-        for _ in range(count):
-            ep, cid, n, n_runs, n_extra, n_layers, ref_len = struct.unpack_from("<QIIIIBI", d, off)
-            off += struct.calcsize("<QIIIIBI")
-            x0 = np.frombuffer(d, "<f8", 9, off); off += 72
-            values = np.frombuffer(d, "<f8", n_runs, off); off += 8 * n_runs
-            starts = np.frombuffer(d, "<u4", n_runs, off); off += 4 * n_runs
-            acts = np.frombuffer(d, np.uint8, n_layers * n, off).reshape(n_layers, n); off += n_layers * n
-            off += n_extra
-            info, rec, _ = played[ep][1]
-            assert n == info.length and n_layers == 3 and ref_len == n + 1
-            np.testing.assert_array_equal(acts, rec.actions)
-            np.testing.assert_array_equal(x0, rec.x0)
-            ref = np.repeat(values, np.diff(np.append(starts, ref_len)))
-            assert ref.tobytes() == np.asarray(rec.reference).tobytes()
-            seen += 1
-        assert off == len(d)
+        seen += _decode_v2_by_hand(m.data, played)
     assert seen == len(played) and raw
+    assert len(by_topic[S.TOPIC_REPLAY]) == 1 + 2  # the three batched training episodes share one
     # context: JSON with the action tables, exact
     ctx = json.loads(by_topic[S.TOPIC_CONTEXT][0][2].data)
     assert ctx["action_values"][2] == list(CTX.action_values[2]) and ctx["layers"] == list(CTX.layers)
@@ -447,3 +458,135 @@ def test_kernel_envelope_agrees_with_the_linear_plants_termination():
     codes = [K._envelope_call(row, pp) for row in x]
     assert codes == [int(termination_of(row, model, lim)) for row in x]
     assert len(set(codes)) >= 4  # several reasons were exercised
+
+
+def _as_format_1(src: Path, dst: Path) -> None:
+    """Rewrite a log as format 1.1 wrote it: row-wise v1 replay batches, v1 channel encoding."""
+    from mcap.records import Attachment, Channel, Metadata, Schema
+    from mcap.writer import Writer
+
+    from f16rl.recording.records import ReplayBatch, encode_batch, encode_episode
+
+    log = open_log(src)
+    chans = {}
+    with open(src, "rb") as f, open(dst, "wb") as g:
+        w = Writer(g)
+        w.start()
+        for rec in StreamReader(f).records:
+            if isinstance(rec, Schema):
+                w.register_schema(rec.name, rec.encoding.replace("v2", "v1"), rec.data)
+            elif isinstance(rec, Channel):
+                chans[rec.id] = rec.topic
+                w.register_channel(rec.topic, rec.message_encoding.replace("v2", "v1"), rec.schema_id)
+            elif isinstance(rec, Message):
+                data = rec.data
+                if chans[rec.channel_id] == S.TOPIC_REPLAY:
+                    b = ReplayBatch(data, 2)
+                    parts = []
+                    for i in range(len(b)):
+                        d = b.decode(i)
+                        ctx = log.contexts[d.context_id]
+                        parts.append(encode_episode(d.episode, d.context_id, ReplayRecord(ctx, d.x0, d.actions,
+                                                    reference=d.reference)))
+                    data = encode_batch(parts)
+                w.add_message(rec.channel_id, rec.log_time, data, rec.publish_time)
+            elif isinstance(rec, Metadata):
+                meta = dict(rec.metadata)
+                if rec.name == S.METADATA_RUN:
+                    meta["format_version"] = "1.1"
+                w.add_metadata(rec.name, meta)
+            elif isinstance(rec, Attachment):
+                w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
+        w.finish()
+
+
+def test_format_1_logs_still_read_replay_and_recover(tmp_path):
+    from f16rl.recording.replay import replay_episode
+
+    path = tmp_path / "v2.mcap"
+    played = write_log(path, n_train=3, batch=True)
+    old = tmp_path / "v1.mcap"
+    _as_format_1(path, old)
+    with open(old, "rb") as f:
+        assert {c.message_encoding for _, c, _ in make_reader(f).iter_messages() if c.topic == S.TOPIC_REPLAY} \
+            == {"f16rl-replay-v1"}
+    log = open_log(old)
+    assert log.run["format_version"] == "1.1" and len(log.infos) == len(played)
+    for n, (info, rec, _) in played:
+        ep = log.episode(n)
+        np.testing.assert_array_equal(ep.replay.actions, rec.actions)
+        assert replay_episode(log, n).ok
+    out, n = recover(old, tmp_path / "v1.recovered.mcap")
+    assert n == len(played) and len(open_log(out).infos) == n
+
+
+def test_replay_batch_subset_keeps_the_chosen_episodes_bit_for_bit():
+    from f16rl.recording.records import ReplayBatch, encode_parts, episode_parts
+
+    rng = np.random.default_rng(4)
+    recs = []
+    for i, n in enumerate((5, 0, 17, 9)):
+        ref = rng.normal(size=n + 1)
+        recs.append(ReplayRecord(CTX, rng.normal(size=9), rng.integers(0, 25, (3, n)).astype(np.uint8),
+                                 reference=ref, rng={"seed": i}))
+    data = encode_parts([episode_parts(10 + i, 0, r) for i, r in enumerate(recs)])
+    b = ReplayBatch(data, 2)
+    assert b.episodes.tolist() == [10, 11, 12, 13]
+    sub = ReplayBatch(b.subset(np.array([True, False, True, True])), 2)
+    assert sub.episodes.tolist() == [10, 12, 13]
+    for j, i in enumerate((0, 2, 3)):
+        d = sub.decode(j)
+        assert d.x0.tobytes() == recs[i].x0.tobytes() and d.reference.tobytes() == recs[i].reference.tobytes()
+        np.testing.assert_array_equal(d.actions, recs[i].actions)
+        assert d.extra == {"rng": {"seed": i}}
+    assert b.subset(np.zeros(4, bool)) is None
+    with pytest.raises(LogError, match="corrupt replay"):
+        ReplayBatch(data[:-1], 2)
+
+
+def test_bulk_episodes_write_what_episode_writes(tmp_path):
+    """A trainer batch of unequal episodes through TrainingLog.on_episodes: the same infos and
+    replay records as one Recorder.episode per episode."""
+    from types import SimpleNamespace
+
+    from f16rl.learning.trainer import EpisodeBatch
+
+    rng = np.random.default_rng(5)
+    steps = np.array([700, 350, 700])
+    acts = rng.integers(0, 25, (3, 3, 700)).astype(np.uint8)  # levels bottom first
+    amps = rng.uniform(-50, 50, (3, 8))
+    batch = EpisodeBatch(4, 2, 100, steps, np.array([0, 1, 0]), np.array([700, 350, 700]),
+                         np.array([800, 1150, 1850]), np.array([-1.5, np.nan, -2.25]), amps, acts)
+    from f16rl.recording.adapters import TrainingLog
+
+    got = {}
+    for how in ("bulk", "episode"):
+        with Recorder(tmp_path / f"{how}.mcap", {"run_id": "same"}) as rec:
+            tl = TrainingLog.__new__(TrainingLog)
+            tl.rec, tl.context, tl._key = rec, CTX, ("training", "st", "HRL", "h_gamma", "linear", 2)
+            tl._starts = np.arange(9, dtype=np.uint32) * np.uint32(100)
+            tl._tiles, tl.recorder_episodes, tl.episodes, tl._batch = {}, [], 0, None
+            if how == "bulk":
+                tl.on_episodes(batch)
+                tl.on_episodes(EpisodeBatch(7, 2, 100, steps[:2] * 0 + 700, np.zeros(2, np.int64), steps[:2] * 0 + 700,
+                                            np.array([2550, 3250]), np.array([-3.0, -4.0]), amps[:2], acts[:2]))
+            else:
+                for i, (n, term, ret, smp, total) in enumerate([(700, 0, -1.5, 700, 800), (350, 1, np.nan, 350, 1150),
+                                                                 (700, 0, -2.25, 700, 1850), (700, 0, -3.0, 700, 2550),
+                                                                 (700, 0, -4.0, 700, 3250)]):
+                    b = i if i < 3 else i - 3
+                    info = EpisodeInfo("training", "st", "HRL", "h_gamma", "linear", 2, total, n, ret,
+                                       termination=("NONE", "ALPHA_LIMIT")[term],
+                                       extra={"stage_episode": 4 + i, "episode_samples": smp})
+                    seg = n // 100 + 1
+                    rec.episode(info, ReplayRecord(CTX, np.zeros(9), np.ascontiguousarray(acts[b, ::-1, :n]),
+                                                   reference_runs=(amps[b, :seg], tl._starts[:seg], n + 1)))
+        log = open_log(tmp_path / f"{how}.mcap")
+        _, msgs, _, _ = plain_records(tmp_path / f"{how}.mcap")
+        got[how] = ([json.loads(m.data) for _, c, m in msgs if c.topic == S.TOPIC_EPISODE],
+                    [(log.episode(n).replay.actions.tobytes(), log.episode(n).replay.reference.tobytes())
+                     for n in range(len(log.infos))])
+        if how == "bulk":
+            assert sum(c.topic == S.TOPIC_REPLAY for _, c, _ in msgs) == 2  # one message per batch
+    assert len(got["bulk"][0]) == 5 and got["bulk"] == got["episode"]
+    assert got["bulk"][0][1]["return"] is None  # NaN went in, null came out

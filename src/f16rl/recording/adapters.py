@@ -30,16 +30,48 @@ evaluations since the last attachment, never an episode.
 
 from __future__ import annotations
 
+import json
+import math
+
 import numpy as np
 
 from f16rl.model import states
 from f16rl.recording.recorder import Recorder
-from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord
+from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord, dumps
 from f16rl.recording.series import build_series, episode_return, rewards
 from f16rl.recording.synthetic import linear_model_extra
 
 _TERMINATION_NAMES = ("NONE", "ALPHA_LIMIT", "LOAD_FACTOR", "SPEED", "GROUND", "NON_FINITE")
 STRATEGY_NAMES = {"hrl": "HRL", "hrl_options": "HRL+options", "frl25": "FRL25", "frl97711": "FRL97711"}
+
+
+#: the extra of a training episode's info (stage episode index, samples of the episode)
+_EXTRA = '{"stage_episode":%d,"episode_samples":%d}'
+_POINT_INTS = ("samples", "steps", "episodes", "policy_change")
+_POINT_FLOATS = ("score", "convergence", "exploration_pct", "td_error_mean", "alpha_mean", "alpha_min", "eps_mean",
+                 "eps_min")
+
+
+def _num(v: float) -> str:
+    return repr(v) if math.isfinite(v) else "null"
+
+
+_KNOWN = frozenset(_POINT_INTS + _POINT_FLOATS + ("signal_scores",))
+
+
+def _point_json(point) -> str:
+    """An EvaluationPoint as JSON object members (json.dumps of a dict per evaluation cost
+    more than the rest of the evaluation's logging); non-finite numbers become null. Fields
+    unknown here (added to the trainer later) go through json."""
+    g = point.__getattribute__
+    ints = ",".join(f'"{f}":{int(g(f))}' for f in _POINT_INTS)
+    floats = ",".join(f'"{f}":{_num(float(g(f)))}' for f in _POINT_FLOATS)
+    scores = ",".join(_num(float(v)) for v in point.signal_scores)
+    out = f'{ints},{floats},"signal_scores":[{scores}]'
+    other = [f for f in point.__dataclass_fields__ if f not in _KNOWN]
+    if other:
+        out += "," + dumps({f: g(f) for f in other}).decode()[1:-1]
+    return out
 
 
 def termination_name(code: int) -> str:
@@ -104,9 +136,16 @@ class TrainingLog:
         self.batch_until_evaluation = bool(batch_until_evaluation)
         self._key = ("training", self.stage, STRATEGY_NAMES.get(strategy, strategy), task, plant, int(seed))
         p = self.problem
-        self._starts = np.arange(p.n_steps // max(p.hold_steps, 1) + 2, dtype=np.uint32) * np.uint32(p.hold_steps)
+        n_starts = max(p.n_steps // max(p.hold_steps, 1) + 2, p.n_segments)
+        self._starts = np.arange(n_starts, dtype=np.uint32) * np.uint32(p.hold_steps)
         self._evals = 0
-        self._tables: list[tuple[int, np.ndarray, np.ndarray | None]] = []
+        # evaluation tables, stacked in place (rows 0.._rows-1 not yet attached)
+        self._rows = 0
+        self._pol_stack: np.ndarray | None = None
+        self._q_stack: np.ndarray | None = None
+        self._samples_stack = np.zeros(EVALUATIONS_PER_ATTACHMENT, np.int64)
+        self._stage_json = json.dumps(self.stage)
+        self._tiles: dict[tuple[int, int], bytes] = {}
         self._batch = None
         self.episodes = 0
         self.recorder_episodes: list[int] = []
@@ -135,67 +174,100 @@ class TrainingLog:
 
     def on_episodes(self, batch) -> None:
         """Record every episode of a trainer :class:`~f16rl.learning.trainer.EpisodeBatch`
-        in one replay message and one flush (they completed together in one kernel call)."""
+        in one columnar replay message and one flush (they completed together in one kernel
+        call): the batch's arrays are cut and concatenated by numpy in a few calls (one when
+        every episode ran its full length), no per-episode arrays."""
         self._close_batch()
-        rec, ctx, key, starts = self.rec, self.context, self._key, self._starts
+        lengths = batch.steps.tolist()
+        k = len(lengths)
+        if k == 0:
+            return
         hold = int(batch.hold_steps)
-        steps, total, term = batch.steps.tolist(), batch.total_samples.tolist(), batch.termination.tolist()
-        ns, rets = batch.samples.tolist(), batch.returns.tolist()
-        acts_all, amps = batch.actions, batch.ref_amps
-        flip = acts_all.shape[1] > 1
+        acts, amps = batch.actions, batch.ref_amps
+        n_levels = acts.shape[1]
+        # top layer first (the trainer's rows are levels, bottom first); tobytes copies in C
+        # order: episode, layer, step, detached from the trainer's reused buffers
+        top_first = acts[:, ::-1] if n_levels > 1 else acts
+        lmin = min(lengths)
+        if lmin == max(lengths):  # the common case: every episode ran its full length
+            s0 = lmin // hold + 1
+            nseg = [s0] * k
+            actions = top_first[:, :, :lmin].tobytes()
+            ref_values = amps[:, :s0].tobytes()
+            ref_starts = self._tiled_starts(k, s0)
+        else:
+            nseg = [n // hold + 1 for n in lengths]
+            actions = b"".join([top_first[i, :, :n].tobytes() for i, n in enumerate(lengths)])
+            ref_values = b"".join([amps[i, :s].tobytes() for i, s in enumerate(nseg)])
+            starts = self._starts
+            ref_starts = b"".join([starts[:s] for s in nseg])
         first = int(batch.first_episode)
-        with rec.batch():
-            for i, n in enumerate(steps):
-                nseg = n // hold + 1
-                a = acts_all[i, :, :n]
-                # top layer first (the trainer's rows are levels, bottom first), detached from
-                # the trainer's reused buffer
-                a = np.ascontiguousarray(a[::-1] if flip else a)
-                self.recorder_episodes.append(rec.compact_episode(
-                    ctx, key, total[i], rets[i], termination_name(term[i]),
-                    f'{{"stage_episode":{first + i},"episode_samples":{ns[i]}}}',
-                    a, amps[i, :nseg], starts[:nseg], n + 1))
-        self.episodes += len(steps)
+        names = _TERMINATION_NAMES
+        term = [names[c] if 0 <= c < len(names) else termination_name(c) for c in batch.termination.tolist()]
+        extras = [_EXTRA % a for a in zip(range(first, first + k), batch.samples.tolist())]
+        ep0 = self.rec.bulk_episodes(self.context, self._key, lengths, batch.total_samples.tolist(),
+                                     batch.returns.tolist(), term, extras, actions, ref_values, ref_starts, nseg)
+        self.recorder_episodes.extend(range(ep0, ep0 + k))
+        self.episodes += k
+
+    def _tiled_starts(self, k: int, segments: int) -> bytes:
+        """The run starts of k full-length episodes (u32 bytes), cached: they repeat every batch."""
+        hit = self._tiles.get((k, segments))
+        if hit is None:
+            hit = self._tiles[(k, segments)] = np.tile(self._starts[:segments], k).tobytes()
+        return hit
 
     def on_evaluation(self, point, q=None, policy=None) -> None:
         """Evaluation point: an event with the curve values; with ``policy`` (and ``q``) the
         evaluation tables as the module docstring describes."""
         self._evals += 1
         k = self._evals
-        data = {f: getattr(point, f) for f in point.__dataclass_fields__}
-        data["signal_scores"] = list(data["signal_scores"])
+        fields = [f'"stage":{self._stage_json}', _point_json(point)]
+        q_name = None
         if policy is not None:
-            pol = np.asarray(policy)
-            pol = pol.astype(np.uint8 if pol.max(initial=0) < 256 else np.int32)
-            small = q is not None and np.asarray(q).nbytes <= SMALL_Q_BYTES
-            self._tables.append((int(point.samples), pol, np.array(q, dtype=np.float64) if small else None))
-            g = (k - 1) // EVALUATIONS_PER_ATTACHMENT
-            data["tables"] = self._tables_name(g)
-            data["tables_index"] = (k - 1) % EVALUATIONS_PER_ATTACHMENT
-            if q is not None and not small and _is_power_of_4(k):
-                data["q_attachment"] = f"{self.stage}/eval{k:05d}_q.npz"
+            g, row = divmod(k - 1, EVALUATIONS_PER_ATTACHMENT)
+            pol = self._stack_row(row, int(point.samples), policy, q)
+            fields.append(f'"tables":{json.dumps(self._tables_name(g))},"tables_index":{row}')
+            if q is not None and self._q_stack is None and _is_power_of_4(k):
+                q_name = f"{self.stage}/eval{k:05d}_q.npz"
+                fields.append(f'"q_attachment":{json.dumps(q_name)}')
         # written with the next flush (the next episodes): one chunk fewer per evaluation; a
         # SIGKILL can lose the last evaluation event, never an episode
-        self.rec.event("evaluation", {"stage": self.stage, **data}, flush=False)
+        self.rec.event_json("evaluation", ",".join(fields), flush=False)
         self._close_batch()
-        if "q_attachment" in data:
-            self.rec.attach(data["q_attachment"], {"q": np.asarray(q, dtype=np.float64), "policy": pol,
-                                                   "samples": np.array(point.samples)}, compressed=True)
-        if len(self._tables) == EVALUATIONS_PER_ATTACHMENT:
+        if q_name is not None:
+            self.rec.attach(q_name, {"q": np.asarray(q, dtype=np.float64), "policy": pol,
+                                     "samples": np.array(point.samples)}, compressed=True)
+        if self._rows == EVALUATIONS_PER_ATTACHMENT:
             self._write_tables()
+
+    def _stack_row(self, row: int, samples: int, policy, q) -> np.ndarray:
+        """Row ``row`` of the preallocated evaluation stacks (policy, and Q when small)."""
+        pol = np.asarray(policy)
+        if self._pol_stack is None:
+            dtype = np.uint8 if self.problem.n_actions <= 256 else np.int32
+            self._pol_stack = np.zeros((EVALUATIONS_PER_ATTACHMENT,) + pol.shape, dtype)
+            if q is not None and np.asarray(q).nbytes <= SMALL_Q_BYTES:
+                self._q_stack = np.zeros((EVALUATIONS_PER_ATTACHMENT,) + np.shape(q))
+        self._pol_stack[row] = pol
+        if self._q_stack is not None:
+            self._q_stack[row] = q
+        self._samples_stack[row] = samples
+        self._rows = row + 1
+        return self._pol_stack[row]
 
     def _tables_name(self, g: int) -> str:
         return f"{self.stage}/evaluations{g:04d}.npz"
 
     def _write_tables(self) -> None:
-        if not self._tables:
+        if not self._rows:
             return
         g = (self._evals - 1) // EVALUATIONS_PER_ATTACHMENT
-        arrays = {"samples": np.array([t[0] for t in self._tables], dtype=np.int64),
-                  "policy": np.stack([t[1] for t in self._tables])}
-        if all(t[2] is not None for t in self._tables):
-            arrays["q"] = np.stack([t[2] for t in self._tables])
-        self._tables = []
+        r = self._rows
+        arrays = {"samples": self._samples_stack[:r], "policy": self._pol_stack[:r]}
+        if self._q_stack is not None:
+            arrays["q"] = self._q_stack[:r]
+        self._rows = 0
         self.rec.attach(self._tables_name(g), arrays, compressed=True)
 
     def _close_batch(self) -> None:

@@ -23,7 +23,7 @@ from collections import Counter
 
 import numpy as np
 import zstandard
-from mcap.records import Chunk, ChunkIndex
+from mcap.records import ChunkIndex
 
 from f16rl.errors import LogError
 
@@ -32,6 +32,9 @@ MSG_HEAD = struct.Struct("<BQHIQQ")
 #: zstd level of the chunks: level 1 is within a few per cent of level 3 on these records
 #: (float64 rows, small-integer actions) at ~1.5x the speed
 ZSTD_LEVEL = 1
+#: MCAP Chunk record head: opcode, record length, message start/end time, uncompressed size
+#: and CRC, compression (u32-prefixed "zstd"), compressed length; the data follow
+_CHUNK_HEAD = struct.Struct("<BQQQQII4sQ")
 
 
 class ChunkWriter:
@@ -40,6 +43,7 @@ class ChunkWriter:
     def __init__(self, writer) -> None:
         self._w = writer
         try:
+            writer._Writer__data_section_crc  # noqa: B018 - checked here, updated by flush
             self._rb = writer._Writer__record_builder
             self._st = writer._Writer__statistics
             self._flush_writer = writer._Writer__flush
@@ -81,6 +85,14 @@ class ChunkWriter:
         ts = [t for _, t, _ in msgs]
         self._times(min(ts), max(ts))
 
+    def add_block(self, records: bytes, counts: dict[int, int], n: int, t_min: int, t_max: int) -> None:
+        """Message records already built (MSG_HEAD + data each): ``counts`` per channel, ``n`` in all."""
+        self._parts.append(records)
+        for ch, c in counts.items():
+            self._counts[ch] += c
+        self._n += n
+        self._times(t_min, t_max)
+
     def add_rows(self, ch: int, times: np.ndarray, table: np.ndarray) -> None:
         """One message per row of ``table`` (float64 columns), built with numpy in one block."""
         n, k = table.shape
@@ -101,23 +113,27 @@ class ChunkWriter:
         self._times(int(times.min()), int(times.max()))
 
     def flush(self) -> None:
-        """Write the pending messages as one chunk (nothing when none are pending)."""
+        """Write the pending messages as one chunk (nothing when none are pending); the caller
+        flushes the file. The Chunk record is packed here in one go and written straight to the
+        stream, the Writer's data-section CRC updated as its own record path would (building it
+        through mcap's record objects cost ~3x more per flush)."""
         if not self._n:
             return
         records = b"".join(self._parts)
         data = self._zc.compress(records)
-        chunk = Chunk(compression="zstd", data=data, message_start_time=self._t_min,
-                      message_end_time=self._t_max, uncompressed_crc=zlib.crc32(records),
-                      uncompressed_size=len(records))
-        self._flush_writer()  # empty the record buffer so tell() is the chunk's offset
+        head = _CHUNK_HEAD.pack(0x06, 44 + len(data), self._t_min, self._t_max, len(records), zlib.crc32(records),
+                                4, b"zstd", len(data))
+        if self._rb.count:
+            self._flush_writer()  # schemas/channels the Writer buffered go first
         offset = self._stream.tell()
-        chunk.write(self._rb)
-        length = self._rb.count
+        self._stream.write(head)
+        self._stream.write(data)
+        w = self._w
+        w._Writer__data_section_crc = zlib.crc32(data, zlib.crc32(head, w._Writer__data_section_crc))
         self._indices.append(ChunkIndex(
             message_start_time=self._t_min, message_end_time=self._t_max, chunk_start_offset=offset,
-            chunk_length=length, message_index_offsets={}, message_index_length=0, compression="zstd",
-            compressed_size=len(data), uncompressed_size=len(records)))
-        self._flush_writer()
+            chunk_length=len(head) + len(data), message_index_offsets={}, message_index_length=0,
+            compression="zstd", compressed_size=len(data), uncompressed_size=len(records)))
         st = self._st
         st.message_start_time = self._t_min if st.message_count == 0 else min(st.message_start_time, self._t_min)
         st.message_end_time = max(st.message_end_time, self._t_max)

@@ -21,7 +21,7 @@ from mcap.stream_reader import StreamReader
 
 from f16rl.errors import LogError
 from f16rl.recording import schemas as S
-from f16rl.recording.records import DecodedReplay, ReplayContext, decode_episode, scan_batch
+from f16rl.recording.records import DecodedReplay, ReplayBatch, ReplayContext
 
 try:  # decompression errors are not McapErrors
     from zstandard import ZstdError as _ZstdError
@@ -43,8 +43,10 @@ class LoggedAttachment:
     def arrays(self) -> dict[str, np.ndarray]:
         import io
         try:
+            from f16rl.recording.recorder import unpack_sparse
+
             with np.load(io.BytesIO(self.data), allow_pickle=False) as z:
-                return {k: z[k] for k in z.files}
+                return unpack_sparse({k[:-4] if k.endswith(".npy") else k: z[k] for k in z.files})
         except (ValueError, OSError) as exc:
             raise LogError(f"attachment {self.name!r} is not a readable npz ({exc})") from None
 
@@ -71,7 +73,7 @@ class RunLog:
     attachments: list[LoggedAttachment] = field(default_factory=list)
     message_counts: Counter = field(default_factory=Counter)  # topic -> messages
     time_span_ns: tuple[int, int] | None = None
-    _replay_at: dict[int, tuple[bytes, int]] = field(default_factory=dict, repr=False)
+    _replay_at: dict[int, tuple[ReplayBatch, int]] = field(default_factory=dict, repr=False)
     _series: dict[int, list[tuple[int, bytes]]] = field(default_factory=lambda: defaultdict(list), repr=False)
     _series_columns: dict[int, tuple[str, ...]] = field(default_factory=dict, repr=False)
 
@@ -93,8 +95,8 @@ class RunLog:
         if not 0 <= n < len(self.infos) or self.infos[n]["episode"] != n or n not in self._replay_at:
             have = f"0..{len(self.infos) - 1}" if self.infos else "none"
             raise LogError(f"episode {n} is not in {self.path} (episodes: {have})")
-        data, off = self._replay_at[n]
-        rep = decode_episode(data, off)
+        batch, i = self._replay_at[n]
+        rep = batch.decode(i)
         if rep.context_id not in self.contexts:
             raise LogError(f"{self.path}: episode {n} refers to missing context {rep.context_id}")
         return LoggedEpisode(self.infos[n], self.contexts[rep.context_id], rep, self.series(n))
@@ -168,6 +170,7 @@ def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLo
     t_min, t_max = None, None
     footer = False
     series_topic = {}
+    replay_version: dict[int, int] = {}
     for rec in iter_records(path, allow_truncated):
         if rec is None:
             log.truncated = True
@@ -182,8 +185,9 @@ def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLo
             if topic == S.TOPIC_EPISODE:
                 log.infos.append(_json(rec.data, "episode"))
             elif topic == S.TOPIC_REPLAY:
-                for ep, off in scan_batch(rec.data):
-                    log._replay_at[ep] = (rec.data, off)
+                batch = ReplayBatch(rec.data, replay_version.get(rec.channel_id, 1))
+                for i, ep in enumerate(batch.episodes.tolist()):
+                    log._replay_at[ep] = (batch, i)
             elif rec.channel_id in series_topic:
                 # column 0 is the episode number (float64), by the recorder's layout
                 ep = int(np.frombuffer(rec.data, "<f8", 1)[0]) if len(rec.data) >= 8 else -1
@@ -200,6 +204,11 @@ def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLo
             schemas[rec.id] = rec
         elif isinstance(rec, Channel):
             topics[rec.id] = rec.topic
+            if rec.topic == S.TOPIC_REPLAY:
+                if rec.message_encoding not in S.REPLAY_ENCODINGS:
+                    raise LogError(f"{path} has replay records in encoding {rec.message_encoding!r}, this "
+                                   f"f16rl reads {', '.join(S.REPLAY_ENCODINGS)}")
+                replay_version[rec.id] = S.REPLAY_ENCODINGS[rec.message_encoding]
             if rec.topic.startswith(S.TOPIC_SERIES_PREFIX) and rec.schema_id in schemas:
                 cols = tuple(line.split()[1] for line in schemas[rec.schema_id].data.decode().splitlines()
                              if line.strip())
@@ -225,8 +234,9 @@ def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLo
     if not log.run:
         raise LogError(f"{path} is an MCAP file but not an f16rl log (no {S.METADATA_RUN} metadata)")
     version = log.run.get("format_version", "")
-    if version.split(".")[0] != S.FORMAT_MAJOR:
-        raise LogError(f"{path} has log format {version or '?'}, this f16rl reads {S.FORMAT_VERSION}")
+    if version.split(".")[0] not in S.READ_MAJORS:
+        raise LogError(f"{path} has log format {version or '?'}, this f16rl reads "
+                       f"{', '.join(m + '.x' for m in S.READ_MAJORS)}")
     # an episode counts once its info and its replay record are in (a killed run may have cut
     # between them); replay records without info are dropped the same way
     log.infos = sorted((i for i in log.infos if i.get("episode") in log._replay_at), key=lambda i: i["episode"])

@@ -33,10 +33,14 @@ from f16rl.errors import LogError
 from f16rl.recording import records as _records
 from f16rl.recording.chunks import ChunkWriter
 from f16rl.recording import schemas as S
-from f16rl.recording.records import _EP_HEAD, EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_batch, encode_episode
+from f16rl.recording.records import (REPLAY_ROW_DTYPE, EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_parts,
+                                     episode_parts)
 
-_ZERO_X0 = bytes(8 * 9)
-_BATCH_ONE = struct.pack("<I", 1)
+_ZERO_X0 = np.zeros(9)
+_BATCH_HEAD = struct.Struct("<I")
+#: a records.REPLAY_ROW_DTYPE row with x0 = 0 (the trim): 72 pad bytes are zeros
+_ROW_TRIM = struct.Struct("<QIIIIBI72x")
+assert _ROW_TRIM.size == REPLAY_ROW_DTYPE.itemsize
 
 #: MCAP Message record head: opcode, record length, channel id, sequence, log time, publish time
 _MSG_HEAD = struct.Struct("<BQHIQQ")
@@ -83,25 +87,59 @@ def file_digest(path: str | os.PathLike) -> str:
     return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+#: member suffixes of a sparse float array in a compressed npz (see npz_bytes)
+SPARSE_MASK, SPARSE_VALUES, SPARSE_SHAPE = ".nonzero_mask", ".nonzero_values", ".shape"
+
+
 def npz_bytes(arrays: dict[str, np.ndarray], compressed: bool = False) -> bytes:
     """npz bytes, ``compressed``: integer members deflated at level 1 (np.load reads it; MCAP
-    never compresses attachments itself), large float members stored."""
+    never compresses attachments itself), dense float members stored, and a float member
+    that is mostly zeros (an early Q-table) stored sparse as three members ``<k>.nonzero_mask``
+    (np.packbits of ``a != 0`` over the flattened array), ``<k>.nonzero_values`` (those
+    elements, in order) and ``<k>.shape``: deflating a 3 MB table of zeros cost ~8 ms here,
+    the mask ~0.5 ms. :func:`unpack_sparse` (used by the log reader) restores ``<k>``."""
     buf = io.BytesIO()
     if not compressed:
         np.savez(buf, **arrays)
         return buf.getvalue()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as z:
-        for k, v in arrays.items():
-            v = np.asanyarray(v)
+        def put(name, v, kind):
             member = io.BytesIO()
             np.lib.format.write_array(member, v, allow_pickle=False)
-            # a dense float table (Q) deflates by ~10 % at ~40 MB/s here: stored as it is; a
-            # mostly unvisited (zero) one deflates to almost nothing
-            dense = v.dtype.kind == "f" and v.size > 64 and np.count_nonzero(v) > v.size // 2
-            kind = zipfile.ZIP_STORED if dense else zipfile.ZIP_DEFLATED
-            z.writestr(zipfile.ZipInfo(k + ".npy", (1980, 1, 1, 0, 0, 0)), member.getvalue(), compress_type=kind,
+            z.writestr(zipfile.ZipInfo(name + ".npy", (1980, 1, 1, 0, 0, 0)), member.getvalue(), compress_type=kind,
                        compresslevel=1)
+
+        for k, v in arrays.items():
+            v = np.asanyarray(v)
+            if v.dtype.kind == "f" and v.size > 4096:
+                nz = v != 0
+                if np.count_nonzero(nz) <= v.size // 2:
+                    put(k + SPARSE_MASK, np.packbits(nz, axis=None), zipfile.ZIP_STORED)
+                    put(k + SPARSE_VALUES, v[nz], zipfile.ZIP_STORED)
+                    put(k + SPARSE_SHAPE, np.array(v.shape, np.int64), zipfile.ZIP_STORED)
+                    continue
+                put(k, v, zipfile.ZIP_STORED)  # dense floats deflate by ~10 % at ~40 MB/s: stored
+                continue
+            put(k, v, zipfile.ZIP_DEFLATED)
     return buf.getvalue()
+
+
+def unpack_sparse(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``arrays`` with every sparse member triple of :func:`npz_bytes` turned back into its array."""
+    out = {}
+    for k, v in arrays.items():
+        if k.endswith(SPARSE_MASK):
+            base = k[: -len(SPARSE_MASK)]
+            shape = tuple(int(x) for x in arrays[base + SPARSE_SHAPE])
+            size = int(np.prod(shape))
+            vals = arrays[base + SPARSE_VALUES]
+            mask = np.unpackbits(v, count=size).astype(bool)
+            full = np.zeros(size, dtype=vals.dtype)
+            full[mask] = vals
+            out[base] = full.reshape(shape)
+        elif not (k.endswith(SPARSE_VALUES) or k.endswith(SPARSE_SHAPE)):
+            out[k] = v
+    return out
 
 
 class Recorder:
@@ -132,7 +170,7 @@ class Recorder:
         self._ctx_by_id: dict[int, tuple[ReplayContext, int]] = {}
         self._series_channels: dict[tuple[str, ...], int] = {}
         self._series_topics: set[str] = set()
-        self._pending: list[bytes] = []
+        self._pending: list[tuple] = []  # records.episode_parts of the episodes not yet written
         self._pending_infos: list[tuple[int, int, bytes]] = []
         self._pending_t_ns = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -148,6 +186,7 @@ class Recorder:
         self._w = Writer(self._file, chunk_size=chunk_size, compression=compression, use_chunking=chunked,
                          enable_data_crcs=True)
         self._info_prefix: dict[tuple, str] = {}
+        self._info_tmpl: dict[tuple, str] = {}
         self._chunked = bool(chunked)
         self._cw = None if chunked else ChunkWriter(self._w)
         self._w.start(profile=S.PROFILE, library=f"f16rl {package_versions()['f16rl']}")
@@ -231,16 +270,22 @@ class Recorder:
     def _write_pending(self) -> None:
         """Replay batch first, then the infos of its episodes, then one flush: a reader (and
         recover) counts an episode only when its info is there, and then its replay is too."""
+        self._queue_pending()
+        if self._cw is not None:
+            self._cw.flush()
+            self._file.flush()  # to the OS: what a SIGKILL cannot take back
+        else:
+            self._w.flush()
+
+    def _queue_pending(self) -> None:
+        """The pending episodes' replay batch and infos into the next chunk (no flush)."""
         msgs = []
         if self._pending:
-            msgs.append((self._ch_replay, self._pending_t_ns, encode_batch(self._pending)))
+            msgs.append((self._ch_replay, self._pending_t_ns, encode_parts(self._pending)))
             self._pending = []
         msgs.extend(self._pending_infos)
         self._pending_infos = []
         self._emit(msgs)
-        if self._cw is not None:
-            self._cw.flush()
-        self._w.flush()
 
     def _emit(self, msgs: list[tuple[int, int, bytes]]) -> None:
         """Messages queued for the next chunk (or handed to mcap's chunking writer)."""
@@ -279,7 +324,7 @@ class Recorder:
         cid = self._context_id(replay.context)
         if not self._pending:
             self._pending_t_ns = t0
-        self._pending.append(encode_episode(ep, cid, replay))
+        self._pending.append(episode_parts(ep, cid, replay))
         dt_ns = int(round(replay.context.dt_s * 1e9))
         if series is not None:
             self._series(ep, t0, dt_ns, replay.context.layers, series)
@@ -306,8 +351,8 @@ class Recorder:
         n_layers, n = actions.shape
         if actions.dtype != np.uint8 or n_layers != len(ctx.layers):
             raise ValueError("actions must be uint8 of shape (n_layers, length)")
-        rep = b"".join((_EP_HEAD.pack(ep, cid, n, ref_values.shape[0], 0, n_layers, ref_len), _ZERO_X0,
-                        ref_values.tobytes(), ref_starts.tobytes(), actions.tobytes()))
+        rep = ((ep, cid, n, ref_values.shape[0], 0, n_layers, ref_len, _ZERO_X0), ref_values, ref_starts,
+               actions.tobytes(), b"")
         prefix = self._info_prefix.get(key)
         if prefix is None:
             kind, stage, strategy, layer, plant, seed = key
@@ -319,20 +364,90 @@ class Recorder:
                 f'"t_start_ns":{t0},"exploration":{{}},"extra":{extra_json}}}').encode()
         self._episode = ep + 1
         self._t_ns = t0 + max(n, 1) * self._dt_ns_of(ctx) + S.EPISODE_GAP_NS
-        if self._batch_depth == 0 and not self._pending:
-            self._emit([(self._ch_replay, t0, _BATCH_ONE + rep), (self._ch_episode, t0, info)])
+        if not self._pending:
+            self._pending_t_ns = t0
+        self._pending.append(rep)
+        self._pending_infos.append((self._ch_episode, t0, info))
+        if self._batch_depth == 0:
             self._write_pending()
-        else:
-            if not self._pending:
-                self._pending_t_ns = t0
-            self._pending.append(rep)
-            self._pending_infos.append((self._ch_episode, t0, info))
-            if self._batch_depth == 0:
-                self._write_pending()
         return ep
 
+    def bulk_episodes(self, ctx: ReplayContext, key: tuple, lengths: list[int], samples: list[int],
+                      returns: list[float], terminations: list[str], extras: list[str], actions,
+                      ref_values: bytes, ref_starts: bytes, ref_runs: list[int]) -> int:
+        """Episodes that completed together (a trainer's kernel call), written as one columnar
+        replay message (records.py) and one info per episode from a string template, then one
+        flush. Returns the index of the first.
+
+        ``key = (kind, stage, strategy, layer, plant, seed)``; per episode: ``lengths`` steps,
+        ``samples`` stage sample counter after it, ``returns``, ``terminations`` (names, no
+        JSON escaping needed), ``extras`` (JSON object text, trusted as is), ``ref_runs``
+        (runs of its reference, which has length + 1 values); ``actions``: every episode's
+        (n_layers, length) uint8 block, top layer first, concatenated (bytes-like);
+        ``ref_values``/``ref_starts``: the runs' f64 values and u32 starts, concatenated. x0 is
+        the trim (zeros). Per episode only three small Python calls run (row pack, info
+        template, message head): numpy's per-call overhead is larger than that for batches
+        of a few episodes."""
+        self._guard()
+        k = len(lengths)
+        if k == 0:
+            return self._episode
+        hit = self._ctx_by_id.get(id(ctx))
+        cid = hit[1] if hit is not None and hit[0] is ctx else self._context_id(ctx)
+        n_layers = len(ctx.layers)
+        if len(actions) != n_layers * sum(lengths) or len(ref_values) != 8 * sum(ref_runs) \
+                or len(ref_starts) != 4 * sum(ref_runs):
+            raise ValueError("bulk_episodes: actions or reference runs do not match the lengths")
+        self._queue_pending()  # episodes queued before these stay before them
+        ep0 = self._episode
+        t = t0 = self._t_ns
+        dt_ns = self._dt_ns_of(ctx)
+        gap = S.EPISODE_GAP_NS
+        tmpl = self._info_template(key)
+        if not all(map(math.isfinite, returns)):
+            tmpl = tmpl.replace('"return":%r', '"return":%s')
+            returns = [repr(r) if math.isfinite(r) else "null" for r in returns]
+        pack_row, pack_msg, ch_e = _ROW_TRIM.pack, _MSG_HEAD.pack, self._ch_episode
+        rows, infos = [_BATCH_HEAD.pack(k)], []
+        ep = ep0
+        for n, smp, ret, term, extra, runs in zip(lengths, samples, returns, terminations, extras, ref_runs):
+            rows.append(pack_row(ep, cid, n, runs, 0, n_layers, n + 1))
+            body = (tmpl % (ep, smp, n, ret, term, t, extra)).encode()
+            infos.append(pack_msg(5, 22 + len(body), ch_e, 0, t, t))
+            infos.append(body)
+            t_last = t
+            t += (n if n > 1 else 1) * dt_ns + gap
+            ep += 1
+        rows += (ref_values, ref_starts, actions)
+        replay = b"".join(rows)
+        self._episode = ep
+        self._t_ns = t
+        ch_r = self._ch_replay
+        if self._cw is None:
+            self._emit([(ch_r, t0, replay)] + [(ch_e, int(_MSG_HEAD.unpack_from(h)[4]), b)
+                                               for h, b in zip(infos[::2], infos[1::2])])
+        else:
+            infos.append(pack_msg(5, 22 + len(replay), ch_r, 0, t0, t0))
+            infos.append(replay)
+            self._cw.add_block(b"".join(infos), {ch_r: 1, ch_e: k}, k + 1, t0, t_last)
+        if self._batch_depth == 0:
+            self._write_pending()
+        return ep0
+
+    def _info_template(self, key: tuple) -> str:
+        """The %-template of a compact episode info: the fields fixed over a stage rendered once
+        (json.dumps of a dict per episode was the largest per-episode cost)."""
+        tmpl = self._info_tmpl.get(key)
+        if tmpl is None:
+            kind, stage, strategy, layer, plant, seed = key
+            prefix = dumps({"run_id": self.run_id, "kind": kind, "stage": stage, "strategy": strategy,
+                            "layer": layer, "plant": plant, "seed": int(seed)}).decode()[:-1].replace("%", "%%")
+            tmpl = self._info_tmpl[key] = (prefix + ',"episode":%d,"samples":%d,"length":%d,"return":%r,'
+                                           '"termination":"%s","t_start_ns":%d,"exploration":{},"extra":%s}')
+        return tmpl
+
     def _dt_ns_of(self, ctx: ReplayContext) -> int:
-        return int(round(ctx.dt_s * 1e9))
+        return round(ctx.dt_s * 1e9)
 
     def _info_json(self, info: EpisodeInfo, ep: int, t0: int) -> bytes:
         """``info.to_json`` with the fields that stay fixed over a stage rendered once (JSON is
@@ -394,6 +509,15 @@ class Recorder:
         self._guard()
         body = {"kind": kind, "episode": self._episode, **(data or {})}
         self._emit([(self._ch_event, self._t_ns, dumps(body))])
+        if self._batch_depth == 0 and flush:
+            self._write_pending()
+
+    def event_json(self, kind: str, fields: str, flush: bool = True) -> None:
+        """:meth:`event` with the data given as JSON object members already rendered
+        (``'"a":1,"b":"x"'``, finite numbers only): for events at every evaluation."""
+        self._guard()
+        body = f'{{"kind":"{kind}","episode":{self._episode}{"," if fields else ""}{fields}}}'.encode()
+        self._emit([(self._ch_event, self._t_ns, body)])
         if self._batch_depth == 0 and flush:
             self._write_pending()
 

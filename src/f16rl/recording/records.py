@@ -17,7 +17,26 @@ Actions are one uint8 per layer and step (an index into the context's action tab
 chunk compression takes them to ~4.8 bits per learning-layer step (25 actions, exploring)
 and far less for held options and frozen layers, so no bit packing is done here.
 
-Replay batch message layout (little-endian), one message per batch of episodes::
+Replay batch message, encoding ``f16rl-replay-v2`` (log format 2.x), little-endian,
+one message per batch of episodes, columnar so that a whole batch is built with a few
+numpy calls::
+
+    u32 n_episodes
+    n_episodes x EPISODE_ROW (packed, 101 bytes; numpy dtype REPLAY_ROW_DTYPE) {
+        u64 episode, u32 context_id, u32 length, u32 n_ref_runs, u32 extra_len, u8 n_layers,
+        u32 ref_len, f64[9] x0
+    }
+    f64[sum n_ref_runs] ref_values      (episode after episode)
+    u32[sum n_ref_runs] ref_starts      (episode after episode, each from 0)
+    u8[sum n_layers * length] actions   (episode after episode, each layer-major, top layer first)
+    u8[sum extra_len] extra             (episode after episode, UTF-8 JSON: reference parameters,
+                                         rng, dynamics changes; empty = {})
+
+Episode i's parts start at the exclusive cumulative sums of the columns above. The
+reference of an episode is ``np.repeat(values, np.diff([*starts, ref_len]))``; an extra
+``{"no_reference": true}`` means none was logged.
+
+Encoding ``f16rl-replay-v1`` (log format 1.x, still read) was row-wise::
 
     u32 n_episodes
     n_episodes x {
@@ -45,6 +64,12 @@ RETURN_RULES = ("next_abs_error", "none")
 
 _BATCH_HEAD = struct.Struct("<I")
 _EP_HEAD = struct.Struct("<QIIIIBI")
+
+#: one episode's fixed part in a v2 replay batch (numpy packs it: no padding, 101 bytes)
+REPLAY_ROW_DTYPE = np.dtype([("episode", "<u8"), ("context_id", "<u4"), ("length", "<u4"), ("n_ref_runs", "<u4"),
+                             ("extra_len", "<u4"), ("n_layers", "u1"), ("ref_len", "<u4"),
+                             ("x0", "<f8", (states.N_STATES,))])
+assert REPLAY_ROW_DTYPE.itemsize == 101
 
 
 def finite_json(value):
@@ -214,7 +239,8 @@ def _rle(ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ref[starts].astype(np.float64), starts
 
 
-def encode_episode(episode: int, context_id: int, rec: ReplayRecord) -> bytes:
+def episode_parts(episode: int, context_id: int, rec: ReplayRecord) -> tuple:
+    """One episode's (row, ref values, ref starts, actions bytes, extra bytes), checked."""
     actions = rec.actions
     if actions.dtype != np.uint8 or actions.ndim != 2 or actions.shape[0] != len(rec.context.layers):
         raise ValueError("ReplayRecord.actions must be uint8 of shape (n_layers, length)")
@@ -246,18 +272,156 @@ def encode_episode(episode: int, context_id: int, rec: ReplayRecord) -> bytes:
     x0 = np.ascontiguousarray(rec.x0, dtype=np.float64)
     if x0.shape != (states.N_STATES,):
         raise ValueError(f"x0 has shape {x0.shape}, expected ({states.N_STATES},)")
-    return b"".join(
-        (_EP_HEAD.pack(episode, context_id, n, len(values), len(extra_b), actions.shape[0], ref_len), x0.tobytes(),
-         values.tobytes(), starts.tobytes(), actions.tobytes(), extra_b)
-    )
+    row = (episode, context_id, n, len(values), len(extra_b), actions.shape[0], int(ref_len), x0)
+    return row, values, starts, np.ascontiguousarray(actions).tobytes(), extra_b
+
+
+def encode_rows(rows: np.ndarray, ref_values: np.ndarray, ref_starts: np.ndarray, actions, extra: bytes = b"") -> bytes:
+    """A v2 replay batch from its columns (``rows`` of REPLAY_ROW_DTYPE; the others concatenated
+    over the episodes in row order; ``actions`` any bytes-like object)."""
+    return b"".join((_BATCH_HEAD.pack(rows.shape[0]), rows.tobytes(),
+                     np.ascontiguousarray(ref_values, dtype="<f8").tobytes(),
+                     np.ascontiguousarray(ref_starts, dtype="<u4").tobytes(), actions, extra))
+
+
+def encode_parts(parts: list[tuple]) -> bytes:
+    """A v2 replay batch of :func:`episode_parts` results."""
+    rows = np.array([p[0] for p in parts], dtype=REPLAY_ROW_DTYPE)
+    cat = np.concatenate
+    return encode_rows(rows, cat([p[1] for p in parts]) if parts else np.empty(0),
+                       cat([p[2] for p in parts]) if parts else np.empty(0, np.uint32),
+                       b"".join(p[3] for p in parts), b"".join(p[4] for p in parts))
+
+
+def encode_episode(episode: int, context_id: int, rec: ReplayRecord) -> bytes:
+    """One episode in the v1 row layout (format 1.x; kept to test reading old logs)."""
+    (ep, cid, n, n_runs, n_extra, n_layers, ref_len, x0), values, starts, acts, extra_b = \
+        episode_parts(episode, context_id, rec)
+    return b"".join((_EP_HEAD.pack(ep, cid, n, n_runs, n_extra, n_layers, ref_len), x0.tobytes(),
+                     values.tobytes(), starts.tobytes(), acts, extra_b))
 
 
 def encode_batch(parts: list[bytes]) -> bytes:
+    """A v1 replay batch of :func:`encode_episode` results."""
     return _BATCH_HEAD.pack(len(parts)) + b"".join(parts)
 
 
+def _corrupt(exc) -> LogError:
+    return LogError(f"corrupt replay record ({exc})")
+
+
+class ReplayBatch:
+    """One replay batch message, parsed down to per-episode offsets (nothing else decoded)."""
+
+    def __init__(self, data: bytes, version: int) -> None:
+        self.data, self.version = data, version
+        try:
+            if version == 1:
+                self._parse_v1(data)
+            elif version == 2:
+                self._parse_v2(data)
+            else:
+                raise ValueError(f"unknown replay encoding version {version}")
+        except (struct.error, ValueError, TypeError) as exc:
+            raise _corrupt(exc) from None
+
+    def _parse_v2(self, data: bytes) -> None:
+        (count,) = _BATCH_HEAD.unpack_from(data, 0)
+        off = _BATCH_HEAD.size
+        rows = np.frombuffer(data, REPLAY_ROW_DTYPE, count, off)
+        off += rows.nbytes
+        runs = rows["n_ref_runs"].astype(np.int64)
+        acts = rows["n_layers"].astype(np.int64) * rows["length"].astype(np.int64)
+        extra = rows["extra_len"].astype(np.int64)
+
+        def starts(sizes, base):  # exclusive cumulative sums, shifted to ``base``
+            out = np.empty(count + 1, np.int64)
+            out[0] = base
+            np.cumsum(sizes, out=out[1:])
+            out[1:] += base
+            return out
+
+        n_runs = int(runs.sum())
+        v = starts(8 * runs, off)
+        s = starts(4 * runs, off + 8 * n_runs)
+        a = starts(acts, off + 12 * n_runs)
+        e = starts(extra, int(a[-1]))
+        if int(e[-1]) != len(data):
+            raise ValueError(f"{len(data) - int(e[-1])} stray bytes")
+        self.rows = rows
+        self._off = (v[:-1], s[:-1], a[:-1], e[:-1])
+
+    def _parse_v1(self, data: bytes) -> None:
+        (count,) = _BATCH_HEAD.unpack_from(data, 0)
+        off = _BATCH_HEAD.size
+        rows = np.zeros(count, REPLAY_ROW_DTYPE)
+        offs = np.zeros((4, count), np.int64)
+        self._spans = []
+        for i in range(count):
+            head = _EP_HEAD.unpack_from(data, off)
+            ep, cid, n, n_runs, n_extra, n_layers, ref_len = head
+            start = off
+            off += _EP_HEAD.size
+            rows[i] = (ep, cid, n, n_runs, n_extra, n_layers, ref_len,
+                       np.frombuffer(data, np.float64, states.N_STATES, off))
+            off += 8 * states.N_STATES
+            offs[:, i] = (off, off + 8 * n_runs, off + 12 * n_runs, off + 12 * n_runs + n_layers * n)
+            off += 12 * n_runs + n_layers * n + n_extra
+            self._spans.append((start, off))
+        if off != len(data):
+            raise ValueError(f"{len(data) - off} stray bytes")
+        self.rows = rows
+        self._off = tuple(offs)
+
+    @property
+    def episodes(self) -> np.ndarray:
+        return self.rows["episode"]
+
+    def __len__(self) -> int:
+        return int(self.rows.shape[0])
+
+    def decode(self, i: int) -> DecodedReplay:
+        r = self.rows[i]
+        n, n_runs, n_layers = int(r["length"]), int(r["n_ref_runs"]), int(r["n_layers"])
+        n_extra, ref_len = int(r["extra_len"]), int(r["ref_len"])
+        v, s, a, e = (int(o[i]) for o in self._off)
+        d = self.data
+        try:
+            values = np.frombuffer(d, "<f8", n_runs, v)
+            starts = np.frombuffer(d, "<u4", n_runs, s).astype(np.int64)
+            actions = np.frombuffer(d, np.uint8, n_layers * n, a).reshape(n_layers, n).copy()
+            extra = json.loads(d[e:e + n_extra]) if n_extra else {}
+            ref = None
+            if not extra.get("no_reference"):
+                ref = np.repeat(values, np.diff(np.concatenate((starts, [ref_len]))))
+        except ValueError as exc:
+            raise _corrupt(exc) from None
+        return DecodedReplay(int(r["episode"]), int(r["context_id"]), np.array(r["x0"], dtype=np.float64),
+                             actions, ref, extra)
+
+    def subset(self, keep: np.ndarray) -> bytes | None:
+        """The batch re-encoded (same version) with only the episodes where ``keep`` is true."""
+        idx = np.flatnonzero(keep)
+        if idx.size == 0:
+            return None
+        d = self.data
+        if self.version == 1:
+            return encode_batch([d[self._spans[i][0]:self._spans[i][1]] for i in idx])
+        rows = self.rows
+        v, s, a, e = self._off
+
+        def cut(off, size):
+            return b"".join(d[int(off[i]):int(off[i]) + int(size[i])] for i in idx)
+
+        runs = rows["n_ref_runs"].astype(np.int64)
+        sub = rows[idx].copy()
+        return b"".join((_BATCH_HEAD.pack(idx.size), sub.tobytes(), cut(v, 8 * runs), cut(s, 4 * runs),
+                         cut(a, rows["n_layers"].astype(np.int64) * rows["length"]),
+                         cut(e, rows["extra_len"].astype(np.int64))))
+
+
 def scan_batch(data: bytes) -> list[tuple[int, int]]:
-    """(episode, offset) of every episode in a batch, reading only the fixed headers."""
+    """(episode, offset) of every episode in a v1 batch, reading only the fixed headers."""
     out = []
     try:
         (count,) = _BATCH_HEAD.unpack_from(data, 0)
@@ -269,27 +433,5 @@ def scan_batch(data: bytes) -> list[tuple[int, int]]:
         if off != len(data):
             raise ValueError(f"{len(data) - off} stray bytes")
     except (struct.error, ValueError) as exc:
-        raise LogError(f"corrupt replay record ({exc})") from None
+        raise _corrupt(exc) from None
     return out
-
-
-def decode_episode(data: bytes, off: int) -> DecodedReplay:
-    """The replay record of one episode at ``off`` (as given by :func:`scan_batch`)."""
-    try:
-        ep, cid, n, n_runs, n_extra, n_layers, ref_len = _EP_HEAD.unpack_from(data, off)
-        off += _EP_HEAD.size
-        x0 = np.frombuffer(data, np.float64, states.N_STATES, off).copy()
-        off += 8 * states.N_STATES
-        values = np.frombuffer(data, np.float64, n_runs, off)
-        off += 8 * n_runs
-        starts = np.frombuffer(data, np.uint32, n_runs, off).astype(np.int64)
-        off += 4 * n_runs
-        actions = np.frombuffer(data, np.uint8, n_layers * n, off).reshape(n_layers, n).copy()
-        off += n_layers * n
-        extra = json.loads(data[off:off + n_extra]) if n_extra else {}
-    except (struct.error, ValueError) as exc:
-        raise LogError(f"corrupt replay record ({exc})") from None
-    ref = None
-    if not extra.get("no_reference"):
-        ref = np.repeat(values, np.diff(np.concatenate((starts, [ref_len]))))
-    return DecodedReplay(ep, cid, x0, actions, ref, extra)

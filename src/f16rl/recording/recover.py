@@ -19,7 +19,7 @@ from mcap.writer import CompressionType, Writer
 from f16rl.errors import LogError
 from f16rl.recording import schemas as S
 from f16rl.recording.reader import _check_path, iter_records, open_log
-from f16rl.recording.records import encode_batch, scan_batch
+from f16rl.recording.records import ReplayBatch
 
 
 def _complete_episodes(path: Path) -> set[int]:
@@ -41,6 +41,7 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike | None = None) -> tup
     schema_map: dict[int, int] = {}
     channel_map: dict[int, int] = {}
     topic_of: dict[int, str] = {}
+    replay_version: dict[int, int] = {}
     truncated = False
     dst.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -57,8 +58,10 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike | None = None) -> tup
                     channel_map[rec.id] = w.register_channel(
                         rec.topic, rec.message_encoding, schema_map.get(rec.schema_id, 0), dict(rec.metadata))
                     topic_of[rec.id] = rec.topic
+                    if rec.topic == S.TOPIC_REPLAY:
+                        replay_version[rec.id] = S.REPLAY_ENCODINGS.get(rec.message_encoding, 0)
                 elif isinstance(rec, Message):
-                    data = _keep(rec, topic_of.get(rec.channel_id, ""), done)
+                    data = _keep(rec, topic_of.get(rec.channel_id, ""), done, replay_version.get(rec.channel_id, 0))
                     if data is not None:
                         w.add_message(channel_map[rec.channel_id], rec.log_time, data, rec.publish_time,
                                       rec.sequence)
@@ -76,23 +79,11 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike | None = None) -> tup
     return dst, len(done)
 
 
-def _keep(rec: Message, topic: str, done: set[int]) -> bytes | None:
+def _keep(rec: Message, topic: str, done: set[int], replay_version: int) -> bytes | None:
     if topic == S.TOPIC_REPLAY:
-        parts = []
-        for ep, off in scan_batch(rec.data):
-            if ep in done:
-                end = _end_of(rec.data, off)
-                parts.append(rec.data[off:end])
-        return encode_batch(parts) if parts else None
+        batch = ReplayBatch(rec.data, replay_version)
+        return batch.subset(np.isin(batch.episodes, np.fromiter(done, np.uint64, len(done))))
     if topic.startswith(S.TOPIC_SERIES_PREFIX):
         ep = int(np.frombuffer(rec.data, "<f8", 1)[0]) if len(rec.data) >= 8 else -1
         return rec.data if ep in done else None
     return rec.data
-
-
-def _end_of(data: bytes, off: int) -> int:
-    from f16rl.recording.records import _EP_HEAD
-    from f16rl.model import states
-
-    _ep, _cid, n, n_runs, n_extra, n_layers, _rl = _EP_HEAD.unpack_from(data, off)
-    return off + _EP_HEAD.size + 8 * states.N_STATES + 12 * n_runs + n_layers * n + n_extra

@@ -2,7 +2,7 @@
 
 Everything a reader needs to find a record kind lives here: topic names, schema names,
 message encodings and the log format version. A reader refuses a log whose
-``format_version`` major differs from :data:`FORMAT_VERSION`.
+``format_version`` major is not in :data:`READ_MAJORS`.
 
 Record kinds (one MCAP channel each, never one channel per episode: ids are 16-bit):
 
@@ -22,8 +22,11 @@ from __future__ import annotations
 import json
 import re
 
-FORMAT_VERSION = "1.1"  # 1.1: messages in zstd chunks (1.0 readers read it too)
+#: 2.0: columnar replay batches (``f16rl-replay-v2``, records.py); 1.1: messages in zstd
+#: chunks; 1.0: first. This f16rl reads every major in READ_MAJORS.
+FORMAT_VERSION = "2.0"
 FORMAT_MAJOR = FORMAT_VERSION.split(".")[0]
+READ_MAJORS = ("1", "2")
 
 PROFILE = ""  # not a ROS bag: no ROS profile, Foxglove still decodes the ros1 channels
 
@@ -41,10 +44,14 @@ SCHEMA_SERIES_PREFIX = "f16rl/Series_"
 
 ENCODING_JSON = "json"
 ENCODING_ROS1 = "ros1"
-ENCODING_REPLAY = "f16rl-replay-v1"
+ENCODING_REPLAY = "f16rl-replay-v2"
+#: replay message encoding -> layout version (records.ReplayBatch)
+REPLAY_ENCODINGS = {"f16rl-replay-v1": 1, "f16rl-replay-v2": 2}
 SCHEMA_ENCODING_JSON = "jsonschema"
 SCHEMA_ENCODING_ROS1 = "ros1msg"
-SCHEMA_ENCODING_REPLAY = "f16rl-replay-v1"  # layout documented in records.py
+SCHEMA_ENCODING_REPLAY = "f16rl-replay-v2"
+#: replay message encoding -> layout version (records.ReplayBatch)
+REPLAY_ENCODINGS = {"f16rl-replay-v1": 1, "f16rl-replay-v2": 2}  # layout documented in records.py
 
 METADATA_RUN = "f16rl.run"  # format_version, run_id, created_utc, versions, git, trim digest
 METADATA_CONFIG = "f16rl.config"  # the run's configuration (JSON strings)
