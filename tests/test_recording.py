@@ -415,7 +415,7 @@ def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, stra
             pols.extend(arr["policy"])
             qs.extend(arr.get("q", []))
         assert len(pols) == len(res.curve) and np.array_equal(pols[-1], res.final_policy)
-        assert [int(e["tables_index"]) for e in ev] == list(range(len(ev)))  # fewer than 32: one stack
+        assert [int(e["tables_index"]) for e in ev] == list(range(len(ev)))  # fewer than 64: one stack
         if task != "flat":
             assert len(qs) == len(res.curve) and np.array_equal(qs[-1], res.final_q)
 

@@ -20,7 +20,7 @@ Evaluation tables (``on_evaluation(point, q=..., policy=...)``): the greedy poli
 evaluation point, and its Q-table when that is at most :data:`SMALL_Q_BYTES`, are stacked
 in memory and attached as ``<stage>/evaluations<g>.npz`` (arrays ``samples`` (k,),
 ``policy`` (k, states) and ``q`` (k, states, actions)) every :data:`EVALUATIONS_PER_ATTACHMENT`
-evaluations and at :meth:`TrainingLog.finish`: one npz costs ~170 us here, one per
+evaluations and at :meth:`TrainingLog.finish`: one npz costs ~0.2-0.7 ms here, one per
 evaluation would be several per cent of training. A larger Q-table (FRL25: 3 MB) is
 attached alone, as ``<stage>/eval<k>_q.npz``, at evaluations 1, 4, 16, 64, ... (4**j), and
 at the end with the best and final policies. Each evaluation event names the attachment
@@ -57,20 +57,35 @@ def _num(v: float) -> str:
 
 
 _KNOWN = frozenset(_POINT_INTS + _POINT_FLOATS + ("signal_scores",))
+_POINT_TMPL: dict[tuple[type, int], tuple[str, tuple[str, ...]]] = {}
 
 
 def _point_json(point) -> str:
-    """An EvaluationPoint as JSON object members (json.dumps of a dict per evaluation cost
-    more than the rest of the evaluation's logging); non-finite numbers become null. Fields
-    unknown here (added to the trainer later) go through json."""
+    """An EvaluationPoint as JSON object members, from one %-template per point class
+    (json.dumps of a dict per evaluation cost ~4x more); non-finite numbers become null.
+    Fields unknown here (added to the trainer later) go through json."""
+    n_sc = len(point.signal_scores)
+    hit = _POINT_TMPL.get((type(point), n_sc))
+    if hit is None:
+        other = tuple(f for f in point.__dataclass_fields__ if f not in _KNOWN)
+        tmpl = (",".join(f'"{f}":%d' for f in _POINT_INTS) + "," + ",".join(f'"{f}":%r' for f in _POINT_FLOATS)
+                + ',"signal_scores":[' + ",".join(["%r"] * n_sc) + "]")
+        hit = _POINT_TMPL[(type(point), n_sc)] = (tmpl, other)
+    tmpl, other = hit
     g = point.__getattribute__
-    ints = ",".join(f'"{f}":{int(g(f))}' for f in _POINT_INTS)
-    floats = ",".join(f'"{f}":{_num(float(g(f)))}' for f in _POINT_FLOATS)
-    scores = ",".join(_num(float(v)) for v in point.signal_scores)
-    out = f'{ints},{floats},"signal_scores":[{scores}]'
-    other = [f for f in point.__dataclass_fields__ if f not in _KNOWN]
-    if other:
-        out += "," + dumps({f: g(f) for f in other}).decode()[1:-1]
+    floats = tuple(float(g(f)) for f in _POINT_FLOATS) + tuple(float(v) for v in point.signal_scores)
+    if all(map(math.isfinite, floats)):
+        out = tmpl % (tuple(int(g(f)) for f in _POINT_INTS) + floats)
+    else:
+        out = tmpl.replace("%r", "%s") % (tuple(int(g(f)) for f in _POINT_INTS) + tuple(_num(v) for v in floats))
+    for f in other:
+        v = g(f)
+        if isinstance(v, bool):
+            out += f',"{f}":{"true" if v else "false"}'
+        elif isinstance(v, int):
+            out += f',"{f}":{v}'
+        else:
+            out += "," + dumps({f: v}).decode()[1:-1]
     return out
 
 
@@ -112,8 +127,9 @@ def _action_counts(config) -> dict[int, int]:
 
 #: Q-tables up to this size are kept at every evaluation point
 SMALL_Q_BYTES = 64 * 1024
-#: evaluation points stacked into one attachment
-EVALUATIONS_PER_ATTACHMENT = 32
+#: evaluation points stacked into one attachment (one npz costs ~0.2-0.7 ms here, whatever
+#: its size for these tables: 64 keeps that under 0.5 % of training)
+EVALUATIONS_PER_ATTACHMENT = 64
 
 
 def _is_power_of_4(k: int) -> bool:

@@ -53,11 +53,21 @@ class ChunkWriter:
             raise LogError("this mcap package's Writer lacks the internals f16rl writes chunks through "
                            "(tested with mcap 1.6): pin mcap==1.6.*") from None
         self._zc = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+        self._index: list[tuple[int, int, int, int, int, int]] = []
         self._parts: list[bytes] = []
         self._counts: Counter = Counter()
         self._n = 0
         self._t_min: int | None = None
         self._t_max = 0
+
+    def index_into_writer(self) -> None:
+        """Hand the chunks written so far to the Writer's chunk index (before its finish())."""
+        for t0, t1, offset, length, csize, usize in self._index:
+            self._indices.append(ChunkIndex(
+                message_start_time=t0, message_end_time=t1, chunk_start_offset=offset, chunk_length=length,
+                message_index_offsets={}, message_index_length=0, compression="zstd", compressed_size=csize,
+                uncompressed_size=usize))
+        self._index = []
 
     @property
     def pending(self) -> int:
@@ -130,10 +140,8 @@ class ChunkWriter:
         self._stream.write(data)
         w = self._w
         w._Writer__data_section_crc = zlib.crc32(data, zlib.crc32(head, w._Writer__data_section_crc))
-        self._indices.append(ChunkIndex(
-            message_start_time=self._t_min, message_end_time=self._t_max, chunk_start_offset=offset,
-            chunk_length=len(head) + len(data), message_index_offsets={}, message_index_length=0,
-            compression="zstd", compressed_size=len(data), uncompressed_size=len(records)))
+        # the Writer's chunk index entry, built as a record object only at close (index_into)
+        self._index.append((self._t_min, self._t_max, offset, len(head) + len(data), len(data), len(records)))
         st = self._st
         st.message_start_time = self._t_min if st.message_count == 0 else min(st.message_start_time, self._t_min)
         st.message_end_time = max(st.message_end_time, self._t_max)

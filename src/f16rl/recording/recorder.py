@@ -234,6 +234,8 @@ class Recorder:
             return
         self._write_pending()
         self._w.add_metadata(S.METADATA_END, {"status": status, "episodes": str(self._episode)})
+        if self._cw is not None:
+            self._cw.index_into_writer()
         self._w.finish()
         self._file.close()
         self._closed = True
