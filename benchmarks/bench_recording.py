@@ -7,6 +7,14 @@ every episode (interleaved repeats, same process: the host is noisy), the overhe
 (target <= 5 %), bytes per episode; then the time to replay one 6000-step linear episode
 (target < 100 ms) on the kernel stepper and on the LinearPlant, and the cost of a 100 Hz
 series row.
+
+Measured (this host, --repeats 3, 1M samples, 'in recorder' share of the logged run):
+  format 1.1 (per-episode records):   q_delta_e/hrl 11.9 %, gamma_q/hrl 6.0 %, gamma_q/hrl_options 7.1 %, flat/frl25 10.0 %
+  format 2.0 (columnar batch records): q_delta_e/hrl  9.5 %, gamma_q/hrl 5.0 %, gamma_q/hrl_options 5.8 %, flat/frl25  4.3 %
+  What remains is mostly fixed cost per kernel call (~6 episodes for q_delta_e): the zstd
+  chunk (~35 us for 12 kB of near-random 25-way actions), the chunk write and file flush
+  (~25 us), and per evaluation ~30 us; options runs are dominated by compressing ~8 kB of
+  actions per episode (~15 us).
 """
 
 from __future__ import annotations

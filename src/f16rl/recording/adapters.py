@@ -23,7 +23,8 @@ in memory and attached as ``<stage>/evaluations<g>.npz`` (arrays ``samples`` (k,
 evaluations and at :meth:`TrainingLog.finish`: one npz costs ~0.2-0.7 ms here, one per
 evaluation would be several per cent of training. A larger Q-table (FRL25: 3 MB) is
 attached alone, as ``<stage>/eval<k>_q.npz``, at evaluations 1, 4, 16, 64, ... (4**j), and
-at the end with the best and final policies. Each evaluation event names the attachment
+at the end with the best and final policies. A mostly-zero float table is stored sparse in
+the npz (recorder.npz_bytes; ``LoggedAttachment.arrays()`` restores it). Each evaluation event names the attachment
 that holds its policy (``tables``, ``tables_index``). A SIGKILL can lose the tables of the
 evaluations since the last attachment, never an episode.
 """
