@@ -221,7 +221,10 @@ def _with_penalty(penalty):
     from dataclasses import replace
 
     cfg = default_config()
-    return replace(cfg, training=replace(cfg.training, termination_penalty=penalty))
+    # the flat elevator range pinned at Table 5's 5 deg: the test's crashes must not depend
+    # on the tuned default
+    flat = {k: {**v, "delta_e": replace(v["delta_e"], domain=5.0)} for k, v in cfg.flat.items()}
+    return replace(cfg, flat=flat, training=replace(cfg.training, termination_penalty=penalty))
 
 
 class _KernelArithmeticStepper:

@@ -71,7 +71,7 @@ class TrainingConfig:
     max_samples: int = 3_000_000
     trace_cut: float = 0.01
     trace_capacity: int = 64
-    termination_penalty: str = "remaining"  # one of TERMINATION_PENALTIES
+    termination_penalty: str = "none"  # one of TERMINATION_PENALTIES (docs/results.md section 8)
 
 
 @dataclass(frozen=True)
