@@ -47,8 +47,45 @@ def test_protocol_layers_bottom_up_on_best_run(tiny_run):
     assert list(tiny_run.stages) == names
     for layer in LAYERS:
         runs = tiny_run.runs("hrl", layer)
-        assert tiny_run.best("hrl", layer).best_score == max(r.best_score for r in runs)
+        best = tiny_run.best("hrl", layer)
+        assert (best.best_completed, best.best_score) == max((r.best_completed, r.best_score) for r in runs)
         assert len({r.seed for r in runs}) == len(runs)
+
+
+def _stage(run: int, score: float, completed: bool) -> paper.StageResult:
+    return paper.StageResult(f"hrl/h_gamma/run{run}", "hrl", "h_gamma", run, run, score, 0, 1, 1, 1, True, 1.0,
+                             (), np.zeros(1), np.zeros(1), completed)
+
+
+def test_best_run_is_a_completing_one_before_a_higher_score():
+    run = paper.PaperRun("r", Path("."), 0, "linear", TINY, None)
+    # run 0 scores highest but its best policy leaves the envelope; run 2 ties run 1
+    for st in (_stage(0, -5.0, False), _stage(1, -20.0, True), _stage(2, -20.0, True), _stage(3, -30.0, True)):
+        run.stages[st.name] = st
+    assert run.best("hrl", "h_gamma").run == 1
+    run.stages["hrl/h_gamma/run1"] = _stage(1, -20.0, False)
+    assert run.best("hrl", "h_gamma").run == 2
+    for k in (1, 2, 3):  # nobody completes: the score decides
+        run.stages[f"hrl/h_gamma/run{k}"] = _stage(k, -20.0 - k, False)
+    assert run.best("hrl", "h_gamma").run == 0
+
+
+def test_best_completed_is_persisted_and_old_stage_files_read_as_false(tiny_run, tmp_path):
+    name = "hrl/q_delta_e/run0"
+    st = tiny_run.stages[name]
+    js, npz = paper.stage_path(tiny_run.run_dir, name, ".json"), paper.stage_path(tiny_run.run_dir, name, ".npz")
+    saved = json.loads(js.read_text())
+    assert saved["best_completed"] is st.best_completed
+    assert paper.load_stage(tiny_run.run_dir, name).best_completed is st.best_completed
+    saved["best_completed"] = True
+    old = paper.stage_path(tmp_path, name, ".json")
+    old.parent.mkdir(parents=True)
+    old.write_text(json.dumps(saved))
+    paper.stage_path(tmp_path, name, ".npz").write_bytes(npz.read_bytes())
+    assert paper.load_stage(tmp_path, name).best_completed is True
+    del saved["best_completed"]  # a stage file from before the field existed
+    old.write_text(json.dumps(saved))
+    assert paper.load_stage(tmp_path, name).best_completed is False
 
 
 def test_report_csvs_hold_the_computed_numbers(tiny_run):

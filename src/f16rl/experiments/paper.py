@@ -2,7 +2,8 @@
 
 Stages, in order: ``frl25``, ``frl97711`` (one run each), then per strategy ``hrl`` and
 ``hrl_options`` the layers bottom-up, ``<strategy>/<layer>/run<k>`` for k < runs_per_layer;
-each layer trains on top of the best (highest evaluation score) run of the layer below.
+each layer trains on top of the best run of the layer below (a run whose best policy flies all
+four evaluation signals inside the envelope first, then the highest evaluation score).
 Then ``validation/<plant>``: the six altitude tasks flown by every trained controller.
 
 Every stage has its own seed from ``SeedSequence(seed)``, a stream named by the stage
@@ -121,6 +122,7 @@ class StageResult:
     curve: tuple[dict, ...]
     best_policy: np.ndarray
     visits: np.ndarray
+    best_completed: bool = False  # the best policy flew all four evaluation signals (TrainResult.best_completed)
 
     @property
     def samples_per_s(self) -> float:
@@ -129,7 +131,7 @@ class StageResult:
     def summary(self) -> dict:
         d = {k: getattr(self, k) for k in ("name", "strategy", "task", "run", "seed", "best_score",
                                            "samples_to_best", "samples", "steps", "episodes", "converged",
-                                           "wall_time_s")}
+                                           "wall_time_s", "best_completed")}
         d["curve"] = list(self.curve)
         return d
 
@@ -147,7 +149,7 @@ def save_stage(run_dir: Path, result, name: str, run: int) -> StageResult:
                      int(result.samples_to_best), int(result.samples), int(result.steps), int(result.episodes),
                      bool(result.converged), float(result.wall_time_s),
                      tuple(_point_dict(p) for p in result.curve), np.asarray(result.best_policy),
-                     np.asarray(result.visits))
+                     np.asarray(result.visits), bool(result.best_completed))
     write_json_atomic(stage_path(run_dir, name, ".json"), st.summary())
     return st
 
@@ -167,7 +169,18 @@ def load_stage(run_dir: Path, name: str) -> StageResult | None:
     return StageResult(d["name"], d["strategy"], d["task"], int(d["run"]), int(d["seed"]), float(d["best_score"]),
                        int(d["samples_to_best"]), int(d["samples"]), int(d["steps"]), int(d["episodes"]),
                        bool(d["converged"]), float(d["wall_time_s"]), tuple(d["curve"]),
-                       np.asarray(saved.policy), np.asarray(saved.visits))
+                       np.asarray(saved.policy), np.asarray(saved.visits),
+                       # stage files written before the field existed: not known to complete
+                       bool(d.get("best_completed", False)))
+
+
+def selection_key(stage: StageResult) -> tuple:
+    """Rank of a run among its layer's runs (max wins): the trainer's best-policy rule
+    (trainer.better_evaluation) applied across runs, i.e. a run whose best policy flies all
+    four evaluation signals inside the envelope beats every run whose best leaves it (Eq. 10
+    is unbounded below, so a crashing policy can outscore one that flies on), then the higher
+    score; on ties the first run, so the choice is deterministic and the same on resume."""
+    return (bool(stage.best_completed), stage.best_score, -stage.run)
 
 
 @dataclass
@@ -191,8 +204,7 @@ class PaperRun:
 
     def best(self, strategy: str, task: str) -> StageResult | None:
         runs = self.runs(strategy, task)
-        # first of the best on ties: deterministic, the same on resume
-        return max(runs, key=lambda s: (s.best_score, -s.run)) if runs else None
+        return max(runs, key=selection_key) if runs else None
 
     def controllers(self) -> list[str]:
         return [s for s in self.settings.strategies
