@@ -103,7 +103,7 @@ def bench_replay(repeats: int) -> None:
     from f16rl.plants import make_plant
     from f16rl.recording import Recorder, open_log, replay_episode
     from f16rl.recording import synthetic as syn
-    from f16rl.recording._kernel_replay import replay_linear
+    from f16rl.learning.kernels import replay_linear
     from f16rl.recording.records import ReplayContext
 
     model = syn.demo_model()

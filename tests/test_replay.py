@@ -12,7 +12,7 @@ from f16rl.errors import LogError, ReplayMismatch
 from f16rl.plants import make_plant
 from f16rl.recording import Recorder, check_policy, open_log, replay_episode
 from f16rl.recording import synthetic as syn
-from f16rl.recording._kernel_replay import replay_linear
+from f16rl.learning.kernels import replay_linear
 from f16rl.recording.export import write_csv
 from f16rl.recording.series import build_series, episode_return
 

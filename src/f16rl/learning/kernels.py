@@ -591,3 +591,20 @@ def train_batch_logged(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals
         if samples - last_eval >= eval_every or samples >= cap:
             break
     return ep, samples - samples0, steps_sum, n_expl, n_dec, td_sum, n, term, ns, ret
+
+
+@_jit
+def replay_linear(phi, gam, vh_gain, velocity_hold, x0, de_cmd):
+    """Re-drive the linear plant for logged elevator commands ``de_cmd`` (n,): states
+    x_0..x_n and inputs u_0..u_{n-1}, with the training kernels' own :func:`plant_step` and
+    velocity hold ``-gain * V`` (so a replay of a trained episode is bitwise)."""
+    n = de_cmd.shape[0]
+    xs = np.empty((n + 1, 9))
+    us = np.empty((n, 2))
+    xs[0] = x0
+    for t in range(n):
+        u0 = -vh_gain * xs[t, 2] if velocity_hold else 0.0
+        plant_step(xs[t], xs[t + 1], phi, gam, u0, de_cmd[t])
+        us[t, 0] = u0
+        us[t, 1] = de_cmd[t]
+    return xs, us

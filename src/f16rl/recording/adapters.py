@@ -331,7 +331,7 @@ class TrainingLog:
         from f16rl.learning import kernels as K
         from f16rl.learning import signals
         from f16rl.learning.trainer import _kernel_args
-        from f16rl.recording._kernel_replay import replay_linear
+        from f16rl.learning.kernels import replay_linear
 
         p = self.problem
         lv_pol = p.lv_pol.copy()

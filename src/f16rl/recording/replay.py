@@ -98,7 +98,7 @@ def _step_plant(plant, ctx: ReplayContext, x0_logged, de_cmd, changes, result_no
 
 
 def _step_kernel(plant, ctx: ReplayContext, x0, de_cmd, mismatches):
-    from f16rl.recording._kernel_replay import replay_linear
+    from f16rl.learning.kernels import replay_linear
 
     phi = np.asarray(ctx.phi).reshape(9, 9)
     gam = np.asarray(ctx.gam).reshape(9, 2)
