@@ -104,3 +104,20 @@ def test_the_installed_command_lists_logs_and_replay():
     if out.returncode != 0:
         pytest.skip(f"the full CLI does not build yet: {out.stderr.strip().splitlines()[-1]}")
     assert "logs" in out.stdout and "replay" in out.stdout
+
+
+def test_an_output_path_that_cannot_be_created_exits_2_with_one_line(capsys, log_path, tmp_path):
+    # a regular file where the output folder should be: mkdir raises an OSError with a filename
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("x")
+    status, out, err = run(capsys, "logs", "recover", log_path, "-o", blocker / "sub" / "r.mcap")
+    assert status == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
+    assert lines[0].startswith("f16rl logs: error: cannot use") and "not_a_folder" in lines[0]
+
+
+def test_check_policy_on_an_episode_without_policy_names_its_kind(capsys, log_path):
+    status, out, err = run(capsys, "replay", log_path, "--episode", 0, "--check-policy")
+    assert status == 2
+    assert "episode 0 (training) has no policy attachment" in err and "evaluation episode" in err

@@ -92,7 +92,7 @@ def test_check_policy_confirms_and_refutes_the_logged_decisions(tmp_path):
     log = _log(tmp_path, ctx, plant)
     r = replay_episode(log, 2)
     assert check_policy(log, r) == log.infos[2]["length"]
-    with pytest.raises(LogError, match="no policy"):
+    with pytest.raises(LogError, match=r"\(training\) has no policy"):
         check_policy(log, replay_episode(log, 0))  # a training episode carries none
     # change the policy in the most visited error bin of the bottom layer
     tampered = syn.policy_arrays()

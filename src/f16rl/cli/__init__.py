@@ -59,6 +59,13 @@ def main(argv: list[str] | None = None) -> int:
         # stdout closed early (e.g. piped into head): not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:
+        # an output folder that cannot be created or a file that cannot be written (read-only
+        # or missing mount, permissions) is the user's path, not our bug: one line, exit 2
+        if exc.filename is None:
+            raise
+        print(f"f16rl {args.command}: error: cannot use {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
     return int(status or 0)
 
 

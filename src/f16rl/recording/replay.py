@@ -199,8 +199,9 @@ def check_policy(log: RunLog, result: ReplayResult) -> int:
     """
     name = (result.info.get("extra") or {}).get("policy")
     if not name:
-        raise LogError(f"episode {result.episode} has no policy attachment (only evaluation and "
-                       "validation episodes carry one)")
+        raise LogError(f"episode {result.episode} ({result.info.get('kind')}) has no policy attachment: "
+                       "--check-policy needs an evaluation episode (training and paper validation "
+                       "episodes carry none)")
     arrays = log.attachment(name).arrays()
     ctx = result.context
     ep = log.episode(result.episode)
