@@ -147,3 +147,11 @@ def test_plant_by_name_uses_the_committed_trim():
     env = gym.make("f16rl/HGamma-v0", plant="linear")
     check_env(env.unwrapped, skip_render_check=True)
     assert env.unwrapped.plant.name == "linear"
+
+
+def test_an_action_outside_the_space_is_refused():
+    env = gym.make("f16rl/QDeltaE-v0", disable_env_checker=True)
+    env.reset(seed=0)
+    for bad in (-1, env.action_space.n):
+        with pytest.raises(ValueError, match="not in Discrete"):
+            env.step(bad)

@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
     p.add_argument("--quick", action="store_true", help="HRL and HRL+options only, fewer runs, lower caps")
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
     p.add_argument("--resume", metavar="RUN_ID", help="finish an interrupted run (its settings are reused)")
-    p.add_argument("--config", metavar="FILE", help="learning config TOML (default: the paper's Tables 4-5)")
+    p.add_argument("--config", metavar="FILE", help="a complete learning config TOML, e.g. a copy of src/f16rl/data/learning_default.toml with changed values (default: that file, the paper's Tables 4-5)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
     p.set_defaults(func=run)

@@ -135,6 +135,8 @@ class LayerEnv(_PlantEnv):
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
         value = float(self.action_disc.values[int(action)])
         de_cmd = value if self.lower is None else self.lower.act(self._x, value)
         term = self._step_plant(de_cmd)
@@ -190,6 +192,8 @@ class FlatAltitudeEnv(_PlantEnv):
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
         term = self._step_plant(float(self.action_disc.values[int(action)]))
         obs, info = self._obs_info(term)
         err = info["error"]
