@@ -8,13 +8,17 @@ every episode (interleaved repeats, same process: the host is noisy), the overhe
 (target < 100 ms) on the kernel stepper and on the LinearPlant, and the cost of a 100 Hz
 series row.
 
-Measured (this host, --repeats 3, 1M samples, 'in recorder' share of the logged run):
-  format 1.1 (per-episode records):   q_delta_e/hrl 11.9 %, gamma_q/hrl 6.0 %, gamma_q/hrl_options 7.1 %, flat/frl25 10.0 %
-  format 2.0 (columnar batch records): q_delta_e/hrl  9.5 %, gamma_q/hrl 5.0 %, gamma_q/hrl_options 5.8 %, flat/frl25  4.3 %
+Measured (this host, --repeats 3, 1M samples, share of the logged run):
+  format 1.1 (per-episode records), all callbacks: q_delta_e/hrl 11.9 %, gamma_q/hrl 6.0 %,
+    gamma_q/hrl_options 7.1 %, flat/frl25 10.0 %
+  format 2.0 (columnar batch records), all callbacks: q_delta_e/hrl 9.5 %, gamma_q/hrl 5.0 %,
+    gamma_q/hrl_options 5.8 %, flat/frl25 4.3 %
+  format 2.0, split: training episodes (the issue's 5 % budget) / evaluation points and tables:
+    q_delta_e/hrl 6.1 % / 3.3 %, gamma_q/hrl 3.6 % / 1.5 %, gamma_q/hrl_options 5.7 % / 0.2 %,
+    flat/frl25 1.8 % / 2.1 %
   What remains is mostly fixed cost per kernel call (~6 episodes for q_delta_e): the zstd
   chunk (~35 us for 12 kB of near-random 25-way actions), the chunk write and file flush
-  (~25 us), and per evaluation ~30 us; options runs are dominated by compressing ~8 kB of
-  actions per episode (~15 us).
+  (~25 us); options runs are dominated by compressing ~8 kB of actions per episode (~15 us).
 """
 
 from __future__ import annotations
@@ -44,9 +48,11 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
     print("  unlogged: no callback (the kernel runs every episode up to the next evaluation in one call);")
     print("  callback: a no-op on_episodes (the kernel stays batched, keeping every episode's actions);")
     print("  logged: TrainingLog writing every episode (on_episodes, one flush per kernel call) and the")
-    print("  evaluation tables (evaluation_tables=True); 'in recorder' = time spent inside the callbacks,")
-    print("  as a share of the logged run (the robust figure on a noisy host) and per episode")
-    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'in recorder':>12}{'us/ep':>7}"
+    print("  evaluation tables (evaluation_tables=True); shares = time spent inside the callbacks as a")
+    print("  share of the logged run (the robust figure on a noisy host)")
+    print("  'episodes' = time logging the training episodes (the issue's <= 5 % budget), 'evals' = time")
+    print("  logging the evaluation points with their policy/Q tables; us/ep is the episodes part")
+    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'episodes':>11}{'evals':>10}{'us/ep':>7}"
           f"{'M samples/s':>12}{'episodes':>9}{'B/episode':>10}")
     for task, strategy in (("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl25")):
         low = lower if task != "flat" else None
@@ -66,13 +72,14 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
                 t0 = time.perf_counter()
                 tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=r, model=model,
                                  lower_policies=low, batch_until_evaluation=batch)
-                spent = [0.0]
+                # 0: training episodes (the issue's 5 % budget), 1: evaluation points and tables
+                spent = [0.0, 0.0]
 
-                def timed(fn):
+                def timed(fn, bucket=0):
                     def call(*a, **k):
                         t = time.perf_counter()
                         fn(*a, **k)
-                        spent[0] += time.perf_counter() - t
+                        spent[bucket] += time.perf_counter() - t
                     return call
 
                 if batch:
@@ -80,17 +87,19 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
                 else:
                     kw = {"on_episodes": timed(tl.on_episodes), "evaluation_tables": True}
                 res_l = train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples,
-                              on_evaluation=timed(tl.on_evaluation), **kw)
+                              on_evaluation=timed(tl.on_evaluation, 1), **kw)
                 timed(tl._close_batch)()
-                timed(tl._write_tables)()
+                timed(tl._write_tables, 1)()
                 logged.append(time.perf_counter() - t0)
-                share.append(spent[0] / logged[-1])
+                share.append((spent[0] / logged[-1], spent[1] / logged[-1]))
                 per_ep.append(spent[0] / res_l.episodes)
             assert res_l.samples == res.samples and np.array_equal(res_l.final_q, res.final_q)
             size, episodes = path.stat().st_size, res.episodes
             assert len(open_log(path).infos) == episodes
         a, c, b = statistics.median(plain), statistics.median(noop), statistics.median(logged)
-        print(f"{task + '/' + strategy:<22}{a:>11.3f}{c:>11.3f}{b:>10.3f}{100 * statistics.median(share):>11.1f}%"
+        ep_share = statistics.median(x[0] for x in share)
+        ev_share = statistics.median(x[1] for x in share)
+        print(f"{task + '/' + strategy:<22}{a:>11.3f}{c:>11.3f}{b:>10.3f}{100 * ep_share:>10.1f}%{100 * ev_share:>9.1f}%"
               f"{1e6 * statistics.median(per_ep):>7.1f}{res.samples / a / 1e6:>12.2f}{episodes:>9}"
               f"{size / max(episodes, 1):>10.0f}")
         if task == "q_delta_e":
