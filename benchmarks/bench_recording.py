@@ -113,7 +113,6 @@ def bench_replay(repeats: int) -> None:
     from f16rl.recording import Recorder, open_log, replay_episode
     from f16rl.recording import synthetic as syn
     from f16rl.learning.kernels import replay_linear
-    from f16rl.recording.records import ReplayContext
 
     model = syn.demo_model()
     tmp = Path(tempfile.mkdtemp())

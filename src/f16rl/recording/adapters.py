@@ -36,7 +36,6 @@ import math
 
 import numpy as np
 
-from f16rl.model import states
 from f16rl.recording.recorder import Recorder
 from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord, dumps
 from f16rl.recording.series import build_series, episode_return, rewards
@@ -297,7 +296,6 @@ class TrainingLog:
         """Policies and Q-tables as attachments, and the best policy's evaluation episodes with series."""
         self._close_batch()
         self._write_tables()
-        p = self.problem
         name = f"{self.stage}/best_policy.npz"
         self.rec.attach(name, self.policy_arrays(result.best_policy) | {"q": result.best_q})
         self.rec.attach(f"{self.stage}/final.npz", self.policy_arrays(result.final_policy) | {"q": result.final_q,

@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
 
 from f16rl.errors import LogError
 from f16rl.model import states
