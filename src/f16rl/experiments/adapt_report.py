@@ -105,8 +105,9 @@ def figures(out_dir: Path, s: dict, curve, fresh_curve, v_before, v_after0, v_fi
                 label="fresh agent (empty Q)")
     ax.axhline(s["score_before"], color="k", ls="--", lw=1, label=f"before the change ({s['score_before']:.1f})")
     ax.axhline(s["recovery_target"], color="tab:green", ls=":", lw=1, label="within 5 % of before")
-    lo = min([p.score for p in curve] + [s["score_before"]])
-    ax.set_ylim(max(lo - 10.0, -260.0), 2.0)
+    # the fresh agent usually starts far below the adapting one: keep both in view
+    lo = min([p.score for p in curve] + [p.score for p in fresh_curve or ()] + [s["score_before"]])
+    ax.set_ylim(lo - 0.05 * abs(lo) - 2.0, 2.0)
     ax.set_xlabel("online samples after the change")
     ax.set_ylabel("validation score (mean of 6 tasks, Eq. 10 %)")
     ax.set_title(f"Recovery: {s['scenario']['name']} ({s['after_text']})", fontsize=9)
