@@ -106,13 +106,29 @@ def _main(argv):
 @pytest.mark.jsbsim
 def test_cli_json(trim, tmp_path, capsys):
     png = tmp_path / "d.png"
-    assert _main(["compare", "--json", "--duration-s", "6", "--plot", str(png)]) == 0
+    assert _main(["compare", "--json", "--duration-s", "6", "--plot", str(png), "--out", str(tmp_path / "logs")]) == 0
     out = capsys.readouterr()
     doc = json.loads(out.out)
     assert doc["signal"] == "doublet" and doc["plot"] == str(png) and png.exists()
+    # the run is logged under --out/<run id>/run.mcap (replay is tested in test_replay.py)
+    log = tmp_path / "logs" / doc["log"].split("/")[-2] / "run.mcap"
+    assert doc["log"] == str(log) and log.parent.name.startswith("compare-doublet_s0_") and log.stat().st_size > 0
     assert set(doc["states"]) == set(S.STATE_NAMES)
     assert doc["states"]["q"]["max_error_pct"] < 5.0
     assert "JSBSim" not in out.err and out.err == ""  # console silenced
+
+
+@pytest.mark.jsbsim
+def test_cli_text_prints_log_and_default_plot_in_run_folder(trim, tmp_path, capsys):
+    assert _main(["compare", "--duration-s", "3", "--out", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    log = [ln.split(": ", 1)[1] for ln in lines if ln.startswith("log: ")]
+    plot = [ln.split(": ", 1)[1] for ln in lines if ln.startswith("plot: ")]
+    assert len(log) == 1 and len(plot) == 1
+    from pathlib import Path
+
+    assert Path(log[0]).name == "run.mcap" and Path(log[0]).parent.parent == tmp_path
+    assert Path(plot[0]) == Path(log[0]).parent / "compare-doublet.png" and Path(plot[0]).exists()
 
 
 @pytest.mark.parametrize("argv", [

@@ -169,3 +169,73 @@ def test_jsbsim_episode_replays_bitwise(tmp_path):
     assert r.ok, r.mismatches
     assert r.checks["series.h"] and r.checks["series.q"] and r.checks["return"]
     assert np.any(r.series["q"] != 0.0)  # it did fly
+
+
+# ---- f16rl compare logs both plants' open-loop runs, replayable bit for bit ----------
+
+def _cli(argv):
+    from f16rl import cli
+
+    try:
+        return cli.main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
+@pytest.mark.jsbsim
+def test_compare_logs_two_episodes_that_replay_bitwise(tmp_path, capsys):
+    import json
+
+    from mcap.reader import make_reader
+
+    from f16rl.model import states as S
+
+    pytest.importorskip("f16rl.plants.jsbsim")
+    out = tmp_path / "runs"
+    argv = ["compare", "--signal", "thrust-step", "--duration-s", "3", "--start-s", "0.5", "--amplitude-lbf",
+            "800", "--delay-steps", "2", "--out", str(out), "--json"]
+    assert _cli(argv) == 0
+    doc = json.loads(capsys.readouterr().out)  # nothing but the JSON on stdout
+    log_path = out / doc["log"].split("/")[-2] / "run.mcap"
+    assert doc["log"] == str(log_path) and log_path.parent.name.startswith("compare-thrust-step_s0_")
+    assert doc["plot"] == str(log_path.parent / "compare-thrust-step.png")
+    # the plain mcap reader sees two "compare" episode infos and 2 x 300 series rows
+    infos, rows = [], 0
+    with open(log_path, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages():
+            if channel.topic == "/episode":
+                infos.append(json.loads(message.data))
+            elif channel.topic.startswith("/series/"):
+                rows += 1
+    assert [(i["kind"], i["stage"], i["plant"], i["length"]) for i in infos] == [
+        ("compare", "compare/thrust-step", "jsbsim", 300), ("compare", "compare/thrust-step", "linear", 300)]
+    assert rows == 600
+    log = open_log(log_path)
+    for n, plant in enumerate(("jsbsim", "linear")):
+        ep = log.episode(n)
+        assert ep.context.plant == plant and not ep.context.velocity_hold
+        t_cmd = ep.series["T_cmd"]
+        assert (t_cmd[:50] == 0).all() and (t_cmd[50:] == 800).all()
+        assert np.abs(ep.series["T"]).max() > 100.0  # the thrust command reached the plant
+        r = replay_episode(log, n)
+        assert r.ok, r.mismatches
+        assert r.checks["series.T"] and r.checks["series.T_cmd"] and r.checks["series.q"]
+        assert np.array_equal(r.u[:, S.T_CMD], t_cmd)
+    assert dict(log.episode(1).context.plant_options) == {"input_delay_steps": 2}
+    # the logged delay matters: replaying the linear run with another delay is caught
+    other = replay_episode(log, 1, plant_factory=lambda ctx: make_plant("linear", input_delay_steps=1))
+    assert not other.ok and any("series column" in m for m in other.mismatches)
+    # and the command-line replay agrees
+    assert _cli(["replay", str(log_path), "--episode", "0"]) == 0
+    assert "bitwise identical" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("make_bad", [lambda d: (d / "file").write_text("x") and d / "file",
+                                      lambda d: (d / "file").write_text("x") and d / "file" / "sub"])
+def test_compare_bad_out_exits_2_and_writes_nothing(tmp_path, capsys, make_bad):
+    bad = make_bad(tmp_path)
+    before = sorted(tmp_path.rglob("*"))
+    assert _cli(["compare", "--duration-s", "2", "--out", str(bad)]) == 2
+    captured = capsys.readouterr()
+    assert "--out" in captured.err and "Traceback" not in captured.err and captured.out == ""
+    assert sorted(tmp_path.rglob("*")) == before

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from pathlib import Path
 
 from f16rl.errors import ConfigError
 
-DEFAULT_PLOT = "logs/compare-{signal}.png"
+#: inside the run's log folder, beside run.mcap
+DEFAULT_PLOT = "<out>/<run-id>/compare-{signal}.png"
 
 
 def add_parser(sub) -> None:
@@ -18,7 +21,9 @@ def add_parser(sub) -> None:
         description=(
             "Drive the linear plant and the nonlinear JSBSim plant from the trim with the same "
             "open-loop input; print each state's max and RMS error, absolute and as % of the "
-            "JSBSim peak deviation from trim, and plot both time traces."
+            "JSBSim peak deviation from trim, and plot both time traces. Both runs are logged "
+            "to <out>/<run-id>/run.mcap (episodes 0 = jsbsim, 1 = linear; `f16rl replay LOG "
+            "--episode N` re-drives them bit for bit)."
         ),
     )
     p.add_argument("--signal", choices=("doublet", "3211", "thrust-step"), default="doublet",
@@ -38,6 +43,8 @@ def add_parser(sub) -> None:
     p.add_argument("--plot", metavar="PATH", default=None,
                    help=f"PNG of both traces (default {DEFAULT_PLOT})")
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG")
+    p.add_argument("--out", metavar="DIR", default="logs",
+                   help="log root: the run is written to DIR/<run-id>/run.mcap (default logs)")
     p.add_argument("--json", action="store_true", help="print the errors as JSON")
     p.set_defaults(func=run)
 
@@ -47,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.delay_steps < 0:
         raise ConfigError(f"--delay-steps must be >= 0 (got {args.delay_steps})")
+    _check_out(args.out)  # before the (slow) runs: a bad --out writes nothing
     result = compare.run_compare(
         args.signal, duration_s=args.duration_s, amplitude_deg=args.amplitude_deg,
         amplitude_lbf=args.amplitude_lbf, unit_s=args.unit_s, start_s=args.start_s,
@@ -55,14 +63,16 @@ def run(args: argparse.Namespace) -> int:
     amplitude = (f"{args.amplitude_lbf:g} lbf" if args.signal == "thrust-step"
                  else f"+/-{args.amplitude_deg:g} deg, {args.unit_s:g} s units")
     title = f"{args.signal} ({amplitude}), {args.duration_s:g} s: linear vs jsbsim"
+    log_path = _record(args, result)
     plot_path = None
     if not args.no_plot:
-        plot_path = str(compare.plot(result, args.plot or DEFAULT_PLOT.format(signal=args.signal), title))
+        default = log_path.parent / f"compare-{args.signal}.png"
+        plot_path = str(compare.plot(result, args.plot or default, title))
     if args.json:
         doc = compare.to_json(result)
         doc.update(signal=args.signal, amplitude_deg=args.amplitude_deg, amplitude_lbf=args.amplitude_lbf,
                    unit_s=args.unit_s, start_s=args.start_s, linear_input_delay_steps=args.delay_steps,
-                   plot=plot_path)
+                   plot=plot_path, log=str(log_path))
         json.dump(doc, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
@@ -70,4 +80,35 @@ def run(args: argparse.Namespace) -> int:
         print(compare.format_table(result))
         if plot_path:
             print(f"plot: {plot_path}")
+        print(f"log: {log_path}")
     return 0
+
+
+def _check_out(out: str) -> None:
+    """--out must be a directory (or creatable as one) that this process can write into."""
+    path = Path(out)
+    for p in (path, *path.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise ConfigError(f"--out {out}: {p} is not a directory")
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise ConfigError(f"--out {out}: {p} is not writable")
+            return
+
+
+def _record(args: argparse.Namespace, result) -> Path:
+    """Both runs as "compare" episodes of a new run log under --out."""
+    from f16rl.experiments import compare
+    from f16rl.model.trimfile import DEFAULT_TRIM_PATH
+    from f16rl.recording import Recorder
+
+    params = {"amplitude_deg": args.amplitude_deg, "amplitude_lbf": args.amplitude_lbf,
+              "duration_s": args.duration_s, "unit_s": args.unit_s, "start_s": args.start_s,
+              "linear_input_delay_steps": args.delay_steps}
+    meta = {"config": {"compare": params | {"signal": args.signal, "trim": args.trim}},
+            "trim_path": str(args.trim or DEFAULT_TRIM_PATH)}
+    with Recorder.for_run(f"compare-{args.signal}", 0, meta, root=args.out) as rec:
+        compare.record_comparison(rec, result, args.signal, linear_input_delay_steps=args.delay_steps,
+                                  trim_path=None if args.trim is None else str(Path(args.trim).resolve()),
+                                  params=params)
+    return rec.path

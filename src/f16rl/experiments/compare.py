@@ -228,3 +228,58 @@ def run_compare(
     nonlinear = make_plant("jsbsim", trim=trim)
     linear = make_plant("linear", trim=trim, input_delay_steps=linear_input_delay_steps)
     return compare_plants(nonlinear, linear, u)
+
+
+#: the replay layer of an open-loop run: its action index picks the elevator command
+OPEN_LOOP_LAYER = "open_loop"
+
+
+def open_loop_context(plant: str, elevator_values_deg: np.ndarray, plant_options: dict | None = None,
+                      trim_digest: str = ""):
+    """The replay context of an open-loop episode on ``plant``: one layer whose action
+    values are the distinct elevator commands (deg), tracking delta_e (its error is the
+    actuator's lag behind the command), no velocity hold, no recomputed return."""
+    from f16rl.recording import ReplayContext
+
+    return ReplayContext(plant=plant, layers=(OPEN_LOOP_LAYER,), tracked=("delta_e",),
+                         action_values=(tuple(float(v) for v in elevator_values_deg),), trim_digest=trim_digest,
+                         velocity_hold=False, plant_options=tuple((plant_options or {}).items()),
+                         return_rule="none")
+
+
+def record_comparison(recorder, c: Comparison, signal: str, *, linear_input_delay_steps: int,
+                      trim_path: str | None = None, trim_digest: str = "", params: dict | None = None) -> list[int]:
+    """Log both plants' runs of ``c`` as two "compare" episodes (stage ``compare/<signal>``),
+    each with its 100 Hz series and a replay record that ``f16rl replay`` re-drives bit for bit.
+
+    The elevator command is the open-loop layer's action (an index into its distinct
+    values, exact), the thrust command the record's run-length ``thrust_cmd``. ``trim_path``
+    (None = the default trim) goes into the plant options so that replay rebuilds the same
+    plant. Returns the two episode indices (reference plant first)."""
+    from f16rl.errors import ConfigError
+    from f16rl.recording import EpisodeInfo, ReplayRecord, build_series
+
+    de_cmd = np.ascontiguousarray(c.u[:, states.DELTA_E_CMD])
+    thrust_cmd = np.ascontiguousarray(c.u[:, states.T_CMD])
+    values = np.unique(de_cmd)  # sorted: searchsorted gives each step's exact index
+    if values.size > 256:
+        raise ConfigError(f"the elevator input has {values.size} distinct values; the log holds at most 256")
+    actions = np.searchsorted(values, de_cmd).astype(np.uint8)[None, :]
+    assert np.array_equal(values[actions[0]], de_cmd)
+    common = {} if trim_path is None else {"trim": str(trim_path)}
+    episodes = []
+    for name, x in ((c.reference_name, c.x_reference), (c.candidate_name, c.x_candidate)):
+        options = dict(common)
+        if name == "linear":
+            options["input_delay_steps"] = int(linear_input_delay_steps)
+        ctx = open_loop_context(name, values, options, trim_digest)
+        # the commanded elevator is the layer's reference: the series then shows the lag
+        series = build_series(ctx, x, c.u, de_cmd, actions, thrust_cmd)
+        first = c.termination.get(name)
+        info = EpisodeInfo(kind="compare", stage=f"compare/{signal}", strategy="open-loop", layer=OPEN_LOOP_LAYER,
+                           plant=name, seed=0, samples=0, length=int(c.u.shape[0]), return_=float("nan"),
+                           termination=first[0] if first else "NONE",
+                           extra={"signal": signal, **(params or {})})
+        record = ReplayRecord(ctx, x[0], actions, reference=de_cmd, thrust_cmd=thrust_cmd)
+        episodes.append(recorder.episode(info, record, series))
+    return episodes

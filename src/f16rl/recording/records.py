@@ -30,11 +30,14 @@ numpy calls::
     u32[sum n_ref_runs] ref_starts      (episode after episode, each from 0)
     u8[sum n_layers * length] actions   (episode after episode, each layer-major, top layer first)
     u8[sum extra_len] extra             (episode after episode, UTF-8 JSON: reference parameters,
-                                         rng, dynamics changes; empty = {})
+                                         rng, dynamics changes, open-loop thrust; empty = {})
 
 Episode i's parts start at the exclusive cumulative sums of the columns above. The
 reference of an episode is ``np.repeat(values, np.diff([*starts, ref_len]))``; an extra
-``{"no_reference": true}`` means none was logged.
+``{"no_reference": true}`` means none was logged. Format 2.1 adds the extra
+``{"thrust_cmd_runs": {"values": [...], "starts": [...], "length": n}}``: an open-loop thrust
+command (lbf) per step, run-length encoded the same way (JSON floats round-trip exactly),
+added to the thrust input (``f16rl compare``'s thrust step).
 
 Encoding ``f16rl-replay-v1`` (log format 1.x, still read) was row-wise::
 
@@ -214,6 +217,9 @@ class ReplayRecord:
     reference_runs: tuple | None = None
     rng: dict | None = None  # random state used by the episode (e.g. SeedSequence entropy, spawn key)
     dynamics_changes: tuple = ()  # ((step, {field: value}), ...) applied before that step
+    #: open-loop thrust command T_cmd (lbf) per step, shape (length,), added to the thrust
+    #: input (velocity hold, if any, on top); None = no thrust command
+    thrust_cmd: np.ndarray | None = None
 
     @property
     def length(self) -> int:
@@ -268,6 +274,12 @@ def episode_parts(episode: int, context_id: int, rec: ReplayRecord) -> tuple:
         extra["rng"] = rec.rng
     if rec.dynamics_changes:
         extra["dynamics_changes"] = [[int(k), dict(d)] for k, d in rec.dynamics_changes]
+    if rec.thrust_cmd is not None:
+        thrust = np.ascontiguousarray(rec.thrust_cmd, dtype=np.float64)
+        if thrust.shape != (n,) or not np.isfinite(thrust).all():
+            raise ValueError(f"thrust_cmd must be {n} finite values (got shape {thrust.shape})")
+        t_values, t_starts = _rle(thrust) if n else (np.empty(0), np.empty(0, np.uint32))
+        extra["thrust_cmd_runs"] = {"values": t_values.tolist(), "starts": t_starts.tolist(), "length": n}
     extra_b = dumps(extra) if extra else b""
     x0 = np.ascontiguousarray(rec.x0, dtype=np.float64)
     if x0.shape != (states.N_STATES,):
@@ -304,6 +316,22 @@ def encode_episode(episode: int, context_id: int, rec: ReplayRecord) -> bytes:
 def encode_batch(parts: list[bytes]) -> bytes:
     """A v1 replay batch of :func:`encode_episode` results."""
     return _BATCH_HEAD.pack(len(parts)) + b"".join(parts)
+
+
+def thrust_cmd_of(extra: dict, n: int) -> np.ndarray | None:
+    """The open-loop thrust command (lbf per step) a decoded replay's extra carries, or None."""
+    runs = extra.get("thrust_cmd_runs")
+    if runs is None:
+        return None
+    try:
+        values = np.asarray(runs["values"], dtype=np.float64)
+        starts = np.asarray(runs["starts"], dtype=np.int64)
+        length = int(runs["length"])
+        if values.shape != starts.shape or length != n or (starts.size and starts[0] != 0):
+            raise ValueError("runs do not cover the episode")
+        return np.repeat(values, np.diff(np.concatenate((starts, [length]))))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise _corrupt(f"thrust_cmd_runs: {exc}") from None
 
 
 def _corrupt(exc) -> LogError:

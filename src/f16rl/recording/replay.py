@@ -20,7 +20,7 @@ import numpy as np
 from f16rl.errors import LogError, PlantError, ReplayMismatch
 from f16rl.model import states
 from f16rl.recording.reader import LoggedEpisode, RunLog, open_log
-from f16rl.recording.records import ReplayContext
+from f16rl.recording.records import ReplayContext, thrust_cmd_of
 from f16rl.recording.series import build_series, episode_return
 
 PlantFactory = Callable[[ReplayContext], object]
@@ -72,7 +72,7 @@ def _dynamics(ctx: ReplayContext, d: dict | None = None):
         raise LogError(f"logged dynamics {d or dict(ctx.dynamics)} are not f16rl Dynamics: {exc}") from None
 
 
-def _step_plant(plant, ctx: ReplayContext, x0_logged, de_cmd, changes, result_notes):
+def _step_plant(plant, ctx: ReplayContext, x0_logged, de_cmd, changes, result_notes, thrust_cmd=None):
     x = plant.reset(_dynamics(ctx))
     n = de_cmd.shape[0]
     xs = np.empty((n + 1, states.N_STATES))
@@ -86,6 +86,8 @@ def _step_plant(plant, ctx: ReplayContext, x0_logged, de_cmd, changes, result_no
         if k in at:
             plant.set_dynamics(_dynamics(ctx, at[k]))
         thrust = -ctx.velocity_hold_gain * float(x[states.V]) if ctx.velocity_hold else 0.0
+        if thrust_cmd is not None:  # open loop (f16rl compare): the logged command itself
+            thrust = float(thrust_cmd[k]) + thrust if ctx.velocity_hold else float(thrust_cmd[k])
         u = np.array([thrust, de_cmd[k]])
         us[k] = u
         x = plant.step(u)
@@ -145,12 +147,15 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
     de_cmd = bottom[rep.actions[-1]].astype(np.float64)
     mismatches: list[str] = []
     changes = rep.extra.get("dynamics_changes", [])
+    thrust_cmd = thrust_cmd_of(rep.extra, rep.actions.shape[1])
     if ctx.stepper == "kernel-linear":
+        if thrust_cmd is not None:
+            raise LogError(f"episode {n}: an open-loop thrust command is not replayable on the kernel stepper")
         if changes:
             raise LogError(f"episode {n}: mid-episode dynamics changes are not replayable on the kernel stepper")
         xs, us, term = _step_kernel(plant, ctx, rep.x0, de_cmd, mismatches)
     else:
-        xs, us, term = _step_plant(plant, ctx, rep.x0, de_cmd, changes, mismatches)
+        xs, us, term = _step_plant(plant, ctx, rep.x0, de_cmd, changes, mismatches, thrust_cmd)
     checks: dict[str, bool] = {}
     checks["x0"] = _equal(xs[0], rep.x0)
     if not checks["x0"]:
@@ -165,7 +170,7 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
         checks["termination"] = term == ep.info["termination"]
         if not checks["termination"]:
             mismatches.append(f"termination {term}, logged {ep.info.get('termination')}")
-    series = build_series(ctx, xs, us, rep.reference, rep.actions)
+    series = build_series(ctx, xs, us, rep.reference, rep.actions, thrust_cmd)
     ret = None
     if ctx.return_rule != "none" and rep.reference is not None:
         ret = episode_return(series["reward"])

@@ -22,9 +22,10 @@ from __future__ import annotations
 import json
 import re
 
-#: 2.0: columnar replay batches (``f16rl-replay-v2``, records.py); 1.1: messages in zstd
-#: chunks; 1.0: first. This f16rl reads every major in READ_MAJORS.
-FORMAT_VERSION = "2.0"
+#: 2.1: episode kind "compare" and open-loop thrust commands (replay extra
+#: ``thrust_cmd_runs``); 2.0: columnar replay batches (``f16rl-replay-v2``, records.py);
+#: 1.1: messages in zstd chunks; 1.0: first. This f16rl reads every major in READ_MAJORS.
+FORMAT_VERSION = "2.1"
 FORMAT_MAJOR = FORMAT_VERSION.split(".")[0]
 READ_MAJORS = ("1", "2")
 
@@ -60,7 +61,8 @@ METADATA_RECOVERED = "f16rl.recovered"  # written by `f16rl logs recover`
 
 ATTACHMENT_MEDIA_NPZ = "application/x-npz"
 
-EPISODE_KINDS = ("training", "evaluation", "validation")
+#: "compare": an open-loop plant comparison (``f16rl compare``), one episode per plant
+EPISODE_KINDS = ("training", "evaluation", "validation", "compare")
 
 #: gap between episodes on the sim-time axis, so Foxglove shows them apart
 EPISODE_GAP_NS = 1_000_000_000

@@ -6,7 +6,8 @@ state of x_k) and action value (reference handed down, or elevator command for t
 layer), the top layer's action index (the active option), and the reward of the step,
 ``-|r[k+1] - x_{k+1}[tracked top]|`` (the kernels' convention). The input u_k is not a
 column: its elevator command is the bottom layer's action and its thrust the velocity
-hold's ``-gain * V`` (a noisy float64 column that was ~10 % of the compressed log).
+hold's ``-gain * V`` (a noisy float64 column that was ~10 % of the compressed log). An
+open-loop thrust command, when an episode has one, is the column ``T_cmd`` (lbf).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def episode_return(r: np.ndarray) -> float:
 
 
 def build_series(ctx: ReplayContext, x: np.ndarray, u: np.ndarray, reference: np.ndarray | None,
-                 actions: np.ndarray) -> dict[str, np.ndarray]:
+                 actions: np.ndarray, thrust_cmd: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Columns of the episode's series; ``x`` holds x_0..x_n (n+1 rows), ``u`` (n, 2)."""
     n = actions.shape[1]
     cols: dict[str, np.ndarray] = {"t": np.arange(n) * ctx.dt_s}
@@ -64,4 +65,6 @@ def build_series(ctx: ReplayContext, x: np.ndarray, u: np.ndarray, reference: np
         cols[c_act] = np.asarray(ctx.action_values[i])[actions[i]]
     cols["option"] = actions[0].astype(np.float64)
     cols["reward"] = rewards(ctx, reference, x)
+    if thrust_cmd is not None:
+        cols["T_cmd"] = np.asarray(thrust_cmd, dtype=np.float64)[:n]
     return cols
