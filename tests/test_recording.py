@@ -590,3 +590,14 @@ def test_bulk_episodes_write_what_episode_writes(tmp_path):
             assert sum(c.topic == S.TOPIC_REPLAY for _, c, _ in msgs) == 2  # one message per batch
     assert len(got["bulk"][0]) == 5 and got["bulk"] == got["episode"]
     assert got["bulk"][0][1]["return"] is None  # NaN went in, null came out
+
+
+def test_runs_started_in_the_same_second_never_share_a_folder(tmp_path):
+    from f16rl.recording import new_run_dir
+
+    ids = [new_run_dir("same", 0, tmp_path)[0] for _ in range(3)]
+    assert len(set(ids)) == 3 and all((tmp_path / i).is_dir() for i in ids)
+    recs = [Recorder.for_run("same", 0, {}, root=tmp_path) for _ in range(2)]
+    for r in recs:
+        r.close()
+    assert recs[0].path != recs[1].path and all(r.path.exists() for r in recs)

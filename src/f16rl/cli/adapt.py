@@ -57,15 +57,11 @@ def run(args: argparse.Namespace) -> int:
                                    seed=args.seed, alpha_restart=args.alpha_restart,
                                    eps_restart=args.eps_restart)
     scenario.apply(Condition(plant=args.plant))  # e.g. to-jsbsim from jsbsim: refuse before any work
-    from f16rl.recording import make_run_id
+    from f16rl.recording import new_run_dir
 
-    out = Path(args.out)
-    run_id = make_run_id(f"adapt-{scenario.name}-{args.controller}-{args.plant}", args.seed)
-    out_dir = out / run_id
-    k = 1
-    while out_dir.exists():
-        out_dir = out / f"{run_id}-{k}"
-        k += 1
+    # only named here: run_adaptation creates it once everything is validated
+    _, out_dir = new_run_dir(f"adapt-{scenario.name}-{args.controller}-{args.plant}", args.seed, Path(args.out),
+                             create=False)
     print(f"[adapt] run {out_dir.name}: {scenario.name} on {args.controller} from {args.from_run}",
           file=sys.stderr, flush=True)
     s = adapt.run_adaptation(trained, scenario, settings, out_dir, stream=sys.stderr)

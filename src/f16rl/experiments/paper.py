@@ -246,18 +246,6 @@ class Progress:
         print(f"[paper] {line}", file=self.stream, flush=True)
 
 
-def _new_run_dir(out: Path, settings: PaperSettings, seed: int) -> tuple[str, Path]:
-    from f16rl.recording import make_run_id
-
-    run_id = make_run_id(settings.name, seed)
-    run_dir = out / run_id
-    k = 1
-    while run_dir.exists():  # two runs in the same second
-        run_dir = out / f"{run_id}-{k}"
-        k += 1
-    return run_dir.name, run_dir
-
-
 def prepare_run(out: str | os.PathLike, *, seed: int = 0, plant: str = "linear",
                 settings: PaperSettings | None = None, config: LearningConfig | None = None,
                 resume: str | None = None, no_jsbsim: bool = False) -> PaperRun:
@@ -286,8 +274,9 @@ def prepare_run(out: str | os.PathLike, *, seed: int = 0, plant: str = "linear",
                                  tuple(p for p in settings.validation_plants if p != "jsbsim"),
                                  settings.validation_tasks, settings.name)
     config = config or load_config(None)
-    run_id, run_dir = _new_run_dir(out, settings, seed)
-    run_dir.mkdir(parents=True)
+    from f16rl.recording import new_run_dir
+
+    run_id, run_dir = new_run_dir(settings.name, seed, out)
     write_json_atomic(run_dir / RUN_FILE, {"run_id": run_id, "seed": seed, "plant": plant,
                                            "settings": asdict(settings), "config": config.to_dict()})
     return PaperRun(run_id, run_dir, seed, plant, settings, config)

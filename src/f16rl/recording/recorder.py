@@ -59,6 +59,26 @@ def run_log_path(run_id: str, root: str | os.PathLike = "logs") -> Path:
     return Path(root) / run_id / "run.mcap"
 
 
+def new_run_dir(what: str, seed: int, root: str | os.PathLike = "logs", *, create: bool = True) -> tuple[str, Path]:
+    """A fresh ``<root>/<run id>`` folder (run id from :func:`make_run_id`): two runs started
+    in the same second get ``-1``, ``-2``... suffixes, so no run ever overwrites another.
+    With ``create`` the folder is made here (atomically claimed); otherwise only named."""
+    root = Path(root)
+    base = make_run_id(what, seed)
+    run_id, k = base, 0
+    while True:
+        run_dir = root / run_id
+        try:
+            if create:
+                run_dir.mkdir(parents=True)
+            elif run_dir.exists():
+                raise FileExistsError(run_dir)
+            return run_id, run_dir
+        except FileExistsError:
+            k += 1
+            run_id = f"{base}-{k}"
+
+
 def package_versions() -> dict[str, str]:
     out = {}
     for name in _PACKAGES:
@@ -154,8 +174,8 @@ class Recorder:
     def for_run(cls, what: str, seed: int, run_meta: dict | None = None, root: str | os.PathLike = "logs",
                 **kwargs) -> "Recorder":
         """The recorder of a new run: ``<root>/<run id>/run.mcap`` with a run id from :func:`make_run_id`."""
-        run_id = make_run_id(what, seed)
-        return cls(run_log_path(run_id, root), {**(run_meta or {}), "run_id": run_id, "seed": int(seed)}, **kwargs)
+        run_id, run_dir = new_run_dir(what, seed, root)
+        return cls(run_dir / "run.mcap", {**(run_meta or {}), "run_id": run_id, "seed": int(seed)}, **kwargs)
 
     def __init__(self, path: str | os.PathLike, run_meta: dict | None = None, *, chunked: bool = False,
                  compression: CompressionType = CompressionType.ZSTD, chunk_size: int = 4 << 20):
