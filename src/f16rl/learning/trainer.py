@@ -150,10 +150,31 @@ def better_evaluation(completed: bool, score: float, best_completed: bool, best_
     return score > best_score
 
 
-class _Evaluator:
-    """evaluate_policy with the signals and buffers built once per run, and the scores of
-    the last policy kept: an evaluation is deterministic, so an unchanged greedy policy
-    (common near convergence) has the same scores without flying it again."""
+class _CachedEvaluation:
+    """The scores of the last policy kept: an evaluation is deterministic, so an unchanged
+    greedy policy (common near convergence) has the same scores without flying it again.
+    Subclasses fly the four signals in ``_fly``."""
+
+    _last: tuple[np.ndarray, tuple] | None = None
+
+    def scores(self, policy: np.ndarray) -> tuple[float, ...]:
+        return self.evaluate(policy)[0]
+
+    def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        """(scores, termination code per signal)."""
+        policy = np.asarray(policy, dtype=np.int64)
+        if self._last is not None and np.array_equal(self._last[0], policy):
+            return self._last[1]
+        res = self._fly(policy)
+        self._last = (policy.copy(), res)
+        return res
+
+    def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        raise NotImplementedError
+
+
+class _Evaluator(_CachedEvaluation):
+    """evaluate_policy in the compiled kernel, signals and buffers built once per run."""
 
     def __init__(self, problem: Problem) -> None:
         self.p = problem
@@ -162,17 +183,9 @@ class _Evaluator:
         self.lv_pol = problem.lv_pol.copy()
         args = _kernel_args(problem)
         self.args = args[:8] + (self.lv_pol,) + args[9:]
-        self._last: tuple[np.ndarray, tuple[float, ...]] | None = None
 
-    def scores(self, policy: np.ndarray) -> tuple[float, ...]:
-        return self.evaluate(policy)[0]
-
-    def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
-        """(scores, termination code per signal)."""
+    def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
         p = self.p
-        policy = np.asarray(policy, dtype=np.int64)
-        if self._last is not None and np.array_equal(self._last[0], policy):
-            return self._last[1]
         fl_pol = np.zeros(1, dtype=np.int64)
         if p.kind == 3:
             fl_pol = policy
@@ -183,9 +196,7 @@ class _Evaluator:
             steps, term, err = K.eval_episode(*self.args, p.act_vals, fl_pol, ref, buf)
             out.append(signal_score(err, steps, ref.size - 1, p.ref_domain))
             terms.append(int(term))
-        res = (tuple(out), tuple(terms))
-        self._last = (policy.copy(), res)
-        return res
+        return tuple(out), tuple(terms)
 
 
 def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray) -> tuple[float, float, float, float]:
@@ -279,23 +290,15 @@ class _python_runner:
         return self.agent.arrays()[3]
 
 
-class _PlantEvaluator:
+class _PlantEvaluator(_CachedEvaluation):
     """evaluate_policy flown on a plant (JSBSim) by the Python greedy loop."""
 
     def __init__(self, p: Problem, stepper: PlantStepper) -> None:
         self.p, self.stepper = p, stepper
         self.refs = [r.tolist() for r in signals.evaluation_set(p.ref_domain, p.timescale_s).values()]
-        self._last: tuple[np.ndarray, tuple[float, ...]] | None = None
 
-    def scores(self, policy: np.ndarray) -> tuple[float, ...]:
-        return self.evaluate(policy)[0]
-
-    def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
-        """(scores, termination code per signal)."""
+    def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
         p = self.p
-        policy = np.asarray(policy, dtype=np.int64)
-        if self._last is not None and np.array_equal(self._last[0], policy):
-            return self._last[1]
         lv_pol = p.lv_pol.copy()
         fl_pol = [0]
         if p.kind == 3:
@@ -308,9 +311,7 @@ class _PlantEvaluator:
             steps, term, err = eval_episode_py(p, lv, fl_pol, ref, self.stepper)
             out.append(signal_score(err, steps, len(ref) - 1, p.ref_domain))
             terms.append(int(term))
-        res = (tuple(out), tuple(terms))
-        self._last = (policy.copy(), res)
-        return res
+        return tuple(out), tuple(terms)
 
 
 def evaluate_policy_on_plant(problem: Problem, policy: np.ndarray, plant) -> tuple[float, ...]:
