@@ -37,6 +37,27 @@ def _bisect(x: float, edges: list[float]) -> int:
     return lo
 
 
+def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=None, t=0):
+    """Frozen greedy layers ``top`` .. 0 (the kernels' cascade): each observes its error to
+    the command from above and, with options, holds its action until beta_S (bin changed),
+    beta_T (``tmax`` steps) or beta_B (tracked variable within ``bound``); returns the
+    elevator command. ``hold[l]`` = [active, bin, action, age]; ``acts[l][t]`` records it."""
+    for l in range(top, -1, -1):
+        ls = _bisect(cmd - x[_VAR_IN[l]], edges[l])
+        h = hold[l]
+        decide = True
+        if options and h[0] == 1:
+            decide = (ls != h[1] or (tmax[l] > 0 and h[3] >= tmax[l])
+                      or abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l])
+        if decide:
+            h[0], h[1], h[2], h[3] = 1, ls, pol[l][ls], 0
+        h[3] += 1
+        if acts is not None:
+            acts[l][t] = h[2]
+        cmd = vals[l][h[2]]
+    return cmd
+
+
 def _envelope(x: list[float], pp: list[float]) -> int:
     for v in x:
         if not abs(v) < math.inf:
@@ -122,18 +143,7 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
         acts[row][t] = a
         cmd = act[a]
         if kind != 3:
-            for l in range(kind - 1, -1, -1):
-                ls = _bisect(cmd - x[_VAR_IN[l]], edges[l])
-                h = hold[l]
-                decide = True
-                if options and h[0] == 1:
-                    decide = (ls != h[1] or (tmax[l] > 0 and h[3] >= tmax[l])
-                              or abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l])
-                if decide:
-                    h[0], h[1], h[2], h[3] = 1, ls, pol[l][ls], 0
-                h[3] += 1
-                acts[l][t] = h[2]
-                cmd = vals[l][h[2]]
+            cmd = _cascade(cmd, kind - 1, x, edges, vals, pol, bound, tmax, hold, options, acts, t)
         u0 = -vh * x[2]
         if plant is None:
             xn = []
@@ -215,17 +225,7 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
                                  + _bisect(x[5], fl_edges[2])]]
         else:
             cmd = ref[t]
-            for l in range(kind, -1, -1):
-                ls = _bisect(cmd - x[_VAR_IN[l]], edges[l])
-                h = hold[l]
-                decide = True
-                if options and h[0] == 1:
-                    decide = (ls != h[1] or (tmax[l] > 0 and h[3] >= tmax[l])
-                              or abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l])
-                if decide:
-                    h[0], h[1], h[2], h[3] = 1, ls, lv_pol[l][ls], 0
-                h[3] += 1
-                cmd = vals[l][h[2]]
+            cmd = _cascade(cmd, kind, x, edges, vals, lv_pol, bound, tmax, hold, options)
         x, term = plant(-vh * x[2], cmd)
         steps = t + 1
         if term != 0:
