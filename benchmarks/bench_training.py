@@ -26,36 +26,25 @@ import numpy as np
 
 from f16rl.learning import kernels as K
 from f16rl.learning.config import default_config
-from f16rl.learning.problem import AgentArrays, build_problem, run_key
-from f16rl.learning.reference_episode import make_agent, run_episode
+from f16rl.learning.learner import Learner
+from f16rl.learning.plain_loop import make_agent, run_episode
+from f16rl.learning.problem import build_problem
 from f16rl.learning.trainer import evaluate_policy, greedy_policy
+from f16rl.model.trimfile import load_trim
+
+#: an evaluation interval and cap the timed batches never reach
+NEVER = 1 << 62
 
 
-def _model():
-    try:
-        from f16rl.model.trimfile import load_trim
-
-        return load_trim().linear_model, "trim file"
-    except Exception:  # noqa: BLE001 - the benchmark still runs before the trim lands
-        import sys
-        from pathlib import Path
-
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-        from test_trainer import hand_model
-
-        return hand_model(), "hand-built stand-in"
-
-
-def _kernel_run(p, n_episodes, ag, ep0):
-    """n_episodes in one train_batch call (the trainer's loop between evaluations)."""
-    tables, traces = ag.kernel_args()
-    amps = np.zeros(p.n_segments)
-    acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
+def _kernel_run(learner: Learner, n_episodes: int, logged: bool = False) -> float:
+    """Samples/s of n_episodes in one kernel call (the trainer's loop between evaluations);
+    ``logged``: in calls of the logger's batch size, every episode kept."""
     t0 = time.process_time()
-    _, ns, *_ = K.train_batch(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges, p.lv_vals,
-                              p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges, p.fl_nbins, p.act_vals,
-                              *tables, p.hyper, p.tab, *traces, run_key(0), ep0, n_episodes, p.ref_domain,
-                              p.hold_steps, p.n_steps, 0, 0, 1 << 62, 1 << 62, amps, acts)
+    ns = done = 0
+    while done < n_episodes:
+        res, _ = learner.run_batch(0, 0, NEVER, NEVER, logged=logged, max_episodes=n_episodes - done)
+        ns += res.samples
+        done += res.episodes
     return ns / (time.process_time() - t0)
 
 
@@ -64,24 +53,26 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-jsbsim", action="store_true", help="skip the JSBSim row")
     args = ap.parse_args()
-    model, src = _model()
+    model, src = load_trim().linear_model, "trim file"
     cfg = default_config()
     lower = {"q_delta_e": np.arange(25)[::-1].copy(), "gamma_q": np.arange(25)}
     cases = [("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("h_gamma", "hrl"), ("flat", "frl25"),
              ("flat", "frl97711"), ("q_delta_e", "hrl_options"), ("h_gamma", "hrl_options")]
     print(f"model: {src}; {args.repeats} interleaved repeats, medians")
-    print(f"{'task':10s} {'strategy':12s} {'kernel samples/s':>17s} {'python samples/s':>17s} {'ratio':>7s}"
-          f" {'with eval':>12s}")
+    print(f"{'task':10s} {'strategy':12s} {'kernel samples/s':>17s} {'logged':>12s} {'python samples/s':>17s}"
+          f" {'ratio':>7s} {'with eval':>12s}")
     for task, strat in cases:
         p = build_problem(cfg, task, strat, model, {k: v for k, v in lower.items()
                                                     if task != "flat" and k != task})
         n_ep = max(1, 400_000 // p.n_steps)
-        ag = AgentArrays.new(p)
-        _kernel_run(p, 1, ag, 0)  # compile / load cache, and warm the tables
+        learner = Learner(p, 0)
+        _kernel_run(learner, 1)  # compile / load cache, and warm the tables
+        _kernel_run(learner, 1, logged=True)
         agent = make_agent(p)
-        kern, py = [], []
+        kern, logged, py = [], [], []
         for rep in range(args.repeats):
-            kern.append(_kernel_run(p, n_ep, ag, 1 + rep * n_ep))
+            kern.append(_kernel_run(learner, n_ep))
+            logged.append(_kernel_run(learner, n_ep, logged=True))
             t0 = time.process_time()
             _, _, ns, _ = run_episode(p, agent, p.episode_inputs(1, rep))
             py.append(ns / (time.process_time() - t0))
@@ -89,19 +80,19 @@ def main() -> None:
         t_eval = []
         for _ in range(3):
             t0 = time.process_time()
-            evaluate_policy(p, greedy_policy(ag.Q))
+            evaluate_policy(p, greedy_policy(learner.q))
             t_eval.append(time.process_time() - t0)
         k_med, p_med = statistics.median(kern), statistics.median(py)
         with_eval = 12000 / (12000 / k_med + statistics.median(t_eval))
-        print(f"{task:10s} {strat:12s} {k_med:17,.0f} {p_med:17,.0f} {k_med / p_med:6.0f}x {with_eval:12,.0f}")
+        print(f"{task:10s} {strat:12s} {k_med:17,.0f} {statistics.median(logged):12,.0f} {p_med:17,.0f}"
+              f" {k_med / p_med:6.0f}x {with_eval:12,.0f}")
     if not args.no_jsbsim:
         bench_jsbsim(cfg, args.repeats)
 
 
 def bench_jsbsim(cfg, repeats: int) -> None:
     """One layer (q_delta_e, Q(lambda)) trained on JSBSim: the Python agent around run()."""
-    from f16rl.learning.reference_episode import PlantStepper
-    from f16rl.model.trimfile import load_trim
+    from f16rl.learning.plain_loop import PlantStepper
     from f16rl.plants import make_plant
 
     trim = load_trim()
@@ -116,7 +107,7 @@ def bench_jsbsim(cfg, repeats: int) -> None:
         x = stepper.reset()
         t0 = time.process_time()
         for _ in range(2000):  # the plant alone under the same velocity-hold law, elevator fixed
-            x, _ = stepper(-p.pp[K.PP_VH_GAIN] * x[2], 0.0)
+            x, _ = stepper(-p.plant.par[K.PP_VH_GAIN] * x[2], 0.0)
         plant_rates.append(2000 / (time.process_time() - t0))
     print(f"{'q_delta_e':10s} {'hrl/jsbsim':12s} {statistics.median(rates):17,.0f}"
           f"   (JSBSim plant alone {statistics.median(plant_rates):,.0f} steps/s)")

@@ -13,6 +13,11 @@ from f16rl.cli import main
 from f16rl.errors import ConfigError
 from f16rl.experiments import adapt, paper
 from f16rl.experiments.adapt_scenarios import Condition, get_scenario, load_scenarios
+from f16rl.experiments.adapt_summary import CurvePoint, recovered_fraction, recovery_target, samples_to_reach
+from f16rl.experiments.aircraft import Aircraft
+from f16rl.experiments.controllers import load_controller
+from f16rl.experiments.online import OnlineLearner, make_layers
+from f16rl.learning.learner import evaluator
 from f16rl.model import states
 from f16rl.plants.base import Dynamics
 from f16rl.plants.linear import scale_elevator_effectiveness
@@ -29,7 +34,7 @@ def tiny_run(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def trained(tiny_run):
-    return adapt.load_controller(tiny_run, "hrl")
+    return load_controller(tiny_run, "hrl")
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -79,44 +84,45 @@ def test_elevator_change_builds_the_scaled_linear_model():
     from f16rl.learning.config import default_config
     from f16rl.model.trimfile import load_trim
 
-    env = adapt.Env(Condition(dynamics=Dynamics(elevator_effectiveness=0.5)), default_config(), "hrl")
+    aircraft = Aircraft(Condition(dynamics=Dynamics(elevator_effectiveness=0.5)), default_config(), "hrl")
     want = scale_elevator_effectiveness(load_trim().linear_model, 0.5)
-    np.testing.assert_array_equal(env.model.A, want.A)
-    np.testing.assert_array_equal(env.model.B, want.B)
-    p = env.problem("q_delta_e", {})
-    np.testing.assert_array_equal(p.phi, want.rk4(states.DT_S)[0])
+    np.testing.assert_array_equal(aircraft.model.A, want.A)
+    np.testing.assert_array_equal(aircraft.model.B, want.B)
+    p = aircraft.problem("q_delta_e", {})
+    np.testing.assert_array_equal(p.plant.phi, want.rk4(states.DT_S)[0])
 
 
 # -- learning -----------------------------------------------------------------------
 
 def test_continuation_starts_from_the_trained_policy_and_never_gets_worse(trained):
-    layers = adapt.make_layers(trained, ("q_delta_e",), seed=1, stream="t")
+    layers = make_layers(trained, ("q_delta_e",), seed=1, stream="t")
     for task in trained.tasks:
         np.testing.assert_array_equal(layers[task].policy, trained.policy[task])
-    env = adapt.Env(Condition(dynamics=Dynamics(elevator_effectiveness=0.5)), trained.config, "hrl")
-    learner = adapt.OnlineLearner(trained.config, "hrl", layers, round_samples=24_000)
-    p = env.problem("q_delta_e", {})
-    before = np.mean(env.layer_scores(p, layers["q_delta_e"].policy))
-    learner.run(env, 24_000)
+    aircraft = Aircraft(Condition(dynamics=Dynamics(elevator_effectiveness=0.5)), trained.config, "hrl")
+    learner = OnlineLearner(trained.config, "hrl", layers, round_samples=24_000)
+    p = aircraft.problem("q_delta_e", {})
+    before = np.mean(evaluator(p).scores(layers["q_delta_e"].policy))
+    learner.run(aircraft, 24_000)
     assert learner.samples >= 24_000
-    assert not np.array_equal(layers["q_delta_e"].Q(), trained.q["q_delta_e"])  # it learned
-    assert np.mean(env.layer_scores(p, layers["q_delta_e"].policy)) >= before
+    assert not np.array_equal(layers["q_delta_e"].learner.q, trained.q["q_delta_e"])  # it learned
+    assert np.mean(evaluator(p).scores(layers["q_delta_e"].policy)) >= before
     # frozen layers stayed as trained
     np.testing.assert_array_equal(layers["h_gamma"].policy, trained.policy["h_gamma"])
     evals = [e for e in learner.evaluations if e[1] == "q_delta_e"]
     assert len(evals) == 2  # every 12000 samples, as in training
 
     # same seed, same stream: the same tables
-    again = adapt.make_layers(trained, ("q_delta_e",), seed=1, stream="t")
-    adapt.OnlineLearner(trained.config, "hrl", again, round_samples=24_000).run(env, 24_000)
-    np.testing.assert_array_equal(again["q_delta_e"].Q(), layers["q_delta_e"].Q())
+    again = make_layers(trained, ("q_delta_e",), seed=1, stream="t")
+    OnlineLearner(trained.config, "hrl", again, round_samples=24_000).run(aircraft, 24_000)
+    np.testing.assert_array_equal(again["q_delta_e"].learner.q, layers["q_delta_e"].learner.q)
 
 
 def test_change_at_step_hits_mid_flight():
     from f16rl.plants import make_plant
+    from f16rl.plants.change import ChangeAtStep
 
     plant = make_plant("linear")
-    proxy = adapt.ChangeAtStep(plant, Dynamics(elevator_effectiveness=0.5), at_step=50)
+    proxy = ChangeAtStep(plant, Dynamics(elevator_effectiveness=0.5), at_step=50)
     u = np.array([0.0, -0.5])
     proxy.reset()
     xs = [proxy.step(u) for _ in range(100)]
@@ -130,14 +136,14 @@ def test_change_at_step_hits_mid_flight():
 
 
 def test_recovery_metrics():
-    pts = [adapt.CurvePoint(0, -40.0, (), ""), adapt.CurvePoint(10, -33.0, (), "q"),
-           adapt.CurvePoint(20, -31.0, (), "g")]
-    target = adapt.recovery_target(-30.0)
+    pts = [CurvePoint(0, -40.0, (), ""), CurvePoint(10, -33.0, (), "q"),
+           CurvePoint(20, -31.0, (), "g")]
+    target = recovery_target(-30.0)
     assert target == pytest.approx(-31.5)
-    assert adapt.samples_to_reach(pts, target) == 20
-    assert adapt.samples_to_reach(pts, -20.0) is None
-    assert adapt.recovered_fraction(-31.0, -30.0, -40.0) == pytest.approx(0.9)
-    assert adapt.recovered_fraction(-25.0, -30.0, -20.0) == 1.0  # nothing lost
+    assert samples_to_reach(pts, target) == 20
+    assert samples_to_reach(pts, -20.0) is None
+    assert recovered_fraction(-31.0, -30.0, -40.0) == pytest.approx(0.9)
+    assert recovered_fraction(-25.0, -30.0, -20.0) == 1.0  # nothing lost
 
 
 # -- the study ----------------------------------------------------------------------
@@ -187,8 +193,8 @@ def test_change_after_samples_learns_on_the_nominal_plant_first(trained, tmp_pat
     st = adapt.AdaptSettings(max_samples=24_000, fresh_max_samples=0, round_samples=24_000,
                              layers=("q_delta_e",))
     s = adapt.run_adaptation(trained, sc, st, tmp_path / "run")
-    assert s["change_at_samples"] == 24_000
-    assert s["samples_online"] == 24_000 and not s["fresh_curve"]
+    assert s.change_at_samples == 24_000
+    assert s.samples_online == 24_000 and not s.fresh_curve
 
 
 # -- CLI errors ---------------------------------------------------------------------

@@ -7,7 +7,7 @@ import numpy as np
 from f16rl.learning.problem import greedy_policy
 import pytest
 
-from f16rl.learning.reference import QLambdaAgent, SMDPAgent, crash_value, schedule, schedule_tables
+from f16rl.learning.plain_agents import QLambdaAgent, SMDPAgent, crash_value, schedule, schedule_tables
 
 HYPER = dict(alpha0=1.0, alpha_min=0.05, lambda_alpha=0.01, eps0=0.5, eps_min=0.0, lambda_epsilon=0.02,
              discount=0.95)

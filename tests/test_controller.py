@@ -66,7 +66,7 @@ def test_layers_must_be_a_tail_of_the_hierarchy():
         HierarchicalController([layers[0], layers[2]])
     with pytest.raises(ConfigError, match="entries"):
         LayerPolicy("q_delta_e", QD, E.values, np.zeros(3, dtype=int))
-    with pytest.raises(ConfigError, match="layer must be"):
+    with pytest.raises(ConfigError, match="unknown layer"):
         LayerPolicy("h_q", QD, E.values, np.zeros(25, dtype=int))
     HierarchicalController(layers[1:])  # gamma -> q -> delta_e is a valid controller
 
@@ -222,9 +222,11 @@ def test_python_controller_matches_kernel_greedy_evaluation(top, with_options):
     out_actions = np.zeros((3, n), dtype=np.int64)
     kind = level_of[top]
     empty_e = np.zeros((3, K.MAX_BINS))
-    steps, term, err_sum = K.eval_episode(
-        kind, with_options, *plant.model.rk4(), pp, *lv, empty_e, np.zeros(3, dtype=np.int64),
-        np.ones(3, dtype=np.int64), np.zeros(1), np.zeros(1, dtype=np.int64), ref, out_actions)
+    phi, gam = plant.model.rk4()
+    spec = K.LearnerSpec(kind, with_options, np.zeros(1), np.zeros(K.N_HYPER), np.zeros((3, 1)), 1.0, 1, n)
+    flat = K.FlatArrays(empty_e, np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64))
+    steps, term, err_sum = K.eval_episode(K.PlantArrays(phi, gam, pp), K.LevelArrays(*lv), flat, spec,
+                                          np.zeros(1, dtype=np.int64), ref, out_actions)
     f = fly(HierarchicalController(layers), plant, ref[:n])
     assert (steps, term) == (f.n_steps, int(f.termination)) == (n, 0)
     for col, layer in enumerate(layers):

@@ -48,7 +48,7 @@ def test_envelope_matches_linear_plant_termination():
 
 @pytest.mark.parametrize("v", [0.0, 10.0, 5e5, 9.99e5, 1e6, 1e9])
 def test_schedule_matches_reference(v):
-    from f16rl.learning.reference import schedule
+    from f16rl.learning.plain_agents import schedule
 
     assert K.schedule(1.0, 0.0, v, 0.001) == schedule(1.0, 0.0, v, 0.001)
 
@@ -70,7 +70,7 @@ def test_in_kernel_random_stream_matches_numpy_mirror():
 
 @pytest.mark.parametrize("discount", [0.99, 0.95, 1.0, 0.0])
 def test_crash_value_matches_reference_bit_for_bit(discount):
-    from f16rl.learning.reference import crash_value
+    from f16rl.learning.plain_agents import crash_value
 
     for remaining in (-1, 0, 1, 2, 17, 1999, 6000, 17770):
         assert K.crash_value(250.0, discount, remaining) == crash_value(250.0, discount, remaining)

@@ -12,8 +12,9 @@ import pytest
 from f16rl.errors import ConfigError
 from f16rl.learning import kernels as K
 from f16rl.learning.config import default_config
-from f16rl.learning.problem import AgentArrays, build_problem, greedy_policy, run_key
-from f16rl.learning.reference_episode import make_agent, run_episode
+from f16rl.learning.learner import Learner
+from f16rl.learning.problem import build_problem, greedy_policy
+from f16rl.learning.plain_loop import make_agent, run_episode
 from f16rl.learning.trainer import train
 from f16rl.model.linear import LinearModel
 
@@ -50,17 +51,15 @@ def _lower(task, seed=3):
     return {"q_delta_e": {}, "gamma_q": {"q_delta_e": pols["q_delta_e"]}, "h_gamma": pols, "flat": {}}[task]
 
 
-def run_kernel_episode(p, ag, seed, ep):
-    """One kernel episode on AgentArrays ``ag``: (steps, term, samples, amps, actions)."""
-    tables, traces = ag.kernel_args()
-    amps = np.zeros(p.n_segments)
-    acts = np.zeros((p.n_levels, p.n_steps), dtype=np.uint8)
-    n, term, ns, *_ = K.train_episode(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges,
-                                      p.lv_vals, p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges,
-                                      p.fl_nbins, p.act_vals, *tables, p.hyper, p.tab, *traces,
-                                      np.uint64(K.episode_key(run_key(seed), ep)), p.ref_domain, p.hold_steps, p.n_steps,
-                                      amps, acts)
-    return n, term, ns, amps, acts
+#: an evaluation interval and cap no short test reaches
+NEVER = 1 << 40
+
+
+def run_kernel_episode(learner: Learner):
+    """The learner's next episode, alone in one kernel call: (steps, term, samples, amps, actions)."""
+    res, batch = learner.run_batch(0, 0, NEVER, NEVER, logged=True, max_episodes=1)
+    assert res.episodes == 1 and len(batch) == 1
+    return res.last_steps, res.last_termination, res.last_samples, batch.ref_amps[0], batch.actions[0]
 
 
 @pytest.mark.parametrize("task,strategy", ALL)
@@ -68,17 +67,18 @@ def test_kernel_matches_python_reference_bit_for_bit(task, strategy):
     cfg = default_config()
     p = build_problem(cfg, task, strategy, hand_model(), _lower(task))
     agent = make_agent(p)
-    ag = AgentArrays.new(p)
+    learner = Learner(p, 11)
     n_ep = 2 if task == "h_gamma" else 3
     for ep in range(n_ep):
         inp = p.episode_inputs(11, ep)
-        n, term, ns, amps, acts = run_kernel_episode(p, ag, 11, ep)
+        n, term, ns, amps, acts = run_kernel_episode(learner)
         np.testing.assert_array_equal(amps, inp.ref_amps)  # in-kernel stream == numpy mirror
         rn, rterm, rns, racts = run_episode(p, agent, inp)
         assert (n, term, ns) == (rn, rterm, rns)
         np.testing.assert_array_equal(acts[:, :n], np.array(racts, dtype=np.uint8)[:, :n])
     rQ, rV, rVs, rN = agent.arrays()
     rA, rE = agent.schedule_arrays()
+    ag = learner.tables()
     assert np.count_nonzero(ag.Q) > 5  # the run did learn something
     assert np.array_equal(ag.Q, rQ) and np.array_equal(ag.V, rV) and np.array_equal(ag.Vs, rVs)
     assert np.array_equal(ag.N, rN) and np.array_equal(ag.A, rA) and np.array_equal(ag.E, rE)
@@ -232,9 +232,10 @@ class _KernelArithmeticStepper:
     plant branch (the JSBSim path) on it must reproduce the kernels bit for bit."""
 
     def __init__(self, p):
-        from f16rl.learning.reference_episode import _envelope
+        from f16rl.learning.plain_loop import _envelope
 
-        self.phi, self.gam, self.pp, self._env = p.phi.tolist(), p.gam.tolist(), p.pp.tolist(), _envelope
+        self.phi, self.gam, self.pp = p.plant.phi.tolist(), p.plant.gam.tolist(), p.plant.par.tolist()
+        self._env = _envelope
         self.x = [0.0] * 9
 
     def reset(self):
@@ -260,17 +261,18 @@ def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strate
     for penalty in ("remaining", "none"):
         p = build_problem(_with_penalty(penalty), task, strategy, hand_model(), _lower(task), limits=_tight())
         assert p.hyper[K.HY_TERM_PENALTY] == (1.0 if penalty == "remaining" else 0.0)
-        ag, agent, agent_pl = AgentArrays.new(p), make_agent(p), make_agent(p)
+        learner, agent, agent_pl = Learner(p, 11), make_agent(p), make_agent(p)
         stepper = _KernelArithmeticStepper(p)
         terms = []
         for ep in range(3):
             inp = p.episode_inputs(11, ep)
-            n, term, ns, _, acts = run_kernel_episode(p, ag, 11, ep)
+            n, term, ns, _, acts = run_kernel_episode(learner)
             for out in (run_episode(p, agent, inp), run_episode(p, agent_pl, inp, plant=stepper)):
                 assert out[:3] == (n, term, ns)
                 np.testing.assert_array_equal(acts[:, :n], np.array(out[3], dtype=np.uint8)[:, :n])
             terms.append(term)
         assert any(terms), "the tight envelope must end some episodes"
+        ag = learner.tables()
         for ref in (agent, agent_pl):
             rQ, rV, rVs, rN = ref.arrays()
             rA, rE = ref.schedule_arrays()
@@ -305,12 +307,13 @@ def test_best_policy_rule_prefers_completing_policies():
 
 
 def test_trainer_selects_the_best_completing_evaluation(monkeypatch):
+    from f16rl.learning import learner as L
     from f16rl.learning import trainer as T
 
     # scripted evaluations: a crashing policy scores best, the completing ones below it
     script = iter([((-50.0,) * 4, (1, 0, 0, 0)), ((-150.0,) * 4, (0, 0, 0, 0)),
                    ((-40.0,) * 4, (0, 2, 0, 0)), ((-160.0,) * 4, (0, 0, 0, 0))])
-    monkeypatch.setattr(T._Evaluator, "evaluate", lambda self, pol: next(script))
+    monkeypatch.setattr(L.KernelEvaluator, "evaluate", lambda self, pol: next(script))
     r = T.train("q_delta_e", "hrl", seed=2, model=hand_model(), max_samples=48000)
     assert [p.completed for p in r.curve] == [False, True, False, True]
     assert r.best_completed and r.best_score == -150.0 and r.samples_to_best == 24000

@@ -38,6 +38,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from f16rl.errors import ConfigError
     from f16rl.experiments import adapt
+    from f16rl.experiments.controllers import load_controller, parse_layers
     from f16rl.experiments.adapt_scenarios import Condition, get_scenario, load_scenarios
 
     if args.list:
@@ -50,9 +51,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("give --from RUN and --scenario NAME (or --list)")
     scenario = get_scenario(args.scenario, args.scenarios)
     cap = args.max_samples if args.max_samples is not None else (1_000_000 if args.plant == "linear" else 200_000)
-    trained = adapt.load_controller(args.from_run, args.controller)
+    trained = load_controller(args.from_run, args.controller)
     settings = adapt.AdaptSettings(strategy=args.controller, plant=args.plant,
-                                   layers=adapt.parse_layers(args.layers, args.controller), max_samples=cap,
+                                   layers=parse_layers(args.layers, args.controller), max_samples=cap,
                                    fresh_max_samples=args.fresh_max_samples, round_samples=args.round_samples,
                                    seed=args.seed, alpha_restart=args.alpha_restart,
                                    eps_restart=args.eps_restart)
@@ -65,8 +66,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"[adapt] run {out_dir.name}: {scenario.name} on {args.controller} from {args.from_run}",
           file=sys.stderr, flush=True)
     s = adapt.run_adaptation(trained, scenario, settings, out_dir, stream=sys.stderr)
-    print(f"[adapt] before {s['score_before']:.2f}, right after {s['score_right_after']:.2f}, final "
-          f"{s['score_final']:.2f}; back within 5 %: {'not within the cap' if s['samples_to_recover'] is None else s['samples_to_recover']}; "
-          f"fresh: {'not within its cap' if s['fresh_samples_to_target'] is None else s['fresh_samples_to_target']}", file=sys.stderr)
+    back = "not within the cap" if s.samples_to_recover is None else s.samples_to_recover
+    fresh = "not within its cap" if s.fresh_samples_to_target is None else s.fresh_samples_to_target
+    print(f"[adapt] before {s.score_before:.2f}, right after {s.score_right_after:.2f}, final "
+          f"{s.score_final:.2f}; back within 5 %: {back}; fresh: {fresh}", file=sys.stderr)
     print(out_dir / "report.md")
     return 0

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from f16rl.model import states
+from f16rl.experiments.adapt_summary import AdaptSummary
 from f16rl.fileio import pyplot, save_figure, write_text_atomic
+from f16rl.model import states
 
 SUMMARY_FILE = "summary.json"
 REPORT_FILE = "report.md"
@@ -16,20 +17,19 @@ REPORT_FILE = "report.md"
 
 # -- MCAP ------------------------------------------------------------------------------
 
-def turn_log(recorder, config, strategy: str, layer, env, lower: dict, stage: str):
-    """A TrainingLog for one layer turn (every episode batched per evaluation). On JSBSim
-    the context names the plant stepper and the dynamics instead of the kernel matrices."""
+def turn_log(recorder, config, strategy: str, layer, aircraft, lower: dict, stage: str):
+    """A TrainingLog for one layer turn of an online learner. On JSBSim the context names
+    the plant stepper and the dynamics instead of the kernel matrices."""
     if recorder is None:
         return None
     from f16rl.recording.adapters import TrainingLog
 
     log = TrainingLog(recorder, task=layer.task, strategy=strategy, config=config, seed=layer.seed,
-                      model=env.model, lower_policies=lower, stage=stage, batch_until_evaluation=True,
-                      plant=env.cond.plant)
-    d = env.cond.dynamics
+                      model=aircraft.model, lower_policies=lower, stage=stage, plant=aircraft.cond.plant)
+    d = aircraft.cond.dynamics
     dyn = (("elevator_effectiveness", d.elevator_effectiveness), ("cg_shift_in", d.cg_shift_in),
            ("mass_change_lb", d.mass_change_lb))
-    if env.stepper is not None:
+    if aircraft.learning_plant is not None:
         log.context = replace(log.context, plant="jsbsim", stepper="plant", phi=(), gam=(), dynamics=dyn,
                               plant_options=())
     else:
@@ -43,50 +43,6 @@ def log_validation(recorder, validation, stage: str, strategy: str, controller, 
     _log(recorder, validation, stage, strategy, controller, seed, model)
 
 
-# -- summary ---------------------------------------------------------------------------
-
-def _curve(points) -> list[dict]:
-    return [asdict(p) | {"task_scores": list(p.task_scores), "terminations": list(p.terminations)} for p in points]
-
-
-def summarise(scenario, settings, trained, before_cond, after_cond, v_before, v_after0, curve, fresh_curve,
-              learner, change_samples: int, wall_time_s: float) -> dict:
-    from f16rl.experiments.adapt import recovered_fraction, recovery_target, samples_to_reach
-
-    before, after = float(v_before.mean_score), float(v_after0.mean_score)
-    target = recovery_target(before)
-    final = curve[-1].score
-    best = max(p.score for p in curve)
-    rec_samples = samples_to_reach(curve, target)
-    fresh_samples = samples_to_reach(fresh_curve, target) if fresh_curve else None
-    # the first curve point at which 90 % of the lost score is back
-    frac90 = next((p.samples for p in curve if recovered_fraction(p.score, before, after) >= 0.9), None)
-    return {
-        "scenario": scenario.as_dict(),
-        "controller": trained.strategy, "from_run": str(trained.run_dir), "stages": trained.stages,
-        "settings": asdict(settings),
-        "before": before_cond.as_dict(), "after": after_cond.as_dict(),
-        "before_text": before_cond.describe(), "after_text": after_cond.describe(),
-        "change_at_samples": int(change_samples),
-        "score_before": before, "score_before_tasks": [float(r.score) for r in v_before.results],
-        "score_right_after": after, "score_right_after_tasks": [float(r.score) for r in v_after0.results],
-        "score_final": final, "score_best": best,
-        "recovery_target": target,
-        "recovered_fraction_final": recovered_fraction(final, before, after),
-        "samples_to_recover": rec_samples,
-        "samples_to_90pct_recovered": frac90,
-        "samples_online": int(learner.samples - change_samples),
-        "cap": settings.max_samples,
-        "fresh_cap": settings.fresh_cap,
-        "fresh_samples_to_target": fresh_samples,
-        "fresh_best_score": max((p.score for p in fresh_curve), default=None),
-        "faster_than_fresh": (rec_samples is not None and (fresh_samples is None or rec_samples < fresh_samples))
-        if fresh_curve else None,
-        "curve": _curve(curve), "fresh_curve": _curve(fresh_curve),
-        "wall_time_s": wall_time_s,
-    }
-
-
 # -- figures ---------------------------------------------------------------------------
 
 def _save(fig, path: Path) -> str:
@@ -94,23 +50,23 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
-def figures(out_dir: Path, s: dict, curve, fresh_curve, v_before, v_after0, v_final, mid, trace_task: int) -> list[str]:
+def figures(out_dir: Path, s: AdaptSummary, curve, fresh_curve, v_before, v_after0, v_final, mid, trace_task: int) -> list[str]:
     plt = pyplot()
     out = []
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.step([p.samples for p in curve], [p.score for p in curve], where="post", marker="o", ms=3,
-            label=f"{s['controller']} adapting (from trained Q)")
+            label=f"{s.controller} adapting (from trained Q)")
     if fresh_curve:
         ax.step([p.samples for p in fresh_curve], [p.score for p in fresh_curve], where="post", marker="s", ms=3,
                 label="fresh agent (empty Q)")
-    ax.axhline(s["score_before"], color="k", ls="--", lw=1, label=f"before the change ({s['score_before']:.1f})")
-    ax.axhline(s["recovery_target"], color="tab:green", ls=":", lw=1, label="within 5 % of before")
+    ax.axhline(s.score_before, color="k", ls="--", lw=1, label=f"before the change ({s.score_before:.1f})")
+    ax.axhline(s.recovery_target, color="tab:green", ls=":", lw=1, label="within 5 % of before")
     # the fresh agent usually starts far below the adapting one: keep both in view
-    lo = min([p.score for p in curve] + [p.score for p in fresh_curve or ()] + [s["score_before"]])
+    lo = min([p.score for p in curve] + [p.score for p in fresh_curve or ()] + [s.score_before])
     ax.set_ylim(lo - 0.05 * abs(lo) - 2.0, 2.0)
     ax.set_xlabel("online samples after the change")
     ax.set_ylabel("validation score (mean of 6 tasks, Eq. 10 %)")
-    ax.set_title(f"Recovery: {s['scenario']['name']} ({s['after_text']})", fontsize=9)
+    ax.set_title(f"Recovery: {s.scenario['name']} ({s.after_text})", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -118,7 +74,7 @@ def figures(out_dir: Path, s: dict, curve, fresh_curve, v_before, v_after0, v_fi
 
     flights = [("before the change", v_before), ("right after", v_after0), ("after online learning", v_final)]
     if mid is not None:
-        flights.append((f"change hits at t = {s['scenario']['at_time_s']:g} s", mid))
+        flights.append((f"change hits at t = {s.scenario['at_time_s']:g} s", mid))
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for label, v in flights:
         r = next((r for r in v.results if r.task.id == trace_task), None)
@@ -138,7 +94,7 @@ def figures(out_dir: Path, s: dict, curve, fresh_curve, v_before, v_after0, v_fi
     for a in axes:
         a.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"Validation test {trace_task}: {s['controller']}, {s['scenario']['name']}", fontsize=10)
+    fig.suptitle(f"Validation test {trace_task}: {s.controller}, {s.scenario['name']}", fontsize=10)
     fig.tight_layout()
     out.append(_save(fig, out_dir / f"fig_traces_test{trace_task}.png"))
     return out
@@ -150,57 +106,55 @@ def _samples(n) -> str:
     return "not recovered within the cap" if n is None else f"{n:,}"
 
 
-def report_text(s: dict) -> str:
-    sc = s["scenario"]
-    st = s["settings"]
+def report_text(s: AdaptSummary) -> str:
+    sc = s.scenario
+    st = s.settings
     lines = [
-        f"# Adaptation: {sc['name']} — {s['controller']}",
+        f"# Adaptation: {sc['name']} — {s.controller}",
         "",
         f"{sc['description']}",
         "",
-        f"- trained controller: `{s['from_run']}` ({', '.join(f'{k}: {v}' for k, v in s['stages'].items())})",
-        f"- before: {s['before_text']}; after: {s['after_text']}",
+        f"- trained controller: `{s.from_run}` ({', '.join(f'{k}: {v}' for k, v in s.stages.items())})",
+        f"- before: {s.before_text}; after: {s.after_text}",
         "- changes: " + "; ".join(f"{c['change']} " + ", ".join(f"{k}={v}" for k, v in c.items() if k != "change")
                                     for c in sc["changes"]),
-        f"- change at {s['change_at_samples']:,} online samples; learning layers: "
+        f"- change at {s.change_at_samples:,} online samples; learning layers: "
         f"{', '.join(st['layers']) or 'all'}; {st['round_samples']:,} samples per layer turn; seed {st['seed']}",
-        f"- caps: {s['cap']:,} samples adapting, {s['fresh_cap']:,} fresh",
+        f"- caps: {s.cap:,} samples adapting, {s.fresh_cap:,} fresh",
         "",
         "## Result",
         "",
         "| | score (Eq. 10 %, mean of 6 tasks) |",
         "|---|---:|",
-        f"| before the change | {s['score_before']:.2f} |",
-        f"| right after the change | {s['score_right_after']:.2f} |",
-        f"| after {s['samples_online']:,} online samples | {s['score_final']:.2f} |",
-        f"| best on the recovery curve | {s['score_best']:.2f} |",
+        f"| before the change | {s.score_before:.2f} |",
+        f"| right after the change | {s.score_right_after:.2f} |",
+        f"| after {s.samples_online:,} online samples | {s.score_final:.2f} |",
+        f"| best on the recovery curve | {s.score_best:.2f} |",
         "",
-        f"- recovery target (within 5 % of before): {s['recovery_target']:.2f}",
-        f"- samples to get back within 5 %: **{_samples(s['samples_to_recover'])}**",
-        f"- share of the lost score regained at the end: {100 * s['recovered_fraction_final']:.0f} %"
-        f" (90 % regained after: {_samples(s['samples_to_90pct_recovered'])})",
+        f"- recovery target (within 5 % of before): {s.recovery_target:.2f}",
+        f"- samples to get back within 5 %: **{_samples(s.samples_to_recover)}**",
+        f"- share of the lost score regained at the end: {100 * s.recovered_fraction_final:.0f} %"
+        f" (90 % regained after: {_samples(s.samples_to_90pct_recovered)})",
     ]
-    if s["fresh_curve"]:
-        fs = s["fresh_samples_to_target"]
+    if s.fresh_curve:
+        fs = s.fresh_samples_to_target
         lines.append("- fresh agent (empty Q-tables, same schedule) on the changed plant: "
                      + (f"reached the target after **{fs:,}** samples" if fs is not None
-                        else f"**did not reach the target within {s['fresh_cap']:,} samples** "
-                             f"(best {s['fresh_best_score']:.2f})"))
-        lines.append(f"- adapting faster than fresh: {s['faster_than_fresh']}")
+                        else f"**did not reach the target within {s.fresh_cap:,} samples** "
+                             f"(best {s.fresh_best_score:.2f})"))
+        lines.append(f"- adapting faster than fresh: {s.faster_than_fresh}")
     lines += ["", "## Per task", "", "| task | before | right after |", "|---|---:|---:|"]
-    for i, (b, a) in enumerate(zip(s["score_before_tasks"], s["score_right_after_tasks"]), 1):
+    for i, (b, a) in enumerate(zip(s.score_before_tasks, s.score_right_after_tasks), 1):
         lines.append(f"| {i} | {b:.2f} | {a:.2f} |")
     lines += ["", "## Recovery curve", "", "| samples | layer turn | score |", "|---:|---|---:|"]
-    lines += [f"| {p['samples']:,} | {p['layer'] or '-'} | {p['score']:.2f} |" for p in s["curve"]]
-    lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in s.get("figures", [])]
-    lines += ["", f"Wall time {s['wall_time_s']:.1f} s. Every episode, evaluation and the change event are in "
+    lines += [f"| {p.samples:,} | {p.layer or '-'} | {p.score:.2f} |" for p in s.curve]
+    lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in s.figures]
+    lines += ["", f"Wall time {s.wall_time_s:.1f} s. Every episode, evaluation and the change event are in "
               "`run.mcap` (`f16rl logs` reads it); `summary.json` holds these numbers.", ""]
     return "\n".join(lines)
 
 
-def write_outputs(out_dir: Path, summary: dict) -> None:
-    from f16rl.experiments.adapt import summary_json
-
-    summary_json(out_dir / SUMMARY_FILE, summary)
+def write_outputs(out_dir: Path, summary: AdaptSummary) -> None:
+    summary.write(out_dir / SUMMARY_FILE)
     text = report_text(summary)
     write_text_atomic(out_dir / REPORT_FILE, text)

@@ -9,8 +9,10 @@ from typing import Sequence
 import numpy as np
 
 from f16rl.fileio import pyplot as _pyplot, save_figure as _save
+from f16rl.hierarchy import strategy_label
 
-_STYLE = {"hrl": ("tab:red", "x", "HRL"), "hrl_options": ("tab:blue", "+", "HRL+options")}
+#: colour and marker of each HRL strategy in the layer figures (Fig. 15-17)
+_STYLE = {"hrl": ("tab:red", "x"), "hrl_options": ("tab:blue", "+")}
 
 
 def curve_envelope(runs: Sequence, n_grid: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -42,7 +44,8 @@ def plot_layer_curves(by_strategy: dict[str, Sequence], path: str | Path, title:
     for strategy, runs in by_strategy.items():
         if not runs:
             continue
-        color, marker, label = _STYLE[strategy]
+        color, marker = _STYLE[strategy]
+        label = strategy_label(strategy)
         grid, mean, lo, hi = curve_envelope(runs)
         ax.fill_between(grid, lo, hi, color=color, alpha=0.2, lw=0)
         ax.plot(grid, mean, color=color, lw=1.2, label=f"{label} mean of {len(runs)} (min-max shaded)")

@@ -31,13 +31,11 @@ from typing import Callable
 import numpy as np
 
 from f16rl.errors import ConfigError
-from f16rl.learning.config import LAYERS, LearningConfig, check_plant, config_from_dict, load_config
+from f16rl.hierarchy import FLAT_STRATEGIES, LAYER_STRATEGIES, LAYERS, STRATEGIES, Strategy
+from f16rl.learning.config import LearningConfig, check_plant, config_from_dict, load_config
 from f16rl.learning.qtable_io import load_qtable, save_qtable
 from f16rl.fileio import write_json_atomic
 
-FLAT = ("frl25", "frl97711")
-HIER = ("hrl", "hrl_options")
-ALL_STRATEGIES = FLAT + HIER
 
 
 @dataclass(frozen=True)
@@ -61,14 +59,14 @@ def settings_from_dict(raw: dict, name: str = "paper") -> PaperSettings:
     runs = raw.get("runs_per_layer", 5)
     if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= 100:
         raise ConfigError(f"runs_per_layer must be an integer in [1, 100] (got {runs!r})")
-    strategies = tuple(raw.get("strategies", ALL_STRATEGIES))
+    strategies = tuple(raw.get("strategies", STRATEGIES))
     for s in strategies:
-        if s not in ALL_STRATEGIES:
-            raise ConfigError(f"unknown strategy {s!r}; allowed: {', '.join(ALL_STRATEGIES)}")
+        if s not in STRATEGIES:
+            raise ConfigError(f"unknown strategy {s!r}; allowed: {', '.join(STRATEGIES)}")
     caps = dict(raw.get("max_samples", {}))
     for s, v in caps.items():
-        if s not in ALL_STRATEGIES:
-            raise ConfigError(f"max_samples.{s}: unknown strategy; allowed: {', '.join(ALL_STRATEGIES)}")
+        if s not in STRATEGIES:
+            raise ConfigError(f"max_samples.{s}: unknown strategy; allowed: {', '.join(STRATEGIES)}")
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise ConfigError(f"max_samples.{s} must be an integer >= 0 (got {v!r})")
     plants = tuple(raw.get("validation_plants", ("linear", "jsbsim")))
@@ -94,10 +92,10 @@ def training_stages(settings: PaperSettings) -> list[tuple[str, str, str, int]]:
     """(stage name, strategy, task, run) in execution order."""
     out = []
     for s in settings.strategies:
-        if s in FLAT:
+        if s in FLAT_STRATEGIES:
             out.append((s, s, "flat", 0))
     for s in settings.strategies:
-        if s in HIER:
+        if s in LAYER_STRATEGIES:
             for layer in LAYERS:
                 out.extend((f"{s}/{layer}/run{k}", s, layer, k) for k in range(settings.runs_per_layer))
     return out
@@ -208,7 +206,7 @@ class PaperRun:
 
     def controllers(self) -> list[str]:
         return [s for s in self.settings.strategies
-                if (s in FLAT and self.best(s, "flat")) or (s in HIER and self.best(s, LAYERS[-1]))]
+                if (s in FLAT_STRATEGIES and self.best(s, "flat")) or (s in LAYER_STRATEGIES and self.best(s, LAYERS[-1]))]
 
 
 # -- the run ---------------------------------------------------------------------------

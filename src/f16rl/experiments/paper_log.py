@@ -9,9 +9,7 @@ flights use :func:`f16rl.recording.adapters.record_flight` (stepper "plant", wit
 from __future__ import annotations
 
 from f16rl.model import states
-from f16rl.recording.adapters import STRATEGY_NAMES, record_flight
-
-STRATEGY_LABEL = STRATEGY_NAMES
+from f16rl.recording.adapters import record_flight
 
 
 def log_validation(recorder, validation, stage: str, strategy: str, controller, seed: int, model=None) -> None:

@@ -7,13 +7,12 @@ from __future__ import annotations
 import time
 
 from f16rl.errors import ConfigError
-from f16rl.experiments.paper_log import STRATEGY_LABEL, log_validation
+from f16rl.experiments.paper_log import log_validation
+from f16rl.hierarchy import Strategy, strategy_label
 from f16rl.experiments.validation import fly_validation, plot_internals, plot_validation_traces
-from f16rl.learning.config import LAYERS
 from f16rl.plants import make_plant
 from f16rl.tasks.altitude_tasks import load_validation_tasks
-from f16rl.tasks.controller import FlatController
-from f16rl.tasks.layers import flat_policy, hierarchy
+from f16rl.tasks.layers import strategy_controller
 
 #: Fig. 19-22 show the internals of this task
 INTERNALS_TASK = 6
@@ -21,10 +20,8 @@ INTERNALS_TASK = 6
 
 def build_controller(run, strategy: str):
     """The greedy controller of ``strategy`` from the run's best policies."""
-    if strategy in ("frl25", "frl97711"):
-        return FlatController(flat_policy(run.config, strategy, run.best(strategy, "flat").best_policy))
-    policies = {layer: run.best(strategy, layer).best_policy for layer in LAYERS}
-    return hierarchy(run.config, "h_gamma", policies, options=strategy == "hrl_options")
+    policies = {task: run.best(strategy, task).best_policy for task in Strategy(strategy).tasks}
+    return strategy_controller(run.config, strategy, policies)
 
 
 def selected_tasks(run):
@@ -46,7 +43,7 @@ def validate(run, plant_name: str, recorder, model=None) -> dict:
     vals = []
     try:
         for strategy in run.controllers():
-            label = STRATEGY_LABEL[strategy]
+            label = strategy_label(strategy)
             ctrl = build_controller(run, strategy)
             tc = time.perf_counter()
             v = fly_validation(ctrl, plant, tasks, controller_name=label)

@@ -22,13 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.experiments import figures
-from f16rl.experiments.paper_log import STRATEGY_LABEL
-from f16rl.learning.config import LAYERS
+from f16rl.hierarchy import strategy_label
+from f16rl.hierarchy import FLAT_STRATEGIES, LAYER_STRATEGIES, LAYERS, STRATEGIES, Strategy, layer_key, layer_label
 from f16rl.fileio import write_text_atomic
 
-PAPER_KEY = {"frl25": "FRL25", "frl97711": "FRL97711", "hrl": "HRL", "hrl_options": "HRL_options"}
-PAPER_LAYER = {"q_delta_e": "q_de", "gamma_q": "gamma_q", "h_gamma": "h_gamma"}
-LAYER_LABEL = {"q_delta_e": "q - delta_e", "gamma_q": "gamma - q", "h_gamma": "h - gamma"}
 
 
 def paper_results() -> dict:
@@ -71,10 +68,10 @@ def _md_table(header: list[str], rows: list[list]) -> str:
 def table6(run, paper) -> tuple[list[str], list[list]]:
     header = ["controller", "ours_score", "ours_samples_to_best", "ours_samples", "paper_score", "paper_samples"]
     rows = []
-    for s in ("frl25", "frl97711"):
+    for s in FLAT_STRATEGIES:
         st = run.best(s, "flat")
-        p = paper["table6"][PAPER_KEY[s]]
-        rows.append([STRATEGY_LABEL[s], st.best_score if st else None, st.samples_to_best if st else None,
+        p = paper["table6"][Strategy(s).paper_key]
+        rows.append([strategy_label(s), st.best_score if st else None, st.samples_to_best if st else None,
                      st.samples if st else None, p["score"], p["samples"]])
     return header, rows
 
@@ -94,22 +91,22 @@ def table7(run, paper) -> tuple[list[str], list[list]]:
     header = ["strategy", "layer", "runs", "ours_score_mean", "ours_score_std", "ours_samples_mean",
               "ours_samples_std", "paper_score", "paper_score_std", "paper_samples", "paper_samples_std"]
     rows = []
-    for s in ("hrl", "hrl_options"):
-        p = paper["table7"][PAPER_KEY[s]]
+    for s in LAYER_STRATEGIES:
+        p = paper["table7"][Strategy(s).paper_key]
         tot, tot_std = 0.0, 0.0
         have = True
         for layer in reversed(LAYERS):
             st = layer_stats(run, s, layer)
-            pl = p[PAPER_LAYER[layer]]
+            pl = p[layer_key(layer)]
             if st is None:
                 have = False
             else:
                 tot += st["samples"]
                 tot_std += st["samples_std"]  # the paper's total std is the sum of the layer stds
-            rows.append([STRATEGY_LABEL[s], LAYER_LABEL[layer], st["n"] if st else 0, st and st["score"],
+            rows.append([strategy_label(s), layer_label(layer), st["n"] if st else 0, st and st["score"],
                          st and st["score_std"], st and st["samples"], st and st["samples_std"], pl["score"],
                          pl["score_std"], pl["samples"], pl["samples_std"]])
-        rows.append([STRATEGY_LABEL[s], "total", "", None, None, tot if have else None, tot_std if have else None,
+        rows.append([strategy_label(s), "total", "", None, None, tot if have else None, tot_std if have else None,
                      None, None, p["total_samples"], p["total_samples_std"]])
     return header, rows
 
@@ -123,12 +120,12 @@ def table8(run, paper) -> tuple[list[str], list[list]]:
     rows = []
     plant = run.plant if run.plant in run.validation else next(iter(run.validation), run.plant)
     scores = validation_scores(run, plant)
-    for s in ("frl25", "frl97711", "hrl", "hrl_options"):
-        label = STRATEGY_LABEL[s]
+    for s in STRATEGIES:
+        label = strategy_label(s)
         c = scores.get(label)
         if c is not None:
             rows.append([label, "ours", plant] + [c["scores"].get(str(i)) for i in range(1, 7)] + [c["mean"]])
-        rows.append([label, "paper", "Stevens&Lewis linear"] + list(paper["table8"][PAPER_KEY[s]]))
+        rows.append([label, "paper", "Stevens&Lewis linear"] + list(paper["table8"][Strategy(s).paper_key]))
     return header, rows
 
 
@@ -142,9 +139,9 @@ def table9(run, paper) -> tuple[list[str], list[list], str]:
     plant = run.plant if run.plant in run.validation else next(iter(run.validation), run.plant)
     scores = validation_scores(run, plant)
     ours = {}
-    for s in ("frl25", "frl97711", "hrl", "hrl_options"):
-        c = scores.get(STRATEGY_LABEL[s])
-        if s in ("frl25", "frl97711"):
+    for s in STRATEGIES:
+        c = scores.get(strategy_label(s))
+        if Strategy(s).flat:
             st = run.best(s, "flat")
             samples = float(st.samples) if st else None
         else:
@@ -157,12 +154,12 @@ def table9(run, paper) -> tuple[list[str], list[list], str]:
         p = paper["table9"]["FRL25"]
         base, base_note = (float(p["samples"]), p["error"]), "the paper's FRL25 (ours not run)"
     rows = []
-    for s in ("frl25", "frl97711", "hrl", "hrl_options"):
+    for s in STRATEGIES:
         if s in ours:
             n, e = ours[s]
-            rows.append([STRATEGY_LABEL[s], "ours", n, e, (base[0] / n) * (base[1] / e)])
-        p = paper["table9"][PAPER_KEY[s]]
-        rows.append([STRATEGY_LABEL[s], "paper", float(p["samples"]), p["error"], p["efficiency"]])
+            rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e)])
+        p = paper["table9"][Strategy(s).paper_key]
+        rows.append([strategy_label(s), "paper", float(p["samples"]), p["error"], p["efficiency"]])
     return header, rows, base_note
 
 
@@ -222,7 +219,7 @@ def write_report(run) -> Path:
     write_csv(d / "stages.csv", stage_header, stage_rows)
     plants = list(run.validation)
     vrows = []
-    labels = [STRATEGY_LABEL[s] for s in run.controllers()]
+    labels = [strategy_label(s) for s in run.controllers()]
     for label in labels:
         for t in sorted({int(k) for p in plants for k in validation_scores(run, p).get(label, {}).get("scores", {})}):
             vrows.append([label, t] + [validation_scores(run, p).get(label, {}).get("scores", {}).get(str(t))
@@ -278,8 +275,8 @@ def write_report(run) -> Path:
 def _targets(run, paper, r8, r9) -> list[str]:
     out = []
     ours9 = {r[0]: r for r in r9 if r[1] == "ours"}
-    for s, label in (("hrl", "HRL"), ("hrl_options", "HRL+options")):
-        p = paper["table9"][PAPER_KEY[s]]
+    for s, label in ((s, s.label) for s in LAYER_STRATEGIES):
+        p = paper["table9"][Strategy(s).paper_key]
         r = ours9.get(label)
         if r is None:
             out.append(f"- {label}: not run or not validated")
@@ -305,23 +302,23 @@ def _figures(run) -> list[str]:
     d = run.run_dir
     names = []
     for layer, fig in (("q_delta_e", 15), ("gamma_q", 16), ("h_gamma", 17)):
-        by = {s: run.runs(s, layer) for s in ("hrl", "hrl_options")}
+        by = {s: run.runs(s, layer) for s in LAYER_STRATEGIES}
         if any(by.values()):
             n = f"fig{fig}_curves_{layer}.png"
-            figures.plot_layer_curves(by, d / n, f"Fig. {fig}: {LAYER_LABEL[layer]} learning curves")
+            figures.plot_layer_curves(by, d / n, f"Fig. {fig}: {layer_label(layer)} learning curves")
             names.append(n)
     for s, fig, hfig in (("frl25", 11, 12), ("frl97711", 13, 14)):
         st = run.best(s, "flat")
         if st is not None:
             n = f"fig{fig}_curve_{s}.png"
-            figures.plot_flat_curve(st, d / n, f"Fig. {fig}: {STRATEGY_LABEL[s]} learning process")
+            figures.plot_flat_curve(st, d / n, f"Fig. {fig}: {strategy_label(s)} learning process")
             names.append(n)
             v = run.config.flat[s]
             shape = (v["h"].bins, v["q"].bins, v["gamma"].bins)
             n = f"fig{hfig}_visits_{s}.png"
-            figures.plot_flat_visits(st, shape, d / n, f"Fig. {hfig}: {STRATEGY_LABEL[s]} state and action visits")
+            figures.plot_flat_visits(st, shape, d / n, f"Fig. {hfig}: {strategy_label(s)} state and action visits")
             names.append(n)
-    bottoms = {STRATEGY_LABEL[s]: run.best(s, "q_delta_e") for s in ("hrl", "hrl_options") if run.best(s, "q_delta_e")}
+    bottoms = {strategy_label(s): run.best(s, "q_delta_e") for s in LAYER_STRATEGIES if run.best(s, "q_delta_e")}
     if bottoms:
         q = run.config.discretisation["q"].discretiser()
         n = "fig6_visits_q_err.png"

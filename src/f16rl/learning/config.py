@@ -16,15 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from f16rl.errors import ConfigError
+from f16rl.hierarchy import FLAT_STRATEGIES, FLAT_TASK, LAYER_STRATEGIES, LAYERS, STRATEGIES, TASKS
 from f16rl.learning.discretise import Discretiser
 
-#: the three HRL layers, lowest first, and the flat altitude task
-LAYERS: tuple[str, ...] = ("q_delta_e", "gamma_q", "h_gamma")
-TASKS: tuple[str, ...] = LAYERS + ("flat",)
-#: Table 3 strategies; the flat task has two table sizes (Table 5)
-FLAT_STRATEGIES: tuple[str, ...] = ("frl25", "frl97711")
-LAYER_STRATEGIES: tuple[str, ...] = ("hrl", "hrl_options")
-STRATEGIES: tuple[str, ...] = FLAT_STRATEGIES + LAYER_STRATEGIES
 PLANTS: tuple[str, ...] = ("linear", "jsbsim")
 VARIABLES: tuple[str, ...] = ("h", "gamma", "q", "delta_e")
 #: training.termination_penalty: what an envelope exit bootstraps in the learner's update
@@ -105,7 +99,7 @@ class LearningConfig:
 def check_task_strategy(task: str, strategy: str) -> None:
     if task not in TASKS:
         raise ConfigError(f"unknown task {task!r}; allowed: {', '.join(TASKS)}")
-    allowed = FLAT_STRATEGIES if task == "flat" else LAYER_STRATEGIES
+    allowed = FLAT_STRATEGIES if task == FLAT_TASK else LAYER_STRATEGIES
     if strategy not in allowed:
         raise ConfigError(f"strategy {strategy!r} does not apply to task {task!r}; allowed: {', '.join(allowed)}")
 

@@ -4,7 +4,7 @@ frozen lower layers, Watkins Q(lambda) / SMDP option updates, all in one compile
 Everything a kernel calls lives in this module on purpose: numba's ``cache=True`` keys
 a compiled kernel on its own source file, so a helper edited in another module could
 leave a stale kernel behind. ``fastmath`` stays off so that the arithmetic order is the
-one written here, which is what lets :mod:`f16rl.learning.reference` (plain Python, same
+one written here, which is what lets :mod:`f16rl.learning.plain_agents` (plain Python, same
 operations in the same order) reproduce the Q-tables bit for bit.
 
 Levels (lowest first): 0 = q-delta_e (observes q_err, commands delta_e), 1 = gamma-q
@@ -33,6 +33,7 @@ lower error to another bin. The learning level gets one SMDP update (Eq. 5) per 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -61,6 +62,115 @@ TAB_E, TAB_ALPHA, TAB_EPS = 0, 1, 2
 LEVEL_VAR_IN = np.array([_Q, _GAMMA, _H], dtype=np.int64)
 LEVEL_VAR_OUT = np.array([_DELTA_E, _Q, _GAMMA], dtype=np.int64)
 MAX_BINS = 256
+
+# --- the kernels' typed interface: arguments grouped by what they describe ---------------
+# (numba passes NamedTuples of arrays by value and unpacks them at the top of a kernel; the
+# hot loops below still see plain arrays, so grouping costs nothing per step)
+
+class PlantArrays(NamedTuple):
+    """The linear plant: one 10 ms RK4 step x' = phi x + gam u, and the trim values,
+    envelope limits and velocity-hold gain in the PP_* layout."""
+
+    phi: np.ndarray  # (9, 9)
+    gam: np.ndarray  # (9, 2)
+    par: np.ndarray  # (N_PLANT_PAR,)
+
+
+class LevelArrays(NamedTuple):
+    """The three HRL levels discretised, one row per level (lowest first), MAX_BINS wide."""
+
+    edges: np.ndarray  # (3, MAX_BINS) bin edges of each level's error
+    n_edges: np.ndarray  # (3,) int64
+    values: np.ndarray  # (3, MAX_BINS) action values (the command of each action)
+    policy: np.ndarray  # (3, MAX_BINS) int64, frozen greedy policies of the levels below the learner
+    bound: np.ndarray  # (3,) beta_B of the frozen options (-1: off)
+    max_steps: np.ndarray  # (3,) int64 beta_T of the frozen options (0: off)
+
+
+class FlatArrays(NamedTuple):
+    """The flat agent's three state discretisers (h error, q, gamma)."""
+
+    edges: np.ndarray  # (3, MAX_BINS)
+    n_edges: np.ndarray  # (3,) int64
+    n_bins: np.ndarray  # (3,) int64
+
+
+class LearnerSpec(NamedTuple):
+    """What is learned and how: the level (0..2 HRL, 3 flat), options or not, the
+    learner's action values, hyper-parameters (HY_* layout), Eq. 9 schedule tables and the
+    episode's shape."""
+
+    kind: int
+    options: bool
+    act_vals: np.ndarray
+    hyper: np.ndarray  # (N_HYPER,)
+    tab: np.ndarray  # (3, ages) rows TAB_*
+    ref_domain: float  # half-width of the tracked variable (training reference amplitude)
+    hold_steps: int  # steps each training reference amplitude is held
+    n_steps: int  # steps of a training episode
+
+
+class Tables(NamedTuple):
+    """A learner's tables: Q, visits v(s,a) and their sum over actions, update counts,
+    the Eq. 9 alpha (s,a) and epsilon (s) tables before their floors."""
+
+    Q: np.ndarray
+    V: np.ndarray
+    Vs: np.ndarray
+    N: np.ndarray  # int64
+    A: np.ndarray
+    E: np.ndarray
+
+
+class Traces(NamedTuple):
+    """The bounded eligibility-trace buffer (oldest first): state, action, eligibility, age."""
+
+    state: np.ndarray  # int64
+    action: np.ndarray  # int64
+    eligibility: np.ndarray
+    age: np.ndarray  # int64
+
+
+class BatchLimits(NamedTuple):
+    """Which episodes a :func:`train_batch` call runs and when it stops."""
+
+    base_key: np.uint64  # the run's stream key
+    first_episode: int
+    samples: int  # the stage's sample counter before the call
+    last_eval: int  # its value at the last evaluation
+    eval_every: int
+    cap: int
+    max_episodes: int
+
+
+class EpisodeBuffers(NamedTuple):
+    """Per-episode outputs of a :func:`train_batch` call, k rows."""
+
+    amps: np.ndarray  # (k, segments) training reference amplitudes
+    actions: np.ndarray  # uint8 (k, levels, steps) action index of every level at every step
+    stats: np.ndarray  # int64 (k, 3) steps, termination, samples
+    returns: np.ndarray  # (k,)
+
+
+class BatchResult(NamedTuple):
+    episodes: int
+    samples: int
+    steps: int
+    explorations: int
+    decisions: int
+    td_abs: float  # sum of |TD error| of the evaluation interval so far (continues from td0)
+    last_steps: int
+    last_termination: int
+    last_samples: int
+    last_return: float
+
+
+class EvalResult(NamedTuple):
+    steps: int
+    termination: int  # plants.base.Termination value; 0 = flown to the end
+    abs_error_sum: float  # sum over the flown steps of |error| after the step
+
+
 
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
 #: hot-loop helpers are inlined in numba's IR: as separate LLVM functions the calls, each
@@ -453,31 +563,46 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
 
 
 @_jit
-def train_batch(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                base_key, ep0, max_episodes, ref_domain, hold_steps, n_steps, samples0, last_eval,
-                eval_every, cap, out_amps, out_actions):
-    """Episodes ep0, ep0+1, ... (stream episode_key(base_key, ep)) until an evaluation is due
-    (``samples - last_eval >= eval_every``), the cap is reached or ``max_episodes`` ran: the
-    trainer's loop between evaluations without Python per episode. out_amps/out_actions
-    hold the last episode. Returns (episodes, samples, steps, explorations, decisions,
-    sum |td|, last steps, last termination, last samples, last return)."""
+def train_batch(plant, levels, flat, spec, tables, traces, limits, out, td0):
+    """Training episodes ``limits.first_episode``, ... (stream episode_key(limits.base_key,
+    episode)) until an evaluation is due (``samples - limits.last_eval >= limits.eval_every``),
+    the cap is reached or ``limits.max_episodes`` ran: the trainer's loop between evaluations
+    without Python per episode. Episode i of the call writes its reference amplitudes,
+    action indices (levels, steps), (steps, termination, samples) and return to row
+    ``i % k`` of the ``out`` buffers (k rows: with k = 1 they hold the last episode; a
+    logger passes k = max_episodes rows and gets every episode). Returns the fields of
+    :class:`BatchResult`; the sum of |td| continues from ``td0`` (so an evaluation interval
+    split over calls sums in the order one call would)."""
+    phi, gam, pp = plant
+    lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax = levels
+    fl_edges, fl_nedges, fl_nbins = flat
+    kind, options, act_vals, hy, tab, ref_domain, hold_steps, n_steps = spec
+    Q, V, Vs, N, A, E = tables
+    ts, ta, te, tk = traces
+    base_key, ep0, samples0, last_eval, eval_every, cap, max_episodes = limits
+    out_amps, out_actions, out_stats, out_return = out
+    k_rows = out_actions.shape[0]
     ep = 0
     samples = samples0
     steps_sum = 0
     n_expl = 0
     n_dec = 0
-    td_sum = 0.0
+    td_sum = td0
     n = 0
     term = 0
     ns = 0
     ret = 0.0
     while ep < max_episodes:
+        row = ep % k_rows
         key = episode_key(base_key, ep0 + ep)
         n, term, ns, ne, ret, td = train_episode(
             kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
             fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-            key, ref_domain, hold_steps, n_steps, out_amps, out_actions)
+            key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row])
+        out_stats[row, 0] = n
+        out_stats[row, 1] = term
+        out_stats[row, 2] = ns
+        out_return[row] = ret
         ep += 1
         samples += ns
         steps_sum += n
@@ -514,11 +639,17 @@ def _drive_levels_call(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bou
 
 
 @_jit
-def eval_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                 fl_edges, fl_nedges, fl_nbins, fl_vals, fl_pol, ref, out_actions):
-    """Greedy run of frozen policies on reference ``ref`` (len n_steps+1). Level ``kind`` is
-    the top (its policy is lv_pol[kind]); kind 3 is the flat policy fl_pol. Returns (steps,
-    termination, sum over steps of |error| after each step)."""
+def eval_episode(plant, levels, flat, spec, fl_pol, ref, out_actions):
+    """Greedy run of frozen policies on reference ``ref`` (len n_steps+1). Level
+    ``spec.kind`` is the top (its policy is levels.policy[kind]); kind 3 is the flat policy
+    fl_pol. Returns the fields of :class:`EvalResult`: (steps, termination, sum over steps
+    of |error| after each step)."""
+    phi, gam, pp = plant
+    lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax = levels
+    fl_edges, fl_nedges, fl_nbins = flat
+    kind = spec.kind
+    options = spec.options
+    fl_vals = spec.act_vals
     n_steps = ref.shape[0] - 1
     x = np.zeros(9)
     xn = np.zeros(9)
@@ -548,49 +679,6 @@ def eval_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_p
             break
         err_sum += abs(err)
     return steps, term, err_sum
-
-
-@_jit
-def train_batch_logged(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                       fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                       base_key, ep0, ref_domain, hold_steps, n_steps, samples0, last_eval, eval_every, cap,
-                       out_amps, out_actions, out_stats, out_return, td0):
-    """:func:`train_batch` keeping every episode for a logger: episode i of the call writes its
-    reference amplitudes to out_amps[i], its action indices to out_actions[i] (levels, steps)
-    and (steps, termination, samples) to out_stats[i], its return to out_return[i]. Runs at
-    most ``out_actions.shape[0]`` episodes. Returns what train_batch returns, except that the
-    sum of |td| continues from ``td0`` (so an interval split over calls sums in the order one
-    train_batch call would)."""
-    ep = 0
-    samples = samples0
-    steps_sum = 0
-    n_expl = 0
-    n_dec = 0
-    td_sum = td0
-    n = 0
-    term = 0
-    ns = 0
-    ret = 0.0
-    max_episodes = out_actions.shape[0]
-    while ep < max_episodes:
-        key = episode_key(base_key, ep0 + ep)
-        n, term, ns, ne, ret, td = train_episode(
-            kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-            fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-            key, ref_domain, hold_steps, n_steps, out_amps[ep], out_actions[ep])
-        out_stats[ep, 0] = n
-        out_stats[ep, 1] = term
-        out_stats[ep, 2] = ns
-        out_return[ep] = ret
-        ep += 1
-        samples += ns
-        steps_sum += n
-        n_expl += ne
-        n_dec += ns if not options else max(ns, 1)
-        td_sum += td
-        if samples - last_eval >= eval_every or samples >= cap:
-            break
-    return ep, samples - samples0, steps_sum, n_expl, n_dec, td_sum, n, term, ns, ret
 
 
 @_jit

@@ -19,16 +19,15 @@ import numpy as np
 from f16rl.errors import ConfigError
 from f16rl.learning import kernels as K
 from f16rl.learning import signals
-from f16rl.learning.config import LAYERS, LearningConfig, check_task_strategy
+from f16rl.hierarchy import FLAT_STATE_VARIABLES, FLAT_TASK, LAYERS, LEVELS, Strategy
+from f16rl.learning.config import LearningConfig, check_task_strategy
 from f16rl.learning.discretise import Discretiser
-from f16rl.learning.reference import schedule_tables
+from f16rl.learning.plain_agents import schedule_tables
 from f16rl.model import states
 from f16rl.model.linear import LinearModel
 from f16rl.plants.base import Limits
 
 STREAM_EPISODES = 0
-#: level -> (state variable, action variable) in the config's discretisation table
-LEVEL_VARIABLES = {0: ("q", "delta_e"), 1: ("gamma", "q"), 2: ("h", "gamma")}
 
 
 @dataclass(frozen=True)
@@ -42,34 +41,52 @@ class EpisodeInputs:
 
 @dataclass(frozen=True, eq=False)
 class Problem:
+    """Everything the kernels (and the plain-Python path) need to train or evaluate one
+    task with one strategy, grouped as the kernels take it."""
+
     task: str
-    strategy: str
-    kind: int  # 0..2 HRL level, 3 flat
-    options: bool
-    phi: np.ndarray
-    gam: np.ndarray
-    pp: np.ndarray
-    lv_edges: np.ndarray
-    lv_nedges: np.ndarray
-    lv_vals: np.ndarray
-    lv_pol: np.ndarray
-    lv_bound: np.ndarray
-    lv_tmax: np.ndarray
-    fl_edges: np.ndarray
-    fl_nedges: np.ndarray
-    fl_nbins: np.ndarray
-    act_vals: np.ndarray
-    hyper: np.ndarray
+    strategy: Strategy
+    plant: K.PlantArrays
+    levels: K.LevelArrays
+    flat: K.FlatArrays
+    spec: K.LearnerSpec
     n_states: int
     n_actions: int
     state_discretisers: tuple[Discretiser, ...]
     action_discretiser: Discretiser
-    ref_domain: float  # half-width of the tracked variable (score normaliser)
     timescale_s: float
-    n_steps: int
-    hold_steps: int
     trace_capacity: int
-    tab: np.ndarray  # (3, ages) Eq. 9 schedule factors, rows kernels.TAB_*
+
+    # the spec's scalars, read by name everywhere
+    @property
+    def kind(self) -> int:
+        """0..2: the HRL level learned (lower levels frozen); 3: the flat task."""
+        return self.spec.kind
+
+    @property
+    def options(self) -> bool:
+        return self.spec.options
+
+    @property
+    def act_vals(self) -> np.ndarray:
+        return self.spec.act_vals
+
+    @property
+    def hyper(self) -> np.ndarray:
+        return self.spec.hyper
+
+    @property
+    def ref_domain(self) -> float:
+        """Half-width of the tracked variable (score normaliser)."""
+        return self.spec.ref_domain
+
+    @property
+    def n_steps(self) -> int:
+        return self.spec.n_steps
+
+    @property
+    def hold_steps(self) -> int:
+        return self.spec.hold_steps
 
     @property
     def n_segments(self) -> int:
@@ -134,9 +151,10 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
     """Arrays for training ``task`` with ``strategy``; lower HRL levels run ``lower_policies``
     (task name -> policy array of action indices, e.g. ``TrainResult.best_policy``)."""
     check_task_strategy(task, strategy)
+    strategy = Strategy(strategy)
     agent = config.agent(strategy, task)
-    options = strategy == "hrl_options"
-    kind = 3 if task == "flat" else LAYERS.index(task)
+    options = strategy.options
+    kind = 3 if task == FLAT_TASK else LAYERS.index(task)
     lower_policies = dict(lower_policies or {})
     phi, gam = model.rk4(states.DT_S)
 
@@ -146,14 +164,15 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
     lv_pol = np.zeros((3, K.MAX_BINS), dtype=np.int64)
     lv_bound = np.zeros(3)
     lv_tmax = np.zeros(3, dtype=np.int64)
-    for level, (sv, av) in LEVEL_VARIABLES.items():
-        sd = config.discretisation[sv].discretiser()
-        ad = config.discretisation[av].discretiser()
+    for lay in LEVELS:
+        level = lay.level
+        sd = config.discretisation[lay.observed].discretiser()
+        ad = config.discretisation[lay.commanded].discretiser()
         lv_edges[level, : sd.n_bins - 1] = sd.edges
         lv_nedges[level] = sd.n_bins - 1
         lv_vals[level, : ad.n_bins] = ad.values
         if kind != 3 and level < kind:
-            name = LAYERS[level]
+            name = lay.name
             pol = lower_policies.get(name)
             if pol is None:
                 raise ConfigError(f"task {task!r} needs lower_policies[{name!r}] (train {name} first)")
@@ -171,7 +190,7 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
     fl_nbins = np.ones(3, dtype=np.int64)
     if kind == 3:
         fv = config.flat[strategy]
-        state_d = tuple(fv[v].discretiser() for v in ("h", "q", "gamma"))
+        state_d = tuple(fv[v].discretiser() for v in FLAT_STATE_VARIABLES)
         action_d = fv["delta_e"].discretiser()
         for i, d in enumerate(state_d):
             fl_edges[i, : d.n_bins - 1] = d.edges
@@ -179,10 +198,10 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
             fl_nbins[i] = d.n_bins
         ref_domain = fv["h"].domain
     else:
-        sv, av = LEVEL_VARIABLES[kind]
-        state_d = (config.discretisation[sv].discretiser(),)
-        action_d = config.discretisation[av].discretiser()
-        ref_domain = config.discretisation[sv].domain
+        lay = LEVELS[kind]
+        state_d = (config.discretisation[lay.observed].discretiser(),)
+        action_d = config.discretisation[lay.commanded].discretiser()
+        ref_domain = config.discretisation[lay.observed].domain
     n_states = int(np.prod([d.n_bins for d in state_d]))
 
     hy = np.zeros(K.N_HYPER)
@@ -207,44 +226,35 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
                    dtype=np.float64)
     task_cfg = config.tasks[task]
     n_steps = int(round(task_cfg.episode_s / states.DT_S))
+    spec = K.LearnerSpec(kind, options, np.array(action_d.values, dtype=np.float64), hy, tab, float(ref_domain),
+                         int(signals.hold_steps(task_cfg.timescale_s)), n_steps)
     return Problem(
-        task, strategy, kind, options, phi, gam, _plant_par(model, limits or Limits()),
-        lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges, fl_nbins,
-        np.array(action_d.values, dtype=np.float64), hy, n_states, action_d.n_bins, state_d, action_d,
-        float(ref_domain), task_cfg.timescale_s, n_steps, signals.hold_steps(task_cfg.timescale_s),
-        config.training.trace_capacity, tab,
+        task, strategy, K.PlantArrays(phi, gam, _plant_par(model, limits or Limits())),
+        K.LevelArrays(lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax), K.FlatArrays(fl_edges, fl_nedges, fl_nbins),
+        spec, n_states, action_d.n_bins, state_d, action_d, task_cfg.timescale_s, config.training.trace_capacity,
     )
 
 
-@dataclass(frozen=True, eq=False)
-class AgentArrays:
-    """A learner's mutable tables, as the kernels take them: Q, visits v(s,a) and the sum
-    over actions, update counts, the Eq. 9 alpha/epsilon tables (before their floors) and
-    the trace buffer (state, action, eligibility, age)."""
+def new_tables(p: Problem, q0: np.ndarray | None = None,
+               restart: tuple[float, float] | None = None) -> K.Tables:
+    """A learner's tables for ``p``: Q zero (or a copy of ``q0``), no visits, the Eq. 9
+    schedules at the config's alpha0 / epsilon0 (or at ``restart`` = (alpha, epsilon))."""
+    shape = (p.n_states, p.n_actions)
+    alpha0, eps0 = restart if restart is not None else (p.hyper[K.HY_ALPHA0], p.hyper[K.HY_EPS0])
+    Q = np.zeros(shape)
+    if q0 is not None:
+        q0 = np.asarray(q0, dtype=np.float64)
+        if q0.shape != shape:
+            raise ConfigError(f"Q-table of {p.task} has shape {q0.shape}, the config needs {shape}")
+        Q[:] = q0
+    return K.Tables(Q, np.zeros(shape), np.zeros(p.n_states), np.zeros(shape, dtype=np.int64),
+                    np.full(shape, float(alpha0)), np.full(p.n_states, float(eps0)))
 
-    Q: np.ndarray
-    V: np.ndarray
-    Vs: np.ndarray
-    N: np.ndarray
-    A: np.ndarray
-    E: np.ndarray
-    ts: np.ndarray
-    ta: np.ndarray
-    te: np.ndarray
-    tk: np.ndarray
 
-    @classmethod
-    def new(cls, p: Problem) -> AgentArrays:
-        shape = (p.n_states, p.n_actions)
-        cap = p.trace_capacity
-        return cls(np.zeros(shape), np.zeros(shape), np.zeros(p.n_states), np.zeros(shape, dtype=np.int64),
-                   np.full(shape, p.hyper[K.HY_ALPHA0]), np.full(p.n_states, p.hyper[K.HY_EPS0]),
-                   np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros(cap),
-                   np.zeros(cap, dtype=np.int64))
-
-    def kernel_args(self) -> tuple:
-        """(Q, V, Vs, N, A, E) and (ts, ta, te, tk) around the hyper/table arguments."""
-        return (self.Q, self.V, self.Vs, self.N, self.A, self.E), (self.ts, self.ta, self.te, self.tk)
+def new_traces(p: Problem) -> K.Traces:
+    cap = p.trace_capacity
+    return K.Traces(np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros(cap),
+                    np.zeros(cap, dtype=np.int64))
 
 
 def greedy_policy(Q: np.ndarray) -> np.ndarray:

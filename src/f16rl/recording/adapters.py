@@ -36,13 +36,13 @@ import math
 
 import numpy as np
 
+from f16rl.hierarchy import FLAT_STATE_VARIABLES, LEVELS, strategy_label
 from f16rl.recording.recorder import Recorder
 from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord, dumps
 from f16rl.recording.series import build_series, episode_return, rewards
 from f16rl.recording.synthetic import linear_model_extra
 
 _TERMINATION_NAMES = ("NONE", "ALPHA_LIMIT", "LOAD_FACTOR", "SPEED", "GROUND", "NON_FINITE")
-STRATEGY_NAMES = {"hrl": "HRL", "hrl_options": "HRL+options", "frl25": "FRL25", "frl97711": "FRL97711"}
 
 
 #: the extra of a training episode's info (stage episode index, samples of the episode)
@@ -98,31 +98,28 @@ def kernel_context(problem, model, action_counts: dict[int, int], trim_digest: s
 
     ``action_counts``: level -> number of actions (the problem pads lower levels' tables)."""
     from f16rl.learning import kernels as K
-    from f16rl.learning.config import LAYERS
-    from f16rl.learning.problem import LEVEL_VARIABLES
 
     if problem.kind == 3:
         layers, tracked, values = ("flat",), ("h",), (tuple(problem.act_vals),)
     else:
         levels = range(problem.kind, -1, -1)
-        layers = tuple(LAYERS[lv] for lv in levels)
-        tracked = tuple(LEVEL_VARIABLES[lv][0] for lv in levels)
-        values = tuple(tuple(problem.act_vals) if lv == problem.kind else tuple(problem.lv_vals[lv, : action_counts[lv]])
+        layers = tuple(LEVELS[lv].name for lv in levels)
+        tracked = tuple(LEVELS[lv].observed for lv in levels)
+        values = tuple(tuple(problem.act_vals) if lv == problem.kind
+                       else tuple(problem.levels.values[lv, : action_counts[lv]])
                        for lv in levels)
     return ReplayContext(
         plant="linear", layers=layers, tracked=tracked, action_values=values, trim_digest=trim_digest,
-        velocity_hold=True, velocity_hold_gain=float(problem.pp[K.PP_VH_GAIN]), stepper="kernel-linear",
-        plant_options=(("input_delay_steps", 0),), phi=problem.phi, gam=problem.gam,
-        extra=(("linear_model", linear_model_extra(model)), ("task", problem.task), ("strategy", problem.strategy),
+        velocity_hold=True, velocity_hold_gain=float(problem.plant.par[K.PP_VH_GAIN]), stepper="kernel-linear",
+        plant_options=(("input_delay_steps", 0),), phi=problem.plant.phi, gam=problem.plant.gam,
+        extra=(("linear_model", linear_model_extra(model)), ("task", problem.task), ("strategy", str(problem.strategy)),
                ("options", bool(problem.options)),
                ("rng", "episode k: SeedSequence(seed, spawn_key=(0, k)), k = info.extra.stage_episode")),
     )
 
 
 def _action_counts(config) -> dict[int, int]:
-    from f16rl.learning.problem import LEVEL_VARIABLES
-
-    return {lv: config.discretisation[av].discretiser().n_bins for lv, (_sv, av) in LEVEL_VARIABLES.items()}
+    return {lay.level: config.discretisation[lay.commanded].discretiser().n_bins for lay in LEVELS}
 
 
 #: Q-tables up to this size are kept at every evaluation point
@@ -150,7 +147,7 @@ class TrainingLog:
         self.task, self.strategy, self.seed, self.plant = task, strategy, int(seed), plant
         self.stage = stage or f"{strategy}/s{seed}/{task}"
         self.batch_until_evaluation = bool(batch_until_evaluation)
-        self._key = ("training", self.stage, STRATEGY_NAMES.get(strategy, strategy), task, plant, int(seed))
+        self._key = ("training", self.stage, strategy_label(strategy), task, plant, int(seed))
         p = self.problem
         n_starts = max(p.n_steps // max(p.hold_steps, 1) + 2, p.n_segments)
         self._starts = np.arange(n_starts, dtype=np.uint32) * np.uint32(p.hold_steps)
@@ -307,45 +304,37 @@ class TrainingLog:
         p = self.problem
         out: dict[str, np.ndarray] = {}
         if p.kind == 3:
-            for i, v in enumerate(("h", "q", "gamma")):
-                out[f"flat/edges_{v}"] = p.fl_edges[i, : p.fl_nedges[i]].copy()
-            out["flat/nbins"] = p.fl_nbins.copy()
+            for i, v in enumerate(FLAT_STATE_VARIABLES):
+                out[f"flat/edges_{v}"] = p.flat.edges[i, : p.flat.n_edges[i]].copy()
+            out["flat/nbins"] = p.flat.n_bins.copy()
             out["flat/policy"] = np.asarray(policy, dtype=np.int64)
             return out
-        from f16rl.learning.config import LAYERS
-
         for lv in range(p.kind, -1, -1):
-            layer = LAYERS[lv]
-            out[f"{layer}/edges"] = p.lv_edges[lv, : p.lv_nedges[lv]].copy()
+            layer = LEVELS[lv].name
+            lev = p.levels
+            out[f"{layer}/edges"] = lev.edges[lv, : lev.n_edges[lv]].copy()
             out[f"{layer}/policy"] = (np.asarray(policy, dtype=np.int64) if lv == p.kind
-                                      else p.lv_pol[lv, : p.lv_nedges[lv] + 1].copy())
+                                      else lev.policy[lv, : lev.n_edges[lv] + 1].copy())
             if p.options:
-                out[f"{layer}/bound"] = np.array(p.lv_bound[lv])
-                out[f"{layer}/max_steps"] = np.array(p.lv_tmax[lv])
+                out[f"{layer}/bound"] = np.array(lev.bound[lv])
+                out[f"{layer}/max_steps"] = np.array(lev.max_steps[lv])
         return out
 
     def record_evaluations(self, policy: np.ndarray, attachment: str) -> dict[str, int]:
         """The four evaluation signals flown by ``policy`` with the kernel, logged with series."""
-        from f16rl.learning import kernels as K
         from f16rl.learning import signals
-        from f16rl.learning.trainer import _kernel_args
         from f16rl.learning.kernels import replay_linear
+        from f16rl.learning.learner import KernelEvaluator
 
         p = self.problem
-        lv_pol = p.lv_pol.copy()
-        fl_pol = np.zeros(1, dtype=np.int64)
-        if p.kind == 3:
-            fl_pol = np.asarray(policy, dtype=np.int64)
-        else:
-            lv_pol[p.kind, : p.n_states] = policy
-        args = _kernel_args(p)
-        args = args[:8] + (lv_pol,) + args[9:]
+        flights = KernelEvaluator(p)
+        policy = np.asarray(policy, dtype=np.int64)
         out_eps = {}
         ctx = self.context
         de_vals = np.asarray(ctx.action_values[-1])
         for sig, ref in signals.evaluation_set(p.ref_domain, p.timescale_s).items():
             acts = np.zeros((p.n_levels, ref.size - 1), dtype=np.uint8)
-            steps, term, err_sum = K.eval_episode(*args, p.act_vals, fl_pol, ref, acts)
+            steps, term, err_sum = flights.fly(policy, ref, acts)
             acts = np.ascontiguousarray(acts[::-1, :steps])
             xs, us = replay_linear(np.asarray(ctx.phi).reshape(9, 9), np.asarray(ctx.gam).reshape(9, 2),
                                    ctx.velocity_hold_gain, True, np.zeros(9), de_vals[acts[-1]])
@@ -353,7 +342,7 @@ class TrainingLog:
             # the kernel's error sum leaves out the step that crossed a limit
             ret = -float(err_sum) if term == 0 else episode_return(rewards(ctx, r, xs))
             info = EpisodeInfo(
-                kind="evaluation", stage=self.stage, strategy=STRATEGY_NAMES.get(self.strategy, self.strategy),
+                kind="evaluation", stage=self.stage, strategy=strategy_label(self.strategy),
                 layer=self.task, plant=self.plant, seed=self.seed, samples=0, length=int(steps), return_=ret,
                 termination=termination_name(int(term)), extra={"signal": sig, "policy": attachment})
             out_eps[sig] = self.rec.episode(info, ReplayRecord(ctx, np.zeros(9), acts, reference=r),

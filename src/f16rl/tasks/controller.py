@@ -30,18 +30,12 @@ from typing import Sequence
 import numpy as np
 
 from f16rl.errors import ConfigError
+from f16rl.hierarchy import TOP_DOWN, layer
 from f16rl.learning.discretise import Discretiser
 from f16rl.model import states
 from f16rl.plants.base import Plant, Termination, velocity_hold_thrust_lbf
 
 
-#: layer name -> (observed state index, commanded state index of the layer below)
-LAYER_VARIABLES: dict[str, tuple[int, int]] = {
-    "h_gamma": (states.H, states.GAMMA),
-    "gamma_q": (states.GAMMA, states.Q),
-    "q_delta_e": (states.Q, states.DELTA_E),
-}
-LAYER_ORDER: tuple[str, ...] = ("h_gamma", "gamma_q", "q_delta_e")
 
 
 @dataclass(frozen=True)
@@ -62,15 +56,14 @@ class OptionRule:
 class LayerPolicy:
     """One frozen layer: greedy action index per discrete error state."""
 
-    name: str  # one of LAYER_ORDER
+    name: str  # a layer of f16rl.hierarchy
     binning: Discretiser  # of this layer's error
     action_values: np.ndarray  # value of each action: reference of the layer below / delta_e deg
     policy: np.ndarray  # (binning.n_bins,) action index per state
     options: OptionRule | None = None
 
     def __post_init__(self) -> None:
-        if self.name not in LAYER_VARIABLES:
-            raise ConfigError(f"layer must be one of {', '.join(LAYER_ORDER)} (got {self.name!r})")
+        layer(self.name)  # ConfigError for an unknown layer
         policy = np.asarray(self.policy, dtype=np.int64)
         values = np.asarray(self.action_values, dtype=np.float64)
         if policy.shape != (self.binning.n_bins,):
@@ -82,11 +75,11 @@ class LayerPolicy:
 
     @property
     def observed(self) -> int:
-        return LAYER_VARIABLES[self.name][0]
+        return layer(self.name).observed_index
 
     @property
     def commanded(self) -> int:
-        return LAYER_VARIABLES[self.name][1]
+        return layer(self.name).commanded_index
 
 
 class HierarchicalController:
@@ -94,9 +87,9 @@ class HierarchicalController:
 
     def __init__(self, layers: Sequence[LayerPolicy]) -> None:
         names = tuple(layer.name for layer in layers)
-        if not names or names != LAYER_ORDER[len(LAYER_ORDER) - len(names):]:
+        if not names or names != TOP_DOWN[len(TOP_DOWN) - len(names):]:
             raise ConfigError(
-                f"layers must be a contiguous tail of {' -> '.join(LAYER_ORDER)} ending at q_delta_e (got {names})"
+                f"layers must be a contiguous tail of {' -> '.join(TOP_DOWN)} ending at q_delta_e (got {names})"
             )
         self.layers = tuple(layers)
         self.layer_names = names

@@ -21,8 +21,8 @@ from f16rl.learning import signals
 from f16rl.learning.config import LearningConfig, default_config
 from f16rl.model import states
 from f16rl.plants import Plant, Termination, make_plant, velocity_hold_thrust_lbf
-from f16rl.tasks.controller import LAYER_ORDER, LAYER_VARIABLES
-from f16rl.tasks.layers import LAYER_CONFIG_VARIABLES, elevator_sign, hierarchy
+from f16rl.hierarchy import TOP_DOWN, layer as hierarchy_layer
+from f16rl.tasks.layers import elevator_sign, hierarchy
 
 #: reward for a non-finite error (the kernels' value): finite, and worse than any flight
 NON_FINITE_REWARD = -1e300
@@ -101,19 +101,17 @@ class LayerEnv(_PlantEnv):
     def __init__(self, layer: str, plant: str | Plant = "linear", *, trim=None, plant_kwargs=None,
                  config: LearningConfig | None = None, lower_policies: dict | None = None,
                  lower_options: bool = False) -> None:
-        if layer not in LAYER_ORDER:
-            raise ConfigError(f"unknown layer {layer!r}; allowed: {', '.join(LAYER_ORDER)}")
+        lay = hierarchy_layer(layer)  # ConfigError for an unknown layer
         self._init_common(layer, plant, trim, plant_kwargs, config)
-        s_var, a_var = LAYER_CONFIG_VARIABLES[layer]
-        self.state_disc = self.config.discretisation[s_var].discretiser()
-        self.action_disc = self.config.discretisation[a_var].discretiser()
-        self.observed, self.commanded = LAYER_VARIABLES[layer]
+        self.state_disc = self.config.discretisation[lay.observed].discretiser()
+        self.action_disc = self.config.discretisation[lay.commanded].discretiser()
+        self.observed, self.commanded = lay.observed_index, lay.commanded_index
         self.observation_space = spaces.Discrete(self.state_disc.n_bins)
         self.action_space = spaces.Discrete(self.action_disc.n_bins)
-        below = LAYER_ORDER.index(layer) + 1
+        below = TOP_DOWN.index(layer) + 1
         self.lower = None
-        if below < len(LAYER_ORDER):
-            self.lower = hierarchy(self.config, LAYER_ORDER[below], lower_policies, options=lower_options,
+        if below < len(TOP_DOWN):
+            self.lower = hierarchy(self.config, TOP_DOWN[below], lower_policies, options=lower_options,
                                    pitch_sign=elevator_sign(self.plant))
         elif lower_policies:
             raise ConfigError("q_delta_e is the lowest layer: it takes no lower_policies")

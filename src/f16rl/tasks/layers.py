@@ -20,16 +20,11 @@ import numpy as np
 from f16rl.errors import ConfigError
 from f16rl.learning.config import LearningConfig
 from f16rl.model import states
+from f16rl.hierarchy import FLAT_STATE_VARIABLES, TOP_DOWN, Strategy, layer
 from f16rl.tasks.controller import (
-    LAYER_ORDER, FlatPolicy, HierarchicalController, LayerPolicy, OptionRule, proportional_policy,
+    FlatController, FlatPolicy, HierarchicalController, LayerPolicy, OptionRule, proportional_policy,
 )
 
-#: layer -> (config variable of its error state, config variable of its action)
-LAYER_CONFIG_VARIABLES: dict[str, tuple[str, str]] = {
-    "h_gamma": ("h", "gamma"),
-    "gamma_q": ("gamma", "q"),
-    "q_delta_e": ("q", "delta_e"),
-}
 #: stand-in proportional gains, action unit per error unit: gamma_ref deg per m of h_err,
 #: q_ref deg/s per deg of gamma_err, |delta_e| deg per deg/s of q_err (sign: see module doc)
 STANDIN_GAINS: dict[str, float] = {"h_gamma": 0.05, "gamma_q": 0.5, "q_delta_e": 1.0}
@@ -45,26 +40,24 @@ def elevator_sign(plant) -> float:
     return float(np.sign(a[states.Q, states.DELTA_E]))
 
 
-def option_rule(config: LearningConfig, layer: str) -> OptionRule:
-    agent = config.agent("hrl_options", layer)
+def option_rule(config: LearningConfig, name: str) -> OptionRule:
+    agent = config.agent(Strategy.HRL_OPTIONS, name)
     return OptionRule(bound=agent.bound, max_steps=agent.max_steps)
 
 
-def layer_policy(config: LearningConfig, layer: str, policy: np.ndarray, *, options: bool = False) -> LayerPolicy:
+def layer_policy(config: LearningConfig, name: str, policy: np.ndarray, *, options: bool = False) -> LayerPolicy:
     """A frozen layer with the configured bins, action values and (optionally) options."""
-    if layer not in LAYER_CONFIG_VARIABLES:
-        raise ConfigError(f"unknown layer {layer!r}; allowed: {', '.join(LAYER_ORDER)}")
-    s_var, a_var = LAYER_CONFIG_VARIABLES[layer]
-    state = config.discretisation[s_var].discretiser()
-    action = config.discretisation[a_var].discretiser()
-    return LayerPolicy(layer, state, action.values, np.asarray(policy), option_rule(config, layer) if options else None)
+    lay = layer(name)
+    state = config.discretisation[lay.observed].discretiser()
+    action = config.discretisation[lay.commanded].discretiser()
+    return LayerPolicy(name, state, action.values, np.asarray(policy), option_rule(config, name) if options else None)
 
 
-def standin_policy(config: LearningConfig, layer: str, pitch_sign: float = -1.0) -> np.ndarray:
-    s_var, a_var = LAYER_CONFIG_VARIABLES[layer]
-    gain = STANDIN_GAINS[layer] * (pitch_sign if layer == "q_delta_e" else 1.0)
-    return proportional_policy(config.discretisation[s_var].discretiser(),
-                               config.discretisation[a_var].discretiser(), gain)
+def standin_policy(config: LearningConfig, name: str, pitch_sign: float = -1.0) -> np.ndarray:
+    lay = layer(name)
+    gain = STANDIN_GAINS[name] * (pitch_sign if lay.level == 0 else 1.0)
+    return proportional_policy(config.discretisation[lay.observed].discretiser(),
+                               config.discretisation[lay.commanded].discretiser(), gain)
 
 
 def hierarchy(
@@ -76,12 +69,11 @@ def hierarchy(
     pitch_sign: float = -1.0,
 ) -> HierarchicalController:
     """Controller from layer ``top`` down to q_delta_e; missing policies -> stand-ins."""
-    if top not in LAYER_ORDER:
-        raise ConfigError(f"unknown layer {top!r}; allowed: {', '.join(LAYER_ORDER)}")
+    layer(top)  # ConfigError for an unknown layer
     policies = dict(policies or {})
-    if unknown := set(policies) - set(LAYER_ORDER):
-        raise ConfigError(f"unknown layers {sorted(unknown)} in policies; allowed: {', '.join(LAYER_ORDER)}")
-    names = LAYER_ORDER[LAYER_ORDER.index(top):]
+    if unknown := set(policies) - set(TOP_DOWN):
+        raise ConfigError(f"unknown layers {sorted(unknown)} in policies; allowed: {', '.join(TOP_DOWN)}")
+    names = TOP_DOWN[TOP_DOWN.index(top):]
     layers = []
     for name in names:
         pol = policies.get(name)
@@ -96,6 +88,15 @@ def flat_policy(config: LearningConfig, table: str, policy: np.ndarray) -> FlatP
     if table not in config.flat:
         raise ConfigError(f"unknown flat table {table!r}; allowed: {', '.join(config.flat)}")
     v = config.flat[table]
-    h, q, g, de = (v[k].discretiser() for k in ("h", "q", "gamma", "delta_e"))
+    h, q, g, de = (v[k].discretiser() for k in FLAT_STATE_VARIABLES + ("delta_e",))
     policy = np.asarray(policy).reshape(h.n_bins, q.n_bins, g.n_bins)  # C order = the kernels' flat index
     return FlatPolicy(h, q, g, de.values, policy)
+
+
+def strategy_controller(config: LearningConfig, strategy: str, policies: dict[str, np.ndarray]):
+    """The greedy controller of a trained ``strategy``: ``policies`` task -> policy (the
+    flat policy under "flat", else every layer's)."""
+    strategy = Strategy(strategy)
+    if strategy.flat:
+        return FlatController(flat_policy(config, strategy, policies["flat"]))
+    return hierarchy(config, TOP_DOWN[0], dict(policies), options=strategy.options)

@@ -1,29 +1,38 @@
-"""Plain-Python mirror of :func:`f16rl.learning.kernels.train_episode` (same step order and
-arithmetic), for the bit-identity test and the speed benchmark."""
+"""The plain-Python path of the learning core: the training and evaluation episodes of
+:mod:`f16rl.learning.kernels` (same step order and arithmetic) around the agents of
+:mod:`f16rl.learning.plain_agents`. It trains on any :class:`f16rl.plants.base.Plant`
+(JSBSim), and on the linear model it is the kernels' bit-identity yardstick."""
 
 from __future__ import annotations
 
 import math
 
+from f16rl.hierarchy import LEVELS
 from f16rl.learning import kernels as K
+from f16rl.learning.plain_agents import QLambdaAgent, SMDPAgent, crash_value
 from f16rl.learning.problem import EpisodeInputs, Problem
-from f16rl.learning.reference import QLambdaAgent, SMDPAgent, crash_value
 
-_VAR_IN = (4, 5, 0)  # q, gamma, h
-_VAR_OUT = (8, 4, 5)  # delta_e, q, gamma
+_VAR_IN = tuple(lay.observed_index for lay in LEVELS)  # q, gamma, h
+_VAR_OUT = tuple(lay.commanded_index for lay in LEVELS)  # delta_e, q, gamma
 _DEG2RAD = math.pi / 180.0
 
 
-def make_agent(p: Problem):
+def make_agent(p: Problem, tables: K.Tables | None = None):
+    """The plain-Python agent of ``p`` (Q(lambda) or SMDP), its tables copied from
+    ``tables`` when given (so a learner can move between the two paths)."""
     hy = p.hyper
     kw = dict(alpha0=hy[K.HY_ALPHA0], alpha_min=hy[K.HY_ALPHA_MIN], lambda_alpha=hy[K.HY_LAM_ALPHA],
               eps0=hy[K.HY_EPS0], eps_min=hy[K.HY_EPS_MIN], lambda_epsilon=hy[K.HY_LAM_EPS],
               discount=hy[K.HY_DISCOUNT])
     if p.options:
-        return SMDPAgent(p.n_states, p.n_actions, **{k: float(v) for k, v in kw.items()})
-    return QLambdaAgent(p.n_states, p.n_actions, trace_lambda=float(hy[K.HY_TRACE_LAMBDA]),
-                        trace_cut=float(hy[K.HY_TRACE_CUT]), trace_capacity=p.trace_capacity,
-                        **{k: float(v) for k, v in kw.items()})
+        agent = SMDPAgent(p.n_states, p.n_actions, **{k: float(v) for k, v in kw.items()})
+    else:
+        agent = QLambdaAgent(p.n_states, p.n_actions, trace_lambda=float(hy[K.HY_TRACE_LAMBDA]),
+                             trace_cut=float(hy[K.HY_TRACE_CUT]), trace_capacity=p.trace_capacity,
+                             **{k: float(v) for k, v in kw.items()})
+    if tables is not None:
+        agent.set_tables(tables)
+    return agent
 
 
 def _bisect(x: float, edges: list[float]) -> int:
@@ -99,16 +108,16 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
     ``plant`` None: the linear plant of ``p`` in the kernels' arithmetic; else that plant
     (reset here). ``stats``, if given, receives explorations, return and sum |td error|
     as the kernels count them."""
-    phi = p.phi.tolist()
-    gam = p.gam.tolist()
-    pp = p.pp.tolist()
-    edges = [p.lv_edges[l, : p.lv_nedges[l]].tolist() for l in range(3)]
-    vals = p.lv_vals.tolist()
-    pol = p.lv_pol.tolist()
-    bound = p.lv_bound.tolist()
-    tmax = p.lv_tmax.tolist()
-    fl_edges = [p.fl_edges[i, : p.fl_nedges[i]].tolist() for i in range(3)]
-    nq, ng = int(p.fl_nbins[1]), int(p.fl_nbins[2])
+    phi = p.plant.phi.tolist()
+    gam = p.plant.gam.tolist()
+    pp = p.plant.par.tolist()
+    edges = [p.levels.edges[l, : p.levels.n_edges[l]].tolist() for l in range(3)]
+    vals = p.levels.values.tolist()
+    pol = p.levels.policy.tolist()
+    bound = p.levels.bound.tolist()
+    tmax = p.levels.max_steps.tolist()
+    fl_edges = [p.flat.edges[i, : p.flat.n_edges[i]].tolist() for i in range(3)]
+    nq, ng = int(p.flat.n_bins[1]), int(p.flat.n_bins[2])
     act = p.act_vals.tolist()
     amps = inp.ref_amps.tolist()
     ue, ua = inp.u_explore.tolist(), inp.u_action.tolist()
@@ -205,15 +214,15 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
     """Greedy run of the frozen policies on ``plant`` (the kernels' eval_episode, in
     Python): level ``p.kind`` on top, or the flat policy. Returns (steps, termination,
     sum of |error| after each step)."""
-    edges = [p.lv_edges[l, : p.lv_nedges[l]].tolist() for l in range(3)]
-    vals = p.lv_vals.tolist()
-    bound = p.lv_bound.tolist()
-    tmax = p.lv_tmax.tolist()
-    fl_edges = [p.fl_edges[i, : p.fl_nedges[i]].tolist() for i in range(3)]
-    nq, ng = int(p.fl_nbins[1]), int(p.fl_nbins[2])
+    edges = [p.levels.edges[l, : p.levels.n_edges[l]].tolist() for l in range(3)]
+    vals = p.levels.values.tolist()
+    bound = p.levels.bound.tolist()
+    tmax = p.levels.max_steps.tolist()
+    fl_edges = [p.flat.edges[i, : p.flat.n_edges[i]].tolist() for i in range(3)]
+    nq, ng = int(p.flat.n_bins[1]), int(p.flat.n_bins[2])
     fl_vals = p.act_vals.tolist()
     kind, options = p.kind, p.options
-    vh = float(p.pp[K.PP_VH_GAIN])
+    vh = float(p.plant.par[K.PP_VH_GAIN])
     hold = [[0, 0, 0, 0] for _ in range(3)]
     x = plant.reset()
     err_sum = 0.0

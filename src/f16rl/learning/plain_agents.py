@@ -1,7 +1,8 @@
-"""Plain-Python reference of the learning core: the same operations in the same order as
+"""Plain-Python agents of the learning core: the same operations in the same order as
 :mod:`f16rl.learning.kernels`, on Python floats and lists, so that on the same random
-inputs it produces bit-identical Q-tables. It is the readable statement of the update
-rules and the yardstick of the kernels' speed; nothing trains with it.
+inputs they produce bit-identical Q-tables. They are the readable statement of the update
+rules, the yardstick of the kernels' speed, and the agents that learn around a plant the
+kernels cannot step (JSBSim, through :mod:`f16rl.learning.plain_loop`).
 
 * :class:`QLambdaAgent`: Watkins Q(lambda) (Eq. 1-2), replacing traces kept in a bounded
   buffer (oldest first, dropped below ``trace_cut``, cut after an exploratory action),
@@ -123,6 +124,18 @@ class _TabularAgent:
     def epsilon(self, s: int) -> float:
         ev = self.E[s]
         return self.eps_min if ev < self.eps_min else ev
+
+    def set_tables(self, t) -> None:
+        """Take over a :class:`f16rl.learning.kernels.Tables` (Q, visits, schedules)."""
+        self.Q, self.V, self.Vs = t.Q.tolist(), t.V.tolist(), t.Vs.tolist()
+        self.N, self.A, self.E = t.N.tolist(), t.A.tolist(), t.E.tolist()
+
+    def tables(self):
+        """The agent's tables as a :class:`f16rl.learning.kernels.Tables` (copies)."""
+        from f16rl.learning.kernels import Tables
+
+        return Tables(np.array(self.Q), np.array(self.V), np.array(self.Vs), np.array(self.N, dtype=np.int64),
+                      np.array(self.A), np.array(self.E))
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return np.array(self.Q), np.array(self.V), np.array(self.Vs), np.array(self.N, dtype=np.int64)

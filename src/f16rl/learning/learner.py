@@ -1,0 +1,424 @@
+"""The one learner: tables, schedules, random stream, episode and evaluation loop.
+
+A :class:`Learner` learns one task (an HRL layer over frozen lower layers, or the flat
+task) of one :class:`~f16rl.learning.problem.Problem`. It owns
+
+* its tables (Q, visits, the Eq. 9 alpha / epsilon schedules), started empty or from given
+  Q-tables and schedules;
+* its random stream: the run seed's key and an episode counter (episode k of a learner
+  always draws ``kernels.episode_key(key, k)``, whatever ran before);
+* the way its episodes are flown: the compiled kernels on the problem's linear model, or
+  the plain-Python loop (:mod:`f16rl.learning.plain_loop`) around any
+  :class:`~f16rl.plants.base.Plant` (JSBSim) - the same step order, update and counting;
+* the evaluation of its greedy policy on the four evaluation signals (Eq. 10).
+
+:meth:`Learner.learn` is the training loop: episodes in kernel batches until an evaluation
+is due (every ``eval_every`` samples, at the first episode boundary after it), then an
+evaluation point (Eq. 10 score, Eq. 11 policy change, the 98 % convergence of
+``monitor``), the best policy kept by ``rule``. :func:`f16rl.learning.trainer.train` runs it
+once from empty tables; ``f16rl adapt`` starts learners from trained Q-tables, moves them
+to a changed aircraft with :meth:`Learner.retarget` and runs them in turns.
+
+A *sample* is one agent update: one 10 ms step for Q(lambda) (FRL, HRL), one completed
+option for HRL+options (Eq. 5), as in the paper's sample counts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from f16rl.learning import kernels as K
+from f16rl.learning import signals
+from f16rl.learning.plain_loop import PlantStepper, eval_episode, make_agent, run_episode
+from f16rl.learning.problem import Problem, greedy_policy, new_tables, new_traces, run_key
+from f16rl.learning.scoring import ConvergenceMonitor, policy_change, signal_score
+
+#: episodes one logged kernel call keeps at most (its buffers hold this many episodes)
+LOGGED_BATCH_EPISODES = 64
+#: "no limit" for a kernel's episode count
+_UNLIMITED = 1 << 62
+
+
+@dataclass(frozen=True)
+class TrainingEpisode:
+    """One training episode, enough to log and replay it: regenerate the random inputs with
+    ``problem.episode_inputs(seed, episode)``."""
+
+    episode: int
+    seed: int
+    ref_amps: np.ndarray  # reference amplitude per segment of hold_steps steps
+    hold_steps: int
+    actions: np.ndarray  # uint8 (levels, steps): action index of every level at every step
+    termination: int  # plants.base.Termination value
+    episode_return: float
+    steps: int
+    samples: int
+    total_samples: int
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeBatch:
+    """Consecutive training episodes ``first_episode ..`` as one kernel call left them, for a
+    logger: per episode i its step count, termination, samples, return and the stage's
+    sample counter after it, reference amplitudes ``ref_amps[i]`` and action indices
+    ``actions[i, :, :steps[i]]`` (levels bottom first, as TrainingEpisode). The arrays are the
+    learner's reused buffers: valid during the callback only (copy to keep)."""
+
+    first_episode: int
+    seed: int
+    hold_steps: int
+    steps: np.ndarray  # int64 (k,)
+    termination: np.ndarray  # int64 (k,) plants.base.Termination values
+    samples: np.ndarray  # int64 (k,) samples of each episode
+    total_samples: np.ndarray  # int64 (k,) stage sample counter after each episode
+    returns: np.ndarray  # float64 (k,)
+    ref_amps: np.ndarray  # float64 (k, segments)
+    actions: np.ndarray  # uint8 (k, levels, >= max steps)
+
+    def __len__(self) -> int:
+        return int(self.steps.shape[0])
+
+    def episode(self, i: int) -> TrainingEpisode:
+        """Episode i of the batch as a TrainingEpisode (arrays copied)."""
+        n = int(self.steps[i])
+        return TrainingEpisode(self.first_episode + i, self.seed, self.ref_amps[i].copy(), self.hold_steps,
+                               self.actions[i, :, :n].copy(), int(self.termination[i]), float(self.returns[i]), n,
+                               int(self.samples[i]), int(self.total_samples[i]))
+
+
+@dataclass(frozen=True)
+class EvaluationPoint:
+    samples: int
+    steps: int
+    episodes: int
+    score: float  # mean Eq. 10 score over the four signals, %
+    signal_scores: tuple[float, ...]  # doublet, 3211, ramp, sine
+    policy_change: int  # Eq. 11
+    convergence: float  # 0..1 (nan: no convergence monitor)
+    exploration_pct: float  # share of exploratory decisions since the last evaluation
+    td_error_mean: float  # mean |TD error| since the last evaluation
+    alpha_mean: float
+    alpha_min: float
+    eps_mean: float
+    eps_min: float
+    #: the greedy policy flew all four signals without leaving the envelope (None: not
+    #: recorded, e.g. points made outside the learner)
+    completed: bool | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class BestPolicy:
+    """The policy a learning run keeps (and where it was found)."""
+
+    score: float
+    policy: np.ndarray
+    q: np.ndarray | None  # its Q-table (None: an incumbent given without one)
+    samples: int
+    completed: bool
+
+
+@dataclass(frozen=True, eq=False)
+class LearningRun:
+    """What one :meth:`Learner.learn` call did."""
+
+    curve: tuple[EvaluationPoint, ...]
+    best: BestPolicy
+    converged: bool
+    samples: int
+    steps: int
+    episodes: int
+
+
+def better_evaluation(completed: bool, score: float, best_completed: bool, best_score: float) -> bool:
+    """Best-policy rule: a policy that flies all four evaluation signals inside the envelope
+    beats every one that leaves it; between equals the higher Eq. 10 score wins. (Eq. 10
+    alone would not do: it is unbounded below, so a policy that flies the whole signal
+    more than one domain off scores below one that crashes early.)"""
+    if completed != best_completed:
+        return completed
+    return score > best_score
+
+
+def completed_first(point: EvaluationPoint, best: BestPolicy) -> bool:
+    """The training rule (:func:`better_evaluation`) as a :meth:`Learner.learn` rule."""
+    return better_evaluation(bool(point.completed), point.score, best.completed, best.score)
+
+
+def higher_score(point: EvaluationPoint, best: BestPolicy) -> bool:
+    """Keep the higher Eq. 10 score (online learning's rule: the deployed policy is the incumbent)."""
+    return point.score > best.score
+
+
+# -- evaluation of a greedy policy on the four signals --------------------------------
+
+class _CachedEvaluation:
+    """The scores of the last policy kept: an evaluation is deterministic, so an unchanged
+    greedy policy (common near convergence) has the same scores without flying it again.
+    Subclasses fly the four signals in ``_fly``."""
+
+    _last: tuple[np.ndarray, tuple] | None = None
+
+    def scores(self, policy: np.ndarray) -> tuple[float, ...]:
+        return self.evaluate(policy)[0]
+
+    def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        """(Eq. 10 score, termination code per signal; 0 = flown to the end)."""
+        policy = np.asarray(policy, dtype=np.int64)
+        if self._last is not None and np.array_equal(self._last[0], policy):
+            return self._last[1]
+        res = self._fly(policy)
+        self._last = (policy.copy(), res)
+        return res
+
+    def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        raise NotImplementedError
+
+
+class KernelEvaluator(_CachedEvaluation):
+    """Greedy flights in the compiled kernel on the problem's linear model; the signals
+    and buffers are built once per learner."""
+
+    def __init__(self, problem: Problem) -> None:
+        self.p = problem
+        self.refs = list(signals.evaluation_set(problem.ref_domain, problem.timescale_s).values())
+        self.outs = [np.zeros((problem.n_levels, r.size - 1), dtype=np.uint8) for r in self.refs]
+        # the learning level's row is overwritten with the policy under evaluation
+        self.levels = problem.levels._replace(policy=problem.levels.policy.copy())
+        self._no_flat = np.zeros(1, dtype=np.int64)
+
+    def fly(self, policy: np.ndarray, ref: np.ndarray, out_actions: np.ndarray) -> K.EvalResult:
+        """One greedy flight of ``policy`` (the learning level's, over the frozen lower
+        levels) on reference ``ref``; every level's action indices go to ``out_actions``."""
+        p = self.p
+        fl_pol = self._no_flat
+        if p.kind == 3:
+            fl_pol = policy
+        else:
+            self.levels.policy[p.kind, : p.n_states] = policy
+        return K.EvalResult(*K.eval_episode(p.plant, self.levels, p.flat, p.spec, fl_pol, ref, out_actions))
+
+    def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        out, terms = [], []
+        for ref, buf in zip(self.refs, self.outs):
+            r = self.fly(policy, ref, buf)
+            out.append(signal_score(r.abs_error_sum, r.steps, ref.size - 1, self.p.ref_domain))
+            terms.append(int(r.termination))
+        return tuple(out), tuple(terms)
+
+
+class PlantEvaluator(_CachedEvaluation):
+    """Greedy flights on a plant (JSBSim) by the plain-Python loop."""
+
+    def __init__(self, p: Problem, stepper: PlantStepper) -> None:
+        self.p, self.stepper = p, stepper
+        self.refs = [r.tolist() for r in signals.evaluation_set(p.ref_domain, p.timescale_s).values()]
+
+    def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        p = self.p
+        lv_pol = p.levels.policy.copy()
+        fl_pol = [0]
+        if p.kind == 3:
+            fl_pol = policy.tolist()
+        else:
+            lv_pol[p.kind, : p.n_states] = policy
+        lv = lv_pol.tolist()
+        out, terms = [], []
+        for ref in self.refs:
+            steps, term, err = eval_episode(p, lv, fl_pol, ref, self.stepper)
+            out.append(signal_score(err, steps, len(ref) - 1, p.ref_domain))
+            terms.append(int(term))
+        return tuple(out), tuple(terms)
+
+
+def evaluator(problem: Problem, plant=None) -> _CachedEvaluation:
+    """The evaluator of ``problem``: compiled on its linear model, or flown on ``plant``
+    (a :class:`~f16rl.plants.base.Plant` or a PlantStepper around one)."""
+    if plant is None:
+        return KernelEvaluator(problem)
+    return PlantEvaluator(problem, plant if isinstance(plant, PlantStepper) else PlantStepper(plant))
+
+
+def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray) -> tuple[float, float, float, float]:
+    """Mean and minimum of the floored Eq. 9 alpha(s,a) and epsilon(s) tables."""
+    alpha = np.maximum(A, hy[K.HY_ALPHA_MIN])
+    eps = np.maximum(E, hy[K.HY_EPS_MIN])
+    return float(alpha.mean()), float(alpha.min()), float(eps.mean()), float(eps.min())
+
+
+# -- the learner -----------------------------------------------------------------------
+
+class Learner:
+    """One tabular learner (module docstring). ``plant`` None: the compiled kernels on the
+    problem's linear model; a :class:`~f16rl.plants.base.Plant`: the plain-Python loop
+    around it. ``q0`` / ``restart`` = (alpha, epsilon): start from these Q-values and Eq. 9
+    schedule values instead of empty tables at the config's alpha0 / epsilon0."""
+
+    def __init__(self, problem: Problem, seed: int, *, plant=None, q0: np.ndarray | None = None,
+                 restart: tuple[float, float] | None = None) -> None:
+        self.seed = int(seed)
+        self.key = run_key(self.seed)
+        self.episodes = 0  # the stream's episode counter
+        self._tables = new_tables(problem, q0, restart)
+        self._agent = None
+        self._problem: Problem = problem
+        self.retarget(problem, plant)
+
+    # -- where it learns ---------------------------------------------------------------
+    def retarget(self, problem: Problem, plant=None) -> None:
+        """Learn ``problem`` (new lower policies, a changed linear model) on ``plant`` from
+        now on, keeping the tables, schedules and random stream."""
+        if (problem.n_states, problem.n_actions) != self._problem_shape():
+            raise ValueError(f"problem shape {(problem.n_states, problem.n_actions)} != the learner's "
+                             f"{self._problem_shape()}")
+        tables = self.tables()
+        self._problem = problem
+        self.stepper = None if plant is None else (plant if isinstance(plant, PlantStepper) else PlantStepper(plant))
+        if self.stepper is None:
+            self._tables, self._agent = tables, None
+            self._traces = new_traces(problem)
+            self._buffers: dict[int, K.EpisodeBuffers] = {}
+        else:
+            self._agent = make_agent(problem, tables)
+        self._evaluator = evaluator(problem, self.stepper)
+
+    def _problem_shape(self) -> tuple[int, int]:
+        return self._tables.Q.shape if self._agent is None else (len(self._agent.Q), self._agent.n_actions)
+
+    @property
+    def problem(self) -> Problem:
+        return self._problem
+
+    @property
+    def compiled(self) -> bool:
+        return self.stepper is None
+
+    # -- its tables ----------------------------------------------------------------------
+    def tables(self) -> K.Tables:
+        """The tables (live arrays on the compiled path, copies on the plain-Python path)."""
+        return self._tables if self._agent is None else self._agent.tables()
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._tables.Q if self._agent is None else np.array(self._agent.Q)
+
+    def greedy_policy(self) -> np.ndarray:
+        return greedy_policy(self.q)
+
+    def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        """(Eq. 10 score, termination code) per evaluation signal of ``policy`` here."""
+        return self._evaluator.evaluate(policy)
+
+    # -- episodes ------------------------------------------------------------------------
+    def _episode_buffers(self, k: int) -> K.EpisodeBuffers:
+        b = self._buffers.get(k)
+        if b is None:
+            p = self._problem
+            b = self._buffers[k] = K.EpisodeBuffers(np.zeros((k, p.n_segments)),
+                                                    np.zeros((k, p.n_levels, p.n_steps), dtype=np.uint8),
+                                                    np.zeros((k, 3), dtype=np.int64), np.zeros(k))
+        return b
+
+    def run_batch(self, samples: int, last_eval: int, every: int, cap: int, td0: float = 0.0,
+                  logged: bool = False, sample_offset: int = 0,
+                  max_episodes: int | None = None) -> tuple[K.BatchResult, EpisodeBatch | None]:
+        """Episodes from the learner's episode counter on, until an evaluation is due
+        (``samples - last_eval >= every``) or ``samples >= cap``: one kernel call (at most
+        LOGGED_BATCH_EPISODES episodes when ``logged``, at most ``max_episodes``), or one
+        plain-Python episode. The
+        batch (for a logger; None when not ``logged``) counts ``total_samples`` from
+        ``sample_offset + samples``. ``td_abs`` of the result continues from ``td0``."""
+        p = self._problem
+        if self._agent is None:
+            k, max_ep = (LOGGED_BATCH_EPISODES, LOGGED_BATCH_EPISODES) if logged else (1, _UNLIMITED)
+            if max_episodes is not None:
+                max_ep = min(max_ep, int(max_episodes))
+            out = self._episode_buffers(k)
+            limits = K.BatchLimits(self.key, self.episodes, samples, last_eval, every, cap, max_ep)
+            res = K.BatchResult(*K.train_batch(p.plant, p.levels, p.flat, p.spec, self._tables, self._traces,
+                                               limits, out, td0))
+            batch = None
+            if logged:
+                n = res.episodes
+                ns = out.stats[:n, 2]
+                batch = EpisodeBatch(self.episodes, self.seed, p.hold_steps, out.stats[:n, 0], out.stats[:n, 1], ns,
+                                     sample_offset + samples + np.cumsum(ns), out.returns[:n], out.amps[:n],
+                                     out.actions[:n])
+        else:
+            inp = p.episode_inputs(self.seed, self.episodes)
+            st: dict = {}
+            n, term, ns, acts = run_episode(p, self._agent, inp, plant=self.stepper, stats=st)
+            ndec = ns if not p.options else max(ns, 1)
+            res = K.BatchResult(1, ns, n, st["explorations"], ndec, td0 + st["td_abs"], n, term, ns,
+                                st["episode_return"])
+            batch = None
+            if logged:
+                batch = EpisodeBatch(self.episodes, self.seed, p.hold_steps, np.array([n]), np.array([int(term)]),
+                                     np.array([ns]), np.array([sample_offset + samples + ns]),
+                                     np.array([float(st["episode_return"])]),
+                                     np.asarray(inp.ref_amps, dtype=np.float64)[None],
+                                     np.array(acts, dtype=np.uint8)[None, :, :n])
+        self.episodes += res.episodes
+        return res, batch
+
+    # -- the training loop ---------------------------------------------------------------
+    def learn(self, budget: int, every: int, *, monitor: ConvergenceMonitor | None = None,
+              rule: Callable[[EvaluationPoint, BestPolicy], bool] = completed_first,
+              incumbent: BestPolicy | None = None, previous_policy: np.ndarray | None = None,
+              sample_offset: int = 0, on_episodes: Callable[[EpisodeBatch], None] | None = None,
+              on_evaluation: Callable | None = None, evaluation_tables: bool = False) -> LearningRun:
+        """Learn for ``budget`` samples (or until ``monitor`` says converged), evaluating the
+        greedy policy every ``every`` samples and at the end. The best policy starts as
+        ``incumbent`` (default: the current greedy policy at -inf) and is replaced when
+        ``rule(point, best)`` says so; Eq. 11 compares each policy with the one evaluated
+        before it (first: ``previous_policy``, default the current greedy policy).
+        Evaluation points count samples from ``sample_offset``. Callbacks: ``on_episodes``
+        with every kernel call's episodes; ``on_evaluation(point)``, or with
+        ``evaluation_tables`` ``on_evaluation(point, q=Q, policy=pi)`` (Q live: copy to keep)."""
+        p = self._problem
+        q = self.q
+        pi_prev = greedy_policy(q) if previous_policy is None else np.asarray(previous_policy)
+        best = incumbent or BestPolicy(-np.inf, greedy_policy(q), q.copy(), 0, False)
+        curve: list[EvaluationPoint] = []
+        samples = steps = episodes = last_eval = 0
+        win_expl = win_dec = win_samples = 0
+        win_td = 0.0
+        converged = False
+        logged = on_episodes is not None
+        while samples < budget and not converged:
+            res, batch = self.run_batch(samples, last_eval, every, budget, win_td, logged, sample_offset)
+            episodes += res.episodes
+            samples += res.samples
+            steps += res.steps
+            win_expl += res.explorations
+            win_dec += res.decisions
+            win_td = res.td_abs
+            win_samples += res.samples
+            if batch is not None:
+                on_episodes(batch)
+            if samples - last_eval >= every or samples >= budget:
+                last_eval = samples
+                tables = self.tables()
+                pi = greedy_policy(tables.Q)
+                sc, terms = self.evaluate(pi)
+                change = policy_change(pi, pi_prev)
+                conv = monitor.update(change) if monitor is not None else float("nan")
+                a_mean, a_min, e_mean, e_min = _schedule_stats(tables.A, tables.E, p.hyper)
+                point = EvaluationPoint(sample_offset + samples, steps, self.episodes, float(np.mean(sc)), sc, change,
+                                        conv, 100.0 * win_expl / max(win_dec, 1), win_td / max(win_samples, 1),
+                                        a_mean, a_min, e_mean, e_min, not any(terms))
+                curve.append(point)
+                if rule(point, best):
+                    best = BestPolicy(point.score, pi, tables.Q.copy(), samples, bool(point.completed))
+                pi_prev = pi
+                win_expl = win_dec = win_samples = 0
+                win_td = 0.0
+                converged = monitor is not None and monitor.converged(conv)
+                if on_evaluation is not None:
+                    if evaluation_tables:
+                        on_evaluation(point, q=tables.Q, policy=pi)
+                    else:
+                        on_evaluation(point)
+        return LearningRun(tuple(curve), best, converged, samples, steps, episodes)
