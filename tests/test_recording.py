@@ -549,7 +549,7 @@ def test_bulk_episodes_write_what_episode_writes(tmp_path):
     replay records as one Recorder.episode per episode."""
     from types import SimpleNamespace
 
-    from f16rl.learning.trainer import EpisodeBatch
+    from f16rl.learning.learner import EpisodeBatch
 
     rng = np.random.default_rng(5)
     steps = np.array([700, 350, 700])

@@ -47,6 +47,20 @@ class Layer:
         """Index of the commanded variable in the state vector (beta_B compares it)."""
         return states.STATE_NAMES.index(self.commanded)
 
+    @property
+    def command_name(self) -> str:
+        """Name of its command signal: the reference of the layer below, or the elevator
+        command (an input of the plant) for the lowest layer."""
+        return states.INPUT_NAMES[states.DELTA_E_CMD] if self.level == 0 else f"{self.commanded}_ref"
+
+    @property
+    def observed_unit(self) -> str:
+        return states.STATE_UNITS[self.observed_index]
+
+    @property
+    def commanded_unit(self) -> str:
+        return states.STATE_UNITS[self.commanded_index]
+
 
 #: the hierarchy, lowest layer first
 LEVELS: tuple[Layer, ...] = (

@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from f16rl.hierarchy import FLAT_TASK, LEVELS, layer
 from f16rl.learning.scoring import signal_score
 from f16rl.model import states
 from f16rl.plants import Plant, Termination, make_plant
@@ -118,12 +119,13 @@ def plot_validation_traces(validations: Sequence[ValidationResult], path: str | 
     return out
 
 
-_LAYER_LABEL = {
-    "h_gamma": ("h", "m", "gamma_ref", "deg"),
-    "gamma_q": ("gamma", "deg", "q_ref", "deg/s"),
-    "q_delta_e": ("q", "deg/s", "delta_e_cmd", "deg"),
-    "flat": ("h", "m", "delta_e_cmd", "deg"),
-}
+def _layer_axes(name: str) -> tuple[str, str, str, str]:
+    """(tracked variable, its unit, command, its unit) of a layer, or of the flat agent."""
+    if name == FLAT_TASK:  # tracks h like the top layer, commands the elevator like the lowest
+        top, bottom = LEVELS[-1], LEVELS[0]
+        return top.observed, top.observed_unit, bottom.command_name, bottom.commanded_unit
+    lay = layer(name)
+    return lay.observed, lay.observed_unit, lay.command_name, lay.commanded_unit
 
 
 def plot_internals(result: TaskResult, path: str | Path, title: str = "") -> Path:
@@ -135,7 +137,7 @@ def plot_internals(result: TaskResult, path: str | Path, title: str = "") -> Pat
     n_layers = len(f.layer_names)
     fig, axes = plt.subplots(n_layers + 1, 3, figsize=(14, 2.6 * (n_layers + 1)), squeeze=False)
     for i, name in enumerate(f.layer_names):
-        var, unit, act, act_unit = _LAYER_LABEL[name]
+        var, unit, act, act_unit = _layer_axes(name)
         a0, a1, a2 = axes[i]
         a0.plot(t, f.ref[:, i], "k--", lw=1.0, label=f"{var}_ref")
         a0.plot(t, f.obs[:, i], lw=1.0, label=var)

@@ -13,8 +13,7 @@ evaluation_tables=True)``: the compiled trainer then stays batched and hands ove
 episodes of each kernel call at once, which are written as one replay message and one
 flush (one compressed chunk) as soon as they exist; see benchmarks/bench_recording.py for
 the measured overhead. ``on_episode`` (one episode per call, e.g. from a Python loop) is
-flushed after every episode. ``batch_until_evaluation=True`` instead holds on_episode's
-episodes until the next evaluation: no longer needed for speed, kept for old callers.
+flushed after every episode.
 
 Evaluation tables (``on_evaluation(point, q=..., policy=...)``): the greedy policy of every
 evaluation point, and its Q-table when that is at most :data:`SMALL_Q_BYTES`, are stacked
@@ -138,7 +137,7 @@ class TrainingLog:
 
     def __init__(self, recorder: Recorder, *, task: str, strategy: str, config, seed: int, model,
                  lower_policies: dict | None = None, stage: str | None = None, trim_digest: str = "",
-                 batch_until_evaluation: bool = False, plant: str = "linear") -> None:
+                 plant: str = "linear") -> None:
         from f16rl.learning.problem import build_problem
 
         self.rec = recorder
@@ -146,7 +145,6 @@ class TrainingLog:
         self.context = kernel_context(self.problem, model, _action_counts(config), trim_digest)
         self.task, self.strategy, self.seed, self.plant = task, strategy, int(seed), plant
         self.stage = stage or f"{strategy}/s{seed}/{task}"
-        self.batch_until_evaluation = bool(batch_until_evaluation)
         self._key = ("training", self.stage, strategy_label(strategy), task, plant, int(seed))
         p = self.problem
         n_starts = max(p.n_steps // max(p.hold_steps, 1) + 2, p.n_segments)
@@ -159,17 +157,13 @@ class TrainingLog:
         self._samples_stack = np.zeros(EVALUATIONS_PER_ATTACHMENT, np.int64)
         self._stage_json = json.dumps(self.stage)
         self._tiles: dict[tuple[int, int], bytes] = {}
-        self._batch = None
         self.episodes = 0
         self.recorder_episodes: list[int] = []
         self.rec.event("stage_start", {"stage": self.stage, "task": task, "strategy": strategy, "seed": int(seed)})
 
     # -- trainer callbacks -------------------------------------------------------------
     def on_episode(self, ep) -> None:
-        """Record one training episode (the trainer's EpisodeInfo; its action buffer may be reused)."""
-        if self._batch is None and self.batch_until_evaluation:
-            self._batch = self.rec.batch()
-            self._batch.__enter__()
+        """Record one training episode (a learner TrainingEpisode; its action buffer may be reused)."""
         n = int(ep.steps)
         hold = int(ep.hold_steps)
         nseg = n // hold + 1
@@ -186,11 +180,10 @@ class TrainingLog:
         self.episodes += 1
 
     def on_episodes(self, batch) -> None:
-        """Record every episode of a trainer :class:`~f16rl.learning.trainer.EpisodeBatch`
+        """Record every episode of a trainer :class:`~f16rl.learning.learner.EpisodeBatch`
         in one columnar replay message and one flush (they completed together in one kernel
         call): the batch's arrays are cut and concatenated by numpy in a few calls (one when
         every episode ran its full length), no per-episode arrays."""
-        self._close_batch()
         lengths = batch.steps.tolist()
         k = len(lengths)
         if k == 0:
@@ -247,7 +240,6 @@ class TrainingLog:
         # written with the next flush (the next episodes): one chunk fewer per evaluation; a
         # SIGKILL can lose the last evaluation event, never an episode
         self.rec.event_json("evaluation", ",".join(fields), flush=False)
-        self._close_batch()
         if q_name is not None:
             self.rec.attach(q_name, {"q": np.asarray(q, dtype=np.float64), "policy": pol,
                                      "samples": np.array(point.samples)}, compressed=True)
@@ -283,15 +275,9 @@ class TrainingLog:
         self._rows = 0
         self.rec.attach(self._tables_name(g), arrays, compressed=True)
 
-    def _close_batch(self) -> None:
-        if self._batch is not None:
-            b, self._batch = self._batch, None
-            b.__exit__(None, None, None)
-
     # -- end of training ---------------------------------------------------------------
     def finish(self, result) -> dict[str, int]:
         """Policies and Q-tables as attachments, and the best policy's evaluation episodes with series."""
-        self._close_batch()
         self._write_tables()
         name = f"{self.stage}/best_policy.npz"
         self.rec.attach(name, self.policy_arrays(result.best_policy) | {"q": result.best_q})
