@@ -94,6 +94,10 @@ class Strategy(StrEnum):
     FRL97711 = "frl97711"  # flat Q(lambda), 9 x 7 x 7 states, 11 elevator actions (Table 5)
     HRL = "hrl"  # hierarchical Q(lambda), one layer at a time, bottom-up
     HRL_OPTIONS = "hrl_options"  # hierarchical, every action an option (SMDP Q-learning, Eq. 5)
+    # hybrid HRL (thesis section 5.4, Eq. 5.7): each layer's actions plus one more, the
+    # layer's classical loop (f16rl.classical), as HRL resp. HRL+options
+    HYBRID = "hybrid"
+    HYBRID_OPTIONS = "hybrid_options"
 
     @property
     def flat(self) -> bool:
@@ -102,7 +106,18 @@ class Strategy(StrEnum):
     @property
     def options(self) -> bool:
         """Actions are temporally extended (held until a termination condition fires)."""
-        return self is Strategy.HRL_OPTIONS
+        return self in (Strategy.HRL_OPTIONS, Strategy.HYBRID_OPTIONS)
+
+    @property
+    def hybrid(self) -> bool:
+        """Each layer may hand control to its classical loop (one more action)."""
+        return self in (Strategy.HYBRID, Strategy.HYBRID_OPTIONS)
+
+    @property
+    def agent_strategy(self) -> Strategy:
+        """Whose agent settings (learning config ``agents.<name>``) it learns with: a hybrid
+        strategy uses its HRL counterpart's, so that the classical option is the only difference."""
+        return {Strategy.HYBRID: Strategy.HRL, Strategy.HYBRID_OPTIONS: Strategy.HRL_OPTIONS}.get(self, self)
 
     @property
     def tasks(self) -> tuple[str, ...]:
@@ -121,14 +136,20 @@ class Strategy(StrEnum):
 
 
 _LABELS = {Strategy.FRL25: "FRL25", Strategy.FRL97711: "FRL97711", Strategy.HRL: "HRL",
-           Strategy.HRL_OPTIONS: "HRL+options"}
+           Strategy.HRL_OPTIONS: "HRL+options", Strategy.HYBRID: "hybrid HRL",
+           Strategy.HYBRID_OPTIONS: "hybrid HRL+options"}
+#: the paper's (Part I) keys; the hybrid strategies are not in it
 _PAPER_KEYS = {Strategy.FRL25: "FRL25", Strategy.FRL97711: "FRL97711", Strategy.HRL: "HRL",
                Strategy.HRL_OPTIONS: "HRL_options"}
 
-#: every strategy, in the paper's table order
+#: every strategy, the paper's four first in its table order
 STRATEGIES: tuple[Strategy, ...] = tuple(Strategy)
+#: the four strategies of the paper's Table 3 (the ones its tables report)
+PAPER_STRATEGIES: tuple[Strategy, ...] = tuple(s for s in Strategy if s in _PAPER_KEYS)
 FLAT_STRATEGIES: tuple[Strategy, ...] = tuple(s for s in Strategy if s.flat)
 LAYER_STRATEGIES: tuple[Strategy, ...] = tuple(s for s in Strategy if not s.flat)
+#: the strategies with agent settings of their own in the learning config
+AGENT_STRATEGIES: tuple[Strategy, ...] = tuple(s for s in Strategy if s.agent_strategy is s)
 
 
 def strategy(name: str) -> Strategy:

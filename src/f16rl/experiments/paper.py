@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 
 from f16rl.errors import ConfigError
-from f16rl.hierarchy import FLAT_STRATEGIES, LAYER_STRATEGIES, LAYERS, STRATEGIES, Strategy
+from f16rl.hierarchy import FLAT_STRATEGIES, LAYER_STRATEGIES, LAYERS, PAPER_STRATEGIES, STRATEGIES, Strategy
 from f16rl.learning.config import LearningConfig, check_plant, config_from_dict, load_config
 from f16rl.learning.qtable_io import load_qtable, save_qtable
 from f16rl.fileio import write_json_atomic
@@ -59,7 +59,7 @@ def settings_from_dict(raw: dict, name: str = "paper") -> PaperSettings:
     runs = raw.get("runs_per_layer", 5)
     if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= 100:
         raise ConfigError(f"runs_per_layer must be an integer in [1, 100] (got {runs!r})")
-    strategies = tuple(raw.get("strategies", STRATEGIES))
+    strategies = tuple(raw.get("strategies", PAPER_STRATEGIES))
     for s in strategies:
         if s not in STRATEGIES:
             raise ConfigError(f"unknown strategy {s!r}; allowed: {', '.join(STRATEGIES)}")

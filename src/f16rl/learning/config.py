@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from f16rl.errors import ConfigError
-from f16rl.hierarchy import FLAT_STRATEGIES, FLAT_TASK, LAYER_STRATEGIES, LAYERS, STRATEGIES, TASKS
+from f16rl.hierarchy import AGENT_STRATEGIES, FLAT_STRATEGIES, FLAT_TASK, LAYER_STRATEGIES, LAYERS, TASKS, Strategy
 from f16rl.learning.discretise import Discretiser
 
 PLANTS: tuple[str, ...] = ("linear", "jsbsim")
@@ -78,7 +78,10 @@ class LearningConfig:
     plant: str = "linear"
 
     def agent(self, strategy: str, task: str) -> AgentConfig:
+        """The agent settings ``strategy`` learns ``task`` with (a hybrid strategy: its HRL
+        counterpart's, :attr:`f16rl.hierarchy.Strategy.agent_strategy`)."""
         check_task_strategy(task, strategy)
+        strategy = Strategy(strategy).agent_strategy
         try:
             return self.agents[strategy][task]
         except KeyError:
@@ -238,13 +241,13 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
                               float(_num(tab, "episode_s", f"tasks.{t}", 0.0, lo_open=True)))
 
     agents_raw = _table(raw["agents"], "agents")
-    _keys(agents_raw, "agents", STRATEGIES)
+    _keys(agents_raw, "agents", AGENT_STRATEGIES)
     agents = {}
     for s, tab in agents_raw.items():
         tab = _table(tab, f"agents.{s}")
         allowed = ("flat",) if s in FLAT_STRATEGIES else LAYERS
         _keys(tab, f"agents.{s}", allowed)
-        agents[s] = {t: _agent(v, f"agents.{s}.{t}", s == "hrl_options") for t, v in tab.items()}
+        agents[s] = {t: _agent(v, f"agents.{s}.{t}", Strategy(s).options) for t, v in tab.items()}
 
     run = _table(raw.get("run", {}), "run")
     _keys(run, "run", ("plant",))

@@ -87,6 +87,21 @@ class LevelArrays(NamedTuple):
     max_steps: np.ndarray  # (3,) int64 beta_T of the frozen options (0: off)
 
 
+class ClassicalArrays(NamedTuple):
+    """Each level's classical loop (f16rl.classical; hybrid strategies): per level
+    u = clip(kp*e + ki*I - kd*x[damping], +-limit), then I = clip(I + e*dt_s, +-i_limit);
+    ``action`` is the action index that selects the loop (-1: the level has none)."""
+
+    kp: np.ndarray  # (3,)
+    ki: np.ndarray  # (3,)
+    kd: np.ndarray  # (3,)
+    damping: np.ndarray  # (3,) int64 state index of the rate feedback
+    limit: np.ndarray  # (3,) command limit, unit of the command
+    i_limit: np.ndarray  # (3,) integrator limit (anti-windup)
+    action: np.ndarray  # (3,) int64
+    dt_s: float
+
+
 class FlatArrays(NamedTuple):
     """The flat agent's three state discretisers (h error, q, gamma)."""
 
@@ -96,12 +111,14 @@ class FlatArrays(NamedTuple):
 
 
 class LearnerSpec(NamedTuple):
-    """What is learned and how: the level (0..2 HRL, 3 flat), options or not, the
-    learner's action values, hyper-parameters (HY_* layout), Eq. 9 schedule tables and the
-    episode's shape."""
+    """What is learned and how: the level (0..2 HRL, 3 flat), options or not, hybrid (the
+    levels' classical loops are actions too) or not, the learner's action values (the
+    classical action, when hybrid, is the one after them), hyper-parameters (HY_* layout),
+    Eq. 9 schedule tables and the episode's shape."""
 
     kind: int
     options: bool
+    hybrid: bool
     act_vals: np.ndarray
     hyper: np.ndarray  # (N_HYPER,)
     tab: np.ndarray  # (3, ages) rows TAB_*
@@ -344,11 +361,31 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 
 
 @_jit_inline
+def classical_command(l, e, x, integ, cl):
+    """Level l's classical loop on error ``e`` (f16rl.classical's law, same arithmetic):
+    the command, after which the integrator integ[l] advances by e*dt (it runs whether or
+    not the loop is in control, as a loop running in parallel would)."""
+    u = cl.kp[l] * e + cl.ki[l] * integ[l] - cl.kd[l] * x[cl.damping[l]]
+    if u < -cl.limit[l]:
+        u = -cl.limit[l]
+    if u > cl.limit[l]:
+        u = cl.limit[l]
+    i = integ[l] + e * cl.dt_s
+    if i < -cl.i_limit[l]:
+        i = -cl.i_limit[l]
+    if i > cl.i_limit[l]:
+        i = cl.i_limit[l]
+    integ[l] = i
+    return u
+
+
+@_jit_inline
 def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                 options, hold, out_actions, t):
+                 options, hold, out_actions, t, hybrid, cl, integ):
     """Run frozen levels top-1 .. 0 from command ``cmd``; return the elevator command.
 
-    hold[l] = (active, start state, action, steps held)."""
+    hold[l] = (active, start state, action, steps held). ``hybrid``: action cl.action[l]
+    is level l's classical loop (held as an option it ends by beta_S or beta_T only)."""
     for l in range(top - 1, -1, -1):
         e = cmd - x[LEVEL_VAR_IN[l]]
         s = bin_index(e, lv_edges[l], lv_nedges[l])
@@ -357,7 +394,8 @@ def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv
             c = hold[l, 3]
             decide = (s != hold[l, 1]
                       or (lv_tmax[l] > 0 and c >= lv_tmax[l])
-                      or abs(x[LEVEL_VAR_OUT[l]] - lv_vals[l, hold[l, 2]]) <= lv_bound[l])
+                      or (hold[l, 2] != cl.action[l]
+                          and abs(x[LEVEL_VAR_OUT[l]] - lv_vals[l, hold[l, 2]]) <= lv_bound[l]))
         if decide:
             hold[l, 0] = 1
             hold[l, 1] = s
@@ -366,7 +404,11 @@ def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv
         a = hold[l, 2]
         hold[l, 3] += 1
         out_actions[l, t] = a
-        cmd = lv_vals[l, a]
+        if hybrid:
+            u = classical_command(l, e, x, integ, cl)
+            cmd = u if a == cl.action[l] else lv_vals[l, a]
+        else:
+            cmd = lv_vals[l, a]
     return cmd
 
 
@@ -386,7 +428,7 @@ def observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
 @_jit
 def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions):
+                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, hybrid, cl):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
     samples, explorations, return, sum |td error|)."""
@@ -410,6 +452,8 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     x = np.zeros(9)
     xn = np.zeros(9)
     hold = np.zeros((3, 4), dtype=np.int64)
+    integ = np.zeros(3)  # the classical loops' integrators (hybrid)
+    c_act = cl.action[kind] if (hybrid and kind != 3) else -1  # the learner's classical action
     s, err = observe(kind, out_amps[0], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
     d = 0  # decisions taken (counter of the random stream)
     a, expl = select_action(E, s, n_a, eps_min, argmax_first(Q, s, n_a), key, d)
@@ -430,11 +474,15 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     steps = 0
     for t in range(n_steps):
         out_actions[out_row, t] = a
-        cmd = act_vals[a]
+        if hybrid:
+            u_cl = classical_command(kind, err, x, integ, cl)
+            cmd = u_cl if a == c_act else act_vals[a]
+        else:
+            cmd = act_vals[a]
         de_cmd = cmd
         if kind != 3:
             de_cmd = drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                                  options, hold, out_actions, t)
+                                  options, hold, out_actions, t, hybrid, cl, integ)
         plant_step(x, xn, phi, gam, -vh_gain * x[_V], de_cmd)
         for i in range(9):
             x[i] = xn[i]
@@ -541,7 +589,7 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             k += 1
             lv_var = x[LEVEL_VAR_OUT[kind]] if kind != 3 else x[_DELTA_E]
             ended = (terminal or steps == n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
-                     or abs(lv_var - act_vals[a]) <= hy[HY_BOUND])
+                     or (a != c_act and abs(lv_var - act_vals[a]) <= hy[HY_BOUND]))
             if ended:
                 v_term = 0.0
                 if terminal and penalty:
@@ -563,7 +611,7 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
 
 
 @_jit
-def train_batch(plant, levels, flat, spec, tables, traces, limits, out, td0):
+def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, out, td0):
     """Training episodes ``limits.first_episode``, ... (stream episode_key(limits.base_key,
     episode)) until an evaluation is due (``samples - limits.last_eval >= limits.eval_every``),
     the cap is reached or ``limits.max_episodes`` ran: the trainer's loop between evaluations
@@ -576,7 +624,7 @@ def train_batch(plant, levels, flat, spec, tables, traces, limits, out, td0):
     phi, gam, pp = plant
     lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax = levels
     fl_edges, fl_nedges, fl_nbins = flat
-    kind, options, act_vals, hy, tab, ref_domain, hold_steps, n_steps = spec
+    kind, options, hybrid, act_vals, hy, tab, ref_domain, hold_steps, n_steps = spec
     Q, V, Vs, N, A, E = tables
     ts, ta, te, tk = traces
     base_key, ep0, samples0, last_eval, eval_every, cap, max_episodes = limits
@@ -598,7 +646,7 @@ def train_batch(plant, levels, flat, spec, tables, traces, limits, out, td0):
         n, term, ns, ne, ret, td = train_episode(
             kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
             fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-            key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row])
+            key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], hybrid, classical)
         out_stats[row, 0] = n
         out_stats[row, 1] = term
         out_stats[row, 2] = ns
@@ -633,13 +681,13 @@ def _plant_step_call(x, xn, phi, gam, u0, u1):
 
 @_jit
 def _drive_levels_call(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, options, hold,
-                       out_actions, t):
+                       out_actions, t, hybrid, cl, integ):
     return drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, options, hold,
-                        out_actions, t)
+                        out_actions, t, hybrid, cl, integ)
 
 
 @_jit
-def eval_episode(plant, levels, flat, spec, fl_pol, ref, out_actions):
+def eval_episode(plant, levels, classical, flat, spec, fl_pol, ref, out_actions):
     """Greedy run of frozen policies on reference ``ref`` (len n_steps+1). Level
     ``spec.kind`` is the top (its policy is levels.policy[kind]); kind 3 is the flat policy
     fl_pol. Returns the fields of :class:`EvalResult`: (steps, termination, sum over steps
@@ -649,7 +697,9 @@ def eval_episode(plant, levels, flat, spec, fl_pol, ref, out_actions):
     fl_edges, fl_nedges, fl_nbins = flat
     kind = spec.kind
     options = spec.options
+    hybrid = spec.hybrid
     fl_vals = spec.act_vals
+    integ = np.zeros(3)
     n_steps = ref.shape[0] - 1
     x = np.zeros(9)
     xn = np.zeros(9)
@@ -665,7 +715,7 @@ def eval_episode(plant, levels, flat, spec, fl_pol, ref, out_actions):
             de_cmd = fl_vals[a]
         else:
             de_cmd = _drive_levels_call(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
-                                        lv_tmax, options, hold, out_actions, t)
+                                        lv_tmax, options, hold, out_actions, t, hybrid, classical, integ)
         _plant_step_call(x, xn, phi, gam, -pp[PP_VH_GAIN] * x[_V], de_cmd)
         for i in range(9):
             x[i] = xn[i]

@@ -198,7 +198,8 @@ class KernelEvaluator(_CachedEvaluation):
             fl_pol = policy
         else:
             self.levels.policy[p.kind, : p.n_states] = policy
-        return K.EvalResult(*K.eval_episode(p.plant, self.levels, p.flat, p.spec, fl_pol, ref, out_actions))
+        return K.EvalResult(*K.eval_episode(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, ref,
+                                            out_actions))
 
     def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
         out, terms = [], []
@@ -337,8 +338,8 @@ class Learner:
                 max_ep = min(max_ep, int(max_episodes))
             out = self._episode_buffers(k)
             limits = K.BatchLimits(self.key, self.episodes, samples, last_eval, every, cap, max_ep)
-            res = K.BatchResult(*K.train_batch(p.plant, p.levels, p.flat, p.spec, self._tables, self._traces,
-                                               limits, out, td0))
+            res = K.BatchResult(*K.train_batch(p.plant, p.levels, p.classical, p.flat, p.spec, self._tables,
+                                               self._traces, limits, out, td0))
             batch = None
             if logged:
                 n = res.episodes

@@ -46,24 +46,58 @@ def _bisect(x: float, edges: list[float]) -> int:
     return lo
 
 
-def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=None, t=0):
+class ClassicalLists:
+    """A problem's classical loops (kernels.ClassicalArrays) as Python lists."""
+
+    def __init__(self, cl: K.ClassicalArrays) -> None:
+        self.kp, self.ki, self.kd = cl.kp.tolist(), cl.ki.tolist(), cl.kd.tolist()
+        self.damping, self.limit, self.i_limit = cl.damping.tolist(), cl.limit.tolist(), cl.i_limit.tolist()
+        self.action, self.dt_s = cl.action.tolist(), float(cl.dt_s)
+
+
+def classical_command(l: int, e: float, x, integ: list[float], cl) -> float:
+    """Level l's classical loop (kernels.classical_command, same arithmetic): the command for
+    error ``e`` at state ``x``; then the integrator integ[l] advances by e*dt, clipped."""
+    u = cl.kp[l] * e + cl.ki[l] * integ[l] - cl.kd[l] * x[cl.damping[l]]
+    if u < -cl.limit[l]:
+        u = -cl.limit[l]
+    if u > cl.limit[l]:
+        u = cl.limit[l]
+    i = integ[l] + e * cl.dt_s
+    if i < -cl.i_limit[l]:
+        i = -cl.i_limit[l]
+    if i > cl.i_limit[l]:
+        i = cl.i_limit[l]
+    integ[l] = i
+    return u
+
+
+def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=None, t=0, cl=None, integ=None):
     """Frozen greedy layers ``top`` .. 0 (the kernels' cascade): each observes its error to
     the command from above and, with options, holds its action until beta_S (bin changed),
     beta_T (``tmax`` steps) or beta_B (tracked variable within ``bound``); returns the
-    elevator command. ``hold[l]`` = [active, bin, action, age]; ``acts[l][t]`` records it."""
+    elevator command. ``hold[l]`` = [active, bin, action, age]; ``acts[l][t]`` records it.
+    Hybrid (``cl``, a ClassicalLists, and the loops' integrators ``integ``): action
+    ``cl.action[l]`` is level l's classical loop, held by beta_S and beta_T only."""
     for l in range(top, -1, -1):
-        ls = _bisect(cmd - x[_VAR_IN[l]], edges[l])
+        e = cmd - x[_VAR_IN[l]]
+        ls = _bisect(e, edges[l])
         h = hold[l]
         decide = True
+        c_act = cl.action[l] if cl is not None else -1
         if options and h[0] == 1:
             decide = (ls != h[1] or (tmax[l] > 0 and h[3] >= tmax[l])
-                      or abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l])
+                      or (h[2] != c_act and abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l]))
         if decide:
             h[0], h[1], h[2], h[3] = 1, ls, pol[l][ls], 0
         h[3] += 1
         if acts is not None:
             acts[l][t] = h[2]
-        cmd = vals[l][h[2]]
+        if cl is not None:
+            u = classical_command(l, e, x, integ, cl)
+            cmd = u if h[2] == c_act else vals[l][h[2]]
+        else:
+            cmd = vals[l][h[2]]
     return cmd
 
 
@@ -126,6 +160,9 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
     vh = pp[K.PP_VH_GAIN]
     acts = [[0] * p.n_steps for _ in range(p.n_levels)]
     hold = [[0, 0, 0, 0] for _ in range(3)]
+    cl = ClassicalLists(p.classical) if p.hybrid else None
+    integ = [0.0, 0.0, 0.0]
+    c_act = cl.action[kind] if cl is not None and kind != 3 else -1
 
     def observe(ref, x):
         if kind == 3:
@@ -150,9 +187,13 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
     row = 0 if kind == 3 else kind
     for t in range(p.n_steps):
         acts[row][t] = a
-        cmd = act[a]
+        if cl is not None:
+            u_cl = classical_command(kind, err, x, integ, cl)
+            cmd = u_cl if a == c_act else act[a]
+        else:
+            cmd = act[a]
         if kind != 3:
-            cmd = _cascade(cmd, kind - 1, x, edges, vals, pol, bound, tmax, hold, options, acts, t)
+            cmd = _cascade(cmd, kind - 1, x, edges, vals, pol, bound, tmax, hold, options, acts, t, cl, integ)
         u0 = -vh * x[2]
         if plant is None:
             xn = []
@@ -195,7 +236,7 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
             k += 1
             lv_var = x[_VAR_OUT[kind]] if kind != 3 else x[8]
             if (terminal or steps == p.n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
-                    or abs(lv_var - act[a]) <= hy[K.HY_BOUND]):
+                    or (a != c_act and abs(lv_var - act[a]) <= hy[K.HY_BOUND])):
                 td_abs += abs(agent.update(s0, a, opt_ret, disc_k, s2, terminal, v_term))
                 samples += 1
                 if terminal or steps == p.n_steps:
@@ -224,6 +265,8 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
     kind, options = p.kind, p.options
     vh = float(p.plant.par[K.PP_VH_GAIN])
     hold = [[0, 0, 0, 0] for _ in range(3)]
+    cl = ClassicalLists(p.classical) if p.hybrid else None
+    integ = [0.0, 0.0, 0.0]
     x = plant.reset()
     err_sum = 0.0
     steps = term = 0
@@ -234,7 +277,7 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
                                  + _bisect(x[5], fl_edges[2])]]
         else:
             cmd = ref[t]
-            cmd = _cascade(cmd, kind, x, edges, vals, lv_pol, bound, tmax, hold, options)
+            cmd = _cascade(cmd, kind, x, edges, vals, lv_pol, bound, tmax, hold, options, cl=cl, integ=integ)
         x, term = plant(-vh * x[2], cmd)
         steps = t + 1
         if term != 0:

@@ -48,6 +48,7 @@ class Problem:
     strategy: Strategy
     plant: K.PlantArrays
     levels: K.LevelArrays
+    classical: K.ClassicalArrays
     flat: K.FlatArrays
     spec: K.LearnerSpec
     n_states: int
@@ -66,6 +67,11 @@ class Problem:
     @property
     def options(self) -> bool:
         return self.spec.options
+
+    @property
+    def hybrid(self) -> bool:
+        """The learner's last action (and each level's) is its classical loop."""
+        return self.spec.hybrid
 
     @property
     def act_vals(self) -> np.ndarray:
@@ -146,14 +152,36 @@ def _plant_par(model: LinearModel, limits: Limits) -> np.ndarray:
     return pp
 
 
+def _classical_arrays(loops, action_counts: list[int]) -> K.ClassicalArrays:
+    """The kernels' view of classical loops ``loops`` (None: no loops, every action a
+    plain one); level l's loop is action ``action_counts[l]`` (the one after its values)."""
+    if loops is None:
+        z = np.zeros(3)
+        return K.ClassicalArrays(z, z.copy(), z.copy(), np.zeros(3, dtype=np.int64), z.copy(), z.copy(),
+                                 np.full(3, -1, dtype=np.int64), float(states.DT_S))
+    return K.ClassicalArrays(*(np.asarray(getattr(loops, f), dtype=np.float64) for f in ("kp", "ki", "kd")),
+                             np.asarray(loops.damping, dtype=np.int64),
+                             np.asarray(loops.limit, dtype=np.float64), np.asarray(loops.i_limit, dtype=np.float64),
+                             np.asarray(action_counts, dtype=np.int64), float(loops.dt_s))
+
+
 def build_problem(config: LearningConfig, task: str, strategy: str, model: LinearModel,
-                  lower_policies: dict[str, np.ndarray] | None = None, limits: Limits | None = None) -> Problem:
+                  lower_policies: dict[str, np.ndarray] | None = None, limits: Limits | None = None,
+                  classical=None) -> Problem:
     """Arrays for training ``task`` with ``strategy``; lower HRL levels run ``lower_policies``
-    (task name -> policy array of action indices, e.g. ``TrainResult.best_policy``)."""
+    (task name -> policy array of action indices, e.g. ``TrainResult.best_policy``). A
+    hybrid strategy adds each level's classical loop of ``classical`` (per-level arrays
+    ``kp, ki, kd, damping, limit, i_limit`` lowest level first and ``dt_s``, as
+    :mod:`f16rl.classical` designs them; None: the shipped default design)."""
     check_task_strategy(task, strategy)
     strategy = Strategy(strategy)
     agent = config.agent(strategy, task)
     options = strategy.options
+    hybrid = strategy.hybrid
+    if hybrid and classical is None:
+        from f16rl.classical import default_loops
+
+        classical = default_loops()
     kind = 3 if task == FLAT_TASK else LAYERS.index(task)
     lower_policies = dict(lower_policies or {})
     phi, gam = model.rk4(states.DT_S)
@@ -177,8 +205,9 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
             if pol is None:
                 raise ConfigError(f"task {task!r} needs lower_policies[{name!r}] (train {name} first)")
             pol = np.asarray(pol)
-            if pol.shape != (sd.n_bins,) or pol.min() < 0 or pol.max() >= ad.n_bins:
-                raise ConfigError(f"lower_policies[{name!r}] must be {sd.n_bins} action indices in [0, {ad.n_bins})")
+            n_act = ad.n_bins + (1 if hybrid else 0)  # hybrid: + the classical loop
+            if pol.shape != (sd.n_bins,) or pol.min() < 0 or pol.max() >= n_act:
+                raise ConfigError(f"lower_policies[{name!r}] must be {sd.n_bins} action indices in [0, {n_act})")
             lv_pol[level, : sd.n_bins] = pol
             if options:
                 lower = config.agent(strategy, name)
@@ -221,17 +250,21 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
     hy[K.HY_TERM_PENALTY] = 1.0 if config.training.termination_penalty == "remaining" else 0.0
     lv_bound = np.where(lv_bound > 0.0, lv_bound, -1.0)
 
-    tab = np.array(schedule_tables(agent.lambda_alpha, agent.lambda_epsilon, action_d.n_bins,
+    n_actions = action_d.n_bins + (1 if hybrid else 0)  # hybrid: + the classical loop
+    tab = np.array(schedule_tables(agent.lambda_alpha, agent.lambda_epsilon, n_actions,
                                    hy[K.HY_DISCOUNT] * hy[K.HY_TRACE_LAMBDA], config.training.trace_cut),
                    dtype=np.float64)
     task_cfg = config.tasks[task]
     n_steps = int(round(task_cfg.episode_s / states.DT_S))
-    spec = K.LearnerSpec(kind, options, np.array(action_d.values, dtype=np.float64), hy, tab, float(ref_domain),
-                         int(signals.hold_steps(task_cfg.timescale_s)), n_steps)
+    spec = K.LearnerSpec(kind, options, hybrid, np.array(action_d.values, dtype=np.float64), hy, tab,
+                         float(ref_domain), int(signals.hold_steps(task_cfg.timescale_s)), n_steps)
+    counts = [config.discretisation[lay.commanded].bins for lay in LEVELS]
     return Problem(
         task, strategy, K.PlantArrays(phi, gam, _plant_par(model, limits or Limits())),
-        K.LevelArrays(lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax), K.FlatArrays(fl_edges, fl_nedges, fl_nbins),
-        spec, n_states, action_d.n_bins, state_d, action_d, task_cfg.timescale_s, config.training.trace_capacity,
+        K.LevelArrays(lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax),
+        _classical_arrays(classical if hybrid else None, counts), K.FlatArrays(fl_edges, fl_nedges, fl_nbins),
+        spec, n_states, n_actions, state_d, action_d, task_cfg.timescale_s,
+        config.training.trace_capacity,
     )
 
 

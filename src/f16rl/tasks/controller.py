@@ -61,6 +61,8 @@ class LayerPolicy:
     action_values: np.ndarray  # value of each action: reference of the layer below / delta_e deg
     policy: np.ndarray  # (binning.n_bins,) action index per state
     options: OptionRule | None = None
+    #: hybrid HRL: action len(action_values) hands control to the layer's classical loop
+    hybrid: bool = False
 
     def __post_init__(self) -> None:
         layer(self.name)  # ConfigError for an unknown layer
@@ -68,8 +70,9 @@ class LayerPolicy:
         values = np.asarray(self.action_values, dtype=np.float64)
         if policy.shape != (self.binning.n_bins,):
             raise ConfigError(f"layer {self.name}: policy must have {self.binning.n_bins} entries, got {policy.shape}")
-        if policy.size and (policy.min() < 0 or policy.max() >= values.size):
-            raise ConfigError(f"layer {self.name}: policy actions must lie in [0, {values.size - 1}]")
+        top = values.size if self.hybrid else values.size - 1
+        if policy.size and (policy.min() < 0 or policy.max() > top):
+            raise ConfigError(f"layer {self.name}: policy actions must lie in [0, {top}]")
         object.__setattr__(self, "policy", policy)
         object.__setattr__(self, "action_values", values)
 
@@ -81,11 +84,19 @@ class LayerPolicy:
     def commanded(self) -> int:
         return layer(self.name).commanded_index
 
+    @property
+    def classical_action(self) -> int:
+        """The action index of the classical loop (-1: not hybrid)."""
+        return int(self.action_values.size) if self.hybrid else -1
+
 
 class HierarchicalController:
-    """Greedy stack of layers, top first; see the module docstring for the semantics."""
+    """Greedy stack of layers, top first; see the module docstring for the semantics.
+    ``classical``: the levels' classical loops (lowest level first, as
+    :func:`f16rl.learning.plain_loop.classical_command` takes them), needed when a layer is
+    hybrid; every loop's integrator runs at every step, as in the kernels."""
 
-    def __init__(self, layers: Sequence[LayerPolicy]) -> None:
+    def __init__(self, layers: Sequence[LayerPolicy], classical=None) -> None:
         names = tuple(layer.name for layer in layers)
         if not names or names != TOP_DOWN[len(TOP_DOWN) - len(names):]:
             raise ConfigError(
@@ -93,12 +104,18 @@ class HierarchicalController:
             )
         self.layers = tuple(layers)
         self.layer_names = names
+        self.classical = classical
+        if classical is None and any(lay.hybrid for lay in layers):
+            raise ConfigError("a hybrid layer needs the classical loops (classical=...)")
+        self._levels = [layer(name).level for name in names]
+        self._integ = [0.0, 0.0, 0.0]
         n = len(layers)
         # per-layer state of the running option and the internals of the last step
         self.ref = np.zeros(n)
         self.err = np.zeros(n)
         self.err_index = np.zeros(n, dtype=np.int64)
         self.action_index = np.zeros(n, dtype=np.int64)
+        self.value = np.zeros(n)  # the command each layer handed down (reference below / delta_e deg)
         self.option_age = np.zeros(n, dtype=np.int64)  # steps the held action has been applied
         self.decided = np.zeros(n, dtype=bool)  # a new action was chosen this step
         self._start_index = np.zeros(n, dtype=np.int64)
@@ -107,6 +124,7 @@ class HierarchicalController:
     def reset(self) -> None:
         self._running = np.zeros(len(self.layers), dtype=bool)
         self.option_age[:] = 0
+        self._integ = [0.0, 0.0, 0.0]
 
     def act(self, x: np.ndarray, ref: float) -> float:
         """delta_e_cmd (deg) for state ``x`` and top-layer reference ``ref``."""
@@ -123,7 +141,15 @@ class HierarchicalController:
             else:
                 self.decided[i] = False
             self.option_age[i] += 1
-            ref = float(layer.action_values[self.action_index[i]])
+            a = int(self.action_index[i])
+            if self.classical is not None:
+                from f16rl.learning.plain_loop import classical_command
+
+                u = classical_command(self._levels[i], err, x, self._integ, self.classical)
+                ref = u if a == layer.classical_action else float(layer.action_values[a])
+            else:
+                ref = float(layer.action_values[a])
+            self.value[i] = ref
         return ref
 
     def _must_decide(self, i: int, layer: LayerPolicy, s: int, x: np.ndarray) -> bool:
@@ -134,6 +160,8 @@ class HierarchicalController:
             return True
         if rule.max_steps and self.option_age[i] >= rule.max_steps:  # beta_T
             return True
+        if self.action_index[i] == layer.classical_action:  # the classical loop has no beta_B
+            return False
         command = layer.action_values[self.action_index[i]]
         return abs(float(x[layer.commanded]) - command) <= rule.bound  # beta_B
 
@@ -171,6 +199,7 @@ class FlatController:
         self.err = np.zeros(1)
         self.err_index = np.zeros(1, dtype=np.int64)
         self.action_index = np.zeros(1, dtype=np.int64)
+        self.value = np.zeros(1)
         self.option_age = np.ones(1, dtype=np.int64)
         self.decided = np.ones(1, dtype=bool)
         self.state_index = np.zeros(3, dtype=np.int64)  # (h_err, q, gamma) bins
@@ -187,7 +216,8 @@ class FlatController:
         self.state_index[:] = (i, j, k)
         self.ref[0], self.err[0], self.err_index[0] = ref, err, i
         self.action_index[0] = f.policy[i, j, k]
-        return float(f.action_values[self.action_index[0]])
+        self.value[0] = f.action_values[self.action_index[0]]
+        return float(self.value[0])
 
 
 Controller = HierarchicalController | FlatController
@@ -259,8 +289,6 @@ def fly(
     icols = {name: np.zeros((n, n_layers), dtype=np.int64) for name in ("err_index", "action_index", "option_age")}
     decided = np.zeros((n, n_layers), dtype=bool)
     observed = _observed_index(controller)
-    values = [layer.action_values for layer in controller.layers] if isinstance(
-        controller, HierarchicalController) else [controller.flat.action_values]
     termination = Termination.NONE
     k_end = n
     for k in range(n):
@@ -274,7 +302,7 @@ def fly(
         icols["err_index"][k] = controller.err_index
         icols["action_index"][k] = controller.action_index
         icols["option_age"][k] = controller.option_age
-        cols["action_value"][k] = [values[i][a] for i, a in enumerate(controller.action_index)]
+        cols["action_value"][k] = controller.value
         decided[k] = controller.decided
         x = plant.step(u)
         xn[k] = x

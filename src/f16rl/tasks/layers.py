@@ -45,12 +45,15 @@ def option_rule(config: LearningConfig, name: str) -> OptionRule:
     return OptionRule(bound=agent.bound, max_steps=agent.max_steps)
 
 
-def layer_policy(config: LearningConfig, name: str, policy: np.ndarray, *, options: bool = False) -> LayerPolicy:
-    """A frozen layer with the configured bins, action values and (optionally) options."""
+def layer_policy(config: LearningConfig, name: str, policy: np.ndarray, *, options: bool = False,
+                 hybrid: bool = False) -> LayerPolicy:
+    """A frozen layer with the configured bins, action values and (optionally) options;
+    ``hybrid``: one more action, the layer's classical loop."""
     lay = layer(name)
     state = config.discretisation[lay.observed].discretiser()
     action = config.discretisation[lay.commanded].discretiser()
-    return LayerPolicy(name, state, action.values, np.asarray(policy), option_rule(config, name) if options else None)
+    return LayerPolicy(name, state, action.values, np.asarray(policy), option_rule(config, name) if options else None,
+                       hybrid)
 
 
 def standin_policy(config: LearningConfig, name: str, pitch_sign: float = -1.0) -> np.ndarray:
@@ -67,8 +70,10 @@ def hierarchy(
     *,
     options: bool = False,
     pitch_sign: float = -1.0,
+    classical=None,
 ) -> HierarchicalController:
-    """Controller from layer ``top`` down to q_delta_e; missing policies -> stand-ins."""
+    """Controller from layer ``top`` down to q_delta_e; missing policies -> stand-ins.
+    ``classical`` (the levels' classical loops): hybrid layers, whose last action is the loop."""
     layer(top)  # ConfigError for an unknown layer
     policies = dict(policies or {})
     if unknown := set(policies) - set(TOP_DOWN):
@@ -79,8 +84,8 @@ def hierarchy(
         pol = policies.get(name)
         if pol is None:
             pol = standin_policy(config, name, pitch_sign)
-        layers.append(layer_policy(config, name, pol, options=options))
-    return HierarchicalController(layers)
+        layers.append(layer_policy(config, name, pol, options=options, hybrid=classical is not None))
+    return HierarchicalController(layers, classical)
 
 
 def flat_policy(config: LearningConfig, table: str, policy: np.ndarray) -> FlatPolicy:
@@ -93,10 +98,16 @@ def flat_policy(config: LearningConfig, table: str, policy: np.ndarray) -> FlatP
     return FlatPolicy(h, q, g, de.values, policy)
 
 
-def strategy_controller(config: LearningConfig, strategy: str, policies: dict[str, np.ndarray]):
+def strategy_controller(config: LearningConfig, strategy: str, policies: dict[str, np.ndarray], classical=None):
     """The greedy controller of a trained ``strategy``: ``policies`` task -> policy (the
-    flat policy under "flat", else every layer's)."""
+    flat policy under "flat", else every layer's); a hybrid strategy flies the classical
+    loops ``classical`` (None: the shipped default design) where its policies choose them."""
     strategy = Strategy(strategy)
     if strategy.flat:
         return FlatController(flat_policy(config, strategy, policies["flat"]))
-    return hierarchy(config, TOP_DOWN[0], dict(policies), options=strategy.options)
+    if strategy.hybrid and classical is None:
+        from f16rl.classical import default_loops
+
+        classical = default_loops()
+    return hierarchy(config, TOP_DOWN[0], dict(policies), options=strategy.options,
+                     classical=classical if strategy.hybrid else None)
