@@ -8,7 +8,10 @@ import argparse
 def add_parser(sub) -> None:
     p = sub.add_parser("replay", help="re-drive a logged episode and verify it is bitwise identical",
                        description="Re-drive the plant of a logged episode from its initial state with the "
-                                   "logged actions, and check states, series and return bit for bit.")
+                                   "logged actions, and check states, series and return bit for bit; in a "
+                                   "hierarchical training episode also every layer's logged decisions (the "
+                                   "frozen layers' policies re-run along the replayed flight, the learning "
+                                   "layer's option holds). A difference exits with status 2.")
     p.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
     p.add_argument("--episode", type=int, required=True, metavar="N", help="episode index in the run (from 0)")
     p.add_argument("--plot", metavar="FILE.png", help="draw reference/response, error and action per layer")
@@ -35,6 +38,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"episode {result.episode} ({info.get('kind')}, stage {info.get('stage')}, plant {result.context.plant}, "
           f"{result.u.shape[0]} steps): bitwise identical [{checked}"
           f"{f', {n_series} series columns' if n_series else ''}] in {dt_ms:.1f} ms")
+    for note in result.notes:
+        print(f"note: {note}")
     if args.check_policy:
         n = check_policy(log, result)
         print(f"greedy policy re-run: same decisions at all {n} steps")

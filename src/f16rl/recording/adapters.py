@@ -4,7 +4,9 @@
   :func:`f16rl.learning.trainer.train`, recording every training episode of the compiled
   kernels (stepper "kernel-linear": the kernels' own arithmetic, bitwise replayable), and
   at :meth:`TrainingLog.finish` the policies and Q-tables and the four evaluation episodes of
-  the best policy with their 100 Hz series.
+  the best policy with their 100 Hz series. A stage with frozen lower layers attaches them
+  when it starts (``<stage>/frozen.npz``, :meth:`TrainingLog.frozen_arrays`), so that replay
+  can verify every layer's logged decisions of its training episodes (layers.py).
 - :func:`record_flight`: one :class:`f16rl.tasks.controller.Flight` (validation on any
   plant) as an episode with series.
 
@@ -160,6 +162,11 @@ class TrainingLog:
         self.episodes = 0
         self.recorder_episodes: list[int] = []
         self.rec.event("stage_start", {"stage": self.stage, "task": task, "strategy": strategy, "seed": int(seed)})
+        if 0 < self.problem.kind < 3:  # frozen lower layers
+            from f16rl.recording.layers import frozen_name
+
+            # what replay needs to verify the upper layers' logged decisions (layers.py)
+            self.rec.attach(frozen_name(self.stage), self.frozen_arrays())
 
     # -- trainer callbacks -------------------------------------------------------------
     def on_episode(self, ep) -> None:
@@ -304,6 +311,28 @@ class TrainingLog:
             if p.options:
                 out[f"{layer}/bound"] = np.array(lev.bound[lv])
                 out[f"{layer}/max_steps"] = np.array(lev.max_steps[lv])
+        return out
+
+    def frozen_arrays(self) -> dict[str, np.ndarray]:
+        """The stage's frozen lower layers (edges, policy, option bound and max_steps, the
+        layout of :meth:`policy_arrays`), the learning layer's bins and its option
+        terminations (``top/bound``, ``top/max_steps``; kernels' HY_BOUND, HY_MAX_STEPS), as
+        :mod:`f16rl.recording.layers` reads them to verify every layer's logged decisions."""
+        from f16rl.learning import kernels as K
+        from f16rl.learning.config import LAYERS
+
+        p = self.problem
+        out: dict[str, np.ndarray] = {"options": np.array(bool(p.options))}
+        for lv in range(p.kind, -1, -1):
+            layer = LAYERS[lv]
+            out[f"{layer}/edges"] = p.lv_edges[lv, : p.lv_nedges[lv]].copy()
+            if lv == p.kind:
+                continue
+            out[f"{layer}/policy"] = p.lv_pol[lv, : p.lv_nedges[lv] + 1].copy()
+            out[f"{layer}/bound"] = np.array(p.lv_bound[lv])
+            out[f"{layer}/max_steps"] = np.array(p.lv_tmax[lv])
+        out["top/bound"] = np.array(p.hyper[K.HY_BOUND])
+        out["top/max_steps"] = np.array(int(p.hyper[K.HY_MAX_STEPS]))
         return out
 
     def record_evaluations(self, policy: np.ndarray, attachment: str) -> dict[str, int]:

@@ -3,7 +3,9 @@
 :func:`replay_episode` rebuilds the plant the log names, resets it with the logged
 dynamics, and steps it with the logged actions mapped back to commands through the
 logged action tables (velocity hold as logged). The regenerated series and return are then
-compared bit for bit with the log. Episodes of the compiled training kernels
+compared bit for bit with the log; in a hierarchical training episode the upper layers'
+logged decisions are checked along the replayed trajectory too (layers.py: the frozen
+layers' policies, and the learning layer's option holds). Episodes of the compiled training kernels
 (stepper "kernel-linear") are stepped with the kernels' own arithmetic, from the RK4
 matrices stored in the log, after checking that the rebuilt plant has the same matrices.
 """
@@ -38,6 +40,7 @@ class ReplayResult:
     replay_return: float | None
     checks: dict[str, bool] = field(default_factory=dict)
     mismatches: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what could not be verified, and why
 
     @property
     def ok(self) -> bool:
@@ -170,6 +173,12 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
         checks["termination"] = term == ep.info["termination"]
         if not checks["termination"]:
             mismatches.append(f"termination {term}, logged {ep.info.get('termination')}")
+    notes: list[str] = []
+    if ep.info.get("kind") == "training" and len(ctx.layers) > 1:
+        # the plant only saw the bottom layer's actions: check the upper layers' decisions too
+        from f16rl.recording.layers import check_training_layers
+
+        check_training_layers(log, ep, xs, checks, mismatches, notes)
     series = build_series(ctx, xs, us, rep.reference, rep.actions, thrust_cmd)
     ret = None
     if ctx.return_rule != "none" and rep.reference is not None:
@@ -188,7 +197,7 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
                 d = np.abs(series[name] - logged_col) if series[name].shape == logged_col.shape else None
                 where = "" if d is None else f" (max |diff| {np.nanmax(d):.3g} first at step {int(np.argmax(d > 0))})"
                 mismatches.append(f"series column {name} differs{where}")
-    return ReplayResult(n, ep.info, ctx, xs, us, series, term, ret, checks, mismatches)
+    return ReplayResult(n, ep.info, ctx, xs, us, series, term, ret, checks, mismatches, notes)
 
 
 # -- greedy policy check --------------------------------------------------------------
