@@ -121,3 +121,42 @@ def test_check_policy_on_an_episode_without_policy_names_its_kind(capsys, log_pa
     status, out, err = run(capsys, "replay", log_path, "--episode", 0, "--check-policy")
     assert status == 2
     assert "episode 0 (training) has no policy attachment" in err and "evaluation episode" in err
+
+
+# ---- issue 9: messages that agree, --plot names, parent folders ---------------------
+
+@pytest.mark.parametrize("content", [b"x", b"\x89MCA", b"time,h\n0,1\n"])
+def test_info_and_recover_agree_a_short_or_foreign_file_is_not_mcap(capsys, tmp_path, content):
+    target = tmp_path / "x.mcap"
+    target.write_bytes(content)
+    for argv in (["logs", "info", target], ["logs", "recover", target]):
+        status, out, err = run(capsys, *argv)
+        assert status == 2 and out == ""
+        assert "is not an MCAP file" in err and "logs recover" not in err, err
+    assert not list(tmp_path.glob("*recovered*"))
+
+
+def test_info_and_recover_agree_an_mcap_without_f16rl_metadata_is_not_an_f16rl_log(capsys, tmp_path, log_path):
+    magic_only = tmp_path / "m.mcap"
+    magic_only.write_bytes(log_path.read_bytes()[:8])  # killed before its first record
+    for argv in (["logs", "info", magic_only], ["logs", "recover", magic_only]):
+        status, _, err = run(capsys, *argv)
+        assert status == 2 and "is an MCAP file but not an f16rl log" in err, err
+    # a truncated real f16rl log is the one case info sends to recover
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log_path.read_bytes()[:-400])
+    status, _, err = run(capsys, "logs", "info", cut)
+    assert status == 2 and f"f16rl logs recover {cut}" in err
+
+
+def test_recover_help_names_the_default_output_it_writes(capsys, log_path):
+    with pytest.raises(SystemExit):
+        cli.main(["logs", "recover", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "default: run.recovered.mcap beside run.mcap" in help_text
+    killed = log_path.parent / "run.mcap"
+    killed.write_bytes(log_path.read_bytes()[:-300])
+    status, out, err = run(capsys, "logs", "recover", log_path.parent)  # the run folder
+    assert status == 0, err
+    expected = log_path.parent / "run.recovered.mcap"
+    assert expected.exists() and out.strip().endswith(str(expected))

@@ -14,9 +14,13 @@ def add_parser(sub) -> None:
     info = cmds.add_parser("info", help="runs, stages, episode counts per stage and kind, time span, attachments")
     info.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
     info.set_defaults(func=_info)
-    rec = cmds.add_parser("recover", help="salvage every completed episode of a killed run into a valid file")
-    rec.add_argument("log", help="the damaged run.mcap")
-    rec.add_argument("-o", "--output", help="output file (default: <log>.recovered.mcap beside it)")
+    rec = cmds.add_parser("recover", help="salvage every completed episode of a killed or damaged run into a valid file",
+                          description="Rewrite the log of a killed run (or one with damaged bytes) into a valid, "
+                                      "indexed MCAP file with every complete episode: all before the first "
+                                      "damaged record, and the intact ones after it.")
+    rec.add_argument("log", help="the damaged run.mcap, or its logs/<run-id>/ folder")
+    rec.add_argument("-o", "--output", help="output file (default: run.recovered.mcap beside run.mcap, "
+                                            "i.e. the input's name with .mcap replaced by .recovered.mcap)")
     rec.set_defaults(func=_recover)
 
 
@@ -30,6 +34,5 @@ def _info(args: argparse.Namespace) -> int:
 def _recover(args: argparse.Namespace) -> int:
     from f16rl.recording.recover import recover
 
-    dst, n = recover(args.log, args.output)
-    print(f"recovered {n} complete episodes into {dst}")
+    print(recover(args.log, args.output).describe())
     return 0

@@ -28,7 +28,15 @@ def describe(path) -> str:
         pass
     status = log.end.get("status", "?") if log.end else "not closed"
     if log.recovered:
-        status += f" (recovered from {log.recovered.get('source', '?')})"
+        status += f" (recovered from {log.recovered.get('source', '?')}"
+        try:
+            damaged = json.loads(log.recovered.get("damaged_records", "[]"))
+        except ValueError:
+            damaged = []
+        if damaged:
+            status += (f"; {len(damaged)} damaged record(s) skipped, episodes "
+                       f"{log.recovered.get('lost_episodes', '?')} lost")
+        status += ")"
     lines.append(f"status     {status}")
     if log.time_span_ns:
         a, b = log.time_span_ns

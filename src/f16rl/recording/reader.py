@@ -1,23 +1,37 @@
 """Reading an f16rl MCAP log: ``open_log(path)`` -> :class:`RunLog`, records by kind, episode lookup.
 
 The reader streams the whole file with MCAP's ``StreamReader`` (CRCs checked), so the same
-code reads an indexed file and, with ``allow_truncated=True``, the stream left by a killed
-run. Every error of the mcap package's family becomes a one-line :class:`LogError`.
+code reads an indexed file and the stream left by a killed run. Every error of the mcap
+package's family becomes a one-line :class:`LogError`.
+
+``allow_truncated=True`` (what ``f16rl logs recover`` reads with) salvages instead: the file
+is walked record by record on MCAP's framing (opcode, length); a record cut short at the
+end is where the salvage stops, and a damaged record (CRC mismatch, undecodable chunk,
+unknown opcode, impossible length) is skipped: when its framing is intact the walk goes on
+after it, otherwise it resynchronises at the next chunk or attachment whose CRC checks. An
+episode is kept only when its info, replay record and context all survived, and its series,
+if any, is complete (:attr:`RunLog.damaged` lists what was skipped).
 """
 
 from __future__ import annotations
 
+import io
 import json
+import mmap
 import os
 import struct
+import zlib
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap import records as _mr
+from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from f16rl.errors import LogError
 from f16rl.recording import schemas as S
@@ -73,6 +87,8 @@ class RunLog:
     attachments: list[LoggedAttachment] = field(default_factory=list)
     message_counts: Counter = field(default_factory=Counter)  # topic -> messages
     time_span_ns: tuple[int, int] | None = None
+    #: records skipped as damaged by a salvaging read (allow_truncated=True): (byte offset, reason)
+    damaged: list[tuple[int, str]] = field(default_factory=list)
     _replay_at: dict[int, tuple[ReplayBatch, int]] = field(default_factory=dict, repr=False)
     _series: dict[int, list[tuple[int, bytes]]] = field(default_factory=lambda: defaultdict(list), repr=False)
     _series_columns: dict[int, tuple[str, ...]] = field(default_factory=dict, repr=False)
@@ -91,15 +107,24 @@ class RunLog:
                 return a
         raise LogError(f"{self.path}: no attachment named {name!r}")
 
+    def info(self, n: int) -> dict:
+        """The info of episode number ``n`` (a recovered log may have gaps in the numbering)."""
+        if 0 <= n < len(self.infos) and self.infos[n].get("episode") == n:
+            return self.infos[n]
+        at = {i.get("episode"): i for i in self.infos}.get(n)
+        if at is None or n not in self._replay_at:
+            raise LogError(f"episode {n} is not in {self.path} (episodes: {episode_ranges(self.infos)})")
+        return at
+
     def episode(self, n: int) -> LoggedEpisode:
-        if not 0 <= n < len(self.infos) or self.infos[n]["episode"] != n or n not in self._replay_at:
-            have = f"0..{len(self.infos) - 1}" if self.infos else "none"
-            raise LogError(f"episode {n} is not in {self.path} (episodes: {have})")
+        info = self.info(n)
+        if n not in self._replay_at:
+            raise LogError(f"episode {n} is not in {self.path} (episodes: {episode_ranges(self.infos)})")
         batch, i = self._replay_at[n]
         rep = batch.decode(i)
         if rep.context_id not in self.contexts:
             raise LogError(f"{self.path}: episode {n} refers to missing context {rep.context_id}")
-        return LoggedEpisode(self.infos[n], self.contexts[rep.context_id], rep, self.series(n))
+        return LoggedEpisode(info, self.contexts[rep.context_id], rep, self.series(n))
 
     def series(self, n: int) -> dict[str, np.ndarray] | None:
         msgs = self._series.get(n)
@@ -111,6 +136,21 @@ class RunLog:
         return {c: table[:, j].copy() for j, c in enumerate(cols)}
 
 
+def episode_ranges(infos) -> str:
+    """``0..9, 12..20``: the episode numbers of ``infos`` as ranges ("none" when empty)."""
+    nums = sorted(int(i["episode"]) for i in infos)
+    if not nums:
+        return "none"
+    out, a, b = [], nums[0], nums[0]
+    for k in nums[1:]:
+        if k != b + 1:
+            out.append((a, b))
+            a = k
+        b = k
+    out.append((a, b))
+    return ", ".join(f"{x}" if x == y else f"{x}..{y}" for x, y in out)
+
+
 def _json(data: bytes, what: str) -> dict:
     try:
         return json.loads(data)
@@ -118,8 +158,31 @@ def _json(data: bytes, what: str) -> dict:
         raise LogError(f"corrupt {what} record (not JSON)") from None
 
 
+MAGIC = b"\x89MCAP0\r\n"
+
+
+class _ReadFailure(LogError):
+    """A strict read stopped: ``kind`` "truncated" (cut short) or "corrupt"; open_log words it."""
+
+    def __init__(self, kind: str, detail: str) -> None:
+        super().__init__(detail)
+        self.kind, self.detail = kind, detail
+
+
+@dataclass(frozen=True)
+class Damaged:
+    """Yielded by a salvaging :func:`iter_records` in place of a damaged record."""
+
+    offset: int
+    reason: str
+
+
 def iter_records(path: Path, allow_truncated: bool):
-    """Yield the file's records; a truncated tail ends the iteration (or raises)."""
+    """Yield the file's records. Strict (``allow_truncated=False``): any damage raises. Salvaging:
+    a :class:`Damaged` marker for each skipped record, ``None`` where a cut-short tail ends it."""
+    if allow_truncated:
+        yield from _salvage(path)
+        return
     with open(path, "rb") as f:
         reader = StreamReader(f, validate_crcs=True)
         it = reader.records
@@ -130,54 +193,221 @@ def iter_records(path: Path, allow_truncated: bool):
                 return
             except MCAP_ERRORS as exc:
                 name = type(exc).__name__
-                if name in ("InvalidMagic",):
-                    raise LogError(f"{path} is not an MCAP file") from None
+                if name == "InvalidMagic":
+                    raise _ReadFailure("corrupt", "its closing MCAP magic is damaged") from None
                 if name == "CRCValidationError":
-                    raise LogError(f"{path} is corrupt (CRC mismatch)") from None
+                    raise _ReadFailure("corrupt", "CRC mismatch") from None
                 # a killed writer leaves a record cut short (EndOfFile); a length beyond any
                 # real record means the bytes themselves are damaged
-                cut_short = name in ("EndOfFile", "EOFError", "error")
-                if allow_truncated and (cut_short or name == "RecordLengthLimitExceeded"):
-                    yield None  # marks where the salvage stops
-                    return
-                if cut_short:
-                    raise LogError(f"{path} is truncated (killed run?): salvage it with "
-                                   f"`f16rl logs recover {path}`") from None
-                raise LogError(f"{path} is corrupt ({name}: {str(exc)[:80]})") from None
+                if name in ("EndOfFile", "EOFError", "error"):
+                    raise _ReadFailure("truncated", name) from None
+                raise _ReadFailure("corrupt", f"{name}: {str(exc)[:80]}") from None
             yield rec
 
 
-def _check_path(path: Path) -> None:
+# -- salvage: MCAP's framing walked by hand ----------------------------------------
+
+_OPS = {int(op): getattr(_mr, "".join(w.capitalize() for w in op.name.split("_"))) for op in Opcode}
+#: no f16rl record comes near this (chunks are one flush, attachments a Q-table)
+_MAX_RECORD = 4 << 30
+_CHUNK_FIXED = struct.Struct("<QQQII")  # start, end, uncompressed size, CRC, compression length
+
+
+def _parse(op: int, body: bytes) -> list:
+    """The records of one top-level record (a chunk's messages, schemas and channels); raises
+    on any inconsistency (MCAP_ERRORS)."""
+    stream = ReadDataStream(io.BytesIO(body))
+    if op == Opcode.MESSAGE:
+        return [Message.read(stream, len(body))]
+    if op == Opcode.CHUNK:
+        _chunk_fields(body)
+        chunk = Chunk.read(stream)
+        if chunk.uncompressed_size > _MAX_RECORD:
+            raise ValueError("impossible uncompressed size")
+        return breakup_chunk(chunk, validate_crc=True)
+    if op == Opcode.ATTACHMENT:
+        _attachment_fields(body)
+        (crc,) = struct.unpack_from("<I", body, len(body) - 4)
+        if crc != 0 and zlib.crc32(body[:-4]) != crc:  # 0: written without a CRC
+            raise ValueError("attachment CRC mismatch")
+    rec = _OPS[op].read(stream)
+    if stream.count > len(body):
+        raise ValueError("record longer than its frame")
+    return [rec]
+
+
+def _chunk_fields(body: bytes) -> None:
+    """Check a chunk's fixed fields against its frame length (cheap, before decompressing)."""
+    if len(body) < _CHUNK_FIXED.size + 8:
+        raise ValueError("chunk too short")
+    _t0, _t1, usize, crc, clen = _CHUNK_FIXED.unpack_from(body, 0)
+    if clen not in (0, 3, 4) or bytes(body[32:32 + clen]) not in (b"", b"lz4", b"zstd"):
+        raise ValueError("chunk compression field damaged")
+    (dlen,) = struct.unpack_from("<Q", body, 32 + clen)
+    if 32 + clen + 8 + dlen != len(body) or usize > _MAX_RECORD:
+        raise ValueError("chunk lengths do not add up")
+
+
+def _attachment_fields(body: bytes) -> None:
+    """Check an attachment's length fields against its frame length."""
+    try:
+        off = 16
+        (nl,) = struct.unpack_from("<I", body, off)
+        off += 4 + nl
+        (ml,) = struct.unpack_from("<I", body, off)
+        off += 4 + ml
+        (dl,) = struct.unpack_from("<Q", body, off)
+    except struct.error:
+        raise ValueError("attachment too short") from None
+    if off + 8 + dl + 4 != len(body):
+        raise ValueError("attachment lengths do not add up")
+
+
+def _resync(mm, start: int, size: int) -> int | None:
+    """The offset of the next chunk or attachment from ``start`` whose CRC checks, or None."""
+    q = start
+    while q < size:
+        hits = [i for i in (mm.find(b"\x06", q), mm.find(b"\x09", q)) if i >= 0]
+        if not hits:
+            return None
+        c = min(hits)
+        if c + 9 <= size:
+            op = mm[c]
+            (ln,) = struct.unpack_from("<Q", mm, c + 1)
+            if c + 9 + ln <= size and ln <= _MAX_RECORD:
+                body = mm[c + 9:c + 9 + ln]
+                try:
+                    if op == Opcode.CHUNK:
+                        _chunk_fields(body)
+                        if struct.unpack_from("<I", body, 24)[0] != 0:  # a CRC to check
+                            _parse(op, body)
+                            return c
+                    elif len(body) >= 4 and struct.unpack_from("<I", body, len(body) - 4)[0] != 0:
+                        _parse(op, body)
+                        return c
+                except MCAP_ERRORS:
+                    pass
+        q = c + 1
+    return None
+
+
+def _salvage(path: Path):
+    size = os.path.getsize(path)
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        if size < len(MAGIC) or mm[:len(MAGIC)] != MAGIC:
+            raise LogError(f"{path} is not an MCAP file")
+        pos = len(MAGIC)
+        while pos < size:
+            if pos + 9 > size:
+                yield None  # cut short inside a record head
+                return
+            op = mm[pos]
+            (ln,) = struct.unpack_from("<Q", mm, pos + 1)
+            end = pos + 9 + ln
+            if op not in _OPS or end > size or ln > _MAX_RECORD:
+                nxt = _resync(mm, pos + 1, size)
+                if nxt is None:
+                    if op in _OPS and end > size:
+                        yield None  # the record a killed writer was writing
+                    else:
+                        yield Damaged(pos, f"unreadable record head (opcode 0x{op:02x})")
+                        yield None
+                    return
+                yield Damaged(pos, f"record head damaged (opcode 0x{op:02x}, length {ln})")
+                pos = nxt
+                continue
+            try:
+                recs = _parse(op, mm[pos + 9:end])
+            except MCAP_ERRORS as exc:
+                name = type(exc).__name__
+                reason = ("CRC mismatch" if name == "CRCValidationError" else
+                          str(exc)[:80] if isinstance(exc, ValueError) and str(exc) else name)
+                yield Damaged(pos, f"{_OPS[op].__name__} record damaged ({reason})")
+                if op == Opcode.CHUNK or op == Opcode.ATTACHMENT:
+                    try:  # the frame itself may be intact: then the next record starts at its end
+                        (_chunk_fields if op == Opcode.CHUNK else _attachment_fields)(mm[pos + 9:end])
+                        nxt = end
+                    except MCAP_ERRORS:
+                        nxt = _resync(mm, pos + 1, size)
+                else:
+                    nxt = _resync(mm, pos + 1, size)
+                if nxt is None:
+                    yield None
+                    return
+                pos = nxt
+                continue
+            yield from recs
+            pos = end
+            if op == Opcode.FOOTER:
+                return
+
+
+def _check_path(path: Path) -> Path:
+    """The log file ``path`` names (its run.mcap for a folder), checked to be an MCAP file at all:
+    a file too short for, or without, MCAP's magic is "not an MCAP file" for every command."""
     if not path.exists():
         raise LogError(f"no such log: {path}")
     if path.is_dir():
         cand = path / "run.mcap"
         if not cand.exists():
             raise LogError(f"{path} is a folder without run.mcap")
-    elif os.path.getsize(path) == 0:
+        path = cand
+    size = os.path.getsize(path)
+    if size == 0:
         raise LogError(f"{path} is empty")
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+    if head != MAGIC:
+        short = f" ({size} byte{'s' if size != 1 else ''}, shorter than MCAP's magic)" if size < len(MAGIC) else ""
+        raise LogError(f"{path} is not an MCAP file{short}")
+    return path
+
+
+def _not_f16rl(path: Path) -> LogError:
+    return LogError(f"{path} is an MCAP file but not an f16rl log (no {S.METADATA_RUN} metadata)")
 
 
 def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLog:
-    """Read a whole log (a run folder is accepted for its run.mcap)."""
-    path = Path(path)
-    _check_path(path)
-    if path.is_dir():
-        path = path / "run.mcap"
+    """Read a whole log (a run folder is accepted for its run.mcap); ``allow_truncated``
+    salvages a killed or damaged file (module docstring) instead of refusing it."""
+    path = _check_path(Path(path))
     log = RunLog(path=path)
+    try:
+        _read_into(log, allow_truncated)
+    except _ReadFailure as exc:
+        if not log.run:  # no f16rl metadata before the damage: recover would find none either
+            raise _not_f16rl(path) from None
+        if exc.kind == "truncated":
+            raise LogError(f"{path} is truncated (killed run?): salvage it with "
+                           f"`f16rl logs recover {path}`") from None
+        raise LogError(f"{path} is corrupt ({exc.detail}): `f16rl logs recover {path}` keeps every episode "
+                       "in its intact records") from None
+    return log
+
+
+def _read_into(log: RunLog, allow_truncated: bool) -> None:
+    path = log.path
     schemas: dict[int, Schema] = {}
     topics: dict[int, str] = {}
     t_min, t_max = None, None
     footer = False
     series_topic = {}
     replay_version: dict[int, int] = {}
+    lost: set[int] = set()  # episodes with a message on a channel lost to damage (salvage)
     for rec in iter_records(path, allow_truncated):
         if rec is None:
             log.truncated = True
             break
+        if isinstance(rec, Damaged):
+            log.damaged.append((rec.offset, rec.reason))
+            continue
         if isinstance(rec, Message):
             topic = topics.get(rec.channel_id)
             if topic is None:
+                if allow_truncated:  # its channel record was damaged: a series row names its episode
+                    if len(rec.data) >= 16 and len(rec.data) % 8 == 0:
+                        lost.add(int(np.frombuffer(rec.data, "<f8", 1)[0]))
+                    continue
                 raise LogError(f"{path} is corrupt (message on unknown channel {rec.channel_id})")
             log.message_counts[topic] += 1
             t_min = rec.log_time if t_min is None else min(t_min, rec.log_time)
@@ -201,8 +431,10 @@ def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLo
             elif topic == S.TOPIC_EVENT:
                 log.events.append(_json(rec.data, "event"))
         elif isinstance(rec, Schema):
-            schemas[rec.id] = rec
+            schemas.setdefault(rec.id, rec)
         elif isinstance(rec, Channel):
+            if rec.id in topics:  # the summary section repeats the channels
+                continue
             topics[rec.id] = rec.topic
             if rec.topic == S.TOPIC_REPLAY:
                 if rec.message_encoding not in S.REPLAY_ENCODINGS:
@@ -232,13 +464,30 @@ def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLo
     if not footer and not log.truncated:
         log.truncated = True
     if not log.run:
-        raise LogError(f"{path} is an MCAP file but not an f16rl log (no {S.METADATA_RUN} metadata)")
+        raise _not_f16rl(path)
     version = log.run.get("format_version", "")
     if version.split(".")[0] not in S.READ_MAJORS:
         raise LogError(f"{path} has log format {version or '?'}, this f16rl reads "
                        f"{', '.join(m + '.x' for m in S.READ_MAJORS)}")
     # an episode counts once its info and its replay record are in (a killed run may have cut
     # between them); replay records without info are dropped the same way
-    log.infos = sorted((i for i in log.infos if i.get("episode") in log._replay_at), key=lambda i: i["episode"])
+    keep = log._replay_at
+    if log.damaged or lost:  # and, past damage, once its context and whole series survived too
+        keep = {ep: at for ep, at in keep.items() if ep not in lost and _complete(log, ep, at)}
+    log.infos = sorted((i for i in log.infos if i.get("episode") in keep), key=lambda i: i["episode"])
     log.time_span_ns = None if t_min is None else (t_min, t_max)
-    return log
+
+
+def _complete(log: RunLog, ep: int, at: tuple[ReplayBatch, int]) -> bool:
+    batch, i = at
+    row = batch.rows[i]
+    if int(row["context_id"]) not in log.contexts:
+        return False
+    msgs = log._series.get(ep)
+    if not msgs:
+        return True
+    cols = log._series_columns.get(msgs[0][0])
+    if cols is None:
+        return False
+    rows = sum(len(d) for _, d in msgs) // (8 * len(cols))
+    return rows == int(row["length"])
