@@ -160,3 +160,36 @@ def test_recover_help_names_the_default_output_it_writes(capsys, log_path):
     assert status == 0, err
     expected = log_path.parent / "run.recovered.mcap"
     assert expected.exists() and out.strip().endswith(str(expected))
+
+
+@pytest.mark.parametrize("name", ["plot", "plot.tmp", "plot.jpeg"])
+def test_plot_without_a_figure_extension_exits_2_before_writing_anything(capsys, log_path, tmp_path, name):
+    csv = tmp_path / "out" / "e.csv"
+    status, out, err = run(capsys, "replay", log_path, "--episode", 2, "--csv", csv, "--plot", tmp_path / name)
+    assert status == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "--plot needs a file name ending in .png, .pdf or .svg" in err
+    assert not csv.exists() and not (tmp_path / name).exists()
+
+
+def test_csv_and_plot_create_their_folders_and_write_atomically(capsys, log_path, tmp_path):
+    import os
+
+    csv, pdf, svg = tmp_path / "a" / "b" / "e.csv", tmp_path / "c" / "d" / "e.pdf", tmp_path / "f" / "E.SVG"
+    status, out, err = run(capsys, "replay", log_path, "--episode", 2, "--csv", csv, "--plot", pdf)
+    assert status == 0, err
+    assert f"wrote {csv}" in out and f"wrote {pdf}" in out
+    assert csv.read_text().startswith("t,h,theta") and pdf.read_bytes()[:5] == b"%PDF-"
+    status, _, err = run(capsys, "replay", log_path, "--episode", 2, "--plot", svg)
+    assert status == 0, err
+    assert b"<svg" in svg.read_bytes()[:400]
+    mask = os.umask(0)
+    os.umask(mask)
+    for f in (csv, pdf, svg):  # the mode a plain open() gives, not mkstemp's 0600
+        assert f.stat().st_mode & 0o777 == 0o666 & ~mask
+    leftovers = [p for p in tmp_path.rglob("*") if p.is_file() and ".tmp" in p.name]
+    assert leftovers == []
+    # a file where the folder should be: one line, exit 2
+    (tmp_path / "blocker").write_text("x")
+    status, out, err = run(capsys, "replay", log_path, "--episode", 2, "--csv", tmp_path / "blocker" / "s" / "e.csv")
+    assert status == 2 and len(err.strip().splitlines()) == 1
+    assert f"{tmp_path / 'blocker'} is a file, not a folder" in err

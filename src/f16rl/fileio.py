@@ -46,14 +46,30 @@ def pyplot():
     return plt
 
 
+def _umask_mode() -> int:
+    """The mode a plain ``open(path, "w")`` would give a new file (0o666 less the umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+#: figure formats save_figure writes by the file name's extension (any other name: PNG)
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Save ``fig`` as a PNG atomically and close it."""
+    """Save ``fig`` atomically (parents created) and close it: as PDF or SVG when ``path``
+    ends in .pdf or .svg, else as PNG."""
     path = Path(path)
+    fmt = path.suffix[1:].lower()
+    if fmt not in FIGURE_FORMATS:
+        fmt = "png"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".{fmt}")
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi)
+        fig.savefig(tmp, dpi=dpi, format=fmt)
+        os.chmod(tmp, _umask_mode())  # mkstemp's 0600 is not what a figure should get
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -14,8 +14,9 @@ def add_parser(sub) -> None:
                                    "layer's option holds). A difference exits with status 2.")
     p.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
     p.add_argument("--episode", type=int, required=True, metavar="N", help="episode index in the run (from 0)")
-    p.add_argument("--plot", metavar="FILE.png", help="draw reference/response, error and action per layer")
-    p.add_argument("--csv", metavar="FILE", help="export the replayed series as CSV")
+    p.add_argument("--plot", metavar="FILE.png", help="draw reference/response, error and action per layer into "
+                                                       "FILE (.png, .pdf or .svg; folders created)")
+    p.add_argument("--csv", metavar="FILE", help="export the replayed series as CSV (folders created)")
     p.add_argument("--check-policy", action="store_true",
                    help="also re-run the logged greedy policy and check it makes the same decisions")
     p.set_defaults(func=_run)
@@ -27,6 +28,10 @@ def _run(args: argparse.Namespace) -> int:
     from f16rl.recording.reader import open_log
     from f16rl.recording.replay import check_policy, replay_episode
 
+    if args.plot:  # a bad name fails before any work
+        from f16rl.recording.plot import check_plot_path
+
+        check_plot_path(args.plot)
     log = open_log(args.log)
     t0 = time.perf_counter()
     result = replay_episode(log, args.episode)

@@ -14,11 +14,24 @@ from f16rl.recording.series import layer_columns
 _UNIT = dict(zip(states.STATE_NAMES, states.STATE_UNITS))
 
 
-def plot_episode(result, path: str | os.PathLike) -> None:
-    import matplotlib
+def check_plot_path(path: str | os.PathLike) -> Path:
+    """``path`` if it names a figure file (.png, .pdf or .svg), else a one-line LogError."""
+    from f16rl.fileio import FIGURE_FORMATS
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    path = Path(path)
+    if path.suffix[1:].lower() not in FIGURE_FORMATS:
+        raise LogError(f"--plot needs a file name ending in {', '.join('.' + f for f in FIGURE_FORMATS[:-1])} "
+                       f"or .{FIGURE_FORMATS[-1]} (got {str(path)!r})")
+    return path
+
+
+def plot_episode(result, path: str | os.PathLike) -> Path:
+    """Draw the episode into ``path`` (.png, .pdf or .svg; parent folders created, written
+    atomically); returns the path."""
+    from f16rl.fileio import pyplot, save_figure
+
+    path = check_plot_path(path)
+    plt = pyplot()
 
     ctx, s = result.context, result.series
     t = s["t"]
@@ -49,14 +62,10 @@ def plot_episode(result, path: str | os.PathLike) -> None:
                  f"return {result.replay_return if result.replay_return is not None else float('nan'):.4g}",
                  fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        return save_figure(fig, path, dpi=110)
     except (OSError, ValueError) as exc:
-        if tmp.exists():
-            tmp.unlink()
-        raise LogError(f"cannot write plot {path}: {exc}") from None
-    finally:
+        from f16rl.recording.export import os_reason
+
         plt.close(fig)
+        raise LogError(f"cannot write plot {path}: {os_reason(exc, path) if isinstance(exc, OSError) else exc}") from None
