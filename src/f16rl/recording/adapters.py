@@ -319,18 +319,18 @@ class TrainingLog:
         terminations (``top/bound``, ``top/max_steps``; kernels' HY_BOUND, HY_MAX_STEPS), as
         :mod:`f16rl.recording.layers` reads them to verify every layer's logged decisions."""
         from f16rl.learning import kernels as K
-        from f16rl.learning.config import LAYERS
 
         p = self.problem
+        lev = p.levels
         out: dict[str, np.ndarray] = {"options": np.array(bool(p.options))}
         for lv in range(p.kind, -1, -1):
-            layer = LAYERS[lv]
-            out[f"{layer}/edges"] = p.lv_edges[lv, : p.lv_nedges[lv]].copy()
+            layer = LEVELS[lv].name
+            out[f"{layer}/edges"] = lev.edges[lv, : lev.n_edges[lv]].copy()
             if lv == p.kind:
                 continue
-            out[f"{layer}/policy"] = p.lv_pol[lv, : p.lv_nedges[lv] + 1].copy()
-            out[f"{layer}/bound"] = np.array(p.lv_bound[lv])
-            out[f"{layer}/max_steps"] = np.array(p.lv_tmax[lv])
+            out[f"{layer}/policy"] = lev.policy[lv, : lev.n_edges[lv] + 1].copy()
+            out[f"{layer}/bound"] = np.array(lev.bound[lv])
+            out[f"{layer}/max_steps"] = np.array(lev.max_steps[lv])
         out["top/bound"] = np.array(p.hyper[K.HY_BOUND])
         out["top/max_steps"] = np.array(int(p.hyper[K.HY_MAX_STEPS]))
         return out

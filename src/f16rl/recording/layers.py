@@ -32,17 +32,18 @@ from __future__ import annotations
 import numpy as np
 
 from f16rl.errors import LogError
+from f16rl.hierarchy import LEVELS
 from f16rl.model import states
 
 #: the learning core's level numbering: level l observes LEVEL_IN[l], commands LEVEL_OUT[l]
-LEVEL_IN = ("q", "gamma", "h")
-LEVEL_OUT = ("delta_e", "q", "gamma")
+LEVEL_IN = tuple(lay.observed for lay in LEVELS)
+LEVEL_OUT = tuple(lay.commanded for lay in LEVELS)
 
 
 def _cascade():
     """The frozen-layer cascade of the learning core (the one import of it in the recording
     layer: if the module is renamed, this line is the fix)."""
-    from f16rl.learning.reference_episode import _cascade as cascade
+    from f16rl.learning.plain_loop import _cascade as cascade
 
     return cascade
 
