@@ -8,11 +8,15 @@ import argparse
 def add_parser(sub) -> None:
     p = sub.add_parser("replay", help="re-drive a logged episode and verify it is bitwise identical",
                        description="Re-drive the plant of a logged episode from its initial state with the "
-                                   "logged actions, and check states, series and return bit for bit.")
+                                   "logged actions, and check states, series and return bit for bit; in a "
+                                   "hierarchical training episode also every layer's logged decisions (the "
+                                   "frozen layers' policies re-run along the replayed flight, the learning "
+                                   "layer's option holds). A difference exits with status 2.")
     p.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
     p.add_argument("--episode", type=int, required=True, metavar="N", help="episode index in the run (from 0)")
-    p.add_argument("--plot", metavar="FILE.png", help="draw reference/response, error and action per layer")
-    p.add_argument("--csv", metavar="FILE", help="export the replayed series as CSV")
+    p.add_argument("--plot", metavar="FILE.png", help="draw reference/response, error and action per layer into "
+                                                       "FILE (.png, .pdf or .svg; folders created)")
+    p.add_argument("--csv", metavar="FILE", help="export the replayed series as CSV (folders created)")
     p.add_argument("--check-policy", action="store_true",
                    help="also re-run the logged greedy policy and check it makes the same decisions")
     p.set_defaults(func=_run)
@@ -24,6 +28,10 @@ def _run(args: argparse.Namespace) -> int:
     from f16rl.recording.reader import open_log
     from f16rl.recording.replay import check_policy, replay_episode
 
+    if args.plot:  # a bad name fails before any work
+        from f16rl.recording.plot import check_plot_path
+
+        check_plot_path(args.plot)
     log = open_log(args.log)
     t0 = time.perf_counter()
     result = replay_episode(log, args.episode)
@@ -35,6 +43,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"episode {result.episode} ({info.get('kind')}, stage {info.get('stage')}, plant {result.context.plant}, "
           f"{result.u.shape[0]} steps): bitwise identical [{checked}"
           f"{f', {n_series} series columns' if n_series else ''}] in {dt_ms:.1f} ms")
+    for note in result.notes:
+        print(f"note: {note}")
     if args.check_policy:
         n = check_policy(log, result)
         print(f"greedy policy re-run: same decisions at all {n} steps")
