@@ -48,9 +48,11 @@ def test_strategy_type():
     assert H.Strategy.FRL25.flat and H.Strategy.FRL25.tasks == (H.FLAT_TASK,)
     assert H.Strategy.HRL.tasks == H.LAYERS and H.Strategy.HRL == "hrl"
     assert {H.Strategy.HRL: 1}["hrl"] == 1  # a string works as a key of a strategy-keyed dict
-    assert [s.label for s in H.STRATEGIES] == ["FRL25", "FRL97711", "HRL", "HRL+options"]
+    assert [s.label for s in H.PAPER_STRATEGIES] == ["FRL25", "FRL97711", "HRL", "HRL+options"]
+    assert H.Strategy.HYBRID_OPTIONS.options and H.Strategy.HYBRID_OPTIONS.hybrid and not H.Strategy.HRL.hybrid
+    assert H.AGENT_STRATEGIES == H.PAPER_STRATEGIES  # the hybrids learn with their HRL counterparts' settings
     assert H.strategy_label("open-loop") == "open-loop"
-    with pytest.raises(ConfigError, match="unknown strategy 'hrl2'; allowed: frl25, frl97711, hrl, hrl_options"):
+    with pytest.raises(ConfigError, match="unknown strategy 'hrl2'; allowed: frl25, frl97711, hrl, hrl_options, hybrid"):
         H.strategy("hrl2")
     with pytest.raises(ConfigError, match="unknown layer"):
         H.layer("h_q")

@@ -22,15 +22,13 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.experiments import figures
-from f16rl.hierarchy import strategy_label
+from f16rl.fileio import write_text_atomic
+from f16rl.hierarchy import LAYERS, PAPER_STRATEGIES, Strategy, layer_key, layer_label, strategy_label
 
 #: the paper's strategies (Table 3) by kind: the report compares them with its numbers
 FLAT_STRATEGIES = tuple(s for s in PAPER_STRATEGIES if s.flat)
 LAYER_STRATEGIES = tuple(s for s in PAPER_STRATEGIES if not s.flat)
 STRATEGIES = PAPER_STRATEGIES
-from f16rl.hierarchy import LAYERS, PAPER_STRATEGIES, Strategy, layer_key, layer_label
-from f16rl.fileio import write_text_atomic
-
 
 
 def paper_results() -> dict:
