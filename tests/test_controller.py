@@ -224,8 +224,7 @@ def test_python_controller_matches_kernel_greedy_evaluation(top, with_options):
     empty_e = np.zeros((3, K.MAX_BINS))
     phi, gam = plant.model.rk4()
     spec = K.LearnerSpec(kind, with_options, False, np.zeros(1), np.zeros(K.N_HYPER), np.zeros((3, 1)), 1.0, 1, n)
-    z = np.zeros(3)
-    no_loops = K.ClassicalArrays(z, z, z, np.zeros(3, dtype=np.int64), z, z, np.full(3, -1, dtype=np.int64), 0.01)
+    no_loops = K.ClassicalArrays(np.zeros((3, K.N_CL_PAR)), np.full(3, -1, dtype=np.int64))
     flat = K.FlatArrays(empty_e, np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64))
     steps, term, err_sum = K.eval_episode(K.PlantArrays(phi, gam, pp), K.LevelArrays(*lv), no_loops, flat, spec,
                                           np.zeros(1, dtype=np.int64), ref, out_actions)

@@ -87,19 +87,18 @@ class LevelArrays(NamedTuple):
     max_steps: np.ndarray  # (3,) int64 beta_T of the frozen options (0: off)
 
 
+#: classical loop parameter layout (ClassicalArrays.par columns)
+CL_KP, CL_KI, CL_KD, CL_DAMPING, CL_LIMIT, CL_I_LIMIT, CL_DT = 0, 1, 2, 3, 4, 5, 6
+N_CL_PAR = 7
+
+
 class ClassicalArrays(NamedTuple):
     """Each level's classical loop (f16rl.classical; hybrid strategies): per level
-    u = clip(kp*e + ki*I - kd*x[damping], +-limit), then I = clip(I + e*dt_s, +-i_limit);
-    ``action`` is the action index that selects the loop (-1: the level has none)."""
+    u = clip(kp*e + ki*I - kd*x[damping], +-limit), then I = clip(I + e*dt_s, +-i_limit).
+    One float array (the kernels read it in the hot loop, where plain arrays cost least)."""
 
-    kp: np.ndarray  # (3,)
-    ki: np.ndarray  # (3,)
-    kd: np.ndarray  # (3,)
-    damping: np.ndarray  # (3,) int64 state index of the rate feedback
-    limit: np.ndarray  # (3,) command limit, unit of the command
-    i_limit: np.ndarray  # (3,) integrator limit (anti-windup)
-    action: np.ndarray  # (3,) int64
-    dt_s: float
+    par: np.ndarray  # (3, N_CL_PAR), CL_* columns; the damping state index stored as a float
+    action: np.ndarray  # (3,) int64 action index that selects the level's loop (-1: none)
 
 
 class FlatArrays(NamedTuple):
@@ -362,39 +361,48 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 
 @_jit_inline
 def classical_command(l, e, x, integ, cl):
-    """Level l's classical loop on error ``e`` (f16rl.classical's law, same arithmetic):
-    the command, after which the integrator integ[l] advances by e*dt (it runs whether or
-    not the loop is in control, as a loop running in parallel would)."""
-    u = cl.kp[l] * e + cl.ki[l] * integ[l] - cl.kd[l] * x[cl.damping[l]]
-    if u < -cl.limit[l]:
-        u = -cl.limit[l]
-    if u > cl.limit[l]:
-        u = cl.limit[l]
-    i = integ[l] + e * cl.dt_s
-    if i < -cl.i_limit[l]:
-        i = -cl.i_limit[l]
-    if i > cl.i_limit[l]:
-        i = cl.i_limit[l]
+    """Level l's classical loop (``cl`` = ClassicalArrays.par) on error ``e``
+    (f16rl.classical's law, same arithmetic): the command, after which the integrator
+    integ[l] advances by e*dt (it runs whether or not the loop is in control, as a loop
+    running in parallel would)."""
+    u = cl[l, CL_KP] * e + cl[l, CL_KI] * integ[l] - cl[l, CL_KD] * x[int(cl[l, CL_DAMPING])]
+    lim = cl[l, CL_LIMIT]
+    if u < -lim:
+        u = -lim
+    if u > lim:
+        u = lim
+    i = integ[l] + e * cl[l, CL_DT]
+    ilim = cl[l, CL_I_LIMIT]
+    if i < -ilim:
+        i = -ilim
+    if i > ilim:
+        i = ilim
     integ[l] = i
     return u
 
 
 @_jit_inline
 def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                 options, hold, out_actions, t, hybrid, cl, integ):
+                 options, hold, out_actions, t, cl, cl_action, integ):
     """Run frozen levels top-1 .. 0 from command ``cmd``; return the elevator command.
 
-    hold[l] = (active, start state, action, steps held). ``hybrid``: action cl.action[l]
-    is level l's classical loop (held as an option it ends by beta_S or beta_T only)."""
+    hold[l] = (active, start state, action, steps held). ``cl`` (hybrid: ClassicalArrays.par;
+    None otherwise, and numba then compiles the classical branches away): action
+    cl_action[l] is level l's classical loop, held as an option it ends by beta_S or
+    beta_T only."""
     for l in range(top - 1, -1, -1):
         e = cmd - x[LEVEL_VAR_IN[l]]
         s = bin_index(e, lv_edges[l], lv_nedges[l])
         decide = True
         if options and hold[l, 0] == 1:
             c = hold[l, 3]
+            if cl is None:
+                classical_held = False
+            else:
+                classical_held = hold[l, 2] == cl_action[l]
             decide = (s != hold[l, 1]
                       or (lv_tmax[l] > 0 and c >= lv_tmax[l])
-                      or (hold[l, 2] != cl.action[l]
+                      or (not classical_held
                           and abs(x[LEVEL_VAR_OUT[l]] - lv_vals[l, hold[l, 2]]) <= lv_bound[l]))
         if decide:
             hold[l, 0] = 1
@@ -404,11 +412,11 @@ def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv
         a = hold[l, 2]
         hold[l, 3] += 1
         out_actions[l, t] = a
-        if hybrid:
-            u = classical_command(l, e, x, integ, cl)
-            cmd = u if a == cl.action[l] else lv_vals[l, a]
-        else:
+        if cl is None:
             cmd = lv_vals[l, a]
+        else:
+            u = classical_command(l, e, x, integ, cl)
+            cmd = u if a == cl_action[l] else lv_vals[l, a]
     return cmd
 
 
@@ -428,7 +436,7 @@ def observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
 @_jit
 def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, hybrid, cl):
+                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
     samples, explorations, return, sum |td error|)."""
@@ -453,7 +461,9 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     xn = np.zeros(9)
     hold = np.zeros((3, 4), dtype=np.int64)
     integ = np.zeros(3)  # the classical loops' integrators (hybrid)
-    c_act = cl.action[kind] if (hybrid and kind != 3) else -1  # the learner's classical action
+    c_act = -1  # the learner's classical action (hybrid: cl given, never for the flat task)
+    if cl is not None:
+        c_act = cl_action[kind]
     s, err = observe(kind, out_amps[0], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
     d = 0  # decisions taken (counter of the random stream)
     a, expl = select_action(E, s, n_a, eps_min, argmax_first(Q, s, n_a), key, d)
@@ -474,15 +484,15 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     steps = 0
     for t in range(n_steps):
         out_actions[out_row, t] = a
-        if hybrid:
+        if cl is None:
+            cmd = act_vals[a]
+        else:
             u_cl = classical_command(kind, err, x, integ, cl)
             cmd = u_cl if a == c_act else act_vals[a]
-        else:
-            cmd = act_vals[a]
         de_cmd = cmd
         if kind != 3:
             de_cmd = drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                                  options, hold, out_actions, t, hybrid, cl, integ)
+                                  options, hold, out_actions, t, cl, cl_action, integ)
         plant_step(x, xn, phi, gam, -vh_gain * x[_V], de_cmd)
         for i in range(9):
             x[i] = xn[i]
@@ -643,10 +653,19 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     while ep < max_episodes:
         row = ep % k_rows
         key = episode_key(base_key, ep0 + ep)
-        n, term, ns, ne, ret, td = train_episode(
-            kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-            fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-            key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], hybrid, classical)
+        # two call sites, two compiled episodes: with None for the loops numba prunes every
+        # classical branch, so the plain strategies run the kernel they ran before hybrid HRL
+        if hybrid:
+            n, term, ns, ne, ret, td = train_episode(
+                kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
+                key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], classical.par,
+                classical.action)
+        else:
+            n, term, ns, ne, ret, td = train_episode(
+                kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
+                key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], None, classical.action)
         out_stats[row, 0] = n
         out_stats[row, 1] = term
         out_stats[row, 2] = ns
@@ -681,9 +700,9 @@ def _plant_step_call(x, xn, phi, gam, u0, u1):
 
 @_jit
 def _drive_levels_call(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, options, hold,
-                       out_actions, t, hybrid, cl, integ):
+                       out_actions, t, cl, cl_action, integ):
     return drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, options, hold,
-                        out_actions, t, hybrid, cl, integ)
+                        out_actions, t, cl, cl_action, integ)
 
 
 @_jit
@@ -714,8 +733,13 @@ def eval_episode(plant, levels, classical, flat, spec, fl_pol, ref, out_actions)
             out_actions[0, t] = a
             de_cmd = fl_vals[a]
         else:
-            de_cmd = _drive_levels_call(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
-                                        lv_tmax, options, hold, out_actions, t, hybrid, classical, integ)
+            if hybrid:
+                de_cmd = _drive_levels_call(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
+                                            lv_tmax, options, hold, out_actions, t, classical.par, classical.action,
+                                            integ)
+            else:
+                de_cmd = _drive_levels_call(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
+                                            lv_tmax, options, hold, out_actions, t, None, classical.action, integ)
         _plant_step_call(x, xn, phi, gam, -pp[PP_VH_GAIN] * x[_V], de_cmd)
         for i in range(9):
             x[i] = xn[i]

@@ -50,9 +50,11 @@ class ClassicalLists:
     """A problem's classical loops (kernels.ClassicalArrays) as Python lists."""
 
     def __init__(self, cl: K.ClassicalArrays) -> None:
-        self.kp, self.ki, self.kd = cl.kp.tolist(), cl.ki.tolist(), cl.kd.tolist()
-        self.damping, self.limit, self.i_limit = cl.damping.tolist(), cl.limit.tolist(), cl.i_limit.tolist()
-        self.action, self.dt_s = cl.action.tolist(), float(cl.dt_s)
+        par = cl.par
+        self.kp, self.ki, self.kd = par[:, K.CL_KP].tolist(), par[:, K.CL_KI].tolist(), par[:, K.CL_KD].tolist()
+        self.damping = [int(d) for d in par[:, K.CL_DAMPING]]
+        self.limit, self.i_limit = par[:, K.CL_LIMIT].tolist(), par[:, K.CL_I_LIMIT].tolist()
+        self.action, self.dt_s = cl.action.tolist(), float(par[0, K.CL_DT])
 
 
 def classical_command(l: int, e: float, x, integ: list[float], cl) -> float:

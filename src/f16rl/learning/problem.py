@@ -155,14 +155,15 @@ def _plant_par(model: LinearModel, limits: Limits) -> np.ndarray:
 def _classical_arrays(loops, action_counts: list[int]) -> K.ClassicalArrays:
     """The kernels' view of classical loops ``loops`` (None: no loops, every action a
     plain one); level l's loop is action ``action_counts[l]`` (the one after its values)."""
+    par = np.zeros((3, K.N_CL_PAR))
+    par[:, K.CL_DT] = states.DT_S
     if loops is None:
-        z = np.zeros(3)
-        return K.ClassicalArrays(z, z.copy(), z.copy(), np.zeros(3, dtype=np.int64), z.copy(), z.copy(),
-                                 np.full(3, -1, dtype=np.int64), float(states.DT_S))
-    return K.ClassicalArrays(*(np.asarray(getattr(loops, f), dtype=np.float64) for f in ("kp", "ki", "kd")),
-                             np.asarray(loops.damping, dtype=np.int64),
-                             np.asarray(loops.limit, dtype=np.float64), np.asarray(loops.i_limit, dtype=np.float64),
-                             np.asarray(action_counts, dtype=np.int64), float(loops.dt_s))
+        return K.ClassicalArrays(par, np.full(3, -1, dtype=np.int64))
+    for col, name in ((K.CL_KP, "kp"), (K.CL_KI, "ki"), (K.CL_KD, "kd"), (K.CL_DAMPING, "damping"),
+                      (K.CL_LIMIT, "limit"), (K.CL_I_LIMIT, "i_limit")):
+        par[:, col] = np.asarray(getattr(loops, name), dtype=np.float64)
+    par[:, K.CL_DT] = float(loops.dt_s)
+    return K.ClassicalArrays(par, np.asarray(action_counts, dtype=np.int64))
 
 
 def build_problem(config: LearningConfig, task: str, strategy: str, model: LinearModel,
