@@ -123,3 +123,24 @@ def test_python_controller_flies_like_the_kernel_evaluation(model, strategy):
         np.testing.assert_array_equal(f.action_index[:, col], out[LEVELS.index(next(x for x in LEVELS if x.name == name)), :f.n_steps])
     assert (f.action_index == 25).any()
     np.testing.assert_allclose(np.sum(np.abs(ref[1:f.n_steps + 1] - f.x_next[:, states.H])), res.abs_error_sum, rtol=1e-9)
+
+
+def test_a_hybrid_agent_learns_to_hand_over_where_the_classical_loop_is_better(model):
+    # toy problem: the only plain elevator action is "0 deg" (no control at all), the
+    # classical q loop tracks; the learner must learn to choose the loop in most states
+    from dataclasses import replace
+
+    from f16rl.learning.learner import KernelEvaluator
+
+    cfg = default_config()
+    cfg = replace(cfg, discretisation=dict(cfg.discretisation, delta_e=replace(cfg.discretisation["delta_e"], bins=1)))
+    loops = SimpleNamespace(kp=[-1.0, 0.8, 0.04], ki=[0.0] * 3, kd=[0.0] * 3, damping=[states.Q, 6, 5],
+                            limit=[2.5, 10.0, 20.0], i_limit=[0.0] * 3, dt_s=states.DT_S)
+    p = build_problem(cfg, "q_delta_e", "hybrid", model, classical=loops)
+    ev = KernelEvaluator(p)
+    plain, classical = (float(np.mean(ev.scores(np.full(p.n_states, a)))) for a in (0, 1))
+    assert classical > plain + 20.0  # the loop is far better than doing nothing
+    for seed in (0, 1):
+        run = Learner(p, seed).learn(240_000, 12_000)
+        assert np.mean(run.best.policy == 1) >= 0.75
+        assert run.best.score > plain + 0.6 * (classical - plain)  # most of the loop's advantage learned
