@@ -30,6 +30,7 @@ from typing import Callable
 
 import numpy as np
 
+from f16rl.errors import ConfigError
 from f16rl.learning import kernels as K
 from f16rl.learning import signals
 from f16rl.learning.plain_loop import PlantStepper, eval_episode, make_agent, run_episode
@@ -272,8 +273,8 @@ class Learner:
         """Learn ``problem`` (new lower policies, a changed linear model) on ``plant`` from
         now on, keeping the tables, schedules and random stream."""
         if (problem.n_states, problem.n_actions) != self._problem_shape():
-            raise ValueError(f"problem shape {(problem.n_states, problem.n_actions)} != the learner's "
-                             f"{self._problem_shape()}")
+            raise ConfigError(f"{problem.task}: the problem has {problem.n_states} states x {problem.n_actions} "
+                              f"actions, the learner's tables {self._problem_shape()}")
         tables = self.tables()
         self._problem = problem
         self.stepper = None if plant is None else (plant if isinstance(plant, PlantStepper) else PlantStepper(plant))
