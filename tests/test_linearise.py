@@ -93,4 +93,4 @@ def test_augment_is_pure_algebra():
 
 def test_statespace_has_named_states_and_units():
     ss = load_trim().linear_model.statespace()
-    assert ss.state_labels[0] == "h[m]" and ss.input_labels == ["T_cmd[lbf]", "delta_e_cmd[deg]"]
+    assert ss.state_labels[0] == "h" and ss.input_labels == ["T_cmd", "delta_e_cmd"]  # units: states.UNITS

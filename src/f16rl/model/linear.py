@@ -35,28 +35,45 @@ class LinearModel:
         object.__setattr__(self, "B", B)
 
     def rk4(self, dt_s: float = states.DT_S) -> tuple[np.ndarray, np.ndarray]:
-        """Exact one-step RK4 of the linear system with u held over the step.
-
-        For ``x_dot = A x + B u`` classic RK4 is one fixed matrix step
-        ``x+ = Phi x + Gam u`` with the Taylor polynomial of exp(hA) to 4th order.
-        """
-        h = dt_s
-        A, B = self.A, self.B
-        eye = np.eye(A.shape[0])
-        hA = h * A
-        hA2 = hA @ hA
-        hA3 = hA2 @ hA
-        phi = eye + hA + hA2 / 2.0 + hA3 / 6.0 + hA3 @ hA / 24.0
-        gam = (h * eye + h * hA / 2.0 + h * hA2 / 6.0 + h * hA3 / 24.0) @ B
-        return phi, gam
+        """Exact one-step RK4 of the linear system with u held over the step (:func:`rk4_step`)."""
+        return rk4_step(self.A, self.B, dt_s)
 
     def statespace(self):
-        """The model as a python-control StateSpace with named states and inputs (y = x)."""
-        import control
+        """The 9-state model as a python-control StateSpace, y = x (:func:`f16rl.model.forms.full`).
 
-        names = [f"{n}[{u}]" for n, u in zip(states.STATE_NAMES, states.STATE_UNITS)]
-        inputs = [f"{n}[{u}]" for n, u in zip(states.INPUT_NAMES, states.INPUT_UNITS)]
-        return control.ss(
-            self.A, self.B, np.eye(states.N_STATES), np.zeros((states.N_STATES, states.N_INPUTS)),
-            states=names, inputs=inputs, outputs=names, name="f16_longitudinal",
-        )
+        Signal names are the plain names of :mod:`f16rl.model.states` (``q``, ``delta_e_cmd``);
+        their units are ``states.UNITS``. Use :meth:`minimal` for design (``control.lqr`` etc.).
+        """
+        from f16rl.model import forms
+
+        return forms.full(self)
+
+    def minimal(self):
+        """The minimal 7-state realisation with the 9 paper states as outputs
+        (:func:`f16rl.model.forms.minimal`)."""
+        from f16rl.model import forms
+
+        return forms.minimal(self)
+
+    def discrete(self, dt_s: float = states.DT_S, minimal: bool = True):
+        """The RK4 step of the plant as a discrete python-control system, ``dt = dt_s``
+        (:func:`f16rl.model.forms.discrete`)."""
+        from f16rl.model import forms
+
+        return forms.discrete(self, dt_s, minimal=minimal)
+
+
+def rk4_step(A: np.ndarray, B: np.ndarray, dt_s: float = states.DT_S) -> tuple[np.ndarray, np.ndarray]:
+    """Exact one-step RK4 of ``x_dot = A x + B u`` with u held over the step.
+
+    For a linear system classic RK4 is one fixed matrix step ``x+ = Phi x + Gam u`` with the
+    Taylor polynomial of exp(hA) to 4th order (any state dimension).
+    """
+    h = dt_s
+    eye = np.eye(A.shape[0])
+    hA = h * A
+    hA2 = hA @ hA
+    hA3 = hA2 @ hA
+    phi = eye + hA + hA2 / 2.0 + hA3 / 6.0 + hA3 @ hA / 24.0
+    gam = (h * eye + h * hA / 2.0 + h * hA2 / 6.0 + h * hA3 / 24.0) @ B
+    return phi, gam

@@ -31,6 +31,10 @@ INPUT_UNITS: tuple[str, ...] = ("lbf", "deg")
 H, THETA, V, ALPHA, Q, GAMMA, GAMMA_DOT, T, DELTA_E = range(9)
 T_CMD, DELTA_E_CMD = range(2)
 
+#: unit of every signal name (states, inputs): signal names stay plain ("q", "delta_e_cmd"),
+#: their units live here (python-control systems of f16rl.model.forms use these names)
+UNITS: dict[str, str] = dict(zip(STATE_NAMES + INPUT_NAMES, STATE_UNITS + INPUT_UNITS))
+
 N_STATES = len(STATE_NAMES)
 N_INPUTS = len(INPUT_NAMES)
 
