@@ -108,3 +108,16 @@ def test_100hz_model_is_the_plants_rk4_step(model, elevator):
     u = np.array([_inputs(k, ref[k]) for k in range(n)]).T
     r = control.forced_response(d7, T=np.arange(n) * S.DT_S, U=u)
     np.testing.assert_allclose(r.outputs.T, ref[:n], rtol=0.0, atol=1e-12 * max(1.0, np.abs(ref).max()))
+
+
+def test_readme_python_control_example_runs(capsys):
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme[readme.index("### python-control"):]
+    code = section[section.index("```python") + len("```python"):]
+    code = code[:code.index("```")]
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    assert scope["K"].shape == (2, 7) and np.all(scope["poles"].real < 0) and scope["sys100"].dt == S.DT_S
+    assert "deg/s" in capsys.readouterr().out

@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "replay": "f16rl.cli.replay",
     "paper": "f16rl.cli.paper",
     "adapt": "f16rl.cli.adapt",
+    "design": "f16rl.cli.design",
 }
 
 EXIT_USAGE = 2

@@ -1,0 +1,206 @@
+"""The classical cascade's control law, written once: :class:`ClassicalLoops`.
+
+Three loops matching the hierarchy (:data:`f16rl.hierarchy.LEVELS`, lowest first):
+level 0 ``q_delta_e`` (q -> delta_e_cmd), level 1 ``gamma_q`` (gamma -> q_ref), level 2
+``h_gamma`` (h -> gamma_ref). Each loop ``l`` at step k, with ``x_k`` the state (deviation
+from trim, units of :mod:`f16rl.model.states`), ``r_k`` its reference and ``I_l`` its
+integrator (0 at reset)::
+
+    e = r_k - x_k[observed_l]
+    u = ((kp * e) + (ki * I)) - (kd * x_k[damping_l])       # float64, in this order
+    u = min(max(u, -limit), limit)
+    I = min(max(I + e * dt, -i_limit), i_limit)             # after u; dt = 0.01 s
+
+The h loop's u is the gamma loop's reference, the gamma loop's u the q loop's reference,
+the q loop's u the elevator command; thrust comes from the velocity hold
+(:func:`f16rl.plants.base.velocity_hold_thrust_lbf`), as for every controller.
+``damping_l`` is the index of the state fed back as rate damping (the one the loop's
+``kd`` multiplies); a loop without one has ``kd = 0`` and ``damping = observed``.
+``i_limit = limit / |ki|`` (so ``|ki * I| <= limit``, anti-windup; for ``ki > 0`` this is
+``limit / ki``) and 0 without integral action, which keeps ``I`` at 0.
+
+:meth:`ClassicalLoops.loop_step` is the one implementation of the law (one loop, one step)
+and :meth:`ClassicalLoops.step` the cascade; the compiled kernels mirror them and are
+tested against them. Per-loop parameters are arrays in level order (lowest first), read
+from and written to TOML (``f16rl/data/classical_default.toml`` is the design for the
+committed trim, made by :mod:`f16rl.classical.design`).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from f16rl.errors import ConfigError
+from f16rl.hierarchy import LAYERS, LEVELS
+from f16rl.model import states
+
+FORMAT = "f16rl-classical/1"
+#: the packaged design for the committed trim
+DEFAULT_RESOURCE = "data/classical_default.toml"
+N_LOOPS = len(LEVELS)
+#: loop parameters of the TOML [loops.<layer>] tables (besides the margins of the design)
+LOOP_KEYS: tuple[str, ...] = ("kp", "ki", "kd", "damping", "limit", "i_limit")
+
+
+def _frozen(values, dtype) -> np.ndarray:
+    a = np.array(values, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class ClassicalLoops:
+    """Gains and limits of the three loops, arrays in level order (q_delta_e, gamma_q, h_gamma).
+
+    ``kp``, ``ki``, ``kd``: command units per error unit (per error unit-second for ki, per
+    damping-state unit for kd); ``damping``: state index (:mod:`f16rl.model.states`);
+    ``limit``: command limit (delta_e deg, q_ref deg/s, gamma_ref deg); ``i_limit``:
+    integrator limit (error unit x s). ``observed`` is fixed by the hierarchy.
+    """
+
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    damping: np.ndarray
+    limit: np.ndarray
+    i_limit: np.ndarray
+    dt_s: float = states.DT_S
+    observed: np.ndarray = field(init=False)
+    _p: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        arrays = {}
+        for name in ("kp", "ki", "kd", "limit", "i_limit"):
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.shape != (N_LOOPS,):
+                raise ConfigError(f"classical loops: {name} needs {N_LOOPS} values (lowest level first), got shape {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ConfigError(f"classical loops: {name} must be finite (got {a.tolist()})")
+            arrays[name] = a
+        damping = np.asarray(self.damping)
+        if damping.shape != (N_LOOPS,) or not np.issubdtype(damping.dtype, np.integer) or \
+                damping.min() < 0 or damping.max() >= states.N_STATES:
+            raise ConfigError(f"classical loops: damping needs {N_LOOPS} state indices in [0, {states.N_STATES - 1}]")
+        if np.any(arrays["limit"] <= 0.0) or np.any(arrays["i_limit"] < 0.0):
+            raise ConfigError("classical loops: limits must be > 0 and integrator limits >= 0")
+        if not (math.isfinite(self.dt_s) and self.dt_s > 0.0):
+            raise ConfigError(f"classical loops: dt_s must be > 0 (got {self.dt_s})")
+        for name, a in arrays.items():
+            object.__setattr__(self, name, _frozen(a, np.float64))
+        object.__setattr__(self, "damping", _frozen(damping, np.int64))
+        object.__setattr__(self, "dt_s", float(self.dt_s))
+        object.__setattr__(self, "observed", _frozen([lay.observed_index for lay in LEVELS], np.int64))
+        # plain Python floats/ints per loop: the law below runs on them (IEEE float64)
+        object.__setattr__(self, "_p", tuple(
+            (int(self.observed[i]), float(self.kp[i]), float(self.ki[i]), float(self.kd[i]),
+             int(self.damping[i]), float(self.limit[i]), float(self.i_limit[i]))
+            for i in range(N_LOOPS)
+        ))
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, ClassicalLoops):
+            return NotImplemented
+        return self.dt_s == other.dt_s and all(
+            np.array_equal(getattr(self, k), getattr(other, k)) for k in LOOP_KEYS)
+
+    __hash__ = None  # arrays inside
+
+    @staticmethod
+    def integrator_limit(ki: float, limit: float) -> float:
+        """``limit / |ki|`` (|ki * I| <= limit) with integral action, else 0."""
+        return limit / abs(ki) if ki != 0.0 else 0.0
+
+    # -- the law ----------------------------------------------------------------------
+    def loop_step(self, level: int, x, ref: float, integrators: np.ndarray) -> float:
+        """One step of loop ``level``: its command for state ``x`` and reference ``ref``.
+
+        Updates ``integrators[level]`` in place (after the command, as the law says).
+        """
+        obs, kp, ki, kd, damp, limit, i_limit = self._p[level]
+        e = ref - float(x[obs])
+        i = float(integrators[level])
+        u = ((kp * e) + (ki * i)) - (kd * float(x[damp]))
+        u = min(max(u, -limit), limit)
+        integrators[level] = min(max(i + e * self.dt_s, -i_limit), i_limit)
+        return u
+
+    def step(self, x, ref_top: float, integrators: np.ndarray, top: int = N_LOOPS - 1
+             ) -> tuple[np.ndarray, float]:
+        """The cascade from loop ``top`` (default the h loop) down to the elevator.
+
+        Returns (commands per level, lowest first, with 0 above ``top``; delta_e_cmd).
+        ``integrators`` (one per level) are updated in place.
+        """
+        commands = np.zeros(N_LOOPS)
+        ref = float(ref_top)
+        for level in range(top, -1, -1):
+            ref = self.loop_step(level, x, ref, integrators)
+            commands[level] = ref
+        return commands, ref
+
+    # -- TOML ---------------------------------------------------------------------------
+    def loop_table(self, level: int) -> dict:
+        """The [loops.<layer>] parameters of one loop (damping as a state name)."""
+        return {"kp": float(self.kp[level]), "ki": float(self.ki[level]), "kd": float(self.kd[level]),
+                "damping": states.STATE_NAMES[int(self.damping[level])],
+                "limit": float(self.limit[level]), "i_limit": float(self.i_limit[level])}
+
+
+def loops_from_dict(data: dict, source: str = "<dict>") -> ClassicalLoops:
+    """The loops of a parsed classical-design TOML document (extra keys of a loop, the
+    margins of the design, are ignored here; :mod:`f16rl.classical.design` reads them)."""
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        got = data.get("format") if isinstance(data, dict) else None
+        raise ConfigError(f"{source}: not an f16rl classical design (format {got!r}, expected {FORMAT!r})")
+    tables = data.get("loops")
+    if not isinstance(tables, dict) or set(tables) != set(LAYERS):
+        raise ConfigError(f"{source}: needs tables [loops.{'], [loops.'.join(LAYERS)}]")
+    values: dict[str, list] = {k: [] for k in LOOP_KEYS}
+    for name in LAYERS:
+        t = tables[name]
+        if not isinstance(t, dict):
+            raise ConfigError(f"{source}: loops.{name} must be a table")
+        for k in LOOP_KEYS:
+            if k not in t:
+                raise ConfigError(f"{source}: missing key loops.{name}.{k}")
+            v = t[k]
+            if k == "damping":
+                if v not in states.STATE_NAMES:
+                    raise ConfigError(f"{source}: loops.{name}.damping = {v!r}; allowed: {', '.join(states.STATE_NAMES)}")
+                v = states.STATE_NAMES.index(v)
+            elif isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f"{source}: loops.{name}.{k} must be a number (got {v!r})")
+            values[k].append(v)
+    dt = data.get("dt_s", states.DT_S)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)):
+        raise ConfigError(f"{source}: dt_s must be a number (got {dt!r})")
+    return ClassicalLoops(**{k: np.array(v) for k, v in values.items()}, dt_s=float(dt))
+
+
+def read_design_toml(path: str | Path | None = None) -> tuple[dict, str]:
+    """(parsed TOML, source name) of a classical design file (default: the packaged one)."""
+    try:
+        if path is None:
+            text = resources.files("f16rl").joinpath(DEFAULT_RESOURCE).read_text(encoding="utf-8")
+            source = f"f16rl/{DEFAULT_RESOURCE}"
+        else:
+            text = Path(path).read_text(encoding="utf-8")
+            source = str(path)
+    except OSError as exc:
+        raise ConfigError(f"cannot read classical design {path}: {exc.strerror or exc}") from None
+    try:
+        return tomllib.loads(text), source
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source} is not valid TOML: {exc}") from None
+
+
+def load_loops(path: str | Path | None = None) -> ClassicalLoops:
+    """The loops of a classical design file (default: the design for the committed trim)."""
+    data, source = read_design_toml(path)
+    return loops_from_dict(data, source)
