@@ -12,14 +12,12 @@ Internals, per layer (columns top first, as the learned controllers):
 - ``ref``, ``err``: the loop's reference and error (``ref - observed state``);
 - ``err_index``, ``action_index``: 0 (a continuous law has no discrete state or action);
 - ``option_age``: 1 and ``decided``: True at every step (the law decides every step);
-- ``integrators``: the loops' integrator states, level order (lowest first), after the step;
-- ``commands``: this step's command per layer, top first.
+- ``value`` (= ``commands``): this step's command per layer, top first, which ``fly``
+  records as the flight's ``action_value``;
+- ``integrators``: the loops' integrator states, level order (lowest first), after the step.
 
-It derives from :class:`~f16rl.tasks.controller.HierarchicalController` only so that
-``fly`` treats it as a layered controller: ``fly`` reads a layer's value as
-``layers[i].action_values[action_index[i]]``, and each :class:`ClassicalLayer` holds a
-one-entry ``action_values`` array that :meth:`ClassicalController.act` sets to the loop's
-command of the step, so the flight's ``action_value`` column is the command.
+Each :class:`ClassicalLayer` also holds its step's command as a one-entry
+``action_values``, for readers that ask a layer for its action values.
 """
 
 from __future__ import annotations
@@ -31,7 +29,6 @@ import numpy as np
 from f16rl.errors import ConfigError
 from f16rl.hierarchy import TOP_DOWN, layer
 from f16rl.classical.loops import N_LOOPS, ClassicalLoops, load_loops
-from f16rl.tasks.controller import HierarchicalController
 
 
 @dataclass(frozen=True)
@@ -56,7 +53,7 @@ class ClassicalLayer:
         return layer(self.name).commanded_index
 
 
-class ClassicalController(HierarchicalController):
+class ClassicalController:
     """The classical cascade from ``top`` (a layer name, default ``h_gamma``) down to the
     elevator; ``act(x, ref)`` takes the reference of the top layer's variable."""
 
@@ -76,6 +73,7 @@ class ClassicalController(HierarchicalController):
         self.option_age = np.ones(n, dtype=np.int64)
         self.decided = np.ones(n, dtype=bool)
         self.commands = np.zeros(n)
+        self.value = self.commands  # what fly() records as each layer's action value
         self.integrators = np.zeros(N_LOOPS)
         self._level = [lay.level for lay in self.layers]  # level of each column (top first)
         self.reset()

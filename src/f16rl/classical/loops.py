@@ -123,11 +123,8 @@ class ClassicalLoops:
         Updates ``integrators[level]`` in place (after the command, as the law says).
         """
         obs, kp, ki, kd, damp, limit, i_limit = self._p[level]
-        e = ref - float(x[obs])
-        i = float(integrators[level])
-        u = ((kp * e) + (ki * i)) - (kd * float(x[damp]))
-        u = min(max(u, -limit), limit)
-        integrators[level] = min(max(i + e * self.dt_s, -i_limit), i_limit)
+        u, integrators[level] = law(ref - float(x[obs]), float(integrators[level]), float(x[damp]),
+                                    kp, ki, kd, limit, i_limit, self.dt_s)
         return u
 
     def step(self, x, ref_top: float, integrators: np.ndarray, top: int = N_LOOPS - 1
@@ -150,6 +147,17 @@ class ClassicalLoops:
         return {"kp": float(self.kp[level]), "ki": float(self.ki[level]), "kd": float(self.kd[level]),
                 "damping": states.STATE_NAMES[int(self.damping[level])],
                 "limit": float(self.limit[level]), "i_limit": float(self.i_limit[level])}
+
+
+def law(e: float, i: float, x_damping: float, kp: float, ki: float, kd: float, limit: float, i_limit: float,
+        dt_s: float) -> tuple[float, float]:
+    """The law of one loop, written once in Python (the compiled kernels' copy,
+    ``kernels.classical_command``, is tied to it bit for bit by tests/test_hybrid.py): the
+    command for error ``e``, integrator ``i`` and damping state ``x_damping``, and the
+    integrator after the step."""
+    u = ((kp * e) + (ki * i)) - (kd * x_damping)
+    u = min(max(u, -limit), limit)
+    return u, min(max(i + e * dt_s, -i_limit), i_limit)
 
 
 def loops_from_dict(data: dict, source: str = "<dict>") -> ClassicalLoops:

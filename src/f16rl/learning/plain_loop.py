@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from f16rl.classical.loops import law
 from f16rl.hierarchy import LEVELS
 from f16rl.learning import kernels as K
 from f16rl.learning.plain_agents import QLambdaAgent, SMDPAgent, crash_value
@@ -58,19 +59,10 @@ class ClassicalLists:
 
 
 def classical_command(l: int, e: float, x, integ: list[float], cl) -> float:
-    """Level l's classical loop (kernels.classical_command, same arithmetic): the command for
-    error ``e`` at state ``x``; then the integrator integ[l] advances by e*dt, clipped."""
-    u = cl.kp[l] * e + cl.ki[l] * integ[l] - cl.kd[l] * x[cl.damping[l]]
-    if u < -cl.limit[l]:
-        u = -cl.limit[l]
-    if u > cl.limit[l]:
-        u = cl.limit[l]
-    i = integ[l] + e * cl.dt_s
-    if i < -cl.i_limit[l]:
-        i = -cl.i_limit[l]
-    if i > cl.i_limit[l]:
-        i = cl.i_limit[l]
-    integ[l] = i
+    """Level l's classical loop (:func:`f16rl.classical.loops.law`; the kernels'
+    classical_command): the command for error ``e`` at state ``x``; integ[l] advances."""
+    u, integ[l] = law(e, integ[l], x[cl.damping[l]], cl.kp[l], cl.ki[l], cl.kd[l], cl.limit[l], cl.i_limit[l],
+                      cl.dt_s)
     return u
 
 

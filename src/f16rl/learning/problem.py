@@ -180,9 +180,9 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
     options = strategy.options
     hybrid = strategy.hybrid
     if hybrid and classical is None:
-        from f16rl.classical import default_loops
+        from f16rl.classical import load_loops
 
-        classical = default_loops()
+        classical = load_loops()
     kind = 3 if task == FLAT_TASK else LAYERS.index(task)
     lower_policies = dict(lower_policies or {})
     phi, gam = model.rk4(states.DT_S)

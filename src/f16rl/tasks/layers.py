@@ -106,8 +106,8 @@ def strategy_controller(config: LearningConfig, strategy: str, policies: dict[st
     if strategy.flat:
         return FlatController(flat_policy(config, strategy, policies["flat"]))
     if strategy.hybrid and classical is None:
-        from f16rl.classical import default_loops
+        from f16rl.classical import load_loops
 
-        classical = default_loops()
+        classical = load_loops()
     return hierarchy(config, TOP_DOWN[0], dict(policies), options=strategy.options,
                      classical=classical if strategy.hybrid else None)
