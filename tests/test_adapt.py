@@ -11,20 +11,16 @@ import pytest
 
 from f16rl.cli import main
 from f16rl.errors import ConfigError
-from f16rl.experiments import adapt, paper
+from f16rl.experiments import adapt
 from f16rl.experiments.adapt_scenarios import Condition, get_scenario, load_scenarios
 from f16rl.model import states
 from f16rl.plants.base import Dynamics
 from f16rl.plants.linear import scale_elevator_effectiveness
 
-TINY = paper.PaperSettings(runs_per_layer=1, strategies=("hrl",), max_samples={"hrl": 36_000},
-                           validation_plants=(), name="paper-adapt-test")
-
-
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory) -> Path:
-    run = paper.prepare_run(tmp_path_factory.mktemp("paper"), seed=3, settings=TINY)
-    return paper.execute(run, progress=False, record=False).run_dir
+def tiny_run(tiny_paper_run) -> Path:
+    """The folder of the session's tiny paper run (tests/conftest.py), with its HRL controller."""
+    return tiny_paper_run.run_dir
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,6 @@ from f16rl.model import states as S
 from f16rl.plants.base import Dynamics
 from f16rl.plants.linear import LinearPlant
 
-from test_linear_plant import toy_model
 
 
 def test_signals():
@@ -44,14 +43,14 @@ def test_bad_signal_parameters(kwargs, match):
         compare.make_signal(kwargs.pop("signal"), **kwargs)
 
 
-def test_errors_against_a_known_difference():
+def test_errors_against_a_known_difference(hand_model):
     u = compare.make_signal("doublet", duration_s=6.0)
-    same = compare.compare_plants(LinearPlant(toy_model()), LinearPlant(toy_model()), u)
+    same = compare.compare_plants(LinearPlant(hand_model), LinearPlant(hand_model), u)
     assert all(e.max_abs == 0.0 and e.rms == 0.0 for e in same.errors)
     assert same.x_reference.shape == (601, 9) and same.t_s[-1] == pytest.approx(6.0)
     # a candidate with 80 % elevator effectiveness is off by exactly 20 % in every body state
-    weak = LinearPlant(toy_model(), dynamics=Dynamics(elevator_effectiveness=0.8))
-    c = compare.compare_plants(LinearPlant(toy_model()), weak, u)
+    weak = LinearPlant(hand_model, dynamics=Dynamics(elevator_effectiveness=0.8))
+    c = compare.compare_plants(LinearPlant(hand_model), weak, u)
     for name in ("theta", "alpha", "q", "gamma", "h", "V"):
         assert c.error(name).max_pct == pytest.approx(20.0, rel=1e-6)
     assert c.error("delta_e").max_abs == 0.0
@@ -65,9 +64,9 @@ def test_errors_against_a_known_difference():
     json.dumps(doc)  # serialisable
 
 
-def test_plot_writes_png(tmp_path):
+def test_plot_writes_png(tmp_path, hand_model):
     u = compare.make_signal("3211", duration_s=8.0, unit_s=0.5)
-    c = compare.compare_plants(LinearPlant(toy_model()), LinearPlant(toy_model(), input_delay_steps=0), u)
+    c = compare.compare_plants(LinearPlant(hand_model), LinearPlant(hand_model, input_delay_steps=0), u)
     path = compare.plot(c, tmp_path / "sub" / "cmp.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in path.parent.iterdir()] == ["cmp.png"]  # no temp file left behind

@@ -21,28 +21,6 @@ from f16rl.tasks.controller import (
 H, G, QD, E = Discretiser(25, 250.0), Discretiser(25, 20.0), Discretiser(25, 10.0), Discretiser(25, 12.4)
 
 
-def hand_model() -> LinearModel:
-    """Test double: short period + phugoid + actuators, positive elevator pitches nose down."""
-    A = np.zeros((9, 9))
-    B = np.zeros((9, 2))
-    V0, d = 152.4, math.pi / 180
-    A[S.ALPHA, [S.ALPHA, S.Q, S.DELTA_E, S.V]] = [-1.0, 1.0, -0.1, -0.002]
-    A[S.Q, [S.ALPHA, S.Q, S.DELTA_E]] = [-1.5, -1.2, -8.0]
-    A[S.THETA, S.Q] = 1.0
-    A[S.GAMMA] = A[S.THETA] - A[S.ALPHA]
-    A[S.V, [S.V, S.GAMMA, S.T, S.ALPHA]] = [-0.015, -9.81 * d, 4.8e-4, -0.05]
-    A[S.H, S.GAMMA] = V0 * d
-    A[S.T, S.T], B[S.T, S.T_CMD] = -1.0, 1.0
-    A[S.DELTA_E, S.DELTA_E], B[S.DELTA_E, S.DELTA_E_CMD] = -20.2, 20.2
-    A[S.GAMMA_DOT] = A[S.Q] - A[S.ALPHA] @ A
-    B[S.GAMMA_DOT] = B[S.Q] - A[S.ALPHA] @ B
-    return LinearModel(A=A, B=B, h_trim_m=4572.0, V_trim_mps=V0, alpha_trim_deg=4.5, description="test double")
-
-
-def linear_plant():
-    return make_plant("linear", trim=hand_model())
-
-
 def p_layers(kh=0.05, kg=0.5, kq=-1.0, options=None):
     options = options or {}
     return [
@@ -78,9 +56,9 @@ def test_proportional_policy_is_odd_and_monotone():
     assert np.all(pol + pol[::-1] == 24)
 
 
-def test_flight_internals_are_consistent():
+def test_flight_internals_are_consistent(hand_plant):
     c = HierarchicalController(p_layers())
-    f = fly(c, linear_plant(), step_ref())
+    f = fly(c, hand_plant(), step_ref())
     assert f.n_steps == 3000 and f.termination == Termination.NONE
     np.testing.assert_array_equal(f.err, f.ref - f.obs)
     np.testing.assert_array_equal(f.ref[:, 0], f.reference)
@@ -95,10 +73,10 @@ def test_flight_internals_are_consistent():
     np.testing.assert_allclose(f.u[:, 0], -S.VELOCITY_HOLD_GAIN_LBF_PER_MPS * f.x[:, S.V])
 
 
-def test_proportional_stand_in_tracks_a_step_better_than_zero_action():
+def test_proportional_stand_in_tracks_a_step_better_than_zero_action(hand_plant):
     ref = step_ref(6000, 100, 100.0)
-    good = fly(HierarchicalController(p_layers()), linear_plant(), ref)
-    zero = fly(HierarchicalController(p_layers(0.0, 0.0, 0.0)), linear_plant(), ref)
+    good = fly(HierarchicalController(p_layers()), hand_plant(), ref)
+    zero = fly(HierarchicalController(p_layers(0.0, 0.0, 0.0)), hand_plant(), ref)
     good_err = np.mean(np.abs(good.err[:, 0]))
     zero_err = np.mean(np.abs(zero.err[:, 0]))
     assert zero_err > 90.0  # the aircraft stays at trim
@@ -106,11 +84,11 @@ def test_proportional_stand_in_tracks_a_step_better_than_zero_action():
     assert abs(good.err[-1, 0]) < 10.0  # settled near the reference
 
 
-def test_options_hold_actions_until_a_termination():
+def test_options_hold_actions_until_a_termination(hand_plant):
     rule_b = OptionRule(bound=0.25)
     c = HierarchicalController(p_layers(options={"gamma_q": rule_b, "q_delta_e": rule_b,
                                                  "h_gamma": OptionRule(bound=0.25, max_steps=25)}))
-    f = fly(c, linear_plant(), step_ref())
+    f = fly(c, hand_plant(), step_ref())
     for i in range(3):
         held = ~f.decided[1:, i]
         # a held action is the previous one, in the same discrete state
@@ -130,27 +108,27 @@ def test_options_hold_actions_until_a_termination():
     assert np.all((np.diff(ages) == 1) | (ages[1:] == 1))
 
 
-def test_greedy_options_fly_like_the_plain_policy():
+def test_greedy_options_fly_like_the_plain_policy(hand_plant):
     # beta_S ends an option whenever the discrete state changes, so a held action is
     # always policy[current state]: options change learning, not greedy execution
     rule = OptionRule(bound=0.25, max_steps=25)
     options = {"h_gamma": rule, "q_delta_e": rule, "gamma_q": rule}
-    plain = fly(HierarchicalController(p_layers()), linear_plant(), step_ref())
-    opts = fly(HierarchicalController(p_layers(options=options)), linear_plant(), step_ref())
+    plain = fly(HierarchicalController(p_layers()), hand_plant(), step_ref())
+    opts = fly(HierarchicalController(p_layers(options=options)), hand_plant(), step_ref())
     np.testing.assert_array_equal(plain.x, opts.x)
     assert not np.all(opts.decided)
 
 
-def test_termination_stops_the_flight():
+def test_termination_stops_the_flight(hand_plant):
     # full nose-up elevator at every state: the aircraft leaves the envelope
     layers = p_layers()
     layers[2] = LayerPolicy("q_delta_e", QD, E.values, np.zeros(25, dtype=int))
-    f = fly(HierarchicalController(layers), linear_plant(), np.zeros(6000))
+    f = fly(HierarchicalController(layers), hand_plant(), np.zeros(6000))
     assert f.termination != Termination.NONE
     assert f.n_steps < 6000 and f.x.shape == (f.n_steps, 9)
 
 
-def test_flat_controller():
+def test_flat_controller(hand_plant):
     ha, qa, ga = Discretiser(9, 250.0), Discretiser(7, 10.0), Discretiser(7, 20.0)
     de = Discretiser(11, 5.0)
     # delta_e = -(0.02 h_err - 0.5 q - 0.3 gamma) in table form, clipped to the action range
@@ -158,7 +136,7 @@ def test_flat_controller():
     target = -(0.02 * hc[:, None, None] - 0.5 * qc[None, :, None] - 0.3 * gc[None, None, :])
     pol = np.abs(de.values[None, None, None, :] - target[..., None]).argmin(axis=-1)
     c = FlatController(FlatPolicy(ha, qa, ga, de.values, pol))
-    f = fly(c, linear_plant(), step_ref(4000))
+    f = fly(c, hand_plant(), step_ref(4000))
     assert f.layer_names == ("flat",)
     k = 2000
     i, j, m = ha.index(f.err[k, 0]), qa.index(f.x[k, S.Q]), ga.index(f.x[k, S.GAMMA])
@@ -202,7 +180,7 @@ def _kernel_inputs(layers, plant):
 
 @pytest.mark.parametrize("top", ["h_gamma", "gamma_q", "q_delta_e"])
 @pytest.mark.parametrize("with_options", [False, True])
-def test_python_controller_matches_kernel_greedy_evaluation(top, with_options):
+def test_python_controller_matches_kernel_greedy_evaluation(top, with_options, hand_model):
     pytest.importorskip("f16rl.learning.kernels")
     rng = np.random.default_rng(7)
     rule = {"h_gamma": OptionRule(0.25, 25), "gamma_q": OptionRule(0.25), "q_delta_e": OptionRule(0.25)}
@@ -212,7 +190,7 @@ def test_python_controller_matches_kernel_greedy_evaluation(top, with_options):
                           np.clip(l.policy + rng.integers(-1, 2, l.policy.size), 0, 24), l.options) for l in layers]
     names = [l.name for l in layers]
     layers = layers[names.index(top):]
-    plant = make_plant("linear", trim=hand_model(), input_delay_steps=0)  # the kernel has no delay
+    plant = make_plant("linear", trim=hand_model, input_delay_steps=0)  # the kernel has no delay
     K, pp, *lv, level_of = _kernel_inputs(layers, plant)
     scale = {"h_gamma": 150.0, "gamma_q": 6.0, "q_delta_e": 3.0}[top]
     n = 3000

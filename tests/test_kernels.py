@@ -8,7 +8,6 @@ import pytest
 from f16rl.learning import kernels as K
 from f16rl.learning.discretise import Discretiser
 from f16rl.plants.base import Limits
-from test_trainer import hand_model  # noqa: E402
 
 
 def test_bin_index_matches_discretiser():
@@ -18,8 +17,8 @@ def test_bin_index_matches_discretiser():
     assert got == [d.index(x) for x in xs]
 
 
-def test_plant_step_is_rk4_matvec():
-    m = hand_model()
+def test_plant_step_is_rk4_matvec(hand_model):
+    m = hand_model
     phi, gam = m.rk4()
     x = np.random.default_rng(0).normal(size=9)
     xn = np.zeros(9)
@@ -27,11 +26,11 @@ def test_plant_step_is_rk4_matvec():
     np.testing.assert_allclose(xn, phi @ x + gam @ np.array([30.0, -2.0]), rtol=1e-13)
 
 
-def test_envelope_matches_linear_plant_termination():
+def test_envelope_matches_linear_plant_termination(hand_model):
     from f16rl.learning.problem import _plant_par
     from f16rl.plants.linear import termination_of
 
-    m = hand_model()
+    m = hand_model
     lim = Limits()
     pp = _plant_par(m, lim)
     rng = np.random.default_rng(4)

@@ -19,38 +19,10 @@ from f16rl.plants.linear import LinearPlant, load_factor_g, scale_elevator_effec
 D2R = math.pi / 180.0
 
 
-def toy_model(h_trim_m: float = 4572.0) -> LinearModel:
-    """A hand-built F-16-like model with gamma and gamma_dot augmented consistently.
-
-    Core rows in the units of f16rl.model.states; gamma row = theta row - alpha row and
-    gamma_dot rows = gamma row @ [A, B], as a linearisation must produce them.
-    """
-    V0 = 152.4
-    A = np.zeros((9, 9))
-    B = np.zeros((9, 2))
-    g_deg = S.G0_MPS2 * D2R  # m/s^2 per deg of flight-path angle
-    A[S.V, [S.V, S.ALPHA, S.THETA, S.T, S.DELTA_E]] = [-0.012, 0.04 + g_deg, -g_deg, 4.8e-4, -0.01]
-    A[S.ALPHA, [S.V, S.ALPHA, S.Q, S.DELTA_E]] = [-0.02, -0.75, 0.99, -0.10]
-    A[S.THETA, S.Q] = 1.0
-    A[S.Q, [S.ALPHA, S.Q, S.DELTA_E]] = [-1.2, -0.80, -4.0]
-    A[S.H, S.GAMMA] = V0 * D2R
-    A[S.T, S.T] = -1.0
-    A[S.DELTA_E, S.DELTA_E] = -20.2
-    B[S.T, S.T_CMD] = 1.0
-    B[S.DELTA_E, S.DELTA_E_CMD] = 20.2
-    A[S.GAMMA] = A[S.THETA] - A[S.ALPHA]
-    # d/dt gamma_dot = gamma row @ x_dot: alpha_dot holds Z_de * delta_e, so the elevator
-    # command reaches gamma_dot's derivative through delta_e_dot
-    A[S.GAMMA_DOT] = A[S.GAMMA] @ A
-    B[S.GAMMA_DOT] = A[S.GAMMA] @ B
-    return LinearModel(A=A, B=B, h_trim_m=h_trim_m, V_trim_mps=V0, alpha_trim_deg=4.1,
-                       thrust_trim_lbf=2190.0, elevator_trim_deg=-1.35, description="toy")
-
-
-@pytest.fixture(params=["toy", "trim file"])
-def model(request) -> LinearModel:
-    if request.param == "toy":
-        return toy_model()
+@pytest.fixture(params=["hand-built", "trim file"])
+def model(request, hand_model) -> LinearModel:
+    if request.param == "hand-built":
+        return hand_model
     trimfile = pytest.importorskip("f16rl.model.trimfile")
     try:
         return trimfile.load_trim().linear_model
@@ -136,8 +108,8 @@ def test_reset_returns_to_trim_and_is_repeatable(model):
         plant.step(np.array([np.nan, 0.0]))
 
 
-def test_termination_reasons_from_absolute_state():
-    m = toy_model()
+def test_termination_reasons_from_absolute_state(hand_model):
+    m = hand_model
     lim = Limits()
     x = np.zeros(9)
     assert termination_of(x, m, lim) is Termination.NONE
@@ -177,8 +149,8 @@ def test_termination_reasons_from_absolute_state():
     ],
 )
 @pytest.mark.filterwarnings("ignore:overflow:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
-def test_plant_reports_and_latches_termination(limits, u, reason):
-    model = toy_model()
+def test_plant_reports_and_latches_termination(limits, u, reason, hand_model):
+    model = hand_model
     if reason is Termination.NON_FINITE:
         model.A[S.Q, S.Q] = 2e4  # exp(200) per step: inf within a few steps
     plant = LinearPlant(model, limits=limits)
@@ -193,10 +165,10 @@ def test_plant_reports_and_latches_termination(limits, u, reason):
     assert plant.termination is Termination.NONE
 
 
-def test_ground_contact():
-    plant = LinearPlant(toy_model(h_trim_m=5.0))
+def test_ground_contact(hand_model):
+    plant = LinearPlant(replace(hand_model, h_trim_m=5.0))
     for _ in range(500):
-        plant.step(np.array([0.0, 1.0]))  # trailing edge down in this toy: nose down
+        plant.step(np.array([0.0, 1.0]))  # trailing edge down in the hand-built model: nose down
         if plant.termination is not Termination.NONE:
             break
     assert plant.termination is Termination.GROUND
@@ -301,27 +273,27 @@ def test_effectiveness_loss_at_trim_disturbs_like_the_aircraft(model):
     assert np.abs(xs).max() < 1e-12
 
 
-def test_cg_and_mass_changes_relinearise():
+def test_cg_and_mass_changes_relinearise(hand_model):
     calls = []
-    shifted = replace(toy_model(), description="aft cg")
+    shifted = replace(hand_model, A=hand_model.A.copy(), description="aft cg")
     shifted.A[S.Q, S.ALPHA] = -0.6  # less static stability
 
     def relinearise(d: Dynamics) -> LinearModel:
         calls.append(d)
         return shifted
 
-    plant = LinearPlant(toy_model(), relinearise=relinearise)
+    plant = LinearPlant(hand_model, relinearise=relinearise)
     plant.reset(Dynamics(cg_shift_in=3.0, elevator_effectiveness=0.8))
     assert calls == [Dynamics(cg_shift_in=3.0)]
     assert plant.model.A[S.Q, S.ALPHA] == -0.6
-    assert plant.model.A[S.Q, S.DELTA_E] == pytest.approx(0.8 * -4.0)
+    assert plant.model.A[S.Q, S.DELTA_E] == pytest.approx(0.8 * hand_model.A[S.Q, S.DELTA_E])
 
 
-def test_failed_relinearisation_leaves_the_plant_as_it_was():
+def test_failed_relinearisation_leaves_the_plant_as_it_was(hand_model):
     def untrimmable(d: Dynamics) -> LinearModel:
         raise PlantError("cannot trim with that CG")
 
-    plant = LinearPlant(toy_model(), relinearise=untrimmable)
+    plant = LinearPlant(hand_model, relinearise=untrimmable)
     ref = run(plant, doublet(200))
     with pytest.raises(PlantError, match="cannot trim"):
         plant.reset(Dynamics(mass_change_lb=500.0))
@@ -349,9 +321,9 @@ def test_cg_shift_relinearises_through_jsbsim():
     assert np.abs(drift[:, S.Q]).max() > 1e-3
 
 
-def test_registry():
+def test_registry(hand_model):
     assert PLANT_NAMES == ("linear", "jsbsim")
-    plant = make_plant("linear", trim=toy_model(), dynamics=Dynamics(elevator_effectiveness=0.9))
+    plant = make_plant("linear", trim=hand_model, dynamics=Dynamics(elevator_effectiveness=0.9))
     assert isinstance(plant, LinearPlant) and plant.dynamics.elevator_effectiveness == 0.9
     with pytest.raises(PlantError, match="linear, jsbsim"):
         make_plant("stevens-lewis")

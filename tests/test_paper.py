@@ -15,24 +15,15 @@ from f16rl.experiments.report import paper_results
 from f16rl.learning.config import LAYERS
 from f16rl.learning.qtable_io import load_qtable
 
-TINY = paper.PaperSettings(runs_per_layer=2, strategies=("frl97711", "hrl"),
-                           max_samples={"frl97711": 24_000, "hrl": 24_000}, validation_plants=("linear",),
-                           validation_tasks=(3,), name="paper-test")
-
-
-def _run(out: Path, settings=TINY, **kw) -> paper.PaperRun:
-    run = paper.prepare_run(out, seed=7, settings=settings)
-    return paper.execute(run, progress=False, **kw)
-
-
 def _csv(path: Path) -> list[dict]:
     with open(path) as f:
         return list(csv.DictReader(f))
 
 
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory) -> paper.PaperRun:
-    return _run(tmp_path_factory.mktemp("paper"))
+@pytest.fixture
+def tiny_run(tiny_paper_run) -> paper.PaperRun:
+    """The session's tiny paper run (tests/conftest.py): FRL97711 and HRL, seed 7."""
+    return tiny_paper_run
 
 
 def test_stage_seeds_are_named_streams():
@@ -41,8 +32,8 @@ def test_stage_seeds_are_named_streams():
     assert a != paper.stage_seed(3, "hrl/q_delta_e/run1") != paper.stage_seed(4, "hrl/q_delta_e/run1")
 
 
-def test_protocol_layers_bottom_up_on_best_run(tiny_run):
-    names = [n for n, *_ in paper.training_stages(TINY)]
+def test_protocol_layers_bottom_up_on_best_run(tiny_run, tiny_paper_settings):
+    names = [n for n, *_ in paper.training_stages(tiny_paper_settings)]
     assert names == ["frl97711"] + [f"hrl/{layer}/run{k}" for layer in LAYERS for k in range(2)]
     assert list(tiny_run.stages) == names
     for layer in LAYERS:
@@ -57,8 +48,8 @@ def _stage(run: int, score: float, completed: bool) -> paper.StageResult:
                              (), np.zeros(1), np.zeros(1), completed)
 
 
-def test_best_run_is_a_completing_one_before_a_higher_score():
-    run = paper.PaperRun("r", Path("."), 0, "linear", TINY, None)
+def test_best_run_is_a_completing_one_before_a_higher_score(tiny_paper_settings):
+    run = paper.PaperRun("r", Path("."), 0, "linear", tiny_paper_settings, None)
     # run 0 scores highest but its best policy leaves the envelope; run 2 ties run 1
     for st in (_stage(0, -5.0, False), _stage(1, -20.0, True), _stage(2, -20.0, True), _stage(3, -30.0, True)):
         run.stages[st.name] = st
@@ -142,7 +133,7 @@ def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
     assert r.ok and r.context.layers == ("h_gamma", "gamma_q", "q_delta_e")
 
 
-def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run):
+def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run, tiny_paper_settings, tiny_paper_seed):
     class Stop(KeyboardInterrupt):
         pass
 
@@ -150,7 +141,7 @@ def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run):
         if name == "hrl/q_delta_e/run1":
             raise Stop
 
-    run = paper.prepare_run(tmp_path, seed=7, settings=TINY)
+    run = paper.prepare_run(tmp_path, seed=tiny_paper_seed, settings=tiny_paper_settings)
     with pytest.raises(Stop):
         paper.execute(run, progress=False, on_stage_done=stop_after_third)
     assert not (run.run_dir / "report.md").exists()

@@ -13,25 +13,20 @@ from f16rl.learning.config import default_config
 from f16rl.model import states as S
 from f16rl.plants import make_plant
 from f16rl.tasks import ENV_IDS
-from test_controller import hand_model
 
 EPISODE_S = {"f16rl/QDeltaE-v0": 20.0, "f16rl/GammaQ-v0": 40.0, "f16rl/HGamma-v0": 60.0, "f16rl/FlatAltitude-v0": 60.0}
 
 
-def linear():
-    return make_plant("linear", trim=hand_model())
-
-
 @pytest.mark.parametrize("env_id", list(ENV_IDS))
-def test_env_passes_gymnasium_checker(env_id):
-    env = gym.make(env_id, plant=linear())
+def test_env_passes_gymnasium_checker(env_id, hand_plant):
+    env = gym.make(env_id, plant=hand_plant())
     assert env.spec.max_episode_steps == round(EPISODE_S[env_id] / S.DT_S)
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
 
 
-def rollout(env_id, seed, n=400):
-    env = gym.make(env_id, plant=linear())
+def rollout(plant, env_id, seed, n=400):
+    env = gym.make(env_id, plant=plant)
     obs, info = env.reset(seed=seed)
     env.action_space.seed(seed)
     trace = [(np.asarray(obs).tolist(), 0.0, info["reference"])]
@@ -44,13 +39,13 @@ def rollout(env_id, seed, n=400):
 
 
 @pytest.mark.parametrize("env_id", list(ENV_IDS))
-def test_seeded_rollouts_are_identical(env_id):
-    assert rollout(env_id, 11) == rollout(env_id, 11)
-    assert rollout(env_id, 11) != rollout(env_id, 12)
+def test_seeded_rollouts_are_identical(env_id, hand_plant):
+    assert rollout(hand_plant(), env_id, 11) == rollout(hand_plant(), env_id, 11)
+    assert rollout(hand_plant(), env_id, 11) != rollout(hand_plant(), env_id, 12)
 
 
-def test_episode_truncates_at_the_time_limit_and_reference_is_the_training_signal():
-    env = gym.make("f16rl/QDeltaE-v0", plant=linear())
+def test_episode_truncates_at_the_time_limit_and_reference_is_the_training_signal(hand_plant):
+    env = gym.make("f16rl/QDeltaE-v0", plant=hand_plant())
     env.reset(seed=0)
     mid = env.action_space.n // 2  # zero elevator: stays at trim, never terminates
     refs, n = [], 0
@@ -68,8 +63,8 @@ def test_episode_truncates_at_the_time_limit_and_reference_is_the_training_signa
     assert np.all(np.diff(changes) == 210) and np.abs(refs).max() <= 10.0
 
 
-def test_envelope_exit_terminates_with_reason():
-    env = gym.make("f16rl/QDeltaE-v0", plant=linear())
+def test_envelope_exit_terminates_with_reason(hand_plant):
+    env = gym.make("f16rl/QDeltaE-v0", plant=hand_plant())
     env.reset(seed=0)
     for k in range(2000):
         _, _, term, trunc, info = env.step(0)  # full nose-up elevator
@@ -78,9 +73,9 @@ def test_envelope_exit_terminates_with_reason():
     assert term and not trunc and info["termination"] != "NONE"
 
 
-def test_observation_is_the_discretised_error():
+def test_observation_is_the_discretised_error(hand_plant):
     cfg = default_config()
-    env = gym.make("f16rl/GammaQ-v0", plant=linear())
+    env = gym.make("f16rl/GammaQ-v0", plant=hand_plant())
     obs, info = env.reset(seed=5)
     disc = cfg.discretisation["gamma"].discretiser()
     for a in (20, 20, 3, 12):
@@ -90,10 +85,10 @@ def test_observation_is_the_discretised_error():
         assert info["commanded"] == info["state"][S.Q]
 
 
-def test_stand_in_lower_layer_follows_the_agents_command():
+def test_stand_in_lower_layer_follows_the_agents_command(hand_plant):
     # GammaQ with the default proportional q_delta_e stand-in: a constant q_ref of
     # +2.5 deg/s (action 18 of 25 over +/-10) is tracked by the lower layer
-    env = gym.make("f16rl/GammaQ-v0", plant=linear())
+    env = gym.make("f16rl/GammaQ-v0", plant=hand_plant())
     env.reset(seed=1)
     q_ref = default_config().discretisation["q"].discretiser().values[15]
     qs = []
@@ -103,26 +98,26 @@ def test_stand_in_lower_layer_follows_the_agents_command():
     assert abs(np.mean(qs[-50:]) - q_ref) < 0.5 * abs(q_ref)
 
 
-def test_trained_lower_policy_is_used():
+def test_trained_lower_policy_is_used(hand_plant):
     zero = np.full(25, 12)  # q_delta_e always commands zero elevator
-    env = gym.make("f16rl/GammaQ-v0", plant=linear(), lower_policies={"q_delta_e": zero})
+    env = gym.make("f16rl/GammaQ-v0", plant=hand_plant(), lower_policies={"q_delta_e": zero})
     env.reset(seed=1)
     for _ in range(50):
         *_, info = env.step(24)
     np.testing.assert_allclose(info["state"], 0.0, atol=1e-12)  # trim held: elevator never moved
 
 
-def test_bad_arguments():
+def test_bad_arguments(hand_plant):
     with pytest.raises(ConfigError, match="unknown plant"):
         gym.make("f16rl/QDeltaE-v0", plant="wind-tunnel")
     with pytest.raises(ConfigError, match="lowest layer"):
-        gym.make("f16rl/QDeltaE-v0", plant=linear(), lower_policies={"q_delta_e": np.zeros(25)})
+        gym.make("f16rl/QDeltaE-v0", plant=hand_plant(), lower_policies={"q_delta_e": np.zeros(25)})
     with pytest.raises(ConfigError, match="unknown flat table"):
-        gym.make("f16rl/FlatAltitude-v0", plant=linear(), table="frl3")
+        gym.make("f16rl/FlatAltitude-v0", plant=hand_plant(), table="frl3")
 
 
-def test_flat_frl97711_spaces():
-    env = gym.make("f16rl/FlatAltitude-v0", plant=linear(), table="frl97711")
+def test_flat_frl97711_spaces(hand_plant):
+    env = gym.make("f16rl/FlatAltitude-v0", plant=hand_plant(), table="frl97711")
     assert list(env.observation_space.nvec) == [9, 7, 7] and env.action_space.n == 11
 
 

@@ -3,6 +3,7 @@ across processes, learning curve and result contents, Q-table io."""
 
 from __future__ import annotations
 
+import pickle
 import subprocess
 import sys
 
@@ -15,26 +16,6 @@ from f16rl.learning.config import default_config
 from f16rl.learning.problem import AgentArrays, build_problem, greedy_policy, run_key
 from f16rl.learning.reference_episode import make_agent, run_episode
 from f16rl.learning.trainer import train
-from f16rl.model.linear import LinearModel
-
-HAND_MODEL_SRC = """
-import numpy as np
-from f16rl.model.linear import LinearModel
-def hand_model():
-    # a stable stand-in of the F-16 longitudinal model: short period (alpha, q), elevator
-    # actuator lag, gamma = theta - alpha, h_dot = V gamma, thrust lag, slow speed mode
-    A = np.zeros((9, 9)); B = np.zeros((9, 2))
-    A[3, 3] = -1.0; A[3, 4] = 0.9; A[4, 3] = -2.0; A[4, 4] = -1.2; A[4, 8] = -1.5
-    A[1, 4] = 1.0
-    A[5, :] = A[1, :] - A[3, :]; A[6, :] = A[5, :]
-    A[0, 5] = 152.4 * np.pi / 180.0
-    A[2, 2] = -0.02; A[2, 7] = 0.001; A[2, 5] = -0.17
-    A[7, 7] = -1.0; B[7, 0] = 1.0; A[8, 8] = -20.2; B[8, 1] = 20.2
-    return LinearModel(A, B, 4572.0, 152.4, 4.47)
-"""
-_ns: dict = {}
-exec(HAND_MODEL_SRC, _ns)
-hand_model = _ns["hand_model"]
 
 ALL = [("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("h_gamma", "hrl"), ("flat", "frl25"), ("flat", "frl97711"),
        ("q_delta_e", "hrl_options"), ("gamma_q", "hrl_options"), ("h_gamma", "hrl_options")]
@@ -64,9 +45,9 @@ def run_kernel_episode(p, ag, seed, ep):
 
 
 @pytest.mark.parametrize("task,strategy", ALL)
-def test_kernel_matches_python_reference_bit_for_bit(task, strategy):
+def test_kernel_matches_python_reference_bit_for_bit(task, strategy, hand_model):
     cfg = default_config()
-    p = build_problem(cfg, task, strategy, hand_model(), _lower(task))
+    p = build_problem(cfg, task, strategy, hand_model, _lower(task))
     agent = make_agent(p)
     ag = AgentArrays.new(p)
     n_ep = 2 if task == "h_gamma" else 3
@@ -87,8 +68,8 @@ def test_kernel_matches_python_reference_bit_for_bit(task, strategy):
         assert ns < n  # options hold actions over several steps
 
 
-def test_episode_inputs_are_uniform_and_independent_per_episode():
-    p = build_problem(default_config(), "q_delta_e", "hrl", hand_model())
+def test_episode_inputs_are_uniform_and_independent_per_episode(hand_model):
+    p = build_problem(default_config(), "q_delta_e", "hrl", hand_model)
     a, b = p.episode_inputs(1, 0), p.episode_inputs(1, 1)
     u = np.concatenate([a.u_explore, a.u_action, b.u_explore])
     assert 0.0 <= u.min() and u.max() < 1.0 and abs(u.mean() - 0.5) < 0.01
@@ -98,8 +79,8 @@ def test_episode_inputs_are_uniform_and_independent_per_episode():
     assert np.all(np.abs(a.ref_amps) <= p.ref_domain) and a.ref_amps.size == p.n_segments
 
 
-def test_batched_and_per_episode_training_agree():
-    m = hand_model()
+def test_batched_and_per_episode_training_agree(hand_model):
+    m = hand_model
     a = train("q_delta_e", "hrl", seed=4, model=m, max_samples=24000)
     eps = []
     b = train("q_delta_e", "hrl", seed=4, model=m, max_samples=24000, on_episode=eps.append)
@@ -108,8 +89,8 @@ def test_batched_and_per_episode_training_agree():
     np.testing.assert_array_equal(eps[3].ref_amps, inp.ref_amps)
 
 
-def test_same_seed_same_result_and_other_seed_differs():
-    m = hand_model()
+def test_same_seed_same_result_and_other_seed_differs(hand_model):
+    m = hand_model
     a = train("q_delta_e", "hrl", seed=5, model=m, max_samples=30000)
     b = train("q_delta_e", "hrl", seed=5, model=m, max_samples=30000)
     c = train("q_delta_e", "hrl", seed=6, model=m, max_samples=30000)
@@ -118,12 +99,16 @@ def test_same_seed_same_result_and_other_seed_differs():
     assert not np.array_equal(a.final_q, c.final_q)
 
 
-def test_same_seed_same_result_across_processes():
-    code = HAND_MODEL_SRC + """
-import hashlib
+def test_same_seed_same_result_across_processes(hand_model, tmp_path):
+    model = tmp_path / "model.pkl"
+    model.write_bytes(pickle.dumps(hand_model))
+    code = f"""
+import hashlib, pickle
+import numpy as np
 from f16rl.learning.trainer import train
-r = train("gamma_q", "hrl_options", seed=9, model=hand_model(), max_samples=3000,
-          lower_policies={"q_delta_e": np.arange(25)[::-1].copy()})
+m = pickle.loads(open({str(model)!r}, "rb").read())
+r = train("gamma_q", "hrl_options", seed=9, model=m, max_samples=3000,
+          lower_policies={{"q_delta_e": np.arange(25)[::-1].copy()}})
 print(hashlib.sha256(r.final_q.tobytes() + repr([p.score for p in r.curve]).encode()).hexdigest())
 """
     outs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -131,9 +116,9 @@ print(hashlib.sha256(r.final_q.tobytes() + repr([p.score for p in r.curve]).enco
     assert outs[0] == outs[1] and len(outs[0].strip()) == 64
 
 
-def test_result_contents_and_callbacks():
+def test_result_contents_and_callbacks(hand_model):
     episodes, evals = [], []
-    r = train("q_delta_e", "hrl", seed=2, model=hand_model(), max_samples=36000,
+    r = train("q_delta_e", "hrl", seed=2, model=hand_model, max_samples=36000,
               on_episode=episodes.append, on_evaluation=evals.append)
     assert r.samples == 36000 and r.episodes == 18 == len(episodes)
     assert [p.samples for p in r.curve] == [12000, 24000, 36000] and list(r.curve) == evals
@@ -147,19 +132,19 @@ def test_result_contents_and_callbacks():
     assert r.curve[-1].alpha_mean < 1.0 and r.curve[-1].alpha_min >= 0.01
 
 
-def test_bad_arguments_are_config_errors():
+def test_bad_arguments_are_config_errors(hand_model):
     with pytest.raises(ConfigError, match="allowed"):
-        train("q_delta_e", "frl25", model=hand_model(), max_samples=10)
+        train("q_delta_e", "frl25", model=hand_model, max_samples=10)
     with pytest.raises(ConfigError, match="lower_policies"):
-        train("gamma_q", "hrl", model=hand_model(), max_samples=10)
+        train("gamma_q", "hrl", model=hand_model, max_samples=10)
     with pytest.raises(ConfigError, match="plant"):
-        train("q_delta_e", "hrl", model=hand_model(), plant="xplane", max_samples=10)
+        train("q_delta_e", "hrl", model=hand_model, plant="xplane", max_samples=10)
 
 
-def test_qtable_round_trip(tmp_path):
+def test_qtable_round_trip(tmp_path, hand_model):
     from f16rl.learning.qtable_io import load_qtable, save_qtable
 
-    r = train("q_delta_e", "hrl", seed=1, model=hand_model(), max_samples=12000)
+    r = train("q_delta_e", "hrl", seed=1, model=hand_model, max_samples=12000)
     p = save_qtable(tmp_path / "q.npz", r)
     back = load_qtable(p)
     assert np.array_equal(back.q, r.best_q) and np.array_equal(back.policy, r.best_policy)
@@ -170,12 +155,12 @@ def test_qtable_round_trip(tmp_path):
         load_qtable(tmp_path / "bad.npz")
 
 
-def test_python_plant_evaluation_matches_kernel_evaluation_on_linear_plant():
+def test_python_plant_evaluation_matches_kernel_evaluation_on_linear_plant(hand_model):
     # the JSBSim path's greedy loop, flown on the linear plant, scores like the kernel
     from f16rl.learning.trainer import evaluate_policy, evaluate_policy_on_plant
     from f16rl.plants import make_plant
 
-    m = hand_model()
+    m = hand_model
     for task, strategy in (("gamma_q", "hrl_options"), ("flat", "frl25")):
         p = build_problem(default_config(), task, strategy, m, _lower(task))
         pol = np.random.default_rng(0).integers(0, p.n_actions, p.n_states)
@@ -186,7 +171,7 @@ def test_python_plant_evaluation_matches_kernel_evaluation_on_linear_plant():
         np.testing.assert_allclose(py, k, rtol=1e-6, atol=1e-6)
 
 
-def test_jsbsim_training_is_deterministic_and_has_a_curve():
+def test_jsbsim_training_is_deterministic_and_has_a_curve(hand_model):
     from dataclasses import replace
 
     pytest.importorskip("jsbsim")
@@ -201,7 +186,7 @@ def test_jsbsim_training_is_deterministic_and_has_a_curve():
     assert np.count_nonzero(a.final_q) > 20 and a.curve[-1].alpha_mean < 1.0
     assert len(episodes) == a.episodes == 2 and episodes[0].actions.shape == (1, 2000)
     # the same random stream as the kernels: episode 0's references are problem.episode_inputs'
-    p = build_problem(cfg, "q_delta_e", "hrl", hand_model())
+    p = build_problem(cfg, "q_delta_e", "hrl", hand_model)
     np.testing.assert_array_equal(episodes[0].ref_amps, p.episode_inputs(3, 0).ref_amps)
     # and a different plant than the linear one: the same seed learns a different table
     lin = train("q_delta_e", "hrl", config=cfg, seed=3, max_samples=4000)
@@ -255,10 +240,10 @@ class _KernelArithmeticStepper:
 
 
 @pytest.mark.parametrize("task,strategy", ALL)
-def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strategy):
+def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strategy, hand_model):
     qs = {}
     for penalty in ("remaining", "none"):
-        p = build_problem(_with_penalty(penalty), task, strategy, hand_model(), _lower(task), limits=_tight())
+        p = build_problem(_with_penalty(penalty), task, strategy, hand_model, _lower(task), limits=_tight())
         assert p.hyper[K.HY_TERM_PENALTY] == (1.0 if penalty == "remaining" else 0.0)
         ag, agent, agent_pl = AgentArrays.new(p), make_agent(p), make_agent(p)
         stepper = _KernelArithmeticStepper(p)
@@ -304,26 +289,26 @@ def test_best_policy_rule_prefers_completing_policies():
     assert better_evaluation(False, -500.0, False, -np.inf)  # the first evaluation always counts
 
 
-def test_trainer_selects_the_best_completing_evaluation(monkeypatch):
+def test_trainer_selects_the_best_completing_evaluation(monkeypatch, hand_model):
     from f16rl.learning import trainer as T
 
     # scripted evaluations: a crashing policy scores best, the completing ones below it
     script = iter([((-50.0,) * 4, (1, 0, 0, 0)), ((-150.0,) * 4, (0, 0, 0, 0)),
                    ((-40.0,) * 4, (0, 2, 0, 0)), ((-160.0,) * 4, (0, 0, 0, 0))])
     monkeypatch.setattr(T._Evaluator, "evaluate", lambda self, pol: next(script))
-    r = T.train("q_delta_e", "hrl", seed=2, model=hand_model(), max_samples=48000)
+    r = T.train("q_delta_e", "hrl", seed=2, model=hand_model, max_samples=48000)
     assert [p.completed for p in r.curve] == [False, True, False, True]
     assert r.best_completed and r.best_score == -150.0 and r.samples_to_best == 24000
 
 
-def test_evaluation_reports_terminations():
+def test_evaluation_reports_terminations(hand_model):
     from f16rl.learning.trainer import evaluate_policy, evaluate_policy_terminations
 
-    p = build_problem(default_config(), "flat", "frl25", hand_model(), limits=_tight())
+    p = build_problem(default_config(), "flat", "frl25", hand_model, limits=_tight())
     full_nose = np.full(p.n_states, p.n_actions - 1)  # the elevator held at one edge
     sc, terms = evaluate_policy_terminations(p, full_nose)
     assert all(t != 0 for t in terms) and sc == evaluate_policy(p, full_nose)
-    q = build_problem(default_config(), "q_delta_e", "hrl", hand_model())
-    r = train("q_delta_e", "hrl", seed=2, model=hand_model(), max_samples=24000)
+    q = build_problem(default_config(), "q_delta_e", "hrl", hand_model)
+    r = train("q_delta_e", "hrl", seed=2, model=hand_model, max_samples=24000)
     sc, terms = evaluate_policy_terminations(q, r.best_policy)
     assert r.best_completed == (not any(terms)) == r.curve[[p.samples for p in r.curve].index(r.samples_to_best)].completed

@@ -15,13 +15,8 @@ from f16rl.plants import make_plant
 from f16rl.plants.base import Termination
 from f16rl.tasks.altitude_tasks import FTPMIN_TO_MPS, load_validation_tasks
 from f16rl.tasks.layers import hierarchy
-from test_controller import hand_model
 
 CFG = default_config()
-
-
-def linear():
-    return make_plant("linear", trim=hand_model())
 
 
 def standin():
@@ -67,9 +62,9 @@ def test_bad_task_files(tmp_path):
         load_validation_tasks(tmp_path / "missing.toml")
 
 
-def test_validation_scores_and_stand_in_beats_zero_action():
-    good = fly_validation(standin(), linear(), controller_name="P stand-in")
-    zero = fly_validation(zero_action(), linear(), controller_name="zero")
+def test_validation_scores_and_stand_in_beats_zero_action(hand_plant):
+    good = fly_validation(standin(), hand_plant(), controller_name="P stand-in")
+    zero = fly_validation(zero_action(), hand_plant(), controller_name="zero")
     assert good.plant_name == "linear" and len(good.results) == 6
     for g, z in zip(good.results, zero.results):
         assert np.isfinite(g.score) and np.isfinite(z.score)
@@ -83,7 +78,7 @@ def test_validation_scores_and_stand_in_beats_zero_action():
     assert good.mean_score > zero.mean_score
 
 
-def test_terminated_flight_counts_the_rest_at_full_domain():
+def test_terminated_flight_counts_the_rest_at_full_domain(hand_plant):
     from f16rl.tasks.layers import layer_policy
 
     crash = hierarchy(CFG, "h_gamma", pitch_sign=-1.0)
@@ -92,7 +87,7 @@ def test_terminated_flight_counts_the_rest_at_full_domain():
     from f16rl.tasks.controller import HierarchicalController
 
     task = load_validation_tasks()[2]
-    res = fly_validation(HierarchicalController(layers), linear(), [task])
+    res = fly_validation(HierarchicalController(layers), hand_plant(), [task])
     r = res.results[0]
     assert r.termination != Termination.NONE and r.flight.n_steps < task.n_steps
     assert r.score == task_score(r.flight, r.reference_m, task.n_steps)
@@ -100,9 +95,9 @@ def test_terminated_flight_counts_the_rest_at_full_domain():
     assert r.score <= -100.0 * missing / task.n_steps
 
 
-def test_plots_are_written(tmp_path):
-    v1 = fly_validation(standin(), linear(), controller_name="P")
-    v0 = fly_validation(zero_action(), linear(), controller_name="zero")
+def test_plots_are_written(tmp_path, hand_plant):
+    v1 = fly_validation(standin(), hand_plant(), controller_name="P")
+    v0 = fly_validation(zero_action(), hand_plant(), controller_name="zero")
     out = plot_validation_traces([v1, v0], tmp_path / "fig18.png")
     assert out.stat().st_size > 10_000
     out = plot_internals(v1.results[5], tmp_path / "fig21.png")

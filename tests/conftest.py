@@ -1,0 +1,78 @@
+"""Shared fixtures: the hand-built linear model and one tiny paper run for the whole session.
+
+Test modules do not import each other; what several of them need lives here.
+
+- ``hand_model``: a hand-built, stable stand-in of the F-16 longitudinal model (a fresh
+  :class:`LinearModel` per test: its arrays are writable). Variants with
+  ``dataclasses.replace(hand_model, h_trim_m=...)``.
+- ``tiny_paper_settings`` / ``tiny_paper_run``: ``f16rl paper`` on a tiny configuration
+  (FRL97711 and HRL, 2 runs per layer, 24000 samples, validated on the linear plant on task 3,
+  MCAP log), trained once per session and shared by test_paper.py and test_adapt.py. Tests
+  read it, never write into its folder.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from f16rl.model import states as S
+from f16rl.model.linear import LinearModel
+
+
+def build_hand_model() -> LinearModel:
+    """Short period (alpha, q), phugoid (V, gamma), elevator and thrust actuators; positive
+    elevator pitches the nose down; gamma = theta - alpha and gamma_dot = q - alpha_dot
+    augmented consistently, as a linearisation produces them."""
+    A = np.zeros((9, 9))
+    B = np.zeros((9, 2))
+    V0, d = 152.4, math.pi / 180
+    A[S.ALPHA, [S.ALPHA, S.Q, S.DELTA_E, S.V]] = [-1.0, 1.0, -0.1, -0.002]
+    A[S.Q, [S.ALPHA, S.Q, S.DELTA_E]] = [-1.5, -1.2, -8.0]
+    A[S.THETA, S.Q] = 1.0
+    A[S.GAMMA] = A[S.THETA] - A[S.ALPHA]
+    A[S.V, [S.V, S.GAMMA, S.T, S.ALPHA]] = [-0.015, -9.81 * d, 4.8e-4, -0.05]
+    A[S.H, S.GAMMA] = V0 * d
+    A[S.T, S.T], B[S.T, S.T_CMD] = -1.0, 1.0
+    A[S.DELTA_E, S.DELTA_E], B[S.DELTA_E, S.DELTA_E_CMD] = -20.2, 20.2
+    A[S.GAMMA_DOT] = A[S.Q] - A[S.ALPHA] @ A
+    B[S.GAMMA_DOT] = B[S.Q] - A[S.ALPHA] @ B
+    return LinearModel(A=A, B=B, h_trim_m=4572.0, V_trim_mps=V0, alpha_trim_deg=4.5, thrust_trim_lbf=2190.0,
+                       elevator_trim_deg=-1.35, description="test double")
+
+
+@pytest.fixture
+def hand_model() -> LinearModel:
+    return build_hand_model()
+
+
+@pytest.fixture(scope="session")
+def tiny_paper_settings():
+    from f16rl.experiments import paper
+
+    return paper.PaperSettings(runs_per_layer=2, strategies=("frl97711", "hrl"),
+                               max_samples={"frl97711": 24_000, "hrl": 24_000}, validation_plants=("linear",),
+                               validation_tasks=(3,), name="paper-test")
+
+
+@pytest.fixture(scope="session")
+def tiny_paper_seed() -> int:
+    return 7
+
+
+@pytest.fixture(scope="session")
+def tiny_paper_run(tmp_path_factory, tiny_paper_settings, tiny_paper_seed):
+    from f16rl.experiments import paper
+
+    run = paper.prepare_run(tmp_path_factory.mktemp("paper"), seed=tiny_paper_seed, settings=tiny_paper_settings)
+    return paper.execute(run, progress=False)
+
+
+@pytest.fixture
+def hand_plant():
+    """A factory of fresh linear plants on the hand-built model: ``hand_plant(input_delay_steps=0)``."""
+    from f16rl.plants import make_plant
+
+    return lambda **kw: make_plant("linear", trim=build_hand_model(), **kw)
