@@ -22,11 +22,6 @@ def test_no_gpl_file_in_repo():
         assert b"<aerodynamics" not in path.read_bytes(), path
 
 
-@pytest.mark.parametrize("name", ["pitch_channel.xml", "flaps_fixed.xml", "pointmasses.xml"])
-def test_packaged_xml_matches_repo(name):
-    assert (REPO / "src" / "f16rl" / "data" / name).read_bytes() == (REPO / "aircraft" / name).read_bytes()
-
-
 def test_assembly_is_deterministic_and_cached(tmp_path, monkeypatch):
     a = assemble()
     assert a.xml_path.is_file()

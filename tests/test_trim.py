@@ -13,7 +13,7 @@ from f16rl.model import trimfile
 
 pytestmark = pytest.mark.jsbsim
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT = REPO / "trim" / "f16_h15000ft_v500fps.json"
+DEFAULT = REPO / "src" / "f16rl" / "data" / "f16_h15000ft_v500fps.json"
 
 
 def test_default_trim_values():
@@ -29,9 +29,10 @@ def test_default_trim_values():
         "h", "theta", "V", "alpha", "q", "gamma", "gamma_dot", "T", "delta_e"]
 
 
-def test_packaged_copy_is_identical():
-    assert trimfile.PACKAGED_TRIM_PATH.read_bytes() == DEFAULT.read_bytes()
+def test_the_default_is_the_packaged_file():
     assert trimfile.default_trim_path() == DEFAULT
+    a, b = trimfile.load_trim(), trimfile.load_trim(DEFAULT)
+    assert a.point == b.point and np.array_equal(a.linear_model.A, b.linear_model.A)
 
 
 @pytest.mark.parametrize("alt_ft, speed_fps", [(15000.0, 150.0), (60000.0, 500.0)])

@@ -7,9 +7,12 @@ dynamic pressure, the JSBSim version and the digest of the assembled aircraft, t
 linear model (Eq. 6-8) and the eigenmode table (Table 2 layout). No timestamps: the same
 command regenerates the same bytes.
 
-:data:`DEFAULT_TRIM_PATH` is the repository's ``trim/f16_h15000ft_v500fps.json`` when the
-package runs from a checkout, else the copy shipped as ``f16rl/data/f16_h15000ft_v500fps.json``
-(a test keeps the two identical).
+The default trim point ships inside the package as ``f16rl/data/f16_h15000ft_v500fps.json``
+(the only copy; read with :mod:`importlib.resources`, so a non-editable install finds it):
+:func:`load_trim` without a path reads it. ``f16rl trim`` writes new trim files into
+:data:`DEFAULT_TRIM_OUT_DIR` (``trim/`` under the working directory); it regenerates the
+default identically (``f16rl trim --out-dir src/f16rl/data`` in a checkout rewrites the shipped
+copy).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import json
 import math
 import os
 from dataclasses import asdict, dataclass, fields
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -29,17 +33,23 @@ from f16rl.fileio import write_text_atomic
 
 FORMAT = "f16rl-trim/1"
 DEFAULT_TRIM_NAME = "f16_h15000ft_v500fps"
-_REPO_TRIM_DIR = Path(__file__).resolve().parents[3] / "trim"
-_PACKAGED = Path(__file__).resolve().parents[1] / "data" / f"{DEFAULT_TRIM_NAME}.json"
+#: where ``f16rl trim`` writes by default: ``trim/`` under the working directory
+DEFAULT_TRIM_OUT_DIR = Path("trim")
+_REPO_TRIM_DIR = DEFAULT_TRIM_OUT_DIR  # the name cli.trim imports
+
+
+def packaged_trim():
+    """The shipped default trim file as an :mod:`importlib.resources` Traversable."""
+    return resources.files("f16rl.data").joinpath(f"{DEFAULT_TRIM_NAME}.json")
 
 
 def default_trim_path() -> Path:
-    repo = _REPO_TRIM_DIR / f"{DEFAULT_TRIM_NAME}.json"
-    return repo if repo.is_file() else _PACKAGED
+    """The shipped default trim file's path (a real file for any installed, unzipped package)."""
+    return Path(str(packaged_trim()))
 
 
 DEFAULT_TRIM_PATH = default_trim_path()
-PACKAGED_TRIM_PATH = _PACKAGED
+PACKAGED_TRIM_PATH = DEFAULT_TRIM_PATH
 
 
 @dataclass(frozen=True)
@@ -207,10 +217,10 @@ def from_dict(data: dict, source: str = "<dict>") -> TrimFile:
 
 
 def load_trim(path: str | os.PathLike | None = None) -> TrimFile:
-    """Read a trim file (default :data:`DEFAULT_TRIM_PATH`); ConfigError if missing or malformed."""
+    """Read a trim file (default: the shipped one); ConfigError if missing or malformed."""
     p = Path(path) if path is not None else default_trim_path()
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8") if path is not None else packaged_trim().read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read trim file {p}: {exc.strerror or exc}") from None
     try:

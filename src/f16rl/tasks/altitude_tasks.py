@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,8 @@ from f16rl.errors import ConfigError
 from f16rl.model import states
 
 FTPMIN_TO_MPS = states.FT_TO_M / 60.0
-DEFAULT_TASKS_PATH = Path(__file__).resolve().parent.parent / "data" / "validation_tasks.toml"
+#: the packaged paper set (an importlib.resources Traversable)
+DEFAULT_TASKS_PATH = resources.files("f16rl.data").joinpath("validation_tasks.toml")
 
 _KEYS = {
     "hold": ({"kind"}, {"duration_s"}),
@@ -139,7 +141,7 @@ def load_validation_tasks(path: str | Path | None = None) -> tuple[AltitudeTask,
     """The tasks of ``path`` (default: the packaged paper set), ordered by id."""
     try:
         if path is None:
-            text = DEFAULT_TASKS_PATH.read_text()
+            text = DEFAULT_TASKS_PATH.read_text(encoding="utf-8")
         else:
             text = Path(path).read_text()
         data = tomllib.loads(text)
