@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.errors import ConfigError
+from f16rl.fileio import mkstemp
 from f16rl.learning.config import LearningConfig, config_from_dict
 
 
@@ -33,7 +33,7 @@ def save_qtable(path: str | Path, result) -> Path:
     path = Path(path)
     meta = dict(task=result.task, strategy=result.strategy, seed=result.seed, score=result.best_score,
                 config=result.config.to_dict())
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    fd, tmp = mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(f, q=result.best_q, policy=result.best_policy, final_q=result.final_q, visits=result.visits,
