@@ -46,7 +46,7 @@ def test_known_physics(fresh):
     assert 0.0 < A[S.V, S.T] < 0.01
     v0 = fresh.point.V_mps
     assert A[S.H, S.THETA] == pytest.approx(v0 * np.pi / 180.0, rel=1e-3)
-    # short period and phugoid as measured on this F-16 (notes/jsbsim-f16.md)
+    # short period and phugoid as measured on this F-16 (docs/jsbsim-f16.md)
     sp, ph = fresh.modes[0], fresh.modes[1]
     assert sp["mode"] == "short period" and ph["mode"] == "phugoid"
     assert sp["eigenvalue_re"] == pytest.approx(-0.690, abs=0.01)

@@ -18,7 +18,7 @@ DEFAULT = REPO / "src" / "f16rl" / "data" / "f16_h15000ft_v500fps.json"
 
 def test_default_trim_values():
     t = trimfile.load_trim()
-    # measured on this F-16 (notes/jsbsim-f16.md): flaps fixed do not move the trim at 4.1 deg
+    # measured on this F-16 (docs/jsbsim-f16.md): flaps fixed do not move the trim at 4.1 deg
     assert t.alpha_deg == pytest.approx(4.112, abs=0.005)
     assert t.theta_deg == pytest.approx(t.alpha_deg, abs=1e-9)
     assert t.elevator_deg == pytest.approx(-1.351, abs=0.005)

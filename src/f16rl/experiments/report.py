@@ -259,7 +259,7 @@ def write_report(run) -> Path:
                    None, None, None, "-"] for p in plants]),
            "", "## Why our numbers differ from the paper's", "",
            "The thesis trained on the Stevens & Lewis F-16 linearised at its trim; we train on the linearisation "
-           "of JSBSim's F-16 at h = 15000 ft, V = 500 ft/s (shared/notes/jsbsim-f16.md). Measured on our model:", ""]
+           "of JSBSim's F-16 at h = 15000 ft, V = 500 ft/s (docs/jsbsim-f16.md). Measured on our model:", ""]
     md += model_evidence(paper)
     md += ["- the thesis' episode details (training signal generator, test signals, validation tasks of Fig. 10, "
            "discount, initial Q) are only partly specified: ours are documented in data/learning_default.toml, "

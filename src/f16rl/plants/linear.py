@@ -6,7 +6,7 @@
 Input delay. JSBSim's ``run()`` integrates the equations of motion *before* its flight
 controls and aerodynamics run, so a command set before step k first moves the states
 after step k+1: one sample later than a plain discrete model (measured, see
-``shared/notes/jsbsim-f16.md``). The default here is the thesis's plain RK4 model
+``docs/jsbsim-f16.md``). The default here is the thesis's plain RK4 model
 (``input_delay_steps=0``), which is exactly what the compiled training kernels step, so a
 policy trained there flies identically on ``make_plant("linear")`` and its logs replay
 bit for bit. ``input_delay_steps=1`` mimics JSBSim's timing; ``f16rl compare`` uses it so
