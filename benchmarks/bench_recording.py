@@ -52,8 +52,8 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
     print("  share of the logged run (the robust figure on a noisy host)")
     print("  'episodes' = time logging the training episodes (the issue's <= 5 % budget), 'evals' = time")
     print("  logging the evaluation points with their policy/Q tables; us/ep is the episodes part")
-    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'episodes':>11}{'evals':>10}{'us/ep':>7}"
-          f"{'M samples/s':>12}{'episodes':>9}{'B/episode':>10}")
+    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'episodes':>11}{'evals':>10}"
+          f"{'us/ep':>7}{'M samples/s':>12}{'episodes':>9}{'B/episode':>10}")
     for task, strategy in (("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl25")):
         low = lower if task != "flat" else None
         train(task, strategy, cfg, seed=0, model=model, lower_policies=low, max_samples=2000)  # compile/warm
@@ -99,9 +99,9 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
         a, c, b = statistics.median(plain), statistics.median(noop), statistics.median(logged)
         ep_share = statistics.median(x[0] for x in share)
         ev_share = statistics.median(x[1] for x in share)
-        print(f"{task + '/' + strategy:<22}{a:>11.3f}{c:>11.3f}{b:>10.3f}{100 * ep_share:>10.1f}%{100 * ev_share:>9.1f}%"
-              f"{1e6 * statistics.median(per_ep):>7.1f}{res.samples / a / 1e6:>12.2f}{episodes:>9}"
-              f"{size / max(episodes, 1):>10.0f}")
+        print(f"{task + '/' + strategy:<22}{a:>11.3f}{c:>11.3f}{b:>10.3f}{100 * ep_share:>10.1f}%"
+              f"{100 * ev_share:>9.1f}%{1e6 * statistics.median(per_ep):>7.1f}{res.samples / a / 1e6:>12.2f}"
+              f"{episodes:>9}{size / max(episodes, 1):>10.0f}")
         if task == "q_delta_e":
             lower["q_delta_e"] = res.best_policy
         if task == "gamma_q" and strategy == "hrl":

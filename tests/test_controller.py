@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
@@ -10,7 +9,6 @@ import pytest
 from f16rl.errors import ConfigError
 from f16rl.learning.discretise import Discretiser
 from f16rl.model import states as S
-from f16rl.model.linear import LinearModel
 from f16rl.plants import make_plant
 from f16rl.plants.base import Termination
 from f16rl.tasks.controller import (
@@ -186,9 +184,10 @@ def test_python_controller_matches_kernel_greedy_evaluation(top, with_options, h
     rule = {"h_gamma": OptionRule(0.25, 25), "gamma_q": OptionRule(0.25), "q_delta_e": OptionRule(0.25)}
     layers = p_layers(options=rule if with_options else None)
     # perturb the stand-in tables so that the check is not on a symmetric special case
-    layers = [LayerPolicy(l.name, l.binning, l.action_values,
-                          np.clip(l.policy + rng.integers(-1, 2, l.policy.size), 0, 24), l.options) for l in layers]
-    names = [l.name for l in layers]
+    layers = [LayerPolicy(lay.name, lay.binning, lay.action_values,
+                          np.clip(lay.policy + rng.integers(-1, 2, lay.policy.size), 0, 24), lay.options)
+              for lay in layers]
+    names = [lay.name for lay in layers]
     layers = layers[names.index(top):]
     plant = make_plant("linear", trim=hand_model, input_delay_steps=0)  # the kernel has no delay
     K, pp, *lv, level_of = _kernel_inputs(layers, plant)

@@ -78,7 +78,8 @@ def test_default_config_is_table_4_and_5():
     assert {k: (v.bins, v.domain) for k, v in c.discretisation.items()} == {
         "h": (25, 250.0), "gamma": (25, 20.0), "q": (25, 10.0), "delta_e": (25, 12.4)}
     a = c.agent("hrl", "q_delta_e")
-    assert (a.alpha0, a.alpha_min, a.lambda_alpha, a.eps0, a.eps_min, a.lambda_epsilon) == (1, 0.01, 0.001, 1, 0, 0.0005)
+    got = (a.alpha0, a.alpha_min, a.lambda_alpha, a.eps0, a.eps_min, a.lambda_epsilon)
+    assert got == (1, 0.01, 0.001, 1, 0, 0.0005)
     o = c.agent("hrl_options", "h_gamma")
     assert (o.bound, o.max_steps, o.lambda_epsilon) == (0.25, 25, 0.0067)
     f = c.agent("frl25", "flat")

@@ -75,7 +75,8 @@ def test_elevator_is_direct_and_effectiveness_scales_it(plant):
     assert np.degrees(fdm["fcs/elevator-pos-rad"]) == pytest.approx(plant.trim_point.elevator_deg + 1.0, abs=1e-3)
     plant.set_dynamics(Dynamics(elevator_effectiveness=0.5))
     plant.step(u[0])
-    assert np.degrees(fdm["fcs/elevator-pos-rad"]) == pytest.approx(0.5 * (plant.trim_point.elevator_deg + 1.0), abs=1e-3)
+    want = 0.5 * (plant.trim_point.elevator_deg + 1.0)
+    assert np.degrees(fdm["fcs/elevator-pos-rad"]) == pytest.approx(want, abs=1e-3)
     assert plant.state[S.DELTA_E] == pytest.approx(1.0, abs=1e-3)  # reported: actuator output
     plant.reset(Dynamics())
 

@@ -45,8 +45,8 @@ def write_log(path: Path, n_train: int = 3, n_eval: int = 2, batch: bool = False
         rec.event("stage_start", {"stage": "demo/h_gamma"})
         eps = []
         for i in range(n_train):
-            eps.append(syn.episode(plant, CTX, "training", 3, i * N_STEPS, syn.step_reference(N_STEPS, rng, hold_steps=100),
-                                   explore=0.2, rng=rng))
+            ref = syn.step_reference(N_STEPS, rng, hold_steps=100)
+            eps.append(syn.episode(plant, CTX, "training", 3, i * N_STEPS, ref, explore=0.2, rng=rng))
         if batch:
             with rec.batch():
                 for e in eps:
@@ -132,7 +132,8 @@ def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
     schema, channel, _ = by_topic[topic][0]
     assert schema.encoding == "ros1msg" and channel.message_encoding == "ros1"
     cols = [line.split()[1] for line in schema.data.decode().splitlines()]
-    assert cols[:2] == ["episode", "t"] and all(line.startswith("float64 ") for line in schema.data.decode().splitlines())
+    assert cols[:2] == ["episode", "t"]
+    assert all(line.startswith("float64 ") for line in schema.data.decode().splitlines())
     rows = np.array([np.frombuffer(m.data, "<f8") for _, _, m in by_topic[topic]])
     evals = [(n, e) for n, e in played if e[0].kind == "evaluation"]
     assert rows.shape == (sum(e[0].length for _, e in evals), len(cols))
@@ -359,7 +360,8 @@ def test_bulk_series_rows_equal_the_writers_own_messages(tmp_path):
         summary, msgs, _, _ = plain_records(path)
         series = [(m.log_time, m.publish_time, m.data) for _, c, m in msgs if c.topic.startswith(S.TOPIC_SERIES_PREFIX)]
         assert summary.statistics.message_count == len(msgs)
-        assert summary.statistics.channel_message_counts[[c.id for _, c, _ in msgs if c.topic.startswith("/series")][0]] == 300
+        series_channel = [c.id for _, c, _ in msgs if c.topic.startswith("/series")][0]
+        assert summary.statistics.channel_message_counts[series_channel] == 300
         rows[chunked] = series
     assert rows[False] == rows[True] and len(rows[False]) == 300
 
@@ -452,7 +454,8 @@ def test_kernel_envelope_agrees_with_the_linear_plants_termination():
     rng = np.random.default_rng(3)
     x = rng.normal(0.0, 1.0, (20000, 9)) * np.array([50, 5, 30, 10, 20, 30, 40, 1000, 5])
     x[::7, 3] = lim.alpha_max_deg - model.alpha_trim_deg + rng.normal(0, 1e-9, x[::7].shape[0])
-    x[1::7, 6] = (lim.nz_max_g - 1.0) * 9.80665 / (model.V_trim_mps * np.pi / 180) + rng.normal(0, 1e-6, x[1::7].shape[0])
+    x[1::7, 6] = ((lim.nz_max_g - 1.0) * 9.80665 / (model.V_trim_mps * np.pi / 180)
+                  + rng.normal(0, 1e-6, x[1::7].shape[0]))
     x[2::7, 2] = lim.v_min_mps - model.V_trim_mps + rng.normal(0, 1e-9, x[2::7].shape[0])
     x[3::97, 4] = np.nan
     codes = [K._envelope_call(row, pp) for row in x]
@@ -547,8 +550,6 @@ def test_replay_batch_subset_keeps_the_chosen_episodes_bit_for_bit():
 def test_bulk_episodes_write_what_episode_writes(tmp_path):
     """A trainer batch of unequal episodes through TrainingLog.on_episodes: the same infos and
     replay records as one Recorder.episode per episode."""
-    from types import SimpleNamespace
-
     from f16rl.learning.trainer import EpisodeBatch
 
     rng = np.random.default_rng(5)

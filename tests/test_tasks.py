@@ -11,7 +11,6 @@ import f16rl.tasks  # noqa: F401  (registers the envs)
 from f16rl.errors import ConfigError
 from f16rl.learning.config import default_config
 from f16rl.model import states as S
-from f16rl.plants import make_plant
 from f16rl.tasks import ENV_IDS
 
 EPISODE_S = {"f16rl/QDeltaE-v0": 20.0, "f16rl/GammaQ-v0": 40.0, "f16rl/HGamma-v0": 60.0, "f16rl/FlatAltitude-v0": 60.0}

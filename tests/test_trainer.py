@@ -39,8 +39,8 @@ def run_kernel_episode(p, ag, seed, ep):
     n, term, ns, *_ = K.train_episode(p.kind, p.options, p.phi, p.gam, p.pp, p.lv_edges, p.lv_nedges,
                                       p.lv_vals, p.lv_pol, p.lv_bound, p.lv_tmax, p.fl_edges, p.fl_nedges,
                                       p.fl_nbins, p.act_vals, *tables, p.hyper, p.tab, *traces,
-                                      np.uint64(K.episode_key(run_key(seed), ep)), p.ref_domain, p.hold_steps, p.n_steps,
-                                      amps, acts)
+                                      np.uint64(K.episode_key(run_key(seed), ep)), p.ref_domain, p.hold_steps,
+                                      p.n_steps, amps, acts)
     return n, term, ns, amps, acts
 
 
@@ -311,4 +311,5 @@ def test_evaluation_reports_terminations(hand_model):
     q = build_problem(default_config(), "q_delta_e", "hrl", hand_model)
     r = train("q_delta_e", "hrl", seed=2, model=hand_model, max_samples=24000)
     sc, terms = evaluate_policy_terminations(q, r.best_policy)
-    assert r.best_completed == (not any(terms)) == r.curve[[p.samples for p in r.curve].index(r.samples_to_best)].completed
+    best_point = r.curve[[p.samples for p in r.curve].index(r.samples_to_best)]
+    assert r.best_completed == (not any(terms)) == best_point.completed

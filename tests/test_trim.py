@@ -68,7 +68,8 @@ def test_cli_untrimmable_exit_2_no_file(tmp_path, flags):
 def test_cli_options_change_the_trim(tmp_path):
     from f16rl.cli import main
 
-    assert main(["trim", "--cg-shift-in", "2", "--mass-change-lb", "1000", "--out-dir", str(tmp_path), "--name", "x"]) == 0
+    argv = ["trim", "--cg-shift-in", "2", "--mass-change-lb", "1000", "--out-dir", str(tmp_path), "--name", "x"]
+    assert main(argv) == 0
     t = trimfile.load_trim(tmp_path / "x.json")
     d = trimfile.load_trim()
     assert t.weight_lbs == pytest.approx(d.weight_lbs + 1000.0)

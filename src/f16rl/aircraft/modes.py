@@ -10,7 +10,8 @@ from f16rl.model.linear import LinearModel
 
 #: Table 2 of the thesis (Stevens & Lewis F-16 at 15000 ft, 500 ft/s)
 PAPER_MODES = {
-    "short period": {"eigenvalue": complex(-0.7621, 1.2051), "damping": 0.5345, "frequency_rad_s": 1.4259, "period_s": 5.2},
+    "short period": {"eigenvalue": complex(-0.7621, 1.2051), "damping": 0.5345, "frequency_rad_s": 1.4259,
+                     "period_s": 5.2},
     "phugoid": {"eigenvalue": complex(-0.0039, 0.0843), "damping": 0.0462, "frequency_rad_s": 0.0844, "period_s": 76.3},
 }
 
@@ -52,17 +53,20 @@ def _fmt_eig(re: float, im: float) -> str:
 
 def format_table2(rows: list[dict]) -> str:
     """Table 2 (eigenvalue, mode, damping, natural frequency, period), ours then the paper's."""
-    head = f"{'Eigenvalue':<22} {'Mode':<13} {'Damping':>8} {'wn 1/s':>8} {'Period s':>9}   {'paper eigenvalue':<22} {'zeta':>7} {'wn':>7} {'T':>6}"
+    head = (f"{'Eigenvalue':<22} {'Mode':<13} {'Damping':>8} {'wn 1/s':>8} {'Period s':>9}   "
+            f"{'paper eigenvalue':<22} {'zeta':>7} {'wn':>7} {'T':>6}")
     lines = [head, "-" * len(head)]
     for r in rows:
         if r["mode"] == "real":
             continue
         p = r.get("paper")
-        ours = f"{_fmt_eig(r['eigenvalue_re'], r['eigenvalue_im']):<22} {r['mode']:<13} {r['damping']:8.4f} {r['frequency_rad_s']:8.4f} {r['period_s']:9.1f}"
-        theirs = (f"   {_fmt_eig(p['eigenvalue_re'], p['eigenvalue_im']):<22} {p['damping']:7.4f} {p['frequency_rad_s']:7.4f} {p['period_s']:6.1f}"
-                  if p else "")
+        ours = (f"{_fmt_eig(r['eigenvalue_re'], r['eigenvalue_im']):<22} {r['mode']:<13} {r['damping']:8.4f} "
+                f"{r['frequency_rad_s']:8.4f} {r['period_s']:9.1f}")
+        theirs = (f"   {_fmt_eig(p['eigenvalue_re'], p['eigenvalue_im']):<22} {p['damping']:7.4f} "
+                  f"{p['frequency_rad_s']:7.4f} {p['period_s']:6.1f}" if p else "")
         lines.append(ours + theirs)
     real = [f"{r['eigenvalue_re']:.4g}" for r in rows if r["mode"] == "real"]
     if real:
-        lines.append("real eigenvalues (altitude, engine lag, actuator, gamma/gamma_dot kinematics): " + ", ".join(real))
+        lines.append("real eigenvalues (altitude, engine lag, actuator, gamma/gamma_dot kinematics): "
+                     + ", ".join(real))
     return "\n".join(lines)

@@ -13,7 +13,9 @@ import jsbsim
 
 from f16rl.aircraft.linearise import linearise
 from f16rl.aircraft.modes import eigenmodes
-from f16rl.aircraft.session import ELEVATOR_LAG_RAD_S, ELEVATOR_LIMIT_DEG, ELEVATOR_RATE_LIMIT_DEG_S, ENGINE_LAG_S, Session
+from f16rl.aircraft.session import (
+    ELEVATOR_LAG_RAD_S, ELEVATOR_LIMIT_DEG, ELEVATOR_RATE_LIMIT_DEG_S, ENGINE_LAG_S, Session,
+)
 from f16rl.aircraft.trim import TrimCondition, trim_session
 from f16rl.model import trimfile
 from f16rl.model.states import FT_TO_M

@@ -197,8 +197,8 @@ def model_evidence(paper) -> list[str]:
     a_qde = model.A[states.Q, states.DELTA_E]
     lines.append(f"- pitch acceleration per elevator, A[q, delta_e] = {a_qde:.3f} 1/s^2 "
                  f"({'positive' if a_qde > 0 else 'negative'}): JSBSim's F-16 lift falls with positive elevator "
-                 "(dCL/d(de) ~ -0.19 /rad), the opposite sign to the thesis' Stevens & Lewis model, so a learned elevator "
-                 "policy does not carry over between the two models and the per-layer difficulty differs")
+                 "(dCL/d(de) ~ -0.19 /rad), the opposite sign to the thesis' Stevens & Lewis model, so a learned "
+                 "elevator policy does not carry over between the two models and the per-layer difficulty differs")
     return lines
 
 

@@ -204,7 +204,8 @@ def from_dict(data: dict, source: str = "<dict>") -> TrimFile:
         lin = data["linear_model"]
         if list(lin["states"]) != list(states.STATE_NAMES) or list(lin["inputs"]) != list(states.INPUT_NAMES):
             raise ConfigError(f"{source}: linear model states/inputs differ from f16rl.model.states")
-        model = linear_model_from(point, lin["A"], lin["B"], lin.get("meta", {}), description=f"{data['name']} ({source})")
+        model = linear_model_from(point, lin["A"], lin["B"], lin.get("meta", {}),
+                                  description=f"{data['name']} ({source})")
         return TrimFile(
             name=data["name"], point=point, linear_model=model, modes=list(data.get("modes", [])),
             jsbsim_version=data["jsbsim_version"], aircraft_digest=data["aircraft_digest"],

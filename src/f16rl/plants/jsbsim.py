@@ -64,7 +64,8 @@ class JSBSimPlant(Plant):
             try:
                 cond = TrimCondition(float(point.altitude_ft), float(point.speed_fps))
             except AttributeError:
-                raise PlantError(f"the jsbsim plant needs a trim file, TrimPoint or TrimCondition, got {type(trim).__name__}") from None
+                raise PlantError("the jsbsim plant needs a trim file, TrimPoint or TrimCondition, "
+                                 f"got {type(trim).__name__}") from None
         self._condition = TrimCondition(cond.altitude_ft, cond.speed_fps)
         self.limits = limits or Limits()
         self._dynamics = dynamics or Dynamics()

@@ -83,7 +83,8 @@ class AltitudeTask:
             else:  # sine
                 t1 = t0 + seg.duration_s
                 mask = (t >= t0 - eps) & (t < t1 - eps)
-                ref[mask] = level + seg.amplitude_m * np.sin(2.0 * math.pi * np.clip(t[mask] - t0, 0.0, None) / seg.period_s)
+                phase = 2.0 * math.pi * np.clip(t[mask] - t0, 0.0, None) / seg.period_s
+                ref[mask] = level + seg.amplitude_m * np.sin(phase)
                 ref[t >= t1 - eps] = level
             t0 = t1
         return ref
