@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -110,6 +111,15 @@ def test_report_csvs_hold_the_computed_numbers(tiny_run):
     gap = abs(e - paper_results()["table9"]["HRL"]["error"])
     assert f"by {gap:.4g}" in md  # the gap is computed, not written by hand
     assert "A[q, delta_e]" in md
+    # counts are whole numbers in the CSVs and in report.md, the markdown titles are not CSV keys
+    assert t9["HRL"]["samples"] == str(int(n)) and int(t7[("HRL", "q - delta_e")]["paper_samples"]) > 0
+    assert all(r["samples"].isdigit() and r["steps"].isdigit() and r["episodes"].isdigit() for r in stages.values())
+    lines = md.splitlines()
+    titles = [lines[i - 1] for i, line in enumerate(lines) if line.startswith("|---")]
+    assert titles and not [t for t in titles if re.search(r"\b[a-z]+_[a-z_]+\b", t)], titles
+    stage_rows = [line.split(" | ") for line in lines if line.startswith("| hrl/") or line.startswith("| frl")]
+    assert stage_rows and all(re.fullmatch(r"\d{1,3}(,\d{3})*", r[1]) for r in stage_rows)
+    assert "| HRL | total |  | - | - | " + f"{round(sum(layer_means)):,d}" in md
 
 
 def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
@@ -133,9 +143,16 @@ def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
     assert r.ok and r.context.layers == ("h_gamma", "gamma_q", "q_delta_e")
 
 
-def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run, tiny_paper_settings, tiny_paper_seed):
+def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run, tiny_paper_settings, tiny_paper_seed,
+                                                     monkeypatch):
     class Stop(KeyboardInterrupt):
         pass
+
+    # numba's kernels are loaded right before the first stage this invocation trains, so that
+    # stage's wall time and samples/s count training only
+    loaded = []
+    load = paper._load_kernels
+    monkeypatch.setattr(paper, "_load_kernels", lambda run, model: (loaded.append(len(run.stages)), load(run, model)))
 
     def stop_after_third(name):
         if name == "hrl/q_delta_e/run1":
@@ -147,6 +164,7 @@ def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run, tiny_pa
     assert not (run.run_dir / "report.md").exists()
     resumed = paper.execute(paper.prepare_run(tmp_path, resume=run.run_id), progress=False)
     assert resumed.resumed_stages == ["frl97711", "hrl/q_delta_e/run0", "hrl/q_delta_e/run1"]
+    assert loaded == [0, 3]
     assert (run.run_dir / "run.resume1.mcap").exists()
     for name, st in tiny_run.stages.items():
         other = resumed.stages[name]

@@ -308,10 +308,14 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
     recorder = Recorder(_log_path(run.run_dir), {"run_id": run.run_id, "config": run.config.to_dict(),
                                                   "seed": run.seed, "settings": asdict(run.settings)}) \
         if record else nullcontext(None)
+    kernels_loaded = run.plant != "linear"
     with recorder as rec:
         for name, strategy, task, k in training_stages(run.settings):
             done = load_stage(run.run_dir, name)
             if done is None:
+                if not kernels_loaded:  # before the first stage's clock starts
+                    _load_kernels(run, model)
+                    kernels_loaded = True
                 done = _train_stage(run, name, strategy, task, k, rec, prog, model)
             else:
                 run.resumed_stages.append(name)
@@ -355,6 +359,15 @@ def lower_policies(run: PaperRun, strategy: str, task: str) -> dict[str, np.ndar
             raise ConfigError(f"stage {strategy}/{task} needs a trained {lower} layer")
         out[lower] = best.best_policy
     return out
+
+
+def _load_kernels(run: PaperRun, model) -> None:
+    """Load numba's compiled kernels (about 0.5 s from its cache) with one tiny training run, so
+    that the first stage's wall time and samples/s count training only. The trainer keeps no
+    state between runs: the stages' results are unchanged."""
+    from f16rl.learning.trainer import train
+
+    train("q_delta_e", "hrl", run.config, seed=0, model=model, max_samples=1)
 
 
 def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec, prog: Progress, model):

@@ -9,6 +9,10 @@ evaluation. Table 9 follows the paper: HRL samples = sum over layers of the mean
 of the runs of that layer; error = the Table 8 average; sample efficiency =
 (samples_FRL25 / samples) * (error_FRL25 / error), with our FRL25 when it ran, else the
 paper's FRL25 (said in the table).
+
+The CSVs keep machine-readable keys as column names and write counts (samples, steps,
+episodes) as integers whenever they are whole; report.md shows the same tables with readable
+titles (:data:`COLUMN_TITLES`) and counts as ``1,234,567``.
 """
 
 from __future__ import annotations
@@ -35,12 +39,38 @@ def paper_results() -> dict:
     return tomllib.loads(resources.files("f16rl").joinpath("data/paper_results.toml").read_text())
 
 
+#: columns that hold counts (samples, steps, episodes, runs): integers in the CSVs when they
+#: are whole (a mean of counts may not be), ``1,234,567`` in report.md
+COUNT_COLUMNS = frozenset({"runs", "samples", "steps", "episodes", "samples_to_best", "ours_samples",
+                           "ours_samples_to_best", "paper_samples", "ours_samples_mean", "ours_samples_std",
+                           "paper_samples_std"})
+
+#: report.md column titles of the CSV keys (a key not listed is its own title)
+COLUMN_TITLES = {
+    "ours_score": "score (ours)", "ours_samples_to_best": "samples to best (ours)", "ours_samples": "samples (ours)",
+    "paper_score": "score (paper)", "paper_samples": "samples (paper)", "ours_score_mean": "score mean (ours)",
+    "ours_score_std": "score std (ours)", "ours_samples_mean": "samples mean (ours)",
+    "ours_samples_std": "samples std (ours)", "paper_score_std": "score std (paper)",
+    "paper_samples_std": "samples std (paper)", "sample_efficiency": "sample efficiency",
+    "samples_to_best": "samples to best", "wall_time_s": "wall time [s]", "samples_per_s": "samples/s",
+    "best_score": "best score", **{f"test{i}": f"test {i}" for i in range(1, 7)},
+}
+
+
+def _csv_value(key: str, v):
+    if v is None:
+        return ""
+    if isinstance(v, (float, np.floating)):
+        return int(v) if key in COUNT_COLUMNS and float(v).is_integer() else repr(float(v))
+    return v
+
+
 def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(header)
     for r in rows:
-        w.writerow(["" if v is None else repr(float(v)) if isinstance(v, (float, np.floating)) else v for v in r])
+        w.writerow([_csv_value(k, v) for k, v in zip(header, r)])
     write_text_atomic(path, buf.getvalue())
 
 
@@ -54,15 +84,18 @@ def gap_text(ours: float, paper: float, higher_is_better: bool = True, unit: str
     return f"{'meets' if better else 'misses'} the paper's {paper:g}{unit} by {abs(d):.4g}{unit} ({pct:.1f} %)"
 
 
-def _fmt(v, nd=2) -> str:
-    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+def _fmt(v, nd=2, count=False) -> str:
+    if v is None or (isinstance(v, (float, np.floating)) and not np.isfinite(v)):
         return "-"
-    return f"{v:.{nd}f}" if isinstance(v, float) else str(v)
+    if count and isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        return f"{round(float(v)):,d}"
+    return f"{v:.{nd}f}" if isinstance(v, (float, np.floating)) else str(v)
 
 
 def _md_table(header: list[str], rows: list[list]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_fmt(v) for v in r) + " |" for r in rows]
+    """A markdown table of CSV-keyed columns: readable titles, counts as whole numbers."""
+    lines = ["| " + " | ".join(COLUMN_TITLES.get(k, k) for k in header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_fmt(v, count=k in COUNT_COLUMNS) for k, v in zip(header, r)) + " |" for r in rows]
     return "\n".join(lines)
 
 
@@ -237,7 +270,7 @@ def write_report(run) -> Path:
           f"Seed {run.seed}, training plant {run.plant}, settings `{run.settings.name}` "
           f"({run.settings.runs_per_layer} runs per layer, strategies {', '.join(run.settings.strategies)}), "
           f"validation on {', '.join(plants) or 'no plant'}.",
-          f"Total training samples {total_samples} in {train_time:.1f} s of training "
+          f"Total training samples {total_samples:,d} in {train_time:.1f} s of training "
           f"({total_samples / train_time / 1e6 if train_time else float('nan'):.2f} M samples/s); "
           f"this invocation's wall time {run.wall_time_s:.1f} s"
           + (f" (resumed: {len(run.resumed_stages)} stages loaded from disk)" if run.resumed_stages else "") + ".",
