@@ -4,7 +4,7 @@ Test modules do not import each other; what several of them need lives here.
 
 - ``hand_model``: a hand-built, stable stand-in of the F-16 longitudinal model (a fresh
   :class:`LinearModel` per test: its arrays are writable). Variants with
-  ``dataclasses.replace(hand_model, h_trim_m=...)``.
+  ``dataclasses.replace(hand_model, h_trim_m=...)``. ``hand_plant()``: a fresh linear plant on it.
 - ``tiny_paper_settings`` / ``tiny_paper_run``: ``f16rl paper`` on a tiny configuration
   (FRL97711 and HRL, 2 runs per layer, 24000 samples, validated on the linear plant on task 3,
   MCAP log), trained once per session and shared by test_paper.py and test_adapt.py. Tests
@@ -70,9 +70,10 @@ def tiny_paper_run(tmp_path_factory, tiny_paper_settings, tiny_paper_seed):
     return paper.execute(run, progress=False)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def hand_plant():
-    """A factory of fresh linear plants on the hand-built model: ``hand_plant(input_delay_steps=0)``."""
+    """A factory of fresh linear plants on the hand-built model: ``hand_plant(input_delay_steps=0)``
+    (stateless, so session-scoped: module fixtures may use it too)."""
     from f16rl.plants import make_plant
 
     return lambda **kw: make_plant("linear", trim=build_hand_model(), **kw)

@@ -3,6 +3,7 @@ across processes, learning curve and result contents, Q-table io."""
 
 from __future__ import annotations
 
+import hashlib
 import pickle
 import subprocess
 import sys
@@ -111,9 +112,11 @@ r = train("gamma_q", "hrl_options", seed=9, model=m, max_samples=3000,
           lower_policies={{"q_delta_e": np.arange(25)[::-1].copy()}})
 print(hashlib.sha256(r.final_q.tobytes() + repr([p.score for p in r.curve]).encode()).hexdigest())
 """
-    outs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-            for _ in range(2)]
-    assert outs[0] == outs[1] and len(outs[0].strip()) == 64
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    r = train("gamma_q", "hrl_options", seed=9, model=hand_model, max_samples=3000,
+              lower_policies={"q_delta_e": np.arange(25)[::-1].copy()})
+    here = hashlib.sha256(r.final_q.tobytes() + repr([p.score for p in r.curve]).encode()).hexdigest()
+    assert other == here  # this process and a fresh one
 
 
 def test_result_contents_and_callbacks(hand_model):

@@ -62,9 +62,15 @@ def test_bad_task_files(tmp_path):
         load_validation_tasks(tmp_path / "missing.toml")
 
 
-def test_validation_scores_and_stand_in_beats_zero_action(hand_plant):
-    good = fly_validation(standin(), hand_plant(), controller_name="P stand-in")
-    zero = fly_validation(zero_action(), hand_plant(), controller_name="zero")
+@pytest.fixture(scope="module")
+def flown(hand_plant):
+    """The six tasks flown once by the proportional stand-in and by zero action (read only)."""
+    return (fly_validation(standin(), hand_plant(), controller_name="P stand-in"),
+            fly_validation(zero_action(), hand_plant(), controller_name="zero"))
+
+
+def test_validation_scores_and_stand_in_beats_zero_action(flown):
+    good, zero = flown
     assert good.plant_name == "linear" and len(good.results) == 6
     for g, z in zip(good.results, zero.results):
         assert np.isfinite(g.score) and np.isfinite(z.score)
@@ -95,9 +101,8 @@ def test_terminated_flight_counts_the_rest_at_full_domain(hand_plant):
     assert r.score <= -100.0 * missing / task.n_steps
 
 
-def test_plots_are_written(tmp_path, hand_plant):
-    v1 = fly_validation(standin(), hand_plant(), controller_name="P")
-    v0 = fly_validation(zero_action(), hand_plant(), controller_name="zero")
+def test_plots_are_written(tmp_path, flown):
+    v1, v0 = flown
     out = plot_validation_traces([v1, v0], tmp_path / "fig18.png")
     assert out.stat().st_size > 10_000
     out = plot_internals(v1.results[5], tmp_path / "fig21.png")
