@@ -550,7 +550,7 @@ def test_replay_batch_subset_keeps_the_chosen_episodes_bit_for_bit():
 def test_bulk_episodes_write_what_episode_writes(tmp_path):
     """A trainer batch of unequal episodes through TrainingLog.on_episodes: the same infos and
     replay records as one Recorder.episode per episode."""
-    from f16rl.learning.trainer import EpisodeBatch
+    from f16rl.learning.learner import EpisodeBatch
 
     rng = np.random.default_rng(5)
     steps = np.array([700, 350, 700])

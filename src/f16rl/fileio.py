@@ -81,14 +81,22 @@ def pyplot():
     return plt
 
 
+#: figure formats save_figure writes by the file name's extension (any other name: PNG)
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Save ``fig`` as a PNG atomically and close it."""
+    """Save ``fig`` atomically (parents created) and close it: as PDF or SVG when ``path``
+    ends in .pdf or .svg, else as PNG."""
     path = Path(path)
+    fmt = path.suffix[1:].lower()
+    if fmt not in FIGURE_FORMATS:
+        fmt = "png"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    fd, tmp = mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".{fmt}")
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi)
+        fig.savefig(tmp, dpi=dpi, format=fmt)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -16,15 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from f16rl.errors import ConfigError
+from f16rl.hierarchy import AGENT_STRATEGIES, FLAT_STRATEGIES, FLAT_TASK, LAYER_STRATEGIES, LAYERS, TASKS, Strategy
 from f16rl.learning.discretise import Discretiser
 
-#: the three HRL layers, lowest first, and the flat altitude task
-LAYERS: tuple[str, ...] = ("q_delta_e", "gamma_q", "h_gamma")
-TASKS: tuple[str, ...] = LAYERS + ("flat",)
-#: Table 3 strategies; the flat task has two table sizes (Table 5)
-FLAT_STRATEGIES: tuple[str, ...] = ("frl25", "frl97711")
-LAYER_STRATEGIES: tuple[str, ...] = ("hrl", "hrl_options")
-STRATEGIES: tuple[str, ...] = FLAT_STRATEGIES + LAYER_STRATEGIES
 PLANTS: tuple[str, ...] = ("linear", "jsbsim")
 VARIABLES: tuple[str, ...] = ("h", "gamma", "q", "delta_e")
 #: training.termination_penalty: what an envelope exit bootstraps in the learner's update
@@ -84,7 +78,10 @@ class LearningConfig:
     plant: str = "linear"
 
     def agent(self, strategy: str, task: str) -> AgentConfig:
+        """The agent settings ``strategy`` learns ``task`` with (a hybrid strategy: its HRL
+        counterpart's, :attr:`f16rl.hierarchy.Strategy.agent_strategy`)."""
         check_task_strategy(task, strategy)
+        strategy = Strategy(strategy).agent_strategy
         try:
             return self.agents[strategy][task]
         except KeyError:
@@ -105,7 +102,7 @@ class LearningConfig:
 def check_task_strategy(task: str, strategy: str) -> None:
     if task not in TASKS:
         raise ConfigError(f"unknown task {task!r}; allowed: {', '.join(TASKS)}")
-    allowed = FLAT_STRATEGIES if task == "flat" else LAYER_STRATEGIES
+    allowed = FLAT_STRATEGIES if task == FLAT_TASK else LAYER_STRATEGIES
     if strategy not in allowed:
         raise ConfigError(f"strategy {strategy!r} does not apply to task {task!r}; allowed: {', '.join(allowed)}")
 
@@ -244,13 +241,13 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
                               float(_num(tab, "episode_s", f"tasks.{t}", 0.0, lo_open=True)))
 
     agents_raw = _table(raw["agents"], "agents")
-    _keys(agents_raw, "agents", STRATEGIES)
+    _keys(agents_raw, "agents", AGENT_STRATEGIES)
     agents = {}
     for s, tab in agents_raw.items():
         tab = _table(tab, f"agents.{s}")
         allowed = ("flat",) if s in FLAT_STRATEGIES else LAYERS
         _keys(tab, f"agents.{s}", allowed)
-        agents[s] = {t: _agent(v, f"agents.{s}.{t}", s == "hrl_options") for t, v in tab.items()}
+        agents[s] = {t: _agent(v, f"agents.{s}.{t}", Strategy(s).options) for t, v in tab.items()}
 
     run = _table(raw.get("run", {}), "run")
     _keys(run, "run", ("plant",))

@@ -4,7 +4,9 @@
   :func:`f16rl.learning.trainer.train`, recording every training episode of the compiled
   kernels (stepper "kernel-linear": the kernels' own arithmetic, bitwise replayable), and
   at :meth:`TrainingLog.finish` the policies and Q-tables and the four evaluation episodes of
-  the best policy with their 100 Hz series.
+  the best policy with their 100 Hz series. A stage with frozen lower layers attaches them
+  when it starts (``<stage>/frozen.npz``, :meth:`TrainingLog.frozen_arrays`), so that replay
+  can verify every layer's logged decisions of its training episodes (layers.py).
 - :func:`record_flight`: one :class:`f16rl.tasks.controller.Flight` (validation on any
   plant) as an episode with series.
 
@@ -13,8 +15,7 @@ evaluation_tables=True)``: the compiled trainer then stays batched and hands ove
 episodes of each kernel call at once, which are written as one replay message and one
 flush (one compressed chunk) as soon as they exist; see benchmarks/bench_recording.py for
 the measured overhead. ``on_episode`` (one episode per call, e.g. from a Python loop) is
-flushed after every episode. ``batch_until_evaluation=True`` instead holds on_episode's
-episodes until the next evaluation: no longer needed for speed, kept for old callers.
+flushed after every episode.
 
 Evaluation tables (``on_evaluation(point, q=..., policy=...)``): the greedy policy of every
 evaluation point, and its Q-table when that is at most :data:`SMALL_Q_BYTES`, are stacked
@@ -36,13 +37,13 @@ import math
 
 import numpy as np
 
+from f16rl.hierarchy import FLAT_STATE_VARIABLES, LEVELS, strategy_label
 from f16rl.recording.recorder import Recorder
 from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord, dumps
 from f16rl.recording.series import build_series, episode_return, rewards
 from f16rl.recording.synthetic import linear_model_extra
 
 _TERMINATION_NAMES = ("NONE", "ALPHA_LIMIT", "LOAD_FACTOR", "SPEED", "GROUND", "NON_FINITE")
-STRATEGY_NAMES = {"hrl": "HRL", "hrl_options": "HRL+options", "frl25": "FRL25", "frl97711": "FRL97711"}
 
 
 #: the extra of a training episode's info (stage episode index, samples of the episode)
@@ -98,31 +99,28 @@ def kernel_context(problem, model, action_counts: dict[int, int], trim_digest: s
 
     ``action_counts``: level -> number of actions (the problem pads lower levels' tables)."""
     from f16rl.learning import kernels as K
-    from f16rl.learning.config import LAYERS
-    from f16rl.learning.problem import LEVEL_VARIABLES
 
     if problem.kind == 3:
         layers, tracked, values = ("flat",), ("h",), (tuple(problem.act_vals),)
     else:
         levels = range(problem.kind, -1, -1)
-        layers = tuple(LAYERS[lv] for lv in levels)
-        tracked = tuple(LEVEL_VARIABLES[lv][0] for lv in levels)
-        values = tuple(tuple(problem.act_vals) if lv == problem.kind else tuple(problem.lv_vals[lv, : action_counts[lv]])
+        layers = tuple(LEVELS[lv].name for lv in levels)
+        tracked = tuple(LEVELS[lv].observed for lv in levels)
+        values = tuple(tuple(problem.act_vals) if lv == problem.kind
+                       else tuple(problem.levels.values[lv, : action_counts[lv]])
                        for lv in levels)
     return ReplayContext(
         plant="linear", layers=layers, tracked=tracked, action_values=values, trim_digest=trim_digest,
-        velocity_hold=True, velocity_hold_gain=float(problem.pp[K.PP_VH_GAIN]), stepper="kernel-linear",
-        plant_options=(("input_delay_steps", 0),), phi=problem.phi, gam=problem.gam,
-        extra=(("linear_model", linear_model_extra(model)), ("task", problem.task), ("strategy", problem.strategy),
+        velocity_hold=True, velocity_hold_gain=float(problem.plant.par[K.PP_VH_GAIN]), stepper="kernel-linear",
+        plant_options=(("input_delay_steps", 0),), phi=problem.plant.phi, gam=problem.plant.gam,
+        extra=(("linear_model", linear_model_extra(model)), ("task", problem.task), ("strategy", str(problem.strategy)),
                ("options", bool(problem.options)),
                ("rng", "episode k: SeedSequence(seed, spawn_key=(0, k)), k = info.extra.stage_episode")),
     )
 
 
 def _action_counts(config) -> dict[int, int]:
-    from f16rl.learning.problem import LEVEL_VARIABLES
-
-    return {lv: config.discretisation[av].discretiser().n_bins for lv, (_sv, av) in LEVEL_VARIABLES.items()}
+    return {lay.level: config.discretisation[lay.commanded].discretiser().n_bins for lay in LEVELS}
 
 
 #: Q-tables up to this size are kept at every evaluation point
@@ -141,7 +139,7 @@ class TrainingLog:
 
     def __init__(self, recorder: Recorder, *, task: str, strategy: str, config, seed: int, model,
                  lower_policies: dict | None = None, stage: str | None = None, trim_digest: str = "",
-                 batch_until_evaluation: bool = False, plant: str = "linear") -> None:
+                 plant: str = "linear") -> None:
         from f16rl.learning.problem import build_problem
 
         self.rec = recorder
@@ -149,8 +147,7 @@ class TrainingLog:
         self.context = kernel_context(self.problem, model, _action_counts(config), trim_digest)
         self.task, self.strategy, self.seed, self.plant = task, strategy, int(seed), plant
         self.stage = stage or f"{strategy}/s{seed}/{task}"
-        self.batch_until_evaluation = bool(batch_until_evaluation)
-        self._key = ("training", self.stage, STRATEGY_NAMES.get(strategy, strategy), task, plant, int(seed))
+        self._key = ("training", self.stage, strategy_label(strategy), task, plant, int(seed))
         p = self.problem
         n_starts = max(p.n_steps // max(p.hold_steps, 1) + 2, p.n_segments)
         self._starts = np.arange(n_starts, dtype=np.uint32) * np.uint32(p.hold_steps)
@@ -162,17 +159,18 @@ class TrainingLog:
         self._samples_stack = np.zeros(EVALUATIONS_PER_ATTACHMENT, np.int64)
         self._stage_json = json.dumps(self.stage)
         self._tiles: dict[tuple[int, int], bytes] = {}
-        self._batch = None
         self.episodes = 0
         self.recorder_episodes: list[int] = []
         self.rec.event("stage_start", {"stage": self.stage, "task": task, "strategy": strategy, "seed": int(seed)})
+        if 0 < self.problem.kind < 3:  # frozen lower layers
+            from f16rl.recording.layers import frozen_name
+
+            # what replay needs to verify the upper layers' logged decisions (layers.py)
+            self.rec.attach(frozen_name(self.stage), self.frozen_arrays())
 
     # -- trainer callbacks -------------------------------------------------------------
     def on_episode(self, ep) -> None:
-        """Record one training episode (the trainer's EpisodeInfo; its action buffer may be reused)."""
-        if self._batch is None and self.batch_until_evaluation:
-            self._batch = self.rec.batch()
-            self._batch.__enter__()
+        """Record one training episode (a learner TrainingEpisode; its action buffer may be reused)."""
         n = int(ep.steps)
         hold = int(ep.hold_steps)
         nseg = n // hold + 1
@@ -189,11 +187,10 @@ class TrainingLog:
         self.episodes += 1
 
     def on_episodes(self, batch) -> None:
-        """Record every episode of a trainer :class:`~f16rl.learning.trainer.EpisodeBatch`
+        """Record every episode of a trainer :class:`~f16rl.learning.learner.EpisodeBatch`
         in one columnar replay message and one flush (they completed together in one kernel
         call): the batch's arrays are cut and concatenated by numpy in a few calls (one when
         every episode ran its full length), no per-episode arrays."""
-        self._close_batch()
         lengths = batch.steps.tolist()
         k = len(lengths)
         if k == 0:
@@ -250,7 +247,6 @@ class TrainingLog:
         # written with the next flush (the next episodes): one chunk fewer per evaluation; a
         # SIGKILL can lose the last evaluation event, never an episode
         self.rec.event_json("evaluation", ",".join(fields), flush=False)
-        self._close_batch()
         if q_name is not None:
             self.rec.attach(q_name, {"q": np.asarray(q, dtype=np.float64), "policy": pol,
                                      "samples": np.array(point.samples)}, compressed=True)
@@ -286,15 +282,9 @@ class TrainingLog:
         self._rows = 0
         self.rec.attach(self._tables_name(g), arrays, compressed=True)
 
-    def _close_batch(self) -> None:
-        if self._batch is not None:
-            b, self._batch = self._batch, None
-            b.__exit__(None, None, None)
-
     # -- end of training ---------------------------------------------------------------
     def finish(self, result) -> dict[str, int]:
         """Policies and Q-tables as attachments, and the best policy's evaluation episodes with series."""
-        self._close_batch()
         self._write_tables()
         name = f"{self.stage}/best_policy.npz"
         self.rec.attach(name, self.policy_arrays(result.best_policy) | {"q": result.best_q})
@@ -307,45 +297,59 @@ class TrainingLog:
         p = self.problem
         out: dict[str, np.ndarray] = {}
         if p.kind == 3:
-            for i, v in enumerate(("h", "q", "gamma")):
-                out[f"flat/edges_{v}"] = p.fl_edges[i, : p.fl_nedges[i]].copy()
-            out["flat/nbins"] = p.fl_nbins.copy()
+            for i, v in enumerate(FLAT_STATE_VARIABLES):
+                out[f"flat/edges_{v}"] = p.flat.edges[i, : p.flat.n_edges[i]].copy()
+            out["flat/nbins"] = p.flat.n_bins.copy()
             out["flat/policy"] = np.asarray(policy, dtype=np.int64)
             return out
-        from f16rl.learning.config import LAYERS
-
         for lv in range(p.kind, -1, -1):
-            layer = LAYERS[lv]
-            out[f"{layer}/edges"] = p.lv_edges[lv, : p.lv_nedges[lv]].copy()
+            layer = LEVELS[lv].name
+            lev = p.levels
+            out[f"{layer}/edges"] = lev.edges[lv, : lev.n_edges[lv]].copy()
             out[f"{layer}/policy"] = (np.asarray(policy, dtype=np.int64) if lv == p.kind
-                                      else p.lv_pol[lv, : p.lv_nedges[lv] + 1].copy())
+                                      else lev.policy[lv, : lev.n_edges[lv] + 1].copy())
             if p.options:
-                out[f"{layer}/bound"] = np.array(p.lv_bound[lv])
-                out[f"{layer}/max_steps"] = np.array(p.lv_tmax[lv])
+                out[f"{layer}/bound"] = np.array(lev.bound[lv])
+                out[f"{layer}/max_steps"] = np.array(lev.max_steps[lv])
+        return out
+
+    def frozen_arrays(self) -> dict[str, np.ndarray]:
+        """The stage's frozen lower layers (edges, policy, option bound and max_steps, the
+        layout of :meth:`policy_arrays`), the learning layer's bins and its option
+        terminations (``top/bound``, ``top/max_steps``; kernels' HY_BOUND, HY_MAX_STEPS), as
+        :mod:`f16rl.recording.layers` reads them to verify every layer's logged decisions."""
+        from f16rl.learning import kernels as K
+
+        p = self.problem
+        lev = p.levels
+        out: dict[str, np.ndarray] = {"options": np.array(bool(p.options))}
+        for lv in range(p.kind, -1, -1):
+            layer = LEVELS[lv].name
+            out[f"{layer}/edges"] = lev.edges[lv, : lev.n_edges[lv]].copy()
+            if lv == p.kind:
+                continue
+            out[f"{layer}/policy"] = lev.policy[lv, : lev.n_edges[lv] + 1].copy()
+            out[f"{layer}/bound"] = np.array(lev.bound[lv])
+            out[f"{layer}/max_steps"] = np.array(lev.max_steps[lv])
+        out["top/bound"] = np.array(p.hyper[K.HY_BOUND])
+        out["top/max_steps"] = np.array(int(p.hyper[K.HY_MAX_STEPS]))
         return out
 
     def record_evaluations(self, policy: np.ndarray, attachment: str) -> dict[str, int]:
         """The four evaluation signals flown by ``policy`` with the kernel, logged with series."""
-        from f16rl.learning import kernels as K
         from f16rl.learning import signals
-        from f16rl.learning.trainer import _kernel_args
         from f16rl.learning.kernels import replay_linear
+        from f16rl.learning.learner import KernelEvaluator
 
         p = self.problem
-        lv_pol = p.lv_pol.copy()
-        fl_pol = np.zeros(1, dtype=np.int64)
-        if p.kind == 3:
-            fl_pol = np.asarray(policy, dtype=np.int64)
-        else:
-            lv_pol[p.kind, : p.n_states] = policy
-        args = _kernel_args(p)
-        args = args[:8] + (lv_pol,) + args[9:]
+        flights = KernelEvaluator(p)
+        policy = np.asarray(policy, dtype=np.int64)
         out_eps = {}
         ctx = self.context
         de_vals = np.asarray(ctx.action_values[-1])
         for sig, ref in signals.evaluation_set(p.ref_domain, p.timescale_s).items():
             acts = np.zeros((p.n_levels, ref.size - 1), dtype=np.uint8)
-            steps, term, err_sum = K.eval_episode(*args, p.act_vals, fl_pol, ref, acts)
+            steps, term, err_sum = flights.fly(policy, ref, acts)
             acts = np.ascontiguousarray(acts[::-1, :steps])
             xs, us = replay_linear(np.asarray(ctx.phi).reshape(9, 9), np.asarray(ctx.gam).reshape(9, 2),
                                    ctx.velocity_hold_gain, True, np.zeros(9), de_vals[acts[-1]])
@@ -353,7 +357,7 @@ class TrainingLog:
             # the kernel's error sum leaves out the step that crossed a limit
             ret = -float(err_sum) if term == 0 else episode_return(rewards(ctx, r, xs))
             info = EpisodeInfo(
-                kind="evaluation", stage=self.stage, strategy=STRATEGY_NAMES.get(self.strategy, self.strategy),
+                kind="evaluation", stage=self.stage, strategy=strategy_label(self.strategy),
                 layer=self.task, plant=self.plant, seed=self.seed, samples=0, length=int(steps), return_=ret,
                 termination=termination_name(int(term)), extra={"signal": sig, "policy": attachment})
             out_eps[sig] = self.rec.episode(info, ReplayRecord(ctx, np.zeros(9), acts, reference=r),

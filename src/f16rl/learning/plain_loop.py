@@ -1,29 +1,38 @@
-"""Plain-Python mirror of :func:`f16rl.learning.kernels.train_episode` (same step order and
-arithmetic), for the bit-identity test and the speed benchmark."""
+"""The plain-Python path of the learning core: the training and evaluation episodes of
+:mod:`f16rl.learning.kernels` (same step order and arithmetic) around the agents of
+:mod:`f16rl.learning.plain_agents`. It trains on any :class:`f16rl.plants.base.Plant`
+(JSBSim), and on the linear model it is the kernels' bit-identity yardstick."""
 
 from __future__ import annotations
 
 import math
 
+from f16rl.hierarchy import LEVELS
 from f16rl.learning import kernels as K
+from f16rl.learning.plain_agents import QLambdaAgent, SMDPAgent, crash_value
 from f16rl.learning.problem import EpisodeInputs, Problem
-from f16rl.learning.reference import QLambdaAgent, SMDPAgent, crash_value
 
-_VAR_IN = (4, 5, 0)  # q, gamma, h
-_VAR_OUT = (8, 4, 5)  # delta_e, q, gamma
+_VAR_IN = tuple(lay.observed_index for lay in LEVELS)  # q, gamma, h
+_VAR_OUT = tuple(lay.commanded_index for lay in LEVELS)  # delta_e, q, gamma
 _DEG2RAD = math.pi / 180.0
 
 
-def make_agent(p: Problem):
+def make_agent(p: Problem, tables: K.Tables | None = None):
+    """The plain-Python agent of ``p`` (Q(lambda) or SMDP), its tables copied from
+    ``tables`` when given (so a learner can move between the two paths)."""
     hy = p.hyper
     kw = dict(alpha0=hy[K.HY_ALPHA0], alpha_min=hy[K.HY_ALPHA_MIN], lambda_alpha=hy[K.HY_LAM_ALPHA],
               eps0=hy[K.HY_EPS0], eps_min=hy[K.HY_EPS_MIN], lambda_epsilon=hy[K.HY_LAM_EPS],
               discount=hy[K.HY_DISCOUNT])
     if p.options:
-        return SMDPAgent(p.n_states, p.n_actions, **{k: float(v) for k, v in kw.items()})
-    return QLambdaAgent(p.n_states, p.n_actions, trace_lambda=float(hy[K.HY_TRACE_LAMBDA]),
-                        trace_cut=float(hy[K.HY_TRACE_CUT]), trace_capacity=p.trace_capacity,
-                        **{k: float(v) for k, v in kw.items()})
+        agent = SMDPAgent(p.n_states, p.n_actions, **{k: float(v) for k, v in kw.items()})
+    else:
+        agent = QLambdaAgent(p.n_states, p.n_actions, trace_lambda=float(hy[K.HY_TRACE_LAMBDA]),
+                             trace_cut=float(hy[K.HY_TRACE_CUT]), trace_capacity=p.trace_capacity,
+                             **{k: float(v) for k, v in kw.items()})
+    if tables is not None:
+        agent.set_tables(tables)
+    return agent
 
 
 def _bisect(x: float, edges: list[float]) -> int:
@@ -37,24 +46,58 @@ def _bisect(x: float, edges: list[float]) -> int:
     return lo
 
 
-def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=None, t=0):
+class ClassicalLists:
+    """A problem's classical loops (kernels.ClassicalArrays) as Python lists."""
+
+    def __init__(self, cl: K.ClassicalArrays) -> None:
+        self.kp, self.ki, self.kd = cl.kp.tolist(), cl.ki.tolist(), cl.kd.tolist()
+        self.damping, self.limit, self.i_limit = cl.damping.tolist(), cl.limit.tolist(), cl.i_limit.tolist()
+        self.action, self.dt_s = cl.action.tolist(), float(cl.dt_s)
+
+
+def classical_command(l: int, e: float, x, integ: list[float], cl) -> float:
+    """Level l's classical loop (kernels.classical_command, same arithmetic): the command for
+    error ``e`` at state ``x``; then the integrator integ[l] advances by e*dt, clipped."""
+    u = cl.kp[l] * e + cl.ki[l] * integ[l] - cl.kd[l] * x[cl.damping[l]]
+    if u < -cl.limit[l]:
+        u = -cl.limit[l]
+    if u > cl.limit[l]:
+        u = cl.limit[l]
+    i = integ[l] + e * cl.dt_s
+    if i < -cl.i_limit[l]:
+        i = -cl.i_limit[l]
+    if i > cl.i_limit[l]:
+        i = cl.i_limit[l]
+    integ[l] = i
+    return u
+
+
+def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=None, t=0, cl=None, integ=None):
     """Frozen greedy layers ``top`` .. 0 (the kernels' cascade): each observes its error to
     the command from above and, with options, holds its action until beta_S (bin changed),
     beta_T (``tmax`` steps) or beta_B (tracked variable within ``bound``); returns the
-    elevator command. ``hold[l]`` = [active, bin, action, age]; ``acts[l][t]`` records it."""
+    elevator command. ``hold[l]`` = [active, bin, action, age]; ``acts[l][t]`` records it.
+    Hybrid (``cl``, a ClassicalLists, and the loops' integrators ``integ``): action
+    ``cl.action[l]`` is level l's classical loop, held by beta_S and beta_T only."""
     for l in range(top, -1, -1):
-        ls = _bisect(cmd - x[_VAR_IN[l]], edges[l])
+        e = cmd - x[_VAR_IN[l]]
+        ls = _bisect(e, edges[l])
         h = hold[l]
         decide = True
+        c_act = cl.action[l] if cl is not None else -1
         if options and h[0] == 1:
             decide = (ls != h[1] or (tmax[l] > 0 and h[3] >= tmax[l])
-                      or abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l])
+                      or (h[2] != c_act and abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l]))
         if decide:
             h[0], h[1], h[2], h[3] = 1, ls, pol[l][ls], 0
         h[3] += 1
         if acts is not None:
             acts[l][t] = h[2]
-        cmd = vals[l][h[2]]
+        if cl is not None:
+            u = classical_command(l, e, x, integ, cl)
+            cmd = u if h[2] == c_act else vals[l][h[2]]
+        else:
+            cmd = vals[l][h[2]]
     return cmd
 
 
@@ -99,16 +142,16 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
     ``plant`` None: the linear plant of ``p`` in the kernels' arithmetic; else that plant
     (reset here). ``stats``, if given, receives explorations, return and sum |td error|
     as the kernels count them."""
-    phi = p.phi.tolist()
-    gam = p.gam.tolist()
-    pp = p.pp.tolist()
-    edges = [p.lv_edges[l, : p.lv_nedges[l]].tolist() for l in range(3)]
-    vals = p.lv_vals.tolist()
-    pol = p.lv_pol.tolist()
-    bound = p.lv_bound.tolist()
-    tmax = p.lv_tmax.tolist()
-    fl_edges = [p.fl_edges[i, : p.fl_nedges[i]].tolist() for i in range(3)]
-    nq, ng = int(p.fl_nbins[1]), int(p.fl_nbins[2])
+    phi = p.plant.phi.tolist()
+    gam = p.plant.gam.tolist()
+    pp = p.plant.par.tolist()
+    edges = [p.levels.edges[l, : p.levels.n_edges[l]].tolist() for l in range(3)]
+    vals = p.levels.values.tolist()
+    pol = p.levels.policy.tolist()
+    bound = p.levels.bound.tolist()
+    tmax = p.levels.max_steps.tolist()
+    fl_edges = [p.flat.edges[i, : p.flat.n_edges[i]].tolist() for i in range(3)]
+    nq, ng = int(p.flat.n_bins[1]), int(p.flat.n_bins[2])
     act = p.act_vals.tolist()
     amps = inp.ref_amps.tolist()
     ue, ua = inp.u_explore.tolist(), inp.u_action.tolist()
@@ -117,6 +160,9 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
     vh = pp[K.PP_VH_GAIN]
     acts = [[0] * p.n_steps for _ in range(p.n_levels)]
     hold = [[0, 0, 0, 0] for _ in range(3)]
+    cl = ClassicalLists(p.classical) if p.hybrid else None
+    integ = [0.0, 0.0, 0.0]
+    c_act = cl.action[kind] if cl is not None and kind != 3 else -1
 
     def observe(ref, x):
         if kind == 3:
@@ -141,9 +187,13 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
     row = 0 if kind == 3 else kind
     for t in range(p.n_steps):
         acts[row][t] = a
-        cmd = act[a]
+        if cl is not None:
+            u_cl = classical_command(kind, err, x, integ, cl)
+            cmd = u_cl if a == c_act else act[a]
+        else:
+            cmd = act[a]
         if kind != 3:
-            cmd = _cascade(cmd, kind - 1, x, edges, vals, pol, bound, tmax, hold, options, acts, t)
+            cmd = _cascade(cmd, kind - 1, x, edges, vals, pol, bound, tmax, hold, options, acts, t, cl, integ)
         u0 = -vh * x[2]
         if plant is None:
             xn = []
@@ -186,7 +236,7 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
             k += 1
             lv_var = x[_VAR_OUT[kind]] if kind != 3 else x[8]
             if (terminal or steps == p.n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
-                    or abs(lv_var - act[a]) <= hy[K.HY_BOUND]):
+                    or (a != c_act and abs(lv_var - act[a]) <= hy[K.HY_BOUND])):
                 td_abs += abs(agent.update(s0, a, opt_ret, disc_k, s2, terminal, v_term))
                 samples += 1
                 if terminal or steps == p.n_steps:
@@ -205,16 +255,18 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
     """Greedy run of the frozen policies on ``plant`` (the kernels' eval_episode, in
     Python): level ``p.kind`` on top, or the flat policy. Returns (steps, termination,
     sum of |error| after each step)."""
-    edges = [p.lv_edges[l, : p.lv_nedges[l]].tolist() for l in range(3)]
-    vals = p.lv_vals.tolist()
-    bound = p.lv_bound.tolist()
-    tmax = p.lv_tmax.tolist()
-    fl_edges = [p.fl_edges[i, : p.fl_nedges[i]].tolist() for i in range(3)]
-    nq, ng = int(p.fl_nbins[1]), int(p.fl_nbins[2])
+    edges = [p.levels.edges[l, : p.levels.n_edges[l]].tolist() for l in range(3)]
+    vals = p.levels.values.tolist()
+    bound = p.levels.bound.tolist()
+    tmax = p.levels.max_steps.tolist()
+    fl_edges = [p.flat.edges[i, : p.flat.n_edges[i]].tolist() for i in range(3)]
+    nq, ng = int(p.flat.n_bins[1]), int(p.flat.n_bins[2])
     fl_vals = p.act_vals.tolist()
     kind, options = p.kind, p.options
-    vh = float(p.pp[K.PP_VH_GAIN])
+    vh = float(p.plant.par[K.PP_VH_GAIN])
     hold = [[0, 0, 0, 0] for _ in range(3)]
+    cl = ClassicalLists(p.classical) if p.hybrid else None
+    integ = [0.0, 0.0, 0.0]
     x = plant.reset()
     err_sum = 0.0
     steps = term = 0
@@ -225,7 +277,7 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
                                  + _bisect(x[5], fl_edges[2])]]
         else:
             cmd = ref[t]
-            cmd = _cascade(cmd, kind, x, edges, vals, lv_pol, bound, tmax, hold, options)
+            cmd = _cascade(cmd, kind, x, edges, vals, lv_pol, bound, tmax, hold, options, cl=cl, integ=integ)
         x, term = plant(-vh * x[2], cmd)
         steps = t + 1
         if term != 0:
