@@ -52,7 +52,8 @@ def test_strategy_type():
     assert H.Strategy.HYBRID_OPTIONS.options and H.Strategy.HYBRID_OPTIONS.hybrid and not H.Strategy.HRL.hybrid
     assert H.AGENT_STRATEGIES == H.PAPER_STRATEGIES  # the hybrids learn with their HRL counterparts' settings
     assert H.strategy_label("open-loop") == "open-loop"
-    with pytest.raises(ConfigError, match="unknown strategy 'hrl2'; allowed: frl25, frl97711, hrl, hrl_options, hybrid"):
+    allowed = "frl25, frl97711, hrl, hrl_options, hybrid"
+    with pytest.raises(ConfigError, match=f"unknown strategy 'hrl2'; allowed: {allowed}"):
         H.strategy("hrl2")
     with pytest.raises(ConfigError, match="unknown layer"):
         H.layer("h_q")

@@ -128,12 +128,12 @@ class HierarchicalController:
 
     def act(self, x: np.ndarray, ref: float) -> float:
         """delta_e_cmd (deg) for state ``x`` and top-layer reference ``ref``."""
-        for i, layer in enumerate(self.layers):
-            err = ref - float(x[layer.observed])
-            s = layer.binning.index(err)
+        for i, lp in enumerate(self.layers):
+            err = ref - float(x[lp.observed])
+            s = lp.binning.index(err)
             self.ref[i], self.err[i], self.err_index[i] = ref, err, s
-            if self._must_decide(i, layer, s, x):
-                self.action_index[i] = layer.policy[s]
+            if self._must_decide(i, lp, s, x):
+                self.action_index[i] = lp.policy[s]
                 self._start_index[i] = s
                 self.option_age[i] = 0
                 self._running[i] = True
@@ -146,9 +146,9 @@ class HierarchicalController:
                 from f16rl.learning.plain_loop import classical_command
 
                 u = classical_command(self._levels[i], err, x, self._integ, self.classical)
-                ref = u if a == layer.classical_action else float(layer.action_values[a])
+                ref = u if a == lp.classical_action else float(lp.action_values[a])
             else:
-                ref = float(layer.action_values[a])
+                ref = float(lp.action_values[a])
             self.value[i] = ref
         return ref
 
