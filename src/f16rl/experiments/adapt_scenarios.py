@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 
 from f16rl.errors import ConfigError, PlantError
+from f16rl.learning.config import read_toml
 from f16rl.plants.base import Dynamics
 
 #: change name -> (parameter names, one-line meaning)
@@ -179,21 +180,20 @@ def parse_scenario(raw: dict, where: str) -> Scenario:
 
 def load_scenarios(path: str | Path | None = None) -> dict[str, Scenario]:
     """Scenarios by name from ``path`` (default: the shipped data/scenarios.toml)."""
-    try:
-        if path is None:
-            text = resources.files("f16rl").joinpath("data/scenarios.toml").read_text()
-        else:
-            text = Path(path).read_text()
-        raw = tomllib.loads(text)
-    except OSError as exc:
-        raise ConfigError(f"cannot read scenarios file {path}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"scenarios file {path or 'data/scenarios.toml'} is not valid TOML: {exc}") from None
+    if path is None:
+        raw = tomllib.loads(resources.files("f16rl").joinpath("data/scenarios.toml").read_text())
+    else:  # unreadable, binary, huge or not TOML: one-line ConfigError
+        raw = read_toml(path, "scenarios file")
     where = str(path or "scenarios.toml")
     if unknown := set(raw) - {"scenario"}:
         raise ConfigError(f"{where}: unknown top-level keys {', '.join(sorted(unknown))}; expected [[scenario]] tables")
+    listed = raw.get("scenario", [])
+    if not isinstance(listed, list):
+        raise ConfigError(f"{where}: scenario must be a list of [[scenario]] tables (got {type(listed).__name__})")
     out: dict[str, Scenario] = {}
-    for i, s in enumerate(raw.get("scenario", [])):
+    for i, s in enumerate(listed):
+        if not isinstance(s, dict):
+            raise ConfigError(f"{where} scenario[{i}]: a scenario is a [[scenario]] table (got {s!r})")
         sc = parse_scenario(s, f"{where} scenario[{i}]")
         if sc.name in out:
             raise ConfigError(f"{where}: scenario {sc.name!r} defined twice")

@@ -9,6 +9,7 @@ and the allowed values.
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 from dataclasses import asdict, dataclass
 from importlib import resources
@@ -27,6 +28,30 @@ LAYER_STRATEGIES: tuple[str, ...] = ("hrl", "hrl_options")
 STRATEGIES: tuple[str, ...] = FLAT_STRATEGIES + LAYER_STRATEGIES
 PLANTS: tuple[str, ...] = ("linear", "jsbsim")
 VARIABLES: tuple[str, ...] = ("h", "gamma", "q", "delta_e")
+#: Bounds of the config numbers (a value outside gives ConfigError at load, before any run folder
+#: exists; without them a tiny episode hung the trainer and huge values exhausted memory):
+#: half-width of a variable's domain, in its unit: altitude 10 km, flight path angle 90 deg,
+#: pitch rate 180 deg/s, elevator 25 deg (the actuator's limit)
+DOMAIN_MAX: dict[str, float] = {"h": 10_000.0, "gamma": 90.0, "q": 180.0, "delta_e": 25.0}
+#: a task's time-scale: at least one 10 ms step; at most 60 s, as the evaluation signals last
+#: 10 time-scales (10 minutes of flight per signal at the bound)
+TIMESCALE_S = (0.01, 60.0)
+#: an episode: at least 1 s (100 steps; 0.001 s rounds to 0 steps and no sample is ever counted,
+#: so training never ends), at most 10 minutes (60000 steps of arrays per episode)
+EPISODE_S = (1.0, 600.0)
+#: sample counts: an evaluation (four signals of 10 time-scales) at most every 1000 samples;
+#: a training cap up to 1e10 (the full FRL25 run is 1.2e8)
+EVAL_EVERY_SAMPLES = (1000, 1_000_000_000)
+MAX_SAMPLES = (1, 10_000_000_000)
+MIN_EVALUATIONS = (1, 10_000)
+#: trace buffer entries: a trace lives log(cut)/log(discount*lambda) steps (44 at the defaults,
+#: ~4600 at discount*lambda = 0.999); 1e9 would allocate gigabytes per agent
+TRACE_CAPACITY = (1, 10_000)
+#: Eq. 9 decay exponents per visit: 1 halves alpha/epsilon at every visit already
+DECAY_LAMBDA_MAX = 1.0
+#: beta_B in the commanded variable's unit (deg, deg/s); beta_T in steps, at most an episode
+OPTION_BOUND_MAX = 100.0
+OPTION_MAX_STEPS = 60_000
 #: training.termination_penalty: what an envelope exit bootstraps in the learner's update
 #: ("remaining": the discounted return of the rest of the episode at the maximum error, as
 #: Eq. 10 scores the steps not flown; "none": 0, the plain terminal update)
@@ -136,22 +161,22 @@ def _num(d: dict, key: str, where: str, lo: float | None = None, hi: float | Non
     ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
     if isinstance(v, bool) or not ok_type:
         raise ConfigError(f"{where}.{key} must be {'an integer' if integer else 'a number'} (got {v!r})")
-    if v != v or (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
+    if not math.isfinite(v):
+        raise ConfigError(f"{where}.{key} must be finite (got {v!r})")
+    if (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
         lo_s = "-inf" if lo is None else lo
         hi_s = "inf" if hi is None else hi
         raise ConfigError(f"{where}.{key} = {v!r} is outside {'(' if lo_open else '['}{lo_s}, {hi_s}]")
     return v
 
 
-def _variable(d: Any, where: str) -> VariableConfig:
+def _variable(d: Any, where: str, variable: str) -> VariableConfig:
     d = _table(d, where)
     _keys(d, where, ("bins", "domain", "scale"), ("bins", "domain"))
     bins = _num(d, "bins", where, 1, 255, integer=True)
     if bins % 2 == 0:
         raise ConfigError(f"{where}.bins = {bins} must be odd (a bin centred on zero); allowed: 1, 3, 5, ... 255")
-    domain = _num(d, "domain", where, 0.0, lo_open=True)
-    if domain == float("inf"):
-        raise ConfigError(f"{where}.domain must be finite")
+    domain = _num(d, "domain", where, 0.0, DOMAIN_MAX[variable], lo_open=True)
     scale = _num(d, "scale", where, 0.0, 1.0, lo_open=True) if "scale" in d else 1.0
     return VariableConfig(int(bins), float(domain), float(scale))
 
@@ -176,8 +201,8 @@ def _agent(d: Any, where: str, options: bool) -> AgentConfig:
     e0, emin = _pair(d, "epsilon", where)
     kw: dict[str, Any] = dict(
         alpha0=a0, alpha_min=amin, eps0=e0, eps_min=emin,
-        lambda_alpha=float(_num(d, "lambda_alpha", where, 0.0)),
-        lambda_epsilon=float(_num(d, "lambda_epsilon", where, 0.0)),
+        lambda_alpha=float(_num(d, "lambda_alpha", where, 0.0, DECAY_LAMBDA_MAX)),
+        lambda_epsilon=float(_num(d, "lambda_epsilon", where, 0.0, DECAY_LAMBDA_MAX)),
     )
     if "discount" in d:
         kw["discount"] = float(_num(d, "discount", where, 0.0, 1.0))
@@ -186,11 +211,11 @@ def _agent(d: Any, where: str, options: bool) -> AgentConfig:
     if "bound" in d:
         if not options:
             raise ConfigError(f"{where}.bound (beta_B) only applies to strategy hrl_options")
-        kw["bound"] = float(_num(d, "bound", where, 0.0))
+        kw["bound"] = float(_num(d, "bound", where, 0.0, OPTION_BOUND_MAX))
     if "max_steps" in d:
         if not options:
             raise ConfigError(f"{where}.max_steps (beta_T) only applies to strategy hrl_options")
-        kw["max_steps"] = int(_num(d, "max_steps", where, 0, integer=True))
+        kw["max_steps"] = int(_num(d, "max_steps", where, 0, OPTION_MAX_STEPS, integer=True))
     return AgentConfig(**kw)
 
 
@@ -202,9 +227,10 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
     tr = _table(raw.get("training", {}), "training")
     _keys(tr, "training", tuple(TrainingConfig.__dataclass_fields__))
     tkw: dict[str, Any] = {}
-    for k in ("eval_every_samples", "min_evaluations", "max_samples", "trace_capacity"):
+    for k, (lo, hi) in (("eval_every_samples", EVAL_EVERY_SAMPLES), ("min_evaluations", MIN_EVALUATIONS),
+                        ("max_samples", MAX_SAMPLES), ("trace_capacity", TRACE_CAPACITY)):
         if k in tr:
-            tkw[k] = int(_num(tr, k, "training", 1, integer=True))
+            tkw[k] = int(_num(tr, k, "training", lo, hi, integer=True))
     if "convergence_threshold" in tr:
         tkw["convergence_threshold"] = float(_num(tr, "convergence_threshold", "training", 0.0, 1.0))
     if "trace_cut" in tr:
@@ -219,15 +245,15 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
 
     disc_raw = _table(raw["discretisation"], "discretisation")
     _keys(disc_raw, "discretisation", VARIABLES, VARIABLES)
-    disc = {k: _variable(v, f"discretisation.{k}") for k, v in disc_raw.items()}
+    disc = {k: _variable(v, f"discretisation.{k}", k) for k, v in disc_raw.items()}
 
     flat_raw = _table(raw["flat"], "flat")
-    _keys(flat_raw, "flat", FLAT_STRATEGIES)
+    _keys(flat_raw, "flat", FLAT_STRATEGIES, FLAT_STRATEGIES)
     flat = {}
     for s, tab in flat_raw.items():
         tab = _table(tab, f"flat.{s}")
         _keys(tab, f"flat.{s}", VARIABLES, VARIABLES)
-        flat[s] = {k: _variable(v, f"flat.{s}.{k}") for k, v in tab.items()}
+        flat[s] = {k: _variable(v, f"flat.{s}.{k}", k) for k, v in tab.items()}
     n_flat_states = 1
     for s, tab in flat.items():
         n_flat_states = tab["h"].bins * tab["q"].bins * tab["gamma"].bins
@@ -235,21 +261,21 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
             raise ConfigError(f"flat.{s}: Q-table of {n_flat_states * tab['delta_e'].bins} entries is too large")
 
     tasks_raw = _table(raw["tasks"], "tasks")
-    _keys(tasks_raw, "tasks", TASKS)
+    _keys(tasks_raw, "tasks", TASKS, TASKS)
     tasks = {}
     for t, tab in tasks_raw.items():
         tab = _table(tab, f"tasks.{t}")
         _keys(tab, f"tasks.{t}", ("timescale_s", "episode_s"), ("timescale_s", "episode_s"))
-        tasks[t] = TaskConfig(float(_num(tab, "timescale_s", f"tasks.{t}", 0.0, lo_open=True)),
-                              float(_num(tab, "episode_s", f"tasks.{t}", 0.0, lo_open=True)))
+        tasks[t] = TaskConfig(float(_num(tab, "timescale_s", f"tasks.{t}", *TIMESCALE_S)),
+                              float(_num(tab, "episode_s", f"tasks.{t}", *EPISODE_S)))
 
     agents_raw = _table(raw["agents"], "agents")
-    _keys(agents_raw, "agents", STRATEGIES)
+    _keys(agents_raw, "agents", STRATEGIES, STRATEGIES)
     agents = {}
     for s, tab in agents_raw.items():
         tab = _table(tab, f"agents.{s}")
         allowed = ("flat",) if s in FLAT_STRATEGIES else LAYERS
-        _keys(tab, f"agents.{s}", allowed)
+        _keys(tab, f"agents.{s}", allowed, allowed)
         agents[s] = {t: _agent(v, f"agents.{s}.{t}", s == "hrl_options") for t, v in tab.items()}
 
     run = _table(raw.get("run", {}), "run")
@@ -260,21 +286,39 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
     return LearningConfig(training, disc, flat, tasks, agents, plant)
 
 
+#: a config file is a few kB; anything past this is not one (and /dev/zero never ends)
+MAX_CONFIG_BYTES = 1 << 20
+
+
+def read_toml(path: str | Path, what: str) -> dict:
+    """A TOML file as a dict; ConfigError (one line) if it cannot be read, is not a regular
+    file, is larger than 1 MiB, is not UTF-8 text (a binary file) or is not valid TOML."""
+    p = Path(path)
+    try:
+        if not p.is_file():
+            raise ConfigError(f"cannot read {what} {p}: {'not a regular file' if p.exists() else 'no such file'}")
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_CONFIG_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
+    if len(data) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{what} {p} is larger than {MAX_CONFIG_BYTES} bytes: not a config file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{what} {p} is not UTF-8 text (byte {exc.start}): not a TOML file") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{what} {p} is not valid TOML: {exc}") from None
+
+
 def load_config(path: str | Path | None = None) -> LearningConfig:
     """Load and validate a TOML file (default: the paper's Table 4-5 configuration)."""
-    try:
-        if path is None:
-            text = resources.files("f16rl").joinpath("data/learning_default.toml").read_text()
-            where = "default config"
-        else:
-            text = Path(path).read_text()
-            where = str(path)
-    except OSError as exc:
-        raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{where} is not valid TOML: {exc}") from None
+    if path is None:
+        raw = tomllib.loads(resources.files("f16rl").joinpath("data/learning_default.toml").read_text())
+    else:
+        raw = read_toml(path, "config")
     return config_from_dict(raw)
 
 
