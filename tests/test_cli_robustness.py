@@ -91,3 +91,16 @@ def test_bad_scenarios_file_exit_2(tmp_path, capsys, content):
     f.write_bytes(content)
     assert main(["adapt", "--list", "--scenarios", str(f)]) == 2
     _one_line_error(capsys, "s.toml")
+
+
+# -- 8. compare bounds ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("flags, needle", [
+    (["--duration-s", "1e9"], "--duration-s"), (["--duration-s", "inf"], "--duration-s"),
+    (["--delay-steps", "100000000"], "--delay-steps"), (["--delay-steps", "1001"], "[0, 1000]"),
+    (["--amplitude-deg", "1e300"], "--amplitude-deg"), (["--start-s", "nan"], "--start-s"),
+])
+def test_compare_bounds(tmp_path, capsys, flags, needle):
+    assert main(["compare", "--no-plot", "--out", str(tmp_path / "o")] + flags) == 2
+    _one_line_error(capsys, needle)
+    assert not (tmp_path / "o").exists()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -52,8 +53,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from f16rl.experiments import compare
 
-    if args.delay_steps < 0:
-        raise ConfigError(f"--delay-steps must be >= 0 (got {args.delay_steps})")
+    check_args(args)
     _check_out(args.out)  # before the (slow) runs: a bad --out writes nothing
     result = compare.run_compare(
         args.signal, duration_s=args.duration_s, amplitude_deg=args.amplitude_deg,
@@ -82,6 +82,36 @@ def run(args: argparse.Namespace) -> int:
             print(f"plot: {plot_path}")
         print(f"log: {log_path}")
     return 0
+
+
+#: the longest comparison: 10 minutes of flight (60000 steps per plant; 1e9 s exhausted memory)
+MAX_DURATION_S = 600.0
+#: amplitudes: the elevator's travel (25 deg) and about the engine's full thrust range
+MAX_AMPLITUDE_DEG = 25.0
+MAX_AMPLITUDE_LBF = 30000.0
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Every number in range before anything is flown or written (one-line ConfigError)."""
+    from f16rl.model.states import DT_S
+
+    for flag, value in (("--duration-s", args.duration_s), ("--unit-s", args.unit_s), ("--start-s", args.start_s),
+                        ("--amplitude-deg", args.amplitude_deg), ("--amplitude-lbf", args.amplitude_lbf)):
+        if not math.isfinite(value):
+            raise ConfigError(f"{flag} must be a finite number (got {value})")
+    if not 0.0 < args.duration_s <= MAX_DURATION_S:
+        raise ConfigError(f"--duration-s must be in (0, {MAX_DURATION_S:g}] s (got {args.duration_s:g})")
+    if not 0.0 < args.unit_s <= args.duration_s:
+        raise ConfigError(f"--unit-s must be in (0, --duration-s] (got {args.unit_s:g})")
+    if not 0.0 <= args.start_s < args.duration_s:
+        raise ConfigError(f"--start-s must be in [0, --duration-s) (got {args.start_s:g})")
+    if abs(args.amplitude_deg) > MAX_AMPLITUDE_DEG:
+        raise ConfigError(f"--amplitude-deg must be within +/-{MAX_AMPLITUDE_DEG:g} deg (got {args.amplitude_deg:g})")
+    if abs(args.amplitude_lbf) > MAX_AMPLITUDE_LBF:
+        raise ConfigError(f"--amplitude-lbf must be within +/-{MAX_AMPLITUDE_LBF:g} lbf (got {args.amplitude_lbf:g})")
+    steps = int(round(args.duration_s / DT_S))
+    if not 0 <= args.delay_steps <= steps:
+        raise ConfigError(f"--delay-steps must be in [0, {steps}] (the run's steps; got {args.delay_steps})")
 
 
 def _check_out(out: str) -> None:
