@@ -93,6 +93,41 @@ def test_bad_scenarios_file_exit_2(tmp_path, capsys, content):
     _one_line_error(capsys, "s.toml")
 
 
+# -- 7. trim: names, overwrites, the digest a run used -------------------------------------
+
+@pytest.mark.parametrize("name", ["a\nb", "x\x01y", ".hidden", "a" * 101, "a/b", "", "a b", "..", "é"])
+def test_trim_name_is_a_plain_file_name(tmp_path, capsys, name):
+    assert main(["trim", "--name", name, "--out-dir", str(tmp_path)]) == 2
+    _one_line_error(capsys, "--name")
+    assert not any(tmp_path.iterdir())
+
+
+def test_trim_refuses_to_overwrite_another_condition(tmp_path, capsys, monkeypatch):
+    target = tmp_path / "f16_h15000ft_v500fps.json"
+    shutil.copy(default_trim_path(), target)
+    before = target.read_bytes()
+    assert main(["trim", "--altitude-ft", "20000", "--name", target.stem, "--out-dir", str(tmp_path)]) == 2
+    _one_line_error(capsys, "holds the trim at h = 15000 ft", "--force")
+    (tmp_path / "junk.json").write_text("{}")
+    assert main(["trim", "--name", "junk", "--out-dir", str(tmp_path)]) == 2
+    _one_line_error(capsys, "not an f16rl trim file")
+    assert target.read_bytes() == before
+
+    from f16rl.aircraft import operating
+
+    class Trimmed(Exception):
+        pass
+
+    def trimmed(cond):
+        raise Trimmed(cond)
+
+    monkeypatch.setattr(operating, "operating_point", trimmed)
+    with pytest.raises(Trimmed):  # --force (or the file's own condition) gets past the check
+        main(["trim", "--altitude-ft", "20000", "--name", target.stem, "--out-dir", str(tmp_path), "--force"])
+    with pytest.raises(Trimmed):
+        main(["trim", "--name", target.stem, "--out-dir", str(tmp_path)])
+
+
 # -- 8. compare bounds ---------------------------------------------------------------------
 
 @pytest.mark.parametrize("flags, needle", [

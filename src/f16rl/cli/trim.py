@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import re
 from pathlib import Path
 
 from f16rl.errors import ConfigError
+
+#: --name: a plain file name (letters, digits, . _ -), no leading dot, at most 100 characters
+NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
+#: the condition fields of a trim file, as TrimCondition names them
+_CONDITION = ("altitude_ft", "speed_fps", "cg_shift_in", "mass_change_lb", "elevator_effectiveness")
 
 
 def _default_out_dir() -> Path:
@@ -29,8 +36,11 @@ def add_parser(sub) -> None:
     p.add_argument("--speed-fps", type=float, default=500.0, help="true airspeed, ft/s (default 500)")
     p.add_argument("--cg-shift-in", type=float, default=0.0, help="CG shift along body x, in, positive aft (default 0)")
     p.add_argument("--mass-change-lb", type=float, default=0.0, help="mass added (+) or removed (-), lb (default 0)")
-    p.add_argument("--name", default=None, help="file name without .json (default f16_h<alt>ft_v<speed>fps[...])")
+    p.add_argument("--name", default=None, help="file name without .json: letters, digits, . _ -, no leading dot, "
+                                                "at most 100 characters (default f16_h<alt>ft_v<speed>fps[...])")
     p.add_argument("--out-dir", type=Path, default=None, help="output folder (default: the repository's trim/)")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite an existing trim file made at another condition (default: refuse)")
     p.set_defaults(func=run)
 
 
@@ -44,6 +54,23 @@ def format_table1(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def check_overwrite(path: Path, cond) -> None:
+    """Refuse to replace ``path`` unless it is a trim file made at ``cond`` (regenerating one
+    gives the same bytes); e.g. the committed default must not become another condition."""
+    if not path.exists() and not path.is_symlink():
+        return
+    from f16rl.aircraft.trim import TrimCondition, describe
+
+    advice = "give another --name, or --force to overwrite it"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        held = TrimCondition(**{k: float(data["condition"][k]) for k in _CONDITION})
+    except (OSError, ValueError, KeyError, TypeError):
+        raise ConfigError(f"{path} exists and is not an f16rl trim file; {advice}") from None
+    if held != cond:
+        raise ConfigError(f"{path} holds the trim at {describe(held)}, not {describe(cond)}; {advice}")
+
+
 def run(args: argparse.Namespace) -> int:
     for flag, value in (("--altitude-ft", args.altitude_ft), ("--speed-fps", args.speed_fps),
                         ("--cg-shift-in", args.cg_shift_in), ("--mass-change-lb", args.mass_change_lb)):
@@ -53,8 +80,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--cg-shift-in must be within +/-20 in (got {args.cg_shift_in:g})")
     if not -5000.0 <= args.mass_change_lb <= 10000.0:
         raise ConfigError(f"--mass-change-lb must be within [-5000, 10000] lb (got {args.mass_change_lb:g})")
-    if args.name is not None and (not args.name or "/" in args.name or args.name.startswith(".")):
-        raise ConfigError(f"--name must be a plain file name without folders (got {args.name!r})")
+    if args.name is not None and not NAME.fullmatch(args.name):
+        raise ConfigError(f"--name must be a plain file name of letters, digits, '.', '_' or '-', not starting "
+                          f"with a dot, at most 100 characters (got {args.name!r})")
 
     from f16rl.aircraft.modes import format_table2
     from f16rl.aircraft.operating import operating_point, trim_data, trim_name
@@ -62,11 +90,14 @@ def run(args: argparse.Namespace) -> int:
     from f16rl.model import trimfile
 
     cond = TrimCondition(args.altitude_ft, args.speed_fps, args.cg_shift_in, args.mass_change_lb)
-    op = operating_point(cond)  # TrimError (exit 2, no file) if untrimmable
     name = args.name or trim_name(cond)
     out_dir = args.out_dir if args.out_dir is not None else _default_out_dir()
+    target = out_dir / f"{name}.json"
+    if not args.force:
+        check_overwrite(target, cond)  # before the trim: a refused name costs nothing
+    op = operating_point(cond)  # TrimError (exit 2, no file) if untrimmable
     data = trim_data(op, name)
-    path = trimfile.write_trim(out_dir / f"{name}.json", data)
+    path = trimfile.write_trim(target, data)
 
     p = op.point
     print(f"Trim: {name}  (jsbsim {data['jsbsim_version']}, aircraft {op.aircraft_digest[:16]})")
