@@ -93,6 +93,52 @@ def test_bad_scenarios_file_exit_2(tmp_path, capsys, content):
     _one_line_error(capsys, "s.toml")
 
 
+# -- 5. a full disk ------------------------------------------------------------------------
+
+def _enospc(*a, **k):
+    raise OSError(errno.ENOSPC, "No space left on device")  # as write(2) raises it: no filename
+
+
+@pytest.mark.parametrize("err, needle", [
+    (OSError(errno.ENOSPC, "No space left on device"), "no space left on device while writing the outputs"),
+    (OSError(errno.EIO, "Input/output error"), "Input/output error while writing the outputs"),
+    (PermissionError(errno.EACCES, "Permission denied", "/x/out.mcap"), "cannot use /x/out.mcap: Permission denied"),
+])
+def test_every_oserror_is_one_line_exit_2(capsys, monkeypatch, err, needle):
+    import importlib
+
+    recover = importlib.import_module("f16rl.recording.recover")
+
+    def fail(*a, **k):
+        raise err
+
+    monkeypatch.setattr(recover, "recover", fail)
+    assert main(["logs", "recover", "run.mcap"]) == 2
+    _one_line_error(capsys, needle)
+
+
+def test_atomic_write_on_a_full_disk_names_the_file_and_leaves_no_temp(tmp_path, monkeypatch):
+    from f16rl import fileio
+
+    class FullDisk:
+        def __init__(self, fd, mode):
+            os.close(fd)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        write = staticmethod(_enospc)
+
+    monkeypatch.setattr(fileio.os, "fdopen", FullDisk)
+    with pytest.raises(OSError) as info:
+        fileio.write_text_atomic(tmp_path / "report.md", "x")
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(tmp_path / "report.md")
+    assert list(tmp_path.iterdir()) == []
+
+
 # -- 7. trim: names, overwrites, the digest a run used -------------------------------------
 
 @pytest.mark.parametrize("name", ["a\nb", "x\x01y", ".hidden", "a" * 101, "a/b", "", "a b", "..", "é"])

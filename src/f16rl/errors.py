@@ -28,3 +28,20 @@ class LogError(F16rlError):
 
 class ReplayMismatch(F16rlError):
     """A replayed episode differs from its log."""
+
+
+def os_error_message(exc: OSError, where: str | None = None) -> str:
+    """One line for an OSError met while reading inputs or writing outputs: the file it names
+    (or ``where``, e.g. the output folder, when it names none) and what went wrong. A full
+    disk reads "no space left on device while writing ..."."""
+    import errno
+
+    target = exc.filename if exc.filename is not None else (where or "the outputs")
+    if exc.errno == errno.ENOSPC:
+        return f"no space left on device while writing {target}"
+    if exc.errno == errno.EDQUOT:
+        return f"disk quota exceeded while writing {target}"
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.filename is None:
+        return f"{reason} while writing {target}"
+    return f"cannot use {target}: {reason}"

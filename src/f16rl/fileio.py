@@ -2,30 +2,68 @@
 
 A file is written under a temporary name in its target folder and renamed into place, so a
 crash, a Ctrl-C or an error never leaves a half-written trim file, report, figure or table.
+The temporary name is ``.<name>.<random>.tmp``; a process killed with SIGKILL leaves it
+behind, and :func:`remove_stale_temp_files` (run when a run is resumed) removes it. An OSError
+while writing (a full disk: ENOSPC from ``write`` names no file) is raised with the target's
+path as its filename, so the CLI can say which file could not be written.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
+
+
+#: names of the atomic writers' temporary files: ours (figures' before they used ``.tmp``
+#: too) and qtable_io's ``<name>.npz<8 random characters>.tmp``
+_TEMP_NAME = re.compile(r"\..+\.(tmp|png)|.+\.npz[a-z0-9_]{8}\.tmp")
+
+
+def _temp_for(path: Path) -> tuple[int, str]:
+    return tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+
+
+def _named(exc: OSError, path: Path) -> OSError:
+    """``exc`` with ``path`` as its filename if it names none (same errno, same subclass)."""
+    if exc.filename is not None or exc.errno is None:
+        return exc
+    return OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(path))
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (parents created)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = _temp_for(path)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise _named(exc, path) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def remove_stale_temp_files(folder: str | Path) -> list[Path]:
+    """Remove the temporary files that atomic writes of a killed process left in ``folder``
+    (not its subfolders); call only while no other process writes there (a run's lock)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for p in folder.iterdir():
+        if _TEMP_NAME.fullmatch(p.name) and p.is_file():
+            p.unlink(missing_ok=True)
+            removed.append(p)
+    return removed
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
@@ -50,11 +88,14 @@ def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     """Save ``fig`` as a PNG atomically and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    fd, tmp = _temp_for(path)
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, path)
+        try:
+            fig.savefig(tmp, dpi=dpi, format="png")
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise _named(exc, path) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -1,8 +1,9 @@
 """The ``f16rl`` command: one sub-command per module in this package.
 
 Each sub-command module defines ``add_parser(subparsers)`` (which registers its parser and
-sets ``func``) and is listed in :data:`COMMANDS`. Errors of the :class:`F16rlError` family
-become a one-line message on stderr and exit status 2, never a traceback.
+sets ``func``) and is listed in :data:`COMMANDS`. Errors of the :class:`F16rlError` family and
+OSErrors (a full disk, an unwritable folder) become a one-line message on stderr and exit
+status 2, never a traceback.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import importlib
 import os
 import sys
 
-from f16rl.errors import F16rlError
+from f16rl.errors import F16rlError, os_error_message
 
 #: sub-command name -> module that implements it (imported lazily, in this order)
 COMMANDS: dict[str, str] = {
@@ -60,13 +61,21 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as exc:
-        # an output folder that cannot be created or a file that cannot be written (read-only
-        # or missing mount, permissions) is the user's path, not our bug: one line, exit 2
-        if exc.filename is None:
-            raise
-        print(f"f16rl {args.command}: error: cannot use {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+        # an output folder that cannot be created, a file that cannot be written (read-only
+        # or missing mount, permissions, a full disk) is the user's environment, not our bug:
+        # one line, exit 2, with the file when the error names one
+        print(f"f16rl {args.command}: error: {os_error_message(exc, _out_of(args))}", file=sys.stderr)
         return EXIT_USAGE
     return int(status or 0)
+
+
+def _out_of(args: argparse.Namespace) -> str | None:
+    """The command's output folder, named when an OSError names no file."""
+    for name in ("out", "out_dir", "output"):
+        value = getattr(args, name, None)
+        if value is not None:
+            return str(value)
+    return None
 
 
 if __name__ == "__main__":  # pragma: no cover
