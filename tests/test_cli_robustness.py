@@ -41,6 +41,42 @@ def _tree(path: Path) -> dict[str, bytes]:
     return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 
 
+@pytest.fixture(scope="module")
+def done_run(tmp_path_factory) -> paper.PaperRun:
+    """A finished tiny run (one run per layer, 12000 samples each, task 3 on the linear plant)."""
+    run = paper.prepare_run(tmp_path_factory.mktemp("done"), seed=5, settings=TINY)
+    return paper.execute(run, progress=False)
+
+
+@pytest.fixture
+def run_copy(done_run, tmp_path) -> Path:
+    """A copy of the finished run under tmp_path/out (its folder)."""
+    dst = tmp_path / "out" / done_run.run_id
+    shutil.copytree(done_run.run_dir, dst)
+    return dst
+
+
+# -- 1. --runs bounded like the settings loader -------------------------------------------
+
+@pytest.mark.parametrize("runs", ["1000000000", "101", "0", "-3"])
+def test_runs_bound_is_the_settings_bound(tmp_path, capsys, runs):
+    assert main(["paper", "--runs", runs, "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "--runs", "[1, 100]")
+    assert not (tmp_path / "o").exists()
+
+
+def test_what_a_run_accepts_its_resume_accepts(tmp_path):
+    from dataclasses import replace
+
+    run = paper.prepare_run(tmp_path, seed=1, settings=replace(TINY, runs_per_layer=100))
+    assert paper.prepare_run(tmp_path, resume=run.run_id).settings.runs_per_layer == 100
+    with pytest.raises(ConfigError, match=r"\[1, 100\]"):
+        paper.prepare_run(tmp_path / "b", settings=replace(TINY, runs_per_layer=101))
+    with pytest.raises(ConfigError, match="validation task 99"):  # found before the folder, not after training
+        paper.prepare_run(tmp_path / "b", settings=replace(TINY, validation_tasks=(99,)))
+    assert not (tmp_path / "b").exists()
+
+
 # -- 2. config numbers bounded, tables required, files read robustly ----------------------
 
 _Q_TASK = "[tasks.q_delta_e]\ntimescale_s = 1.05\nepisode_s = 20.0\n"
@@ -85,6 +121,92 @@ def test_unreadable_config_file_exit_2(tmp_path, capsys, content, needle):
     assert not (tmp_path / "o").exists()
 
 
+# -- 3. --resume: confined to --out, strict about flags, locked, finished runs untouched ---
+
+def test_resume_takes_a_run_id_inside_out(tmp_path, capsys):
+    other = paper.prepare_run(tmp_path / "elsewhere", seed=1, settings=TINY)
+    before = _tree(tmp_path)
+    out = tmp_path / "out"
+    for rid in ("", "../elsewhere/" + other.run_id, str(other.run_dir.resolve()), ".", "..", ".hidden"):
+        assert main(["paper", "--out", str(out), "--resume", rid]) == 2, rid
+        _one_line_error(capsys, "run id")
+    assert _tree(tmp_path) == before and not out.exists()  # no new run, nothing written outside --out
+
+
+def test_resume_refuses_flags_that_change_the_run(tmp_path, capsys):
+    run = paper.prepare_run(tmp_path, seed=7, settings=TINY)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(DEFAULT_TOML.replace("episode_s = 20.0", "episode_s = 10.0", 1))
+    before = _tree(tmp_path)
+    for flags, needle in ((["--seed", "3"], "--seed 3"), (["--runs", "2"], "--runs 2"),
+                          (["--config", str(cfg)], "--config"), (["--quick"], "--quick"),
+                          (["--seed", "7", "--runs", "5"], "--runs 5")):
+        assert main(["paper", "--out", str(tmp_path), "--resume", run.run_id] + flags) == 2, flags
+        _one_line_error(capsys, needle, "keeps the run's own settings")
+    assert _tree(tmp_path) == before
+
+
+def test_second_process_on_a_run_exits_2(tmp_path, capsys):
+    run = paper.prepare_run(tmp_path, seed=7, settings=TINY)
+    fd = os.open(run.run_dir / paper.LOCK_FILE, os.O_RDWR | os.O_CREAT)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as another f16rl process holding the run
+        assert main(["paper", "--out", str(tmp_path), "--resume", run.run_id, "--no-progress"]) == 2
+        _one_line_error(capsys, f"run {run.run_id} is in use by another f16rl process")
+    finally:
+        os.close(fd)
+    assert sorted(p.name for p in run.run_dir.iterdir()) == [paper.LOCK_FILE, paper.RUN_FILE]
+
+
+def test_resuming_a_finished_run_says_complete_and_writes_nothing(run_copy, capsys):
+    before = _tree(run_copy)
+    for _ in range(2):
+        assert main(["paper", "--out", str(run_copy.parent), "--resume", run_copy.name, "--seed", "5",
+                     "--runs", "1"]) == 0  # the run's own values are accepted
+        out, err = capsys.readouterr()
+        assert "is complete" in err and out.strip() == str(run_copy / "report.md")
+    assert _tree(run_copy) == before
+    assert not list(run_copy.glob("run.resume*.mcap"))
+
+
+def test_resume_with_all_stages_done_writes_no_empty_log_and_removes_stale_temp_files(run_copy):
+    (run_copy / "report.md").unlink()
+    # what SIGKILL leaves behind in the middle of atomic writes (fileio, qtable_io, figures)
+    stale = [run_copy / ".report.md.k2j4h1_x.tmp", run_copy / ".fig6_visits_q_err.ab12cd34.png",
+             run_copy / "stages" / ".hrl__q_delta_e__run0.json.zz9y8x7w.tmp",
+             run_copy / "stages" / "hrl__q_delta_e__run0.npzq1w2e3r4.tmp"]
+    for p in stale:
+        p.write_bytes(b"half")
+    resumed = paper.execute(paper.prepare_run(run_copy.parent, resume=run_copy.name), progress=False)
+    assert len(resumed.resumed_stages) == 4
+    assert (run_copy / "report.md").exists()
+    assert not any(p.exists() for p in stale)
+    assert not list(run_copy.glob("run.resume*.mcap"))  # nothing ran: no (empty) log
+
+
+# -- 4. damaged run.json and stage files, binary scenarios ---------------------------------
+
+@pytest.mark.parametrize("content", [b"[]", b"null", b'{"settings": 5, "config": {}, "seed": 0, "plant": "linear"}',
+                                     b"\xff\xfe\x00binary", b"{"])
+def test_damaged_run_json_exit_2(tmp_path, capsys, content):
+    run = paper.prepare_run(tmp_path, seed=7, settings=TINY)
+    (run.run_dir / paper.RUN_FILE).write_bytes(content)
+    assert main(["paper", "--out", str(tmp_path), "--resume", run.run_id]) == 2
+    _one_line_error(capsys, "run.json")
+
+
+@pytest.mark.parametrize("content", [b"{", b"[]", b'{"name": 3}', b"\x89PNG\x00\xff"])
+def test_damaged_stage_record_exit_2_in_resume_and_adapt(run_copy, capsys, content):
+    (run_copy / "report.md").unlink()
+    (run_copy / "stages" / "hrl__gamma_q__run0.json").write_bytes(content)
+    assert main(["paper", "--out", str(run_copy.parent), "--resume", run_copy.name, "--no-progress"]) == 2
+    _one_line_error(capsys, "hrl__gamma_q__run0.json")
+    assert main(["adapt", "--from", str(run_copy), "--scenario", "elevator-half", "--out",
+                 str(run_copy.parent / "adapt")]) == 2
+    _one_line_error(capsys, "hrl__gamma_q__run0.json")
+    assert not (run_copy.parent / "adapt").exists()
+
+
 @pytest.mark.parametrize("content", [bytes(range(256)), b"scenario = 5\n", b"scenario = [1]\n"])
 def test_bad_scenarios_file_exit_2(tmp_path, capsys, content):
     f = tmp_path / "s.toml"
@@ -117,6 +239,20 @@ def test_every_oserror_is_one_line_exit_2(capsys, monkeypatch, err, needle):
     _one_line_error(capsys, needle)
 
 
+def test_full_disk_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(paper, "write_json_atomic", _enospc)
+    assert main(["paper", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "no space left on device while writing")
+    assert not any((tmp_path / "o").iterdir())  # no run folder without its run.json
+
+
+def test_full_disk_during_a_run_says_how_to_resume(tmp_path, capsys, monkeypatch):
+    run = paper.prepare_run(tmp_path, seed=7, settings=TINY)
+    monkeypatch.setattr(paper, "execute", _enospc)  # e.g. the MCAP log's next chunk
+    assert main(["paper", "--out", str(tmp_path), "--resume", run.run_id]) == 2
+    _one_line_error(capsys, "no space left on device", f"--resume {run.run_id}")
+
+
 def test_atomic_write_on_a_full_disk_names_the_file_and_leaves_no_temp(tmp_path, monkeypatch):
     from f16rl import fileio
 
@@ -137,6 +273,63 @@ def test_atomic_write_on_a_full_disk_names_the_file_and_leaves_no_temp(tmp_path,
         fileio.write_text_atomic(tmp_path / "report.md", "x")
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(tmp_path / "report.md")
     assert list(tmp_path.iterdir()) == []
+
+
+# -- 6. SIGTERM, an interrupt swallowed by a finalizer ------------------------------------
+
+def test_sigterm_stops_cleanly_with_143_and_a_resume_hint(tmp_path, capsys, monkeypatch):
+    from f16rl.recording import open_log
+
+    monkeypatch.setattr(paper, "load_settings", lambda quick=False: TINY)
+    train = paper._train_stage
+
+    def train_then_term(*a, **k):
+        st = train(*a, **k)
+        os.kill(os.getpid(), signal.SIGTERM)  # `timeout` / `kill` during the run
+        return st
+
+    monkeypatch.setattr(paper, "_train_stage", train_then_term)
+    handler = signal.getsignal(signal.SIGTERM)
+    assert main(["paper", "--out", str(tmp_path), "--no-progress"]) == 143
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("interrupted") == 1 and "--resume" in err
+    (run_dir,) = tmp_path.iterdir()
+    assert [p.name for p in (run_dir / "stages").glob("*.json")] == ["hrl__q_delta_e__run0.json"]
+    log = open_log(run_dir / "run.mcap")  # closed validly, indexed
+    assert log.end["status"] == "interrupted" and not log.truncated
+    assert signal.getsignal(signal.SIGTERM) is handler  # handlers restored
+
+
+class _SignalInFinalizer:
+    """An object whose finalizer gets the Ctrl-C: CPython drops a KeyboardInterrupt raised
+    inside ``__del__`` ("Exception ignored in ...")."""
+
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(1000):  # the handler runs here, inside the finalizer
+            pass
+
+
+def test_interrupt_swallowed_by_a_finalizer_is_not_lost(tmp_path, monkeypatch):
+    from f16rl import interrupts
+
+    ignored = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: ignored.append(u.exc_type))
+    done = []
+
+    def collect_garbage_in_the_first_stage(name):
+        done.append(name)
+        if len(done) == 1:
+            obj = _SignalInFinalizer()
+            del obj
+            gc.collect()
+
+    run = paper.prepare_run(tmp_path, seed=7, settings=TINY)
+    with interrupts.handling(), pytest.raises(KeyboardInterrupt):
+        paper.execute(run, progress=False, record=False, on_stage_done=collect_garbage_in_the_first_stage)
+    assert ignored and issubclass(ignored[0], KeyboardInterrupt)  # the finalizer swallowed it...
+    assert done == ["hrl/q_delta_e/run0"]  # ...and the run still stopped at the next safe point
+    assert not (run.run_dir / "report.md").exists()
 
 
 # -- 7. trim: names, overwrites, the digest a run used -------------------------------------
@@ -172,6 +365,25 @@ def test_trim_refuses_to_overwrite_another_condition(tmp_path, capsys, monkeypat
         main(["trim", "--altitude-ft", "20000", "--name", target.stem, "--out-dir", str(tmp_path), "--force"])
     with pytest.raises(Trimmed):
         main(["trim", "--name", target.stem, "--out-dir", str(tmp_path)])
+
+
+def test_run_records_the_trim_digest(done_run):
+    from f16rl.recording import open_log
+
+    digest = file_digest(default_trim_path())
+    assert json.loads((done_run.run_dir / "run.json").read_text())["trim_digest"] == digest
+    assert open_log(done_run.run_dir / "run.mcap").run["trim_digest"] == digest
+    head = (done_run.run_dir / "report.md").read_text().splitlines()[:6]
+    assert any(digest in line for line in head)
+
+
+def test_resume_refuses_a_changed_trim_file(run_copy, capsys):
+    meta = json.loads((run_copy / "run.json").read_text())
+    meta["trim_digest"] = "sha256:" + "0" * 64
+    (run_copy / "run.json").write_text(json.dumps(meta))
+    (run_copy / "report.md").unlink()
+    assert main(["paper", "--out", str(run_copy.parent), "--resume", run_copy.name]) == 2
+    _one_line_error(capsys, "trim")
 
 
 # -- 8. compare bounds ---------------------------------------------------------------------

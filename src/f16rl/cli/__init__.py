@@ -3,7 +3,8 @@
 Each sub-command module defines ``add_parser(subparsers)`` (which registers its parser and
 sets ``func``) and is listed in :data:`COMMANDS`. Errors of the :class:`F16rlError` family and
 OSErrors (a full disk, an unwritable folder) become a one-line message on stderr and exit
-status 2, never a traceback.
+status 2, never a traceback. SIGINT (Ctrl-C) and SIGTERM stop a command cleanly with exit status
+130 and 143 (128 + the signal number).
 """
 
 from __future__ import annotations
@@ -46,16 +47,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from f16rl import interrupts
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        status = args.func(args)
+        # SIGINT and SIGTERM both stop the command cleanly (exit 130 and 143); an interrupt
+        # swallowed by a finalizer is raised again at the next safe point (f16rl.interrupts)
+        with interrupts.handling():
+            status = args.func(args)
+            interrupts.check()
     except F16rlError as exc:
         print(f"f16rl {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"f16rl {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return interrupts.exit_status(exc)
     except BrokenPipeError:
         # stdout closed early (e.g. piped into head): not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -50,7 +50,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("give --from RUN and --scenario NAME (or --list)")
     scenario = get_scenario(args.scenario, args.scenarios)
     cap = args.max_samples if args.max_samples is not None else (1_000_000 if args.plant == "linear" else 200_000)
-    trained = adapt.load_controller(args.from_run, args.controller)
+    from_run = Path(args.from_run)
+    if from_run.name in ("", ".", ".."):  # "--from ." inside the run folder: name the folder itself
+        from_run = from_run.resolve()
+    trained = adapt.load_controller(from_run, args.controller)
     settings = adapt.AdaptSettings(strategy=args.controller, plant=args.plant,
                                    layers=adapt.parse_layers(args.layers, args.controller), max_samples=cap,
                                    fresh_max_samples=args.fresh_max_samples, round_samples=args.round_samples,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from f16rl.errors import ConfigError
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("paper", help="run the paper's experiment and write logs/<run-id>/report.md",
@@ -12,42 +14,83 @@ def add_parser(sub) -> None:
                                    "each layer on the best run below), fly the six altitude validation tasks on "
                                    "the linear and the JSBSim plant, and write a report with Tables 6-9 beside "
                                    "the paper's numbers, figures and the MCAP log of every episode.")
-    p.add_argument("--plant", default="linear", help="training plant (default linear; the only one trainable)")
-    p.add_argument("--seed", type=int, default=0, help="run seed; every stage gets its own named stream")
-    p.add_argument("--runs", type=int, default=None, help="runs per HRL layer (default 5, --quick 2)")
+    p.add_argument("--plant", default=None, help="training plant (default linear; the only one trainable)")
+    p.add_argument("--seed", type=int, default=None, help="run seed (default 0); every stage gets its own named stream")
+    p.add_argument("--runs", type=int, default=None, help="runs per HRL layer, 1 to 100 (default 5, --quick 2)")
     p.add_argument("--quick", action="store_true", help="HRL and HRL+options only, fewer runs, lower caps")
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
-    p.add_argument("--resume", metavar="RUN_ID", help="finish an interrupted run (its settings are reused)")
+    p.add_argument("--resume", metavar="RUN_ID",
+                   help="finish an interrupted run: the id of its folder inside --out; the run keeps its own "
+                        "seed, runs, config and plants (--seed/--runs/--config/--quick/--no-jsbsim/--plant may be "
+                        "given only with the run's values); a finished run is reported complete, nothing written")
     p.add_argument("--config", metavar="FILE", help="a complete learning config TOML, e.g. a copy of src/f16rl/data/learning_default.toml with changed values (default: that file, the paper's Tables 4-5)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
+    p.epilog = ("Ctrl-C (SIGINT, exit status 130) and SIGTERM (exit status 143) stop the run cleanly: finished "
+                "stages and episodes are kept and the message says how to resume. Bad input: one line, exit 2.")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from f16rl.errors import ConfigError
+    from f16rl import interrupts
+    from f16rl.errors import os_error_message
     from f16rl.experiments import paper
     from f16rl.learning.config import load_config
 
-    if args.resume:
+    if args.runs is not None:
+        paper.check_runs(args.runs, "--runs")  # the settings loader's bound, so resume accepts the run
+    config = load_config(args.config) if args.config else None
+    if args.resume is not None:  # "" too: an empty id is refused, not a new run
         r = paper.prepare_run(args.out, resume=args.resume)
+        _check_resume_flags(args, r, config)
+        if paper.is_complete(r):
+            print(f"[paper] run {r.run_id} is complete (all stages done, report written); nothing to resume",
+                  file=sys.stderr)
+            print(r.run_dir / "report.md")
+            return 0
     else:
         settings = paper.load_settings(quick=args.quick)
         if args.runs is not None:
-            if args.runs < 1:
-                raise ConfigError(f"--runs must be >= 1 (got {args.runs})")
             settings = replace(settings, runs_per_layer=args.runs)
-        config = load_config(args.config) if args.config else None
-        r = paper.prepare_run(args.out, seed=args.seed, plant=args.plant, settings=settings, config=config,
+        r = paper.prepare_run(args.out, seed=0 if args.seed is None else args.seed,
+                              plant=args.plant or "linear", settings=settings, config=config,
                               no_jsbsim=args.no_jsbsim)
-    print(f"[paper] run {r.run_id} in {r.run_dir}", file=sys.stderr, flush=True)
+    print(f"[paper] run {r.run_id} in {r.run_dir} (trim {r.trim_digest})", file=sys.stderr, flush=True)
+    hint = f"Resume with: f16rl paper --out {args.out} --resume {r.run_id}"
     try:
         paper.execute(r, progress=not args.no_progress)
-    except KeyboardInterrupt:
+        interrupts.check()
+    except KeyboardInterrupt as exc:
+        interrupts.clear()  # reported here, once
         print(f"f16rl paper: interrupted; finished stages are kept in {r.run_dir}/stages and finished episodes "
-              f"in its MCAP log. Resume with: f16rl paper --out {args.out} --resume {r.run_id}", file=sys.stderr)
-        return 130
+              f"in its MCAP log. {hint}", file=sys.stderr)
+        return interrupts.exit_status(exc)
+    except OSError as exc:
+        print(f"f16rl paper: error: {os_error_message(exc, str(r.run_dir))}; finished stages are kept in "
+              f"{r.run_dir}/stages. {hint}", file=sys.stderr)
+        return 2
     print(r.run_dir / "report.md")
     return 0
+
+
+def _check_resume_flags(args: argparse.Namespace, r, config) -> None:
+    """A resumed run keeps its own settings: a flag may repeat them, never change them."""
+    s = r.settings
+    differ = []
+    if args.seed is not None and args.seed != r.seed:
+        differ.append(f"--seed {args.seed} (the run's seed is {r.seed})")
+    if args.runs is not None and args.runs != s.runs_per_layer:
+        differ.append(f"--runs {args.runs} (the run has {s.runs_per_layer} runs per layer)")
+    if args.plant is not None and args.plant != r.plant:
+        differ.append(f"--plant {args.plant} (the run trains on {r.plant})")
+    if config is not None and config != r.config:
+        differ.append(f"--config {args.config} (differs from the run's config in run.json)")
+    if args.quick and s.name != "paper-quick":
+        differ.append(f"--quick (the run's settings are {s.name!r})")
+    if args.no_jsbsim and "jsbsim" in s.validation_plants:
+        differ.append("--no-jsbsim (the run validates on jsbsim)")
+    if differ:
+        raise ConfigError(f"--resume {r.run_id} keeps the run's own settings; drop the flags that differ: "
+                          + "; ".join(differ))

@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 import time
 import tomllib
 import zlib
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -30,6 +32,7 @@ from typing import Callable
 
 import numpy as np
 
+from f16rl import interrupts
 from f16rl.errors import ConfigError
 from f16rl.learning.config import LAYERS, LearningConfig, check_plant, config_from_dict, load_config
 from f16rl.learning.qtable_io import load_qtable, save_qtable
@@ -53,29 +56,72 @@ class PaperSettings:
         return int(self.max_samples.get(strategy, 0) or config.training.max_samples)
 
 
-def settings_from_dict(raw: dict, name: str = "paper") -> PaperSettings:
+#: runs per HRL layer, for a new run (--runs, the settings files) and a resumed one alike
+RUNS_PER_LAYER_RANGE = (1, 100)
+#: a strategy's sample cap per run: the full FRL25 run takes 1.2e8; above 1e10 a run would
+#: take days here and the samples counters approach their integer range
+MAX_SAMPLES_CAP = 10_000_000_000
+
+
+def check_runs(runs, where: str = "runs_per_layer") -> int:
+    """``runs`` as the number of runs per layer, or ConfigError if outside [1, 100]."""
+    lo, hi = RUNS_PER_LAYER_RANGE
+    if isinstance(runs, bool) or not isinstance(runs, int) or not lo <= runs <= hi:
+        raise ConfigError(f"{where} must be an integer in [{lo}, {hi}] (got {runs!r})")
+    return runs
+
+
+def _str_list(raw: dict, key: str, default) -> tuple:
+    v = raw.get(key, default)
+    if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
+        raise ConfigError(f"paper setting {key} must be a list of names (got {v!r})")
+    if len(set(v)) != len(v):
+        raise ConfigError(f"paper setting {key} names one entry twice (got {list(v)!r})")
+    return tuple(v)
+
+
+def settings_from_dict(raw, name: str = "paper") -> PaperSettings:
+    """Validate paper settings (a settings file, or run.json's ``settings`` of a resumed run:
+    both pass here, so whatever a run accepts, its resume accepts)."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"paper settings must be a table (got {type(raw).__name__})")
     allowed = ("runs_per_layer", "strategies", "max_samples", "validation_plants", "validation_tasks", "name")
     for k in raw:
         if k not in allowed:
             raise ConfigError(f"unknown paper setting {k!r}; allowed: {', '.join(allowed)}")
-    runs = raw.get("runs_per_layer", 5)
-    if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= 100:
-        raise ConfigError(f"runs_per_layer must be an integer in [1, 100] (got {runs!r})")
-    strategies = tuple(raw.get("strategies", ALL_STRATEGIES))
+    runs = check_runs(raw.get("runs_per_layer", 5))
+    strategies = _str_list(raw, "strategies", ALL_STRATEGIES)
+    if not strategies:
+        raise ConfigError(f"paper setting strategies is empty; allowed: {', '.join(ALL_STRATEGIES)}")
     for s in strategies:
         if s not in ALL_STRATEGIES:
             raise ConfigError(f"unknown strategy {s!r}; allowed: {', '.join(ALL_STRATEGIES)}")
-    caps = dict(raw.get("max_samples", {}))
+    caps = raw.get("max_samples", {})
+    if not isinstance(caps, dict):
+        raise ConfigError(f"paper setting max_samples must be a table strategy -> cap (got {caps!r})")
+    caps = dict(caps)
     for s, v in caps.items():
         if s not in ALL_STRATEGIES:
             raise ConfigError(f"max_samples.{s}: unknown strategy; allowed: {', '.join(ALL_STRATEGIES)}")
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ConfigError(f"max_samples.{s} must be an integer >= 0 (got {v!r})")
-    plants = tuple(raw.get("validation_plants", ("linear", "jsbsim")))
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_SAMPLES_CAP:
+            raise ConfigError(f"max_samples.{s} must be an integer in [0, {MAX_SAMPLES_CAP}] (got {v!r})")
+    plants = _str_list(raw, "validation_plants", ("linear", "jsbsim"))
     for p in plants:
         check_plant(p)
-    tasks = tuple(int(t) for t in raw.get("validation_tasks", ()))
-    return PaperSettings(runs, strategies, caps, plants, tasks, str(raw.get("name", name)))
+    tasks = raw.get("validation_tasks", ())
+    if not isinstance(tasks, (list, tuple)) or any(isinstance(t, bool) or not isinstance(t, int) for t in tasks):
+        raise ConfigError(f"paper setting validation_tasks must be a list of task ids (got {tasks!r})")
+    if tasks:
+        from f16rl.tasks.altitude_tasks import load_validation_tasks
+
+        known = sorted(t.id for t in load_validation_tasks())
+        for t in tasks:
+            if t not in known:
+                raise ConfigError(f"validation task {t} does not exist; allowed: {', '.join(map(str, known))}")
+    label = raw.get("name", name)
+    if not isinstance(label, str) or not 1 <= len(label) <= 64:
+        raise ConfigError(f"paper setting name must be a name of 1 to 64 characters (got {label!r})")
+    return PaperSettings(runs, strategies, caps, plants, tuple(tasks), label)
 
 
 def load_settings(quick: bool = False) -> PaperSettings:
@@ -160,18 +206,54 @@ def _point_dict(p) -> dict:
     return d
 
 
+def _read_json(path: Path, what: str):
+    """A JSON file of ours (run.json, a stage record): ConfigError, one line, if not JSON."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError (a binary file)
+        reason = f"line {exc.lineno}" if isinstance(exc, json.JSONDecodeError) else "not UTF-8 text"
+        raise ConfigError(f"{path} is not valid JSON ({what}; {reason})") from None
+
+
+def _damaged(path: Path, exc: BaseException) -> ConfigError:
+    detail = str(exc) if isinstance(exc, ConfigError) else f"{type(exc).__name__}: {exc}"
+    return ConfigError(f"{path} is a damaged stage record ({detail}); delete it to run the stage again")
+
+
 def load_stage(run_dir: Path, name: str) -> StageResult | None:
+    """The finished stage ``name`` of ``run_dir``, None if it has not finished; ConfigError
+    (one line) if its record is damaged (wrong JSON shape, missing or corrupt Q-table)."""
     js = stage_path(run_dir, name, ".json")
     if not js.exists():
         return None
-    d = json.loads(js.read_text())
-    saved = load_qtable(stage_path(run_dir, name, ".npz"))
-    return StageResult(d["name"], d["strategy"], d["task"], int(d["run"]), int(d["seed"]), float(d["best_score"]),
-                       int(d["samples_to_best"]), int(d["samples"]), int(d["steps"]), int(d["episodes"]),
-                       bool(d["converged"]), float(d["wall_time_s"]), tuple(d["curve"]),
-                       np.asarray(saved.policy), np.asarray(saved.visits),
+    d = _read_json(js, "a finished stage's record")
+    try:
+        if not isinstance(d, dict):
+            raise TypeError(f"a JSON {type(d).__name__}, not an object")
+        if d["name"] != name:
+            raise ValueError(f"it records stage {d['name']!r}")
+        curve = d["curve"]
+        if not isinstance(curve, list) or not all(isinstance(p, dict) for p in curve):
+            raise TypeError("curve must be a list of evaluation points")
+        values = (d["name"], str(d["strategy"]), str(d["task"]), int(d["run"]), int(d["seed"]),
+                  float(d["best_score"]), int(d["samples_to_best"]), int(d["samples"]), int(d["steps"]),
+                  int(d["episodes"]), bool(d["converged"]), float(d["wall_time_s"]), tuple(curve))
+        saved = load_qtable(stage_path(run_dir, name, ".npz"))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise _damaged(js, exc) from None
+    return StageResult(*values, np.asarray(saved.policy), np.asarray(saved.visits),
                        # stage files written before the field existed: not known to complete
                        bool(d.get("best_completed", False)))
+
+
+def load_validation_stage(path: Path) -> dict:
+    """A finished validation stage's scores json (ConfigError, one line, if damaged)."""
+    d = _read_json(path, "a finished validation stage's record")
+    ok = isinstance(d, dict) and isinstance(d.get("controllers"), dict) and all(
+        isinstance(c, dict) and isinstance(c.get("scores"), dict) for c in d["controllers"].values())
+    if not ok:
+        raise _damaged(path, ValueError("expected {'controllers': {name: {'scores': ...}}}"))
+    return d
 
 
 def selection_key(stage: StageResult) -> tuple:
@@ -197,6 +279,7 @@ class PaperRun:
     validation: dict[str, dict] = field(default_factory=dict)  # plant -> {"controllers": {...}, "wall_time_s"}
     resumed_stages: list[str] = field(default_factory=list)
     wall_time_s: float = 0.0
+    trim_digest: str = ""  # sha256 of the trim file the run's linear model comes from
 
     def runs(self, strategy: str, task: str) -> list[StageResult]:
         return sorted((s for s in self.stages.values() if s.strategy == strategy and s.task == task),
@@ -246,40 +329,124 @@ class Progress:
         print(f"[paper] {line}", file=self.stream, flush=True)
 
 
+#: the run folder's lock (fcntl.flock): one f16rl process works on a run at a time
+LOCK_FILE = ".lock"
+#: a run id: the folder name new_run_dir makes (no path, no leading dot)
+_RUN_ID = re.compile(r"[A-Za-z0-9_+-][A-Za-z0-9._+-]{0,199}")
+#: seeds as logged (int64 in the MCAP records)
+SEED_MAX = 2**63 - 1
+
+
+def check_run_id(run_id, out: Path) -> str:
+    """``run_id`` as a folder name inside ``out``; never a path that leads elsewhere."""
+    if not isinstance(run_id, str) or not _RUN_ID.fullmatch(run_id):
+        raise ConfigError(f"run id {run_id!r} to resume must be the name of a run folder inside {out} "
+                          "(letters, digits, . _ + -; no path, no leading dot)")
+    return run_id
+
+
+def check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+        raise ConfigError(f"seed must be an integer in [0, 2**63 - 1] (got {seed!r})")
+    return seed
+
+
+def trim_digest(path: str | os.PathLike | None = None) -> str:
+    """The digest (sha256) of the trim file a run's linear model comes from (default: the
+    committed trim); ConfigError if it is missing or is not a trim file."""
+    from f16rl.model.trimfile import default_trim_path, load_trim
+    from f16rl.recording.recorder import file_digest
+
+    path = Path(path) if path is not None else default_trim_path()
+    load_trim(path)  # a missing or malformed trim file fails here, before any folder is made
+    return file_digest(path)
+
+
+def _resume_meta(out: Path, resume: str) -> PaperRun:
+    check_run_id(resume, out)
+    run_dir = out / resume
+    meta_path = run_dir / RUN_FILE
+    if not meta_path.is_file():
+        raise ConfigError(f"no run {resume!r} to resume in {out} (missing {meta_path})")
+    meta = _read_json(meta_path, "a paper run description")
+    try:
+        if not isinstance(meta, dict):
+            raise TypeError(f"a JSON {type(meta).__name__}, not an object")
+        settings = settings_from_dict(meta["settings"])
+        config = config_from_dict(meta["config"])
+        seed = check_seed(meta["seed"])
+        plant = meta["plant"]
+        if plant != "linear":
+            raise ValueError(f"training plant {plant!r}")
+        digest = meta.get("trim_digest", "")
+        if not isinstance(digest, str):
+            raise TypeError(f"trim_digest {digest!r}")
+    except ConfigError as exc:
+        raise ConfigError(f"{meta_path} is not a valid paper run description: {exc}") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{meta_path} is not a paper run description ({type(exc).__name__}: {exc})") from None
+    return PaperRun(resume, run_dir, seed, plant, settings, config, trim_digest=digest)
+
+
 def prepare_run(out: str | os.PathLike, *, seed: int = 0, plant: str = "linear",
                 settings: PaperSettings | None = None, config: LearningConfig | None = None,
                 resume: str | None = None, no_jsbsim: bool = False) -> PaperRun:
-    """Create a new run folder (with run.json) or reopen ``resume``; validates everything first."""
+    """Create a new run folder (with run.json) or reopen ``resume`` (read only: nothing is
+    written until :func:`execute`); validates everything before the folder is made."""
     out = Path(out)
     if resume is not None:
-        run_dir = out / resume
-        meta_path = run_dir / RUN_FILE
-        if not meta_path.exists():
-            raise ConfigError(f"no run {resume!r} to resume in {out} (missing {meta_path})")
-        try:
-            meta = json.loads(meta_path.read_text())
-            settings = settings_from_dict(meta["settings"])
-            config = config_from_dict(meta["config"])
-            return PaperRun(resume, run_dir, int(meta["seed"]), str(meta["plant"]), settings, config)
-        except (KeyError, ValueError) as exc:
-            raise ConfigError(f"{meta_path} is not a paper run description ({exc})") from None
+        return _resume_meta(out, resume)
     check_plant(plant)
     if plant != "linear":
         raise ConfigError(f"training on plant {plant!r} is not available; allowed: linear")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"seed must be an integer >= 0 (got {seed!r})")
+    check_seed(seed)
     settings = settings or load_settings()
     if no_jsbsim:
         settings = PaperSettings(settings.runs_per_layer, settings.strategies, settings.max_samples,
                                  tuple(p for p in settings.validation_plants if p != "jsbsim"),
                                  settings.validation_tasks, settings.name)
+    # run.json must read back on resume: validate what is written the way resume reads it
+    settings = settings_from_dict(json.loads(json.dumps(asdict(settings))), settings.name)
     config = config or load_config(None)
+    config_from_dict(config.to_dict())
+    digest = trim_digest()
     from f16rl.recording import new_run_dir
 
     run_id, run_dir = new_run_dir(settings.name, seed, out)
-    write_json_atomic(run_dir / RUN_FILE, {"run_id": run_id, "seed": seed, "plant": plant,
-                                           "settings": asdict(settings), "config": config.to_dict()})
-    return PaperRun(run_id, run_dir, seed, plant, settings, config)
+    try:
+        write_json_atomic(run_dir / RUN_FILE, {"run_id": run_id, "seed": seed, "plant": plant,
+                                               "settings": asdict(settings), "config": config.to_dict(),
+                                               "trim_digest": digest})
+    except BaseException:  # e.g. a full disk: no run folder without its run.json is left behind
+        try:
+            run_dir.rmdir()
+        except OSError:
+            pass
+        raise
+    return PaperRun(run_id, run_dir, seed, plant, settings, config, trim_digest=digest)
+
+
+def is_complete(run: PaperRun) -> bool:
+    """Every stage finished and the report written: resuming it would do nothing."""
+    names = [n for n, *_ in training_stages(run.settings)] + [f"validation/{p}" for p in run.settings.validation_plants]
+    return (run.run_dir / "report.md").is_file() and all(stage_path(run.run_dir, n, ".json").is_file() for n in names)
+
+
+@contextmanager
+def lock_run(run: PaperRun):
+    """Hold the run folder's lock: a second f16rl process on the same run gets ConfigError."""
+    import fcntl
+
+    path = run.run_dir / LOCK_FILE
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ConfigError(f"run {run.run_id} is in use by another f16rl process (lock {path})") from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock; the (empty) lock file stays
 
 
 def _log_path(run_dir: Path) -> Path:
@@ -294,54 +461,78 @@ def _log_path(run_dir: Path) -> Path:
 def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
             on_stage_done: Callable[[str], None] | None = None, model=None, stream=None) -> PaperRun:
     """Run (or finish) every stage of ``run``, then write the report. ``on_stage_done(name)``
-    is called after each stage is persisted (tests interrupt there)."""
-    from contextlib import nullcontext
+    is called after each stage is persisted (tests interrupt there).
 
+    The run folder is locked meanwhile (ConfigError if another process holds it); temp files
+    that a killed process's atomic writes left are removed first. The MCAP log of this call is
+    opened when the first stage has to run, so finishing a run whose stages are all done
+    writes no empty log. Interrupts (f16rl.interrupts) are raised between stages and kernel
+    batches, never inside a stage or log write."""
+    from f16rl.fileio import remove_stale_temp_files
     from f16rl.recording import Recorder
 
     t0 = time.perf_counter()
-    prog = Progress(progress, stream)
-    if model is None:
-        from f16rl.model.trimfile import load_trim
+    with lock_run(run):
+        for folder in (run.run_dir, run.run_dir / "stages"):
+            remove_stale_temp_files(folder)
+        if model is None:
+            from f16rl.model.trimfile import load_trim
 
-        model = load_trim().linear_model
-    recorder = Recorder(_log_path(run.run_dir), {"run_id": run.run_id, "config": run.config.to_dict(),
-                                                  "seed": run.seed, "settings": asdict(run.settings)}) \
-        if record else nullcontext(None)
-    with recorder as rec:
-        for name, strategy, task, k in training_stages(run.settings):
-            done = load_stage(run.run_dir, name)
-            if done is None:
-                done = _train_stage(run, name, strategy, task, k, rec, prog, model)
-            else:
-                run.resumed_stages.append(name)
-                prog.done(f"{name}: finished earlier, loaded from {run.run_dir.name}/stages")
-            run.stages[name] = done
-            if on_stage_done is not None:
-                on_stage_done(name)
-        from f16rl.experiments import paper_validate
+            current = trim_digest()
+            if run.trim_digest and run.trim_digest != current:
+                raise ConfigError(f"run {run.run_id} was made with trim {run.trim_digest[:23]}..., the trim file now "
+                                  f"is {current[:23]}...: restore that trim file to resume it")
+            run.trim_digest = current
+            model = load_trim().linear_model
+        prog = Progress(progress, stream)
+        with ExitStack() as stack:
+            log: list = []
 
-        for plant in run.settings.validation_plants:
-            name = f"validation/{plant}"
-            path = stage_path(run.run_dir, name, ".json")
-            if path.exists():
-                run.validation[plant] = json.loads(path.read_text())
-                run.resumed_stages.append(name)
-                prog.done(f"{name}: finished earlier, loaded")
-            else:
-                rec and rec.event("stage_start", {"stage": name})
-                res = paper_validate.validate(run, plant, rec, model)
-                write_json_atomic(path, res)
-                run.validation[plant] = res
-                rec and rec.event("stage_done", {"stage": name})
-                prog.done(f"{name}: {len(res['controllers'])} controllers, {res['steps']} steps in "
-                          f"{res['wall_time_s']:.1f} s")
-            if on_stage_done is not None:
-                on_stage_done(name)
-    run.wall_time_s = time.perf_counter() - t0
-    from f16rl.experiments.report import write_report
+            def recorder():
+                if record and not log:
+                    meta = {"run_id": run.run_id, "config": run.config.to_dict(), "seed": run.seed,
+                            "settings": asdict(run.settings), "trim_digest": run.trim_digest}
+                    log.append(stack.enter_context(Recorder(_log_path(run.run_dir), meta)))
+                return log[0] if log else None
 
-    write_report(run)
+            for name, strategy, task, k in training_stages(run.settings):
+                interrupts.check()
+                done = load_stage(run.run_dir, name)
+                if done is None:
+                    done = _train_stage(run, name, strategy, task, k, recorder(), prog, model)
+                else:
+                    run.resumed_stages.append(name)
+                    prog.done(f"{name}: finished earlier, loaded from {run.run_dir.name}/stages")
+                run.stages[name] = done
+                if on_stage_done is not None:
+                    on_stage_done(name)
+            from f16rl.experiments import paper_validate
+
+            for plant in run.settings.validation_plants:
+                interrupts.check()
+                name = f"validation/{plant}"
+                path = stage_path(run.run_dir, name, ".json")
+                if path.exists():
+                    run.validation[plant] = load_validation_stage(path)
+                    run.resumed_stages.append(name)
+                    prog.done(f"{name}: finished earlier, loaded")
+                else:
+                    rec = recorder()
+                    rec and rec.event("stage_start", {"stage": name})
+                    res = paper_validate.validate(run, plant, rec, model)
+                    with interrupts.deferred():
+                        write_json_atomic(path, res)
+                        run.validation[plant] = res
+                        rec and rec.event("stage_done", {"stage": name})
+                    prog.done(f"{name}: {len(res['controllers'])} controllers, {res['steps']} steps in "
+                              f"{res['wall_time_s']:.1f} s")
+                if on_stage_done is not None:
+                    on_stage_done(name)
+            interrupts.check()
+        run.wall_time_s = time.perf_counter() - t0
+        from f16rl.experiments.report import write_report
+
+        write_report(run)
     return run
 
 
@@ -371,25 +562,31 @@ def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec
     prog.start(name, cap)
     last = [0]
 
+    # the trainer calls these after every kernel batch: the safe points of a long stage
     def on_episodes(batch):
+        interrupts.check()
         total = int(batch.total_samples[-1])
         prog.update(total - last[0])
         last[0] = total
         if log is not None:
-            log.on_episodes(batch)
+            with interrupts.deferred():
+                log.on_episodes(batch)
 
     def on_evaluation(point, q=None, policy=None):
+        interrupts.check()
         prog.score(point.score)
         if log is not None:
-            log.on_evaluation(point, q=q, policy=policy)
+            with interrupts.deferred():
+                log.on_evaluation(point, q=q, policy=policy)
 
     result = train(task, strategy, run.config, seed=seed, plant=run.plant, lower_policies=lower, model=model,
                    max_samples=cap, on_episodes=on_episodes, on_evaluation=on_evaluation,
                    evaluation_tables=log is not None)
-    st = save_stage(run.run_dir, result, name, k)
-    if log is not None:
-        log.finish(result)
-        rec.event("stage_done", {"stage": name, "samples": st.samples, "best_score": st.best_score})
+    with interrupts.deferred():  # the stage's files and its last log records, whole
+        st = save_stage(run.run_dir, result, name, k)
+        if log is not None:
+            log.finish(result)
+            rec.event("stage_done", {"stage": name, "samples": st.samples, "best_score": st.best_score})
     prog.done(f"{name}: {st.samples} samples ({st.steps} steps) in {st.wall_time_s:.1f} s, "
               f"{st.samples_per_s / 1e6:.2f} M samples/s; best {st.best_score:.2f} at {st.samples_to_best}"
               f"{', converged' if st.converged else ''}")

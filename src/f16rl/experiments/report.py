@@ -237,6 +237,7 @@ def write_report(run) -> Path:
           f"Seed {run.seed}, training plant {run.plant}, settings `{run.settings.name}` "
           f"({run.settings.runs_per_layer} runs per layer, strategies {', '.join(run.settings.strategies)}), "
           f"validation on {', '.join(plants) or 'no plant'}.",
+          f"Trim file digest {getattr(run, 'trim_digest', '') or 'unknown'} (the linear model the agents trained on).",
           f"Total training samples {total_samples} in {train_time:.1f} s of training "
           f"({total_samples / train_time / 1e6 if train_time else float('nan'):.2f} M samples/s); "
           f"this invocation's wall time {run.wall_time_s:.1f} s"
