@@ -1,8 +1,10 @@
 """The ``f16rl`` command: one sub-command per module in this package.
 
 Each sub-command module defines ``add_parser(subparsers)`` (which registers its parser and
-sets ``func``) and is listed in :data:`COMMANDS`. Errors of the :class:`F16rlError` family
-become a one-line message on stderr and exit status 2, never a traceback.
+sets ``func``) and is listed in :data:`COMMANDS`. Errors of the :class:`F16rlError` family and
+OSErrors (a full disk, an unwritable folder) become a one-line message on stderr and exit
+status 2, never a traceback. SIGINT (Ctrl-C) and SIGTERM stop a command cleanly with exit status
+130 and 143 (128 + the signal number).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import importlib
 import os
 import sys
 
-from f16rl.errors import F16rlError
+from f16rl.errors import F16rlError, os_error_message
 
 #: sub-command name -> module that implements it (imported lazily, in this order)
 COMMANDS: dict[str, str] = {
@@ -46,28 +48,42 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from f16rl import interrupts
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        status = args.func(args)
+        # SIGINT and SIGTERM both stop the command cleanly (exit 130 and 143); an interrupt
+        # swallowed by a finalizer is raised again at the next safe point (f16rl.interrupts)
+        with interrupts.handling():
+            status = args.func(args)
+            interrupts.check()
     except F16rlError as exc:
         print(f"f16rl {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"f16rl {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return interrupts.exit_status(exc)
     except BrokenPipeError:
         # stdout closed early (e.g. piped into head): not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as exc:
-        # an output folder that cannot be created or a file that cannot be written (read-only
-        # or missing mount, permissions) is the user's path, not our bug: one line, exit 2
-        if exc.filename is None:
-            raise
-        print(f"f16rl {args.command}: error: cannot use {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+        # an output folder that cannot be created, a file that cannot be written (read-only
+        # or missing mount, permissions, a full disk) is the user's environment, not our bug:
+        # one line, exit 2, with the file when the error names one
+        print(f"f16rl {args.command}: error: {os_error_message(exc, _out_of(args))}", file=sys.stderr)
         return EXIT_USAGE
     return int(status or 0)
+
+
+def _out_of(args: argparse.Namespace) -> str | None:
+    """The command's output folder, named when an OSError names no file."""
+    for name in ("out", "out_dir", "output"):
+        value = getattr(args, name, None)
+        if value is not None:
+            return str(value)
+    return None
 
 
 if __name__ == "__main__":  # pragma: no cover
