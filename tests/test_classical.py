@@ -6,10 +6,9 @@ from __future__ import annotations
 import json
 import math
 
+import control
 import numpy as np
 import pytest
-
-control = pytest.importorskip("control")
 
 from f16rl.classical.controller import ClassicalController
 from f16rl.classical.design import ClassicalDesign, design, design_for_trim, load_design

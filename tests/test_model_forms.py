@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import control
 import numpy as np
 import pytest
-
-control = pytest.importorskip("control")
 
 from f16rl.errors import ConfigError
 from f16rl.model import forms, states as S

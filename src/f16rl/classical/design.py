@@ -176,7 +176,6 @@ def close_loop(p: Plant, kp: float, ki: float, kd: float, obs: int, damp: int) -
     """The plant seen from the loop's reference (input r, the same 9 outputs)."""
     Co, Cd = p.C[[obs]], p.C[[damp]]
     K = kp * Co + kd * Cd
-    n = p.A.shape[0]
     if ki == 0.0:
         return Plant(p.A - p.B @ K, p.B * kp, p.C, p.dt)
     a_i, b_i = _integrator(p)

@@ -79,7 +79,8 @@ class ClassicalLoops:
         for name in ("kp", "ki", "kd", "limit", "i_limit"):
             a = np.asarray(getattr(self, name), dtype=np.float64)
             if a.shape != (N_LOOPS,):
-                raise ConfigError(f"classical loops: {name} needs {N_LOOPS} values (lowest level first), got shape {a.shape}")
+                raise ConfigError(f"classical loops: {name} needs {N_LOOPS} values (lowest level first), "
+                                  f"got shape {a.shape}")
             if not np.all(np.isfinite(a)):
                 raise ConfigError(f"classical loops: {name} must be finite (got {a.tolist()})")
             arrays[name] = a
@@ -180,7 +181,8 @@ def loops_from_dict(data: dict, source: str = "<dict>") -> ClassicalLoops:
             v = t[k]
             if k == "damping":
                 if v not in states.STATE_NAMES:
-                    raise ConfigError(f"{source}: loops.{name}.damping = {v!r}; allowed: {', '.join(states.STATE_NAMES)}")
+                    raise ConfigError(f"{source}: loops.{name}.damping = {v!r}; "
+                                      f"allowed: {', '.join(states.STATE_NAMES)}")
                 v = states.STATE_NAMES.index(v)
             elif isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ConfigError(f"{source}: loops.{name}.{k} must be a number (got {v!r})")

@@ -14,7 +14,8 @@ def add_parser(sub) -> None:
     info = cmds.add_parser("info", help="runs, stages, episode counts per stage and kind, time span, attachments")
     info.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
     info.set_defaults(func=_info)
-    rec = cmds.add_parser("recover", help="salvage every completed episode of a killed or damaged run into a valid file",
+    rec = cmds.add_parser("recover",
+                          help="salvage every completed episode of a killed or damaged run into a valid file",
                           description="Rewrite the log of a killed run (or one with damaged bytes) into a valid, "
                                       "indexed MCAP file with every complete episode: all before the first "
                                       "damaged record, and the intact ones after it.")

@@ -23,7 +23,9 @@ def add_parser(sub) -> None:
                    help="finish an interrupted run: the id of its folder inside --out; the run keeps its own "
                         "seed, runs, config and plants (--seed/--runs/--config/--quick/--no-jsbsim/--plant may be "
                         "given only with the run's values); a finished run is reported complete, nothing written")
-    p.add_argument("--config", metavar="FILE", help="a complete learning config TOML, e.g. a copy of src/f16rl/data/learning_default.toml with changed values (default: that file, the paper's Tables 4-5)")
+    p.add_argument("--config", metavar="FILE",
+                   help="a complete learning config TOML, e.g. a copy of src/f16rl/data/learning_default.toml "
+                        "with changed values (default: that file, the paper's Tables 4-5)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
     p.epilog = ("Ctrl-C (SIGINT, exit status 130) and SIGTERM (exit status 143) stop the run cleanly: finished "

@@ -49,7 +49,8 @@ def format_table1(rows: list[dict]) -> str:
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
-            f"{r['variable']:<10} {r['value']:12.4f} {r['unit']:<6} {r['si_value']:12.4f} {r['si_unit']:<6} {r['description']}"
+            f"{r['variable']:<10} {r['value']:12.4f} {r['unit']:<6} {r['si_value']:12.4f} {r['si_unit']:<6} "
+            f"{r['description']}"
         )
     return "\n".join(lines)
 
@@ -105,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
     print("Table 1  Longitudinal aircraft trim state")
     print(format_table1(data["trim_state"]))
     print(
-        f"elevator {p.elevator_deg:.4f} deg, throttle-cmd-norm {p.throttle_cmd_norm:.4f}, thrust {p.thrust_lbf:.2f} lbf, "
+        f"elevator {p.elevator_deg:.4f} deg, throttle-cmd-norm {p.throttle_cmd_norm:.4f}, "
+        f"thrust {p.thrust_lbf:.2f} lbf, "
         f"Mach {p.mach:.4f}, qbar {p.qbar_psf:.2f} psf, weight {p.weight_lbs:.1f} lb, CG x {p.cg_x_in:.2f} in"
     )
     print()

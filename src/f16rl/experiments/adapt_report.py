@@ -50,7 +50,8 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
-def figures(out_dir: Path, s: AdaptSummary, curve, fresh_curve, v_before, v_after0, v_final, mid, trace_task: int) -> list[str]:
+def figures(out_dir: Path, s: AdaptSummary, curve, fresh_curve, v_before, v_after0, v_final, mid,
+            trace_task: int) -> list[str]:
     plt = pyplot()
     out = []
     fig, ax = plt.subplots(figsize=(8, 4.5))

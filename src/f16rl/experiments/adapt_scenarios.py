@@ -85,7 +85,8 @@ class Change:
         if self.kind == "trim":
             return replace(cond, altitude_ft=float(p["altitude_ft"]), speed_fps=float(p["speed_fps"]))
         if cond.plant == p["to"]:
-            raise ConfigError(f"change plant: the aircraft already flies on the {cond.plant} plant (use --plant linear)")
+            raise ConfigError(f"change plant: the aircraft already flies on the {cond.plant} plant "
+                              "(use --plant linear)")
         return replace(cond, plant=str(p["to"]))
 
     @property

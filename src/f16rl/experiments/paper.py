@@ -289,7 +289,7 @@ class PaperRun:
 
     def controllers(self) -> list[str]:
         return [s for s in self.settings.strategies
-                if (s in FLAT_STRATEGIES and self.best(s, "flat")) or (s in LAYER_STRATEGIES and self.best(s, LAYERS[-1]))]
+                if self.best(s, Strategy(s).tasks[-1])]
 
 
 # -- the run ---------------------------------------------------------------------------

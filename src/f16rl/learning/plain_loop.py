@@ -58,11 +58,11 @@ class ClassicalLists:
         self.action, self.dt_s = cl.action.tolist(), float(par[0, K.CL_DT])
 
 
-def classical_command(l: int, e: float, x, integ: list[float], cl) -> float:
-    """Level l's classical loop (:func:`f16rl.classical.loops.law`; the kernels'
-    classical_command): the command for error ``e`` at state ``x``; integ[l] advances."""
-    u, integ[l] = law(e, integ[l], x[cl.damping[l]], cl.kp[l], cl.ki[l], cl.kd[l], cl.limit[l], cl.i_limit[l],
-                      cl.dt_s)
+def classical_command(lv: int, e: float, x, integ: list[float], cl) -> float:
+    """Level lv's classical loop (:func:`f16rl.classical.loops.law`; the kernels'
+    classical_command): the command for error ``e`` at state ``x``; integ[lv] advances."""
+    u, integ[lv] = law(e, integ[lv], x[cl.damping[lv]], cl.kp[lv], cl.ki[lv], cl.kd[lv], cl.limit[lv],
+                       cl.i_limit[lv], cl.dt_s)
     return u
 
 
@@ -70,28 +70,28 @@ def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=Non
     """Frozen greedy layers ``top`` .. 0 (the kernels' cascade): each observes its error to
     the command from above and, with options, holds its action until beta_S (bin changed),
     beta_T (``tmax`` steps) or beta_B (tracked variable within ``bound``); returns the
-    elevator command. ``hold[l]`` = [active, bin, action, age]; ``acts[l][t]`` records it.
+    elevator command. ``hold[lv]`` = [active, bin, action, age]; ``acts[lv][t]`` records it.
     Hybrid (``cl``, a ClassicalLists, and the loops' integrators ``integ``): action
-    ``cl.action[l]`` is level l's classical loop, held by beta_S and beta_T only."""
-    for l in range(top, -1, -1):
-        e = cmd - x[_VAR_IN[l]]
-        ls = _bisect(e, edges[l])
-        h = hold[l]
+    ``cl.action[lv]`` is level lv's classical loop, held by beta_S and beta_T only."""
+    for lv in range(top, -1, -1):
+        e = cmd - x[_VAR_IN[lv]]
+        ls = _bisect(e, edges[lv])
+        h = hold[lv]
         decide = True
-        c_act = cl.action[l] if cl is not None else -1
+        c_act = cl.action[lv] if cl is not None else -1
         if options and h[0] == 1:
-            decide = (ls != h[1] or (tmax[l] > 0 and h[3] >= tmax[l])
-                      or (h[2] != c_act and abs(x[_VAR_OUT[l]] - vals[l][h[2]]) <= bound[l]))
+            decide = (ls != h[1] or (tmax[lv] > 0 and h[3] >= tmax[lv])
+                      or (h[2] != c_act and abs(x[_VAR_OUT[lv]] - vals[lv][h[2]]) <= bound[lv]))
         if decide:
-            h[0], h[1], h[2], h[3] = 1, ls, pol[l][ls], 0
+            h[0], h[1], h[2], h[3] = 1, ls, pol[lv][ls], 0
         h[3] += 1
         if acts is not None:
-            acts[l][t] = h[2]
+            acts[lv][t] = h[2]
         if cl is not None:
-            u = classical_command(l, e, x, integ, cl)
-            cmd = u if h[2] == c_act else vals[l][h[2]]
+            u = classical_command(lv, e, x, integ, cl)
+            cmd = u if h[2] == c_act else vals[lv][h[2]]
         else:
-            cmd = vals[l][h[2]]
+            cmd = vals[lv][h[2]]
     return cmd
 
 
@@ -139,7 +139,7 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
     phi = p.plant.phi.tolist()
     gam = p.plant.gam.tolist()
     pp = p.plant.par.tolist()
-    edges = [p.levels.edges[l, : p.levels.n_edges[l]].tolist() for l in range(3)]
+    edges = [p.levels.edges[lv, : p.levels.n_edges[lv]].tolist() for lv in range(3)]
     vals = p.levels.values.tolist()
     pol = p.levels.policy.tolist()
     bound = p.levels.bound.tolist()
@@ -249,7 +249,7 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
     """Greedy run of the frozen policies on ``plant`` (the kernels' eval_episode, in
     Python): level ``p.kind`` on top, or the flat policy. Returns (steps, termination,
     sum of |error| after each step)."""
-    edges = [p.levels.edges[l, : p.levels.n_edges[l]].tolist() for l in range(3)]
+    edges = [p.levels.edges[lv, : p.levels.n_edges[lv]].tolist() for lv in range(3)]
     vals = p.levels.values.tolist()
     bound = p.levels.bound.tolist()
     tmax = p.levels.max_steps.tolist()

@@ -68,4 +68,5 @@ def plot_episode(result, path: str | os.PathLike) -> Path:
         from f16rl.recording.export import os_reason
 
         plt.close(fig)
-        raise LogError(f"cannot write plot {path}: {os_reason(exc, path) if isinstance(exc, OSError) else exc}") from None
+        reason = os_reason(exc, path) if isinstance(exc, OSError) else exc
+        raise LogError(f"cannot write plot {path}: {reason}") from None

@@ -13,14 +13,15 @@ import math
 
 import numpy as np
 
-from f16rl.hierarchy import TOP_DOWN, layer
+from f16rl.hierarchy import TOP_DOWN
+from f16rl.hierarchy import layer as hierarchy_layer
 from f16rl.model import states
 from f16rl.model.linear import LinearModel
 from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord  # noqa: F401 (re-exported)
 from f16rl.recording.series import build_series, episode_return, rewards  # noqa: F401 (re-exported)
 
 LAYERS = TOP_DOWN
-TRACKED = tuple(layer(name).observed for name in TOP_DOWN)
+TRACKED = tuple(hierarchy_layer(name).observed for name in TOP_DOWN)
 
 
 def demo_model() -> LinearModel:
