@@ -97,7 +97,7 @@ def test_report_csvs_hold_the_computed_numbers(tiny_run):
         np.mean([r.best_score for r in tiny_run.runs("hrl", "q_delta_e")]))
     val = tiny_run.validation["linear"]["controllers"]
     t8 = [r for r in _csv(d / "table8.csv") if r["source"] == "ours"]
-    assert {r["strategy"] for r in t8} == {"FRL97711", "HRL"}
+    assert {r["strategy"] for r in t8} == {"FRL97711", "HRL", "classical"}  # the cascade flies every validation
     for r in t8:
         assert float(r["test3"]) == pytest.approx(val[r["strategy"]]["scores"]["3"])
         assert float(r["average"]) == pytest.approx(val[r["strategy"]]["mean"])
@@ -129,7 +129,7 @@ def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
     counts = log.counts()
     for name, st in tiny_run.stages.items():
         assert counts[(name, "training")] == st.episodes
-    assert sum(v for (s, k), v in counts.items() if k == "validation") == 2  # 2 controllers x task 3
+    assert sum(v for (s, k), v in counts.items() if k == "validation") == 3  # 2 controllers + classical, task 3
     assert sum(v for (s, k), v in counts.items() if k == "evaluation") == 4 * len(tiny_run.stages)
     evals = [e for e in log.events if e["kind"] == "evaluation"]
     assert len(evals) == sum(len(st.curve) for st in tiny_run.stages.values())

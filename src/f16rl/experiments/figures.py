@@ -12,7 +12,8 @@ from f16rl.fileio import pyplot as _pyplot, save_figure as _save
 from f16rl.hierarchy import strategy_label
 
 #: colour and marker of each HRL strategy in the layer figures (Fig. 15-17)
-_STYLE = {"hrl": ("tab:red", "x"), "hrl_options": ("tab:blue", "+")}
+_STYLE = {"hrl": ("tab:red", "x"), "hrl_options": ("tab:blue", "+"), "hybrid": ("tab:green", "1"),
+          "hybrid_options": ("tab:purple", "2")}
 
 
 def curve_envelope(runs: Sequence, n_grid: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -9,7 +9,7 @@ flights use :func:`f16rl.recording.adapters.record_flight` (stepper "plant", wit
 from __future__ import annotations
 
 from f16rl.model import states
-from f16rl.recording.adapters import record_flight
+from f16rl.recording.adapters import classical_extra, record_flight
 
 
 def log_validation(recorder, validation, stage: str, strategy: str, controller, seed: int, model=None) -> None:
@@ -17,9 +17,16 @@ def log_validation(recorder, validation, stage: str, strategy: str, controller, 
     ``validation`` episode with its series, in one batch (one flush)."""
     if recorder is None:
         return
-    if hasattr(controller, "layers"):
+    classical = None
+    if hasattr(controller, "loops"):  # the classical cascade: every layer is its loop (action 0 of none)
+        values = [() for _ in controller.layers]
+        tracked = [states.STATE_NAMES[layer.observed] for layer in controller.layers]
+        classical = classical_extra(controller.loops, [0] * len(controller.layers))
+    elif hasattr(controller, "layers"):
         values = [layer.action_values for layer in controller.layers]
         tracked = [states.STATE_NAMES[layer.observed] for layer in controller.layers]
+        if getattr(controller, "classical", None) is not None:  # hybrid HRL
+            classical = classical_extra(controller.classical, [lay.classical_action for lay in controller.layers])
     else:
         values, tracked = [controller.flat.action_values], ["h"]
     with recorder.batch():
@@ -27,4 +34,4 @@ def log_validation(recorder, validation, stage: str, strategy: str, controller, 
             record_flight(recorder, r.flight, stage=stage, strategy=strategy, layer=r.flight.layer_names[0],
                           seed=int(seed), action_values=values, tracked=tracked, score=float(r.score),
                           extra={"task": int(r.task.id), "score": float(r.score)},
-                          model=model if validation.plant_name == "linear" else None)
+                          model=model if validation.plant_name == "linear" else None, classical=classical)

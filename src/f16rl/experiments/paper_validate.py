@@ -16,6 +16,8 @@ from f16rl.tasks.layers import strategy_controller
 
 #: Fig. 19-22 show the internals of this task
 INTERNALS_TASK = 6
+#: the classical cascade's row (f16rl.classical; flown in every validation, trained on nothing)
+CLASSICAL = "classical"
 
 
 def build_controller(run, strategy: str):
@@ -41,10 +43,12 @@ def validate(run, plant_name: str, recorder, model=None) -> dict:
     plant = make_plant(plant_name)
     out: dict = {"plant": plant_name, "controllers": {}, "steps": 0, "figures": []}
     vals = []
+    from f16rl.classical import ClassicalController
+
     try:
-        for strategy in run.controllers():
-            label = strategy_label(strategy)
-            ctrl = build_controller(run, strategy)
+        flown = [(s, strategy_label(s), build_controller(run, s)) for s in run.controllers()]
+        flown.append((CLASSICAL, CLASSICAL, ClassicalController()))
+        for strategy, label, ctrl in flown:
             tc = time.perf_counter()
             v = fly_validation(ctrl, plant, tasks, controller_name=label)
             vals.append(v)
@@ -61,7 +65,9 @@ def validate(run, plant_name: str, recorder, model=None) -> dict:
                 if r.task.id == INTERNALS_TASK:
                     name = f"fig_internals_test{INTERNALS_TASK}_{strategy}_{plant_name}.png"
                     plot_internals(r, run.run_dir / name,
-                                   title=f"Test {INTERNALS_TASK} internals, {label}, {plant_name} plant")
+                                   title=f"Test {INTERNALS_TASK} internals, {label}, {plant_name} plant",
+                                   classical_actions=[getattr(lay, "classical_action", -1) for lay in ctrl.layers]
+                                   if hasattr(ctrl, "layers") else ())
                     out["figures"].append(name)
     finally:
         if hasattr(plant, "close"):

@@ -28,11 +28,19 @@ import numpy as np
 from f16rl.experiments import figures
 from f16rl.fileio import write_text_atomic
 from f16rl.hierarchy import LAYERS, PAPER_STRATEGIES, Strategy, layer_key, layer_label, strategy_label
+from f16rl.hierarchy import STRATEGIES as STRATEGIES_ALL
 
 #: the paper's strategies (Table 3) by kind: the report compares them with its numbers
 FLAT_STRATEGIES = tuple(s for s in PAPER_STRATEGIES if s.flat)
 LAYER_STRATEGIES = tuple(s for s in PAPER_STRATEGIES if not s.flat)
 STRATEGIES = PAPER_STRATEGIES
+#: the validation row of the classical cascade (experiments.paper_validate.CLASSICAL)
+CLASSICAL = "classical"
+
+
+def extra_strategies(run) -> tuple[Strategy, ...]:
+    """The run's strategies the paper has no numbers for (hybrid HRL), in table order."""
+    return tuple(Strategy(s) for s in STRATEGIES_ALL if s in run.settings.strategies and s not in PAPER_STRATEGIES)
 
 
 def paper_results() -> dict:
@@ -127,23 +135,23 @@ def table7(run, paper) -> tuple[list[str], list[list]]:
     header = ["strategy", "layer", "runs", "ours_score_mean", "ours_score_std", "ours_samples_mean",
               "ours_samples_std", "paper_score", "paper_score_std", "paper_samples", "paper_samples_std"]
     rows = []
-    for s in LAYER_STRATEGIES:
-        p = paper["table7"][Strategy(s).paper_key]
+    for s in LAYER_STRATEGIES + extra_strategies(run):
+        p = paper["table7"].get(Strategy(s).paper_key, {}) if Strategy(s) in PAPER_STRATEGIES else {}
         tot, tot_std = 0.0, 0.0
         have = True
         for layer in reversed(LAYERS):
             st = layer_stats(run, s, layer)
-            pl = p[layer_key(layer)]
+            pl = p.get(layer_key(layer), {})
             if st is None:
                 have = False
             else:
                 tot += st["samples"]
                 tot_std += st["samples_std"]  # the paper's total std is the sum of the layer stds
             rows.append([strategy_label(s), layer_label(layer), st["n"] if st else 0, st and st["score"],
-                         st and st["score_std"], st and st["samples"], st and st["samples_std"], pl["score"],
-                         pl["score_std"], pl["samples"], pl["samples_std"]])
+                         st and st["score_std"], st and st["samples"], st and st["samples_std"], pl.get("score"),
+                         pl.get("score_std"), pl.get("samples"), pl.get("samples_std")])
         rows.append([strategy_label(s), "total", "", None, None, tot if have else None, tot_std if have else None,
-                     None, None, p["total_samples"], p["total_samples_std"]])
+                     None, None, p.get("total_samples"), p.get("total_samples_std")])
     return header, rows
 
 
@@ -162,6 +170,10 @@ def table8(run, paper) -> tuple[list[str], list[list]]:
         if c is not None:
             rows.append([label, "ours", plant] + [c["scores"].get(str(i)) for i in range(1, 7)] + [c["mean"]])
         rows.append([label, "paper", "Stevens&Lewis linear"] + list(paper["table8"][Strategy(s).paper_key]))
+    for label in [strategy_label(s) for s in extra_strategies(run)] + [CLASSICAL]:
+        c = scores.get(label)
+        if c is not None:
+            rows.append([label, "ours", plant] + [c["scores"].get(str(i)) for i in range(1, 7)] + [c["mean"]])
     return header, rows
 
 
@@ -175,7 +187,7 @@ def table9(run, paper) -> tuple[list[str], list[list], str]:
     plant = run.plant if run.plant in run.validation else next(iter(run.validation), run.plant)
     scores = validation_scores(run, plant)
     ours = {}
-    for s in STRATEGIES:
+    for s in STRATEGIES + extra_strategies(run):
         c = scores.get(strategy_label(s))
         if Strategy(s).flat:
             st = run.best(s, "flat")
@@ -196,6 +208,13 @@ def table9(run, paper) -> tuple[list[str], list[list], str]:
             rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e)])
         p = paper["table9"][Strategy(s).paper_key]
         rows.append([strategy_label(s), "paper", float(p["samples"]), p["error"], p["efficiency"]])
+    for s in extra_strategies(run):
+        if s in ours:
+            n, e = ours[s]
+            rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e)])
+    c = scores.get(CLASSICAL)
+    if c is not None:  # designed, not trained: no samples, no sample efficiency
+        rows.append([CLASSICAL, "ours", 0, c["mean"], None])
     return header, rows, base_note
 
 
@@ -255,7 +274,7 @@ def write_report(run) -> Path:
     write_csv(d / "stages.csv", stage_header, stage_rows)
     plants = list(run.validation)
     vrows = []
-    labels = [strategy_label(s) for s in run.controllers()]
+    labels = [strategy_label(s) for s in run.controllers()] + [CLASSICAL]
     for label in labels:
         for t in sorted({int(k) for p in plants for k in validation_scores(run, p).get(label, {}).get("scores", {})}):
             vrows.append([label, t] + [validation_scores(run, p).get(label, {}).get("scores", {}).get(str(t))
@@ -284,6 +303,7 @@ def write_report(run) -> Path:
            "", f"## Table 9: samples, tracking error, sample efficiency (baseline: {base_note})", "",
            _md_table(h9, r9),
            "", "## Validation scores by plant (same controllers)", "", _md_table(["strategy", "test"] + plants, vrows),
+           "", "## The classical cascade and hybrid HRL", ""] + classical_section(run, plants) + [
            "", "## Wall time and samples/s per stage", "", _md_table(
                ["stage", "samples", "steps", "wall_time_s", "M samples/s", "M steps/s", "best_score", "converged"],
                [[s.name, s.samples, s.steps, s.wall_time_s, s.samples_per_s / 1e6,
@@ -307,6 +327,20 @@ def write_report(run) -> Path:
     path = d / "report.md"
     write_text_atomic(path, "\n".join(md) + "\n")
     return path
+
+
+def classical_section(run, plants: list[str]) -> list[str]:
+    """What a flight-control engineer's cascade (f16rl.classical, designed on the linear model,
+    trained on nothing) scores beside the learned controllers, on every validation plant."""
+    rows = []
+    for s in [s for s in run.controllers() if not Strategy(s).flat] + [CLASSICAL]:
+        label = CLASSICAL if s == CLASSICAL else strategy_label(s)
+        samples = 0 if s == CLASSICAL else hier_samples(run, s)
+        rows.append([label, samples] + [validation_scores(run, p).get(label, {}).get("mean") for p in plants])
+    return ["The classical cascade (`f16rl design`, docs/classical.md) was designed on the linear model alone, "
+            "not on these tasks; hybrid HRL (thesis section 5.4) adds each layer's classical loop to the layer's "
+            "actions and learns when to hand over to it.", "",
+            _md_table(["strategy", "samples"] + plants, rows)]
 
 
 def _targets(run, paper, r8, r9) -> list[str]:
@@ -339,7 +373,7 @@ def _figures(run) -> list[str]:
     d = run.run_dir
     names = []
     for layer, fig in (("q_delta_e", 15), ("gamma_q", 16), ("h_gamma", 17)):
-        by = {s: run.runs(s, layer) for s in LAYER_STRATEGIES}
+        by = {s: run.runs(s, layer) for s in LAYER_STRATEGIES + extra_strategies(run)}
         if any(by.values()):
             n = f"fig{fig}_curves_{layer}.png"
             figures.plot_layer_curves(by, d / n, f"Fig. {fig}: {layer_label(layer)} learning curves")

@@ -128,9 +128,12 @@ def _layer_axes(name: str) -> tuple[str, str, str, str]:
     return lay.observed, lay.observed_unit, lay.command_name, lay.commanded_unit
 
 
-def plot_internals(result: TaskResult, path: str | Path, title: str = "") -> Path:
+def plot_internals(result: TaskResult, path: str | Path, title: str = "",
+                   classical_actions: Sequence[int] = ()) -> Path:
     """Fig. 19-22: per layer reference & response, error & discrete value, action; last
-    row elevator command/response, thrust, velocity (all relative to trim)."""
+    row elevator command/response, thrust, velocity (all relative to trim).
+    ``classical_actions`` (hybrid HRL, per layer top first, -1: none): the steps in which a
+    layer handed control to its classical loop are shaded grey, as the thesis's Fig. 5.8."""
     plt = pyplot()
     f = result.flight
     t = f.t_s
@@ -150,6 +153,13 @@ def plot_internals(result: TaskResult, path: str | Path, title: str = "") -> Pat
         tw.set_ylabel("discrete state", color="tab:orange")
         a2.step(t, f.action_value[:, i], where="post", lw=1.0)
         a2.set_ylabel(f"{act} [{act_unit}]")
+        if i < len(classical_actions) and classical_actions[i] >= 0:
+            on = f.action_index[:, i] == classical_actions[i]
+            for ax in (a0, a1, a2):
+                ax.fill_between(t, 0, 1, where=on, step="post", color="0.8", alpha=0.6, lw=0,
+                                transform=ax.get_xaxis_transform(), label="classical loop" if ax is a2 else None)
+            if on.any():
+                a2.legend(fontsize=7)
         a0.set_title(name if i else f"{name}  (score {result.score:.1f})", fontsize=9)
     b0, b1, b2 = axes[n_layers]
     b0.plot(t, f.u[:, states.DELTA_E_CMD], "k--", lw=1.0, label="delta_e_cmd")

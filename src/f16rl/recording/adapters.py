@@ -94,6 +94,29 @@ def termination_name(code: int) -> str:
     return _TERMINATION_NAMES[code] if 0 <= code < len(_TERMINATION_NAMES) else f"CODE_{code}"
 
 
+def classical_extra(loops, layer_actions) -> dict:
+    """The context entry (``extra["classical"]``) a flight with classical loops needs to be
+    replayed (recording.replay.CascadeCommands): the law's parameters of ``loops`` per level
+    (lowest first: attributes kp, ki, kd, damping, limit, i_limit, dt_s) and, per context layer
+    (top first), the action index that selects its loop (-1: none)."""
+    return {"kp": [float(v) for v in loops.kp], "ki": [float(v) for v in loops.ki],
+            "kd": [float(v) for v in loops.kd], "damping": [int(v) for v in loops.damping],
+            "limit": [float(v) for v in loops.limit], "i_limit": [float(v) for v in loops.i_limit],
+            "dt_s": float(loops.dt_s), "actions": [int(a) for a in layer_actions]}
+
+
+def _problem_loops(problem):
+    """The classical loops of a hybrid problem, in classical_extra's attribute form."""
+    from types import SimpleNamespace
+
+    from f16rl.learning import kernels as K
+
+    par = problem.classical.par
+    return SimpleNamespace(kp=par[:, K.CL_KP], ki=par[:, K.CL_KI], kd=par[:, K.CL_KD],
+                           damping=par[:, K.CL_DAMPING].astype(np.int64), limit=par[:, K.CL_LIMIT],
+                           i_limit=par[:, K.CL_I_LIMIT], dt_s=float(par[0, K.CL_DT]))
+
+
 def kernel_context(problem, model, action_counts: dict[int, int], trim_digest: str = "") -> ReplayContext:
     """The replay context of a :class:`f16rl.learning.problem.Problem` (layers top first).
 
@@ -109,13 +132,17 @@ def kernel_context(problem, model, action_counts: dict[int, int], trim_digest: s
         values = tuple(tuple(problem.act_vals) if lv == problem.kind
                        else tuple(problem.levels.values[lv, : action_counts[lv]])
                        for lv in levels)
+    extra = (("linear_model", linear_model_extra(model)), ("task", problem.task), ("strategy", str(problem.strategy)),
+             ("options", bool(problem.options)),
+             ("rng", "episode k: SeedSequence(seed, spawn_key=(0, k)), k = info.extra.stage_episode"))
+    if problem.hybrid:
+        levels = range(problem.kind, -1, -1)
+        extra += (("classical", classical_extra(_problem_loops(problem),
+                                                [int(problem.classical.action[lv]) for lv in levels])),)
     return ReplayContext(
         plant="linear", layers=layers, tracked=tracked, action_values=values, trim_digest=trim_digest,
         velocity_hold=True, velocity_hold_gain=float(problem.plant.par[K.PP_VH_GAIN]), stepper="kernel-linear",
-        plant_options=(("input_delay_steps", 0),), phi=problem.plant.phi, gam=problem.plant.gam,
-        extra=(("linear_model", linear_model_extra(model)), ("task", problem.task), ("strategy", str(problem.strategy)),
-               ("options", bool(problem.options)),
-               ("rng", "episode k: SeedSequence(seed, spawn_key=(0, k)), k = info.extra.stage_episode")),
+        plant_options=(("input_delay_steps", 0),), phi=problem.plant.phi, gam=problem.plant.gam, extra=extra,
     )
 
 
@@ -338,8 +365,8 @@ class TrainingLog:
     def record_evaluations(self, policy: np.ndarray, attachment: str) -> dict[str, int]:
         """The four evaluation signals flown by ``policy`` with the kernel, logged with series."""
         from f16rl.learning import signals
-        from f16rl.learning.kernels import replay_linear
         from f16rl.learning.learner import KernelEvaluator
+        from f16rl.recording.replay import CascadeCommands, classical_of, kernel_states
 
         p = self.problem
         flights = KernelEvaluator(p)
@@ -347,12 +374,16 @@ class TrainingLog:
         out_eps = {}
         ctx = self.context
         de_vals = np.asarray(ctx.action_values[-1])
+        classical = classical_of(ctx)
+        phi, gam = np.asarray(ctx.phi).reshape(9, 9), np.asarray(ctx.gam).reshape(9, 2)
         for sig, ref in signals.evaluation_set(p.ref_domain, p.timescale_s).items():
             acts = np.zeros((p.n_levels, ref.size - 1), dtype=np.uint8)
             steps, term, err_sum = flights.fly(policy, ref, acts)
             acts = np.ascontiguousarray(acts[::-1, :steps])
-            xs, us = replay_linear(np.asarray(ctx.phi).reshape(9, 9), np.asarray(ctx.gam).reshape(9, 2),
-                                   ctx.velocity_hold_gain, True, np.zeros(9), de_vals[acts[-1]])
+            # the states again from the actions, as a replay will (hybrid: through the loops' law)
+            de_cmd = (CascadeCommands(ctx, acts, ref, classical) if classical is not None
+                      else de_vals[acts[-1]])
+            xs, us = kernel_states(phi, gam, ctx, np.zeros(9), de_cmd)
             r = ref[: steps + 1]
             # the kernel's error sum leaves out the step that crossed a limit
             ret = -float(err_sum) if term == 0 else episode_return(rewards(ctx, r, xs))
@@ -360,24 +391,29 @@ class TrainingLog:
                 kind="evaluation", stage=self.stage, strategy=strategy_label(self.strategy),
                 layer=self.task, plant=self.plant, seed=self.seed, samples=0, length=int(steps), return_=ret,
                 termination=termination_name(int(term)), extra={"signal": sig, "policy": attachment})
+            used = de_cmd.values_used if classical is not None else None
             out_eps[sig] = self.rec.episode(info, ReplayRecord(ctx, np.zeros(9), acts, reference=r),
-                                            build_series(ctx, xs, us, r, acts))
+                                            build_series(ctx, xs, us, r, acts, layer_values=used))
         return out_eps
 
 
 def record_flight(recorder: Recorder, flight, *, stage: str, strategy: str, layer: str, seed: int,
                   action_values, tracked, kind: str = "validation", plant_options: dict | None = None,
                   trim_digest: str = "", score: float | None = None, extra: dict | None = None,
-                  model=None) -> int:
-    """Log a :class:`f16rl.tasks.controller.Flight` (stepper "plant": replay re-drives make_plant)."""
+                  model=None, classical: dict | None = None) -> int:
+    """Log a :class:`f16rl.tasks.controller.Flight` (stepper "plant": replay re-drives make_plant).
+    ``classical``: the controller's classical loops (:func:`classical_extra`), when it has any."""
+    ctx_extra = (("linear_model", linear_model_extra(model)),) if model is not None else ()
+    if classical is not None:
+        ctx_extra += (("classical", classical),)
     ctx = ReplayContext(plant=flight.plant_name, layers=tuple(flight.layer_names), tracked=tuple(tracked),
                         action_values=tuple(tuple(v) for v in action_values), trim_digest=trim_digest,
-                        plant_options=tuple((plant_options or {}).items()), return_rule="none",
-                        extra=(("linear_model", linear_model_extra(model)),) if model is not None else ())
+                        plant_options=tuple((plant_options or {}).items()), return_rule="none", extra=ctx_extra)
     n = flight.n_steps
     acts = np.ascontiguousarray(flight.action_index.T.astype(np.uint8))
     xs = np.vstack([flight.x[:1], flight.x_next]) if n else np.zeros((1, 9))
-    series = build_series(ctx, xs, flight.u, flight.reference, acts)
+    series = build_series(ctx, xs, flight.u, flight.reference, acts,
+                          layer_values=flight.action_value.T if classical is not None else None)
     info = EpisodeInfo(kind=kind, stage=stage, strategy=strategy, layer=layer, plant=flight.plant_name, seed=seed,
                        samples=0, length=n, return_=float("nan") if score is None else float(score),
                        termination=flight.termination.name, extra=dict(extra or {}))

@@ -37,6 +37,7 @@ from f16rl.model import states
 
 #: the learning core's level numbering: level l observes LEVEL_IN[l], commands LEVEL_OUT[l]
 LEVEL_IN = tuple(lay.observed for lay in LEVELS)
+LEVEL_IN_INDEX = tuple(lay.observed_index for lay in LEVELS)
 LEVEL_OUT = tuple(lay.commanded for lay in LEVELS)
 
 
@@ -46,6 +47,19 @@ def _cascade():
     from f16rl.learning.plain_loop import _cascade as cascade
 
     return cascade
+
+
+def _level_loops(ctx, levels: list[int]):
+    """A hybrid episode's classical loops (recording.replay.ClassicalSpec) with the action that
+    selects each level's loop by level, as the learning core's cascade reads them; None: plain."""
+    from f16rl.recording.replay import classical_of
+
+    cl = classical_of(ctx)
+    if cl is not None:
+        cl.action = [-1, -1, -1]
+        for i, lv in enumerate(levels):
+            cl.action[lv] = cl.layer_actions[i]
+    return cl
 
 
 def frozen_name(stage: str) -> str:
@@ -93,6 +107,7 @@ def check_training_layers(log, ep, xs: np.ndarray, checks: dict, mismatches: lis
         return
     arrays, source = found
     extra = dict(ctx.extra)
+    cl = _level_loops(ctx, levels)
     options = bool(extra.get("options", any(k.endswith("/bound") for k in arrays)))
     top = levels[0]
     edges, pol, bound, tmax, vals = [[]] * 3, [[]] * 3, [-1.0] * 3, [0] * 3, [[]] * 3
@@ -109,19 +124,30 @@ def check_training_layers(log, ep, xs: np.ndarray, checks: dict, mismatches: lis
         if options:
             bound[lv] = float(arrays[f"{layer}/bound"]) if f"{layer}/bound" in arrays else -1.0
             tmax[lv] = int(arrays[f"{layer}/max_steps"]) if f"{layer}/max_steps" in arrays else 0
-        if len(pol[lv]) != len(edges[lv]) + 1 or (pol[lv] and not 0 <= min(pol[lv]) <= max(pol[lv]) < len(vals[lv])):
+        n_act = len(vals[lv]) + (1 if cl is not None else 0)  # hybrid: + the layer's classical loop
+        if len(pol[lv]) != len(edges[lv]) + 1 or (pol[lv] and not 0 <= min(pol[lv]) <= max(pol[lv]) < n_act):
             raise LogError(f"attachment {source!r}: the {layer} policy does not fit its bins and actions")
     acts = ep.replay.actions
     n = acts.shape[1]
-    if acts.size and int(acts[0].max()) >= len(vals[top]):
+    if acts.size and int(acts[0].max()) >= len(vals[top]) + (1 if cl is not None else 0):
         raise LogError(f"episode {info.get('episode')}: action index out of its table (corrupt log?)")
     x = xs.tolist()
     cascade = _cascade()
     hold = [[0, 0, 0, 0] for _ in range(3)]
     got = [[0] * n for _ in range(3)]
     top_vals, top_acts = vals[top], acts[0].tolist()
-    for t in range(n):
-        cascade(top_vals[top_acts[t]], top - 1, x[t], edges, vals, pol, bound, tmax, hold, options, got, t)
+    if cl is None:
+        for t in range(n):
+            cascade(top_vals[top_acts[t]], top - 1, x[t], edges, vals, pol, bound, tmax, hold, options, got, t)
+    else:  # hybrid: the learning layer's and the frozen layers' classical loops, integrators running
+        from f16rl.learning.plain_loop import classical_command
+
+        integ, ref = [0.0, 0.0, 0.0], np.asarray(ep.replay.reference, dtype=np.float64).tolist()
+        observed, c_top = LEVEL_IN_INDEX[top], cl.action[top]
+        for t in range(n):
+            u = classical_command(top, ref[t] - x[t][observed], x[t], integ, cl)
+            cmd = u if top_acts[t] == c_top else top_vals[top_acts[t]]
+            cascade(cmd, top - 1, x[t], edges, vals, pol, bound, tmax, hold, options, got, t, cl, integ)
     ok = True
     for i in range(1, len(layers)):
         lv = levels[i]
@@ -138,10 +164,12 @@ def check_training_layers(log, ep, xs: np.ndarray, checks: dict, mismatches: lis
             break
     checks["layers"] = ok
     if options:
-        _check_top_options(arrays, source, ep, x, levels[0], checks, mismatches, notes)
+        _check_top_options(arrays, source, ep, x, levels[0], checks, mismatches, notes,
+                           cl.action[levels[0]] if cl is not None else -1)
 
 
-def _check_top_options(arrays, source, ep, x, top, checks, mismatches, notes) -> None:
+def _check_top_options(arrays, source, ep, x, top, checks, mismatches, notes,
+                       classical_action: int = -1) -> None:
     """The learning layer's options: an action change only where the option ended."""
     ctx, info = ep.context, ep.info
     layer = ctx.layers[0]
@@ -172,8 +200,9 @@ def _check_top_options(arrays, source, ep, x, top, checks, mismatches, notes) ->
         steps = t + 1
         k += 1
         s2 = bisect_right(edges, r[steps] - x[steps][i_in])
+        # a classical loop held as an option has no beta_B (hybrid HRL+options)
         ended = (steps == n or s2 != s0 or (max_steps > 0 and k >= max_steps)
-                 or abs(x[steps][i_out] - values[a]) <= bound)
+                 or (a != classical_action and abs(x[steps][i_out] - values[a]) <= bound))
         if ended:
             options_taken += 1
             s0, k = s2, 0

@@ -75,9 +75,70 @@ def _dynamics(ctx: ReplayContext, d: dict | None = None):
         raise LogError(f"logged dynamics {d or dict(ctx.dynamics)} are not f16rl Dynamics: {exc}") from None
 
 
+class ClassicalSpec:
+    """The classical loops a hybrid-HRL or classical flight logged in its context
+    (``extra["classical"]``: per level, lowest first, the law's parameters; per context layer,
+    top first, the action index that selects the loop, -1: none), as
+    :func:`f16rl.learning.plain_loop.classical_command` reads them."""
+
+    def __init__(self, d: dict) -> None:
+        try:
+            self.kp, self.ki, self.kd = ([float(v) for v in d[k]] for k in ("kp", "ki", "kd"))
+            self.damping = [int(v) for v in d["damping"]]
+            self.limit, self.i_limit = [float(v) for v in d["limit"]], [float(v) for v in d["i_limit"]]
+            self.dt_s = float(d["dt_s"])
+            self.layer_actions = [int(v) for v in d["actions"]]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise LogError(f"the context's classical loops are unreadable ({exc}); corrupt log?") from None
+
+
+def classical_of(ctx: ReplayContext) -> ClassicalSpec | None:
+    d = dict(ctx.extra).get("classical")
+    return None if d is None else ClassicalSpec(d)
+
+
+class CascadeCommands:
+    """The elevator command of step k of a flight whose layers may hand control to their
+    classical loops: each layer's logged action is its table value, or, where it is the
+    layer's loop, the loop's law on the replayed state; every loop's integrator runs at every
+    step, as in the kernels and the controllers. Called in step order with the state x_k."""
+
+    def __init__(self, ctx: ReplayContext, actions: np.ndarray, reference: np.ndarray, cl: ClassicalSpec) -> None:
+        from f16rl.hierarchy import layer
+
+        if reference is None or len(reference) < actions.shape[1]:
+            raise LogError("a hybrid or classical flight needs its logged reference to be replayed")
+        self.cl = cl
+        self.levels = [layer(name).level for name in ctx.layers]
+        self.observed = [states.STATE_NAMES.index(v) for v in ctx.tracked]
+        self.values = [list(map(float, v)) for v in ctx.action_values]
+        self.actions = actions.tolist()
+        self.reference = np.asarray(reference, dtype=np.float64).tolist()
+        self.integ = [0.0, 0.0, 0.0]
+        #: (n_layers, n) the command each layer handed down, filled as the steps are taken
+        self.values_used = np.full(actions.shape, np.nan)
+        for i, vals in enumerate(self.values):
+            top = len(vals) if cl.layer_actions[i] >= 0 else len(vals) - 1
+            if actions.size and int(actions[i].max(initial=0)) > top:
+                raise LogError("action index out of its table (corrupt log?)")
+
+    def __call__(self, k: int, x) -> float:
+        from f16rl.learning.plain_loop import classical_command
+
+        cmd = self.reference[k]
+        for i, lv in enumerate(self.levels):
+            e = cmd - float(x[self.observed[i]])
+            u = classical_command(lv, e, x, self.integ, self.cl)
+            a = self.actions[i][k]
+            cmd = u if a == self.cl.layer_actions[i] else self.values[i][a]
+            self.values_used[i, k] = cmd
+        return cmd
+
+
 def _step_plant(plant, ctx: ReplayContext, x0_logged, de_cmd, changes, result_notes, thrust_cmd=None):
+    """``de_cmd``: the elevator command per step, or a CascadeCommands (n = its steps)."""
     x = plant.reset(_dynamics(ctx))
-    n = de_cmd.shape[0]
+    n = len(de_cmd.actions[0]) if isinstance(de_cmd, CascadeCommands) else de_cmd.shape[0]
     xs = np.empty((n + 1, states.N_STATES))
     us = np.empty((n, states.N_INPUTS))
     xs[0] = x
@@ -91,7 +152,7 @@ def _step_plant(plant, ctx: ReplayContext, x0_logged, de_cmd, changes, result_no
         thrust = -ctx.velocity_hold_gain * float(x[states.V]) if ctx.velocity_hold else 0.0
         if thrust_cmd is not None:  # open loop (f16rl compare): the logged command itself
             thrust = float(thrust_cmd[k]) + thrust if ctx.velocity_hold else float(thrust_cmd[k])
-        u = np.array([thrust, de_cmd[k]])
+        u = np.array([thrust, de_cmd(k, x) if isinstance(de_cmd, CascadeCommands) else de_cmd[k]])
         us[k] = u
         x = plant.step(u)
         xs[k + 1] = x
@@ -102,9 +163,26 @@ def _step_plant(plant, ctx: ReplayContext, x0_logged, de_cmd, changes, result_no
     return xs, us, plant.termination.name
 
 
-def _step_kernel(plant, ctx: ReplayContext, x0, de_cmd, mismatches):
+def kernel_states(phi, gam, ctx: ReplayContext, x0, de_cmd) -> tuple[np.ndarray, np.ndarray]:
+    """States x_0..x_n and inputs of the kernels' linear plant (their own plant_step) for
+    elevator commands ``de_cmd`` (an array, or a CascadeCommands stepped with the states)."""
     from f16rl.learning.kernels import replay_linear
 
+    if not isinstance(de_cmd, CascadeCommands):
+        return replay_linear(phi, gam, ctx.velocity_hold_gain, ctx.velocity_hold, x0, de_cmd)
+    n = len(de_cmd.actions[0])
+    xs = np.empty((n + 1, states.N_STATES))
+    us = np.empty((n, states.N_INPUTS))
+    xs[0] = x0
+    one = np.empty(1)
+    for k in range(n):
+        one[0] = de_cmd(k, xs[k])
+        x2, u = replay_linear(phi, gam, ctx.velocity_hold_gain, ctx.velocity_hold, xs[k], one)
+        xs[k + 1], us[k] = x2[1], u[0]
+    return xs, us
+
+
+def _step_kernel(plant, ctx: ReplayContext, x0, de_cmd, mismatches):
     phi = np.asarray(ctx.phi).reshape(9, 9)
     gam = np.asarray(ctx.gam).reshape(9, 2)
     model = getattr(plant, "model", None)
@@ -114,7 +192,7 @@ def _step_kernel(plant, ctx: ReplayContext, x0, de_cmd, mismatches):
         p, g = model.rk4(ctx.dt_s)
         if not (np.array_equal(p, phi) and np.array_equal(g, gam)):
             mismatches.append("the rebuilt plant's RK4 matrices differ from the logged ones (other trim or dynamics)")
-    xs, us = replay_linear(phi, gam, ctx.velocity_hold_gain, ctx.velocity_hold, x0, de_cmd)
+    xs, us = kernel_states(phi, gam, ctx, x0, de_cmd)
     term = "NONE"
     try:
         from f16rl.plants.linear import termination_of
@@ -144,10 +222,17 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
         plant = factory(ctx)
     except PlantError as exc:
         raise LogError(f"cannot rebuild plant {ctx.plant!r} for episode {n}: {exc}") from None
-    bottom = np.asarray(ctx.action_values[-1])
-    if rep.actions.size and int(rep.actions.max(initial=0)) >= bottom.size:
-        raise LogError(f"episode {n}: action index out of its table (corrupt log?)")
-    de_cmd = bottom[rep.actions[-1]].astype(np.float64)
+    classical = classical_of(ctx)
+    if classical is not None:  # hybrid HRL or the classical cascade: commands from the loops' law
+        try:
+            de_cmd = CascadeCommands(ctx, rep.actions, rep.reference, classical)
+        except LogError as exc:
+            raise LogError(f"episode {n}: {exc}") from None
+    else:
+        bottom = np.asarray(ctx.action_values[-1])
+        if rep.actions.size and int(rep.actions.max(initial=0)) >= bottom.size:
+            raise LogError(f"episode {n}: action index out of its table (corrupt log?)")
+        de_cmd = bottom[rep.actions[-1]].astype(np.float64)
     mismatches: list[str] = []
     changes = rep.extra.get("dynamics_changes", [])
     thrust_cmd = thrust_cmd_of(rep.extra, rep.actions.shape[1])
@@ -179,7 +264,8 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
         from f16rl.recording.layers import check_training_layers
 
         check_training_layers(log, ep, xs, checks, mismatches, notes)
-    series = build_series(ctx, xs, us, rep.reference, rep.actions, thrust_cmd)
+    series = build_series(ctx, xs, us, rep.reference, rep.actions, thrust_cmd,
+                          de_cmd.values_used if isinstance(de_cmd, CascadeCommands) else None)
     ret = None
     if ctx.return_rule != "none" and rep.reference is not None:
         ret = episode_return(series["reward"])

@@ -24,13 +24,16 @@ def layer_columns(layer: str) -> tuple[str, str, str]:
     return f"{f}_ref", f"{f}_err", f"{f}_action"
 
 
-def layer_references(ctx: ReplayContext, reference: np.ndarray | None, actions: np.ndarray) -> np.ndarray:
-    """(n_layers, n) reference of each layer: the top's from the log, the others from the layer above."""
+def layer_references(ctx: ReplayContext, reference: np.ndarray | None, actions: np.ndarray,
+                     layer_values: np.ndarray | None = None) -> np.ndarray:
+    """(n_layers, n) reference of each layer: the top's from the log, the others from the layer
+    above (its action's table value, or its command in ``layer_values`` when given)."""
     n = actions.shape[1]
     refs = np.empty((len(ctx.layers), n))
     refs[0] = reference[:n] if reference is not None else np.nan
     for i in range(1, len(ctx.layers)):
-        refs[i] = np.asarray(ctx.action_values[i - 1])[actions[i - 1]]
+        refs[i] = layer_values[i - 1, :n] if layer_values is not None else \
+            np.asarray(ctx.action_values[i - 1])[actions[i - 1]]
     return refs
 
 
@@ -50,19 +53,23 @@ def episode_return(r: np.ndarray) -> float:
 
 
 def build_series(ctx: ReplayContext, x: np.ndarray, u: np.ndarray, reference: np.ndarray | None,
-                 actions: np.ndarray, thrust_cmd: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Columns of the episode's series; ``x`` holds x_0..x_n (n+1 rows), ``u`` (n, 2)."""
+                 actions: np.ndarray, thrust_cmd: np.ndarray | None = None,
+                 layer_values: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Columns of the episode's series; ``x`` holds x_0..x_n (n+1 rows), ``u`` (n, 2).
+    ``layer_values`` (n_layers, n): the command each layer handed down, where they are not
+    table values (a layer's classical loop, hybrid HRL)."""
     n = actions.shape[1]
     cols: dict[str, np.ndarray] = {"t": np.arange(n) * ctx.dt_s}
     for j, name in enumerate(states.STATE_NAMES):
         cols[name] = x[:n, j]
-    refs = layer_references(ctx, reference, actions)
+    refs = layer_references(ctx, reference, actions, layer_values)
     for i, layer in enumerate(ctx.layers):
         c_ref, c_err, c_act = layer_columns(layer)
         tracked = states.STATE_NAMES.index(ctx.tracked[i])
         cols[c_ref] = refs[i]
         cols[c_err] = refs[i] - x[:n, tracked]
-        cols[c_act] = np.asarray(ctx.action_values[i])[actions[i]]
+        cols[c_act] = layer_values[i, :n] if layer_values is not None else \
+            np.asarray(ctx.action_values[i])[actions[i]]
     cols["option"] = actions[0].astype(np.float64)
     cols["reward"] = rewards(ctx, reference, x)
     if thrust_cmd is not None:
