@@ -1,4 +1,5 @@
-"""Gymnasium environments of the paper's tasks: the three HRL layers and the flat task.
+"""Gymnasium environments of the paper's tasks: the three HRL layers and the flat task,
+each with discrete spaces (the tabular agents') and as a continuous ``Box`` variant for deep RL.
 
 One env step is one 100 Hz plant step with velocity hold on. The reference is the
 learning engineer's training signal (:mod:`f16rl.learning.signals`: random amplitudes in
@@ -8,13 +9,32 @@ every reset. Episodes end with ``terminated`` when the aircraft leaves its envel
 (20 / 40 / 60 s). The step semantics are those of the compiled training kernels: the
 action is applied, the plant steps, and observation and reward come from the state
 after the step against the next reference sample.
+
+The Box variants (:class:`LayerBoxEnv`, :class:`FlatAltitudeBoxEnv`) share everything with
+their discrete twins but the spaces: same plant, reference, reward, termination, ``info``
+and seeding (the same seed draws the same reference in both). Their action is the command
+in its physical unit and range (clipped into it); their observation is float32 and scaled,
+see their docstrings. ``render_mode="rgb_array"`` (every env) draws the episode so far:
+reference and tracked state above, the commands below (matplotlib, no screen needed).
+
+Pickling: an env on the JSBSim plant pickles the plant's recipe (trim condition, dynamics,
+limits) and rebuilds the FDM on unpickling. JSBSim's mid-episode state cannot be carried
+over, so an unpickled JSBSim env must be ``reset()`` before it steps
+(:class:`gymnasium.error.ResetNeeded` otherwise); after the same ``reset(seed=...)`` it flies
+bit for bit as the original. Envs on the linear plant pickle whole, mid-episode included.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import struct
+import sys
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from f16rl.errors import ConfigError
 from f16rl.learning import signals
@@ -26,20 +46,79 @@ from f16rl.tasks.layers import elevator_sign, hierarchy
 
 #: reward for a non-finite error (the kernels' value): finite, and worse than any flight
 NON_FINITE_REWARD = -1e300
+#: the Box observations are clipped to +/- this many scale units (float32, finite bounds)
+OBSERVATION_BOUND = 10.0
+#: rendered frame: 512 x 384 pixels (both multiples of 16, as video encoders like)
+FRAME_SIZE_PX = (512, 384)
+
+_FRAME_DPI = 80
+_PER_DT = 1.0 / states.DT_S
+_empty = np.empty
+_float32 = np.float32
+_isfinite = math.isfinite
+_pack4 = struct.Struct("4f").pack_into
+_pack6 = struct.Struct("6f").pack_into
 
 
-def _plant(plant: str | Plant, trim, plant_kwargs: dict | None) -> Plant:
+@dataclasses.dataclass(frozen=True)
+class JSBSimPlantRecipe:
+    """What a JSBSim plant is built from, so an env can be pickled and the FDM rebuilt."""
+
+    cls: type
+    condition: object  # f16rl.aircraft.trim.TrimCondition
+    dynamics: object  # f16rl.plants.base.Dynamics
+    limits: object  # f16rl.plants.base.Limits
+
+    @classmethod
+    def of(cls, plant) -> "JSBSimPlantRecipe | None":
+        """The recipe of ``plant`` if it is a JSBSim plant (which cannot be pickled), else None."""
+        module = sys.modules.get("f16rl.plants.jsbsim")  # loaded if a JSBSim plant exists
+        if module is None or not isinstance(plant, module.JSBSimPlant):
+            return None
+        return cls(type(plant), plant.condition, plant.dynamics, plant.limits)
+
+    def build(self) -> Plant:
+        return self.cls(trim=self.condition, dynamics=self.dynamics, limits=self.limits)
+
+
+class _AwaitingReset:
+    """An unpickled env's rebuilt plant until the env's next reset: stepping raises."""
+
+    __slots__ = ("plant",)
+
+    def __init__(self, plant: Plant) -> None:
+        self.plant = plant
+
+    def __getattr__(self, name):
+        return getattr(self.plant, name)
+
+    def step(self, u):
+        raise ResetNeeded("this env was unpickled with a rebuilt JSBSim plant: call reset() before step()")
+
+
+def _plant(plant, trim, plant_kwargs: dict | None) -> Plant:
     if isinstance(plant, Plant):
         return plant
+    if isinstance(plant, JSBSimPlantRecipe):
+        return plant.build()
     if plant not in ("linear", "jsbsim"):
         raise ConfigError(f"unknown plant {plant!r}; allowed: linear, jsbsim")
     return make_plant(plant, trim=trim, **(plant_kwargs or {}))
 
 
-class _PlantEnv(gym.Env):
-    metadata = {"render_modes": []}
+def _clipped(values) -> list[float]:
+    """The Box observation's slow path: clip to the bounds, NaN (a non-finite state) -> 0."""
+    b = OBSERVATION_BOUND
+    return [0.0 if v != v else (b if v > b else (-b if v < -b else v)) for v in values]
 
-    def _init_common(self, task: str, plant, trim, plant_kwargs, config) -> None:
+
+class _PlantEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / states.DT_S))}
+
+    def _init_common(self, task: str, plant, trim, plant_kwargs, config, render_mode) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"unknown render_mode {render_mode!r}; allowed: None, rgb_array")
+        self.render_mode = render_mode
         self.config: LearningConfig = config or default_config()
         self.task = task
         self.plant = _plant(plant, trim, plant_kwargs)
@@ -50,6 +129,9 @@ class _PlantEnv(gym.Env):
         self._ref = np.zeros(self.episode_steps + 1)
         self._k = 0
         self._x = np.zeros(states.N_STATES)
+        # rendering: (reference, tracked state, command) per step, only with a render mode
+        self._trace: np.ndarray | None = None
+        self._figure = None
 
     def _new_reference(self, domain: float) -> None:
         amps = signals.training_amplitudes(self.np_random, domain, self.episode_steps, self._hold)
@@ -59,20 +141,110 @@ class _PlantEnv(gym.Env):
         # beyond the episode (an unwrapped env stepped past its time limit) the last value holds
         return float(self._ref[min(k, self._ref.size - 1)])
 
+    def _reset_plant(self) -> None:
+        if type(self.plant) is _AwaitingReset:
+            self.plant = self.plant.plant
+        self._x = self.plant.reset()
+        self._k = 0
+        if self.render_mode is not None:
+            self._trace = np.full((self.episode_steps + 1, 3), np.nan)
+            self._record(self._reference(0), np.nan)
+
     def _step_plant(self, de_cmd: float) -> Termination:
         u = np.array([velocity_hold_thrust_lbf(self._x), de_cmd])
         self._x = self.plant.step(u)
         self._k += 1
         return self.plant.termination
 
+    # --- rendering -------------------------------------------------------------------------
+    #: (tracked state label, command label), set by the subclasses
+    _plot_labels: tuple[str, str] = ("state", "command")
+    #: state index of the tracked variable
+    _plot_index: int = states.Q
+
+    def _record(self, ref: float, command: float) -> None:
+        # row k: reference sample k, state x_k, the command that led to x_k (drawn steps-pre)
+        k = self._k
+        trace = self._trace
+        if k < trace.shape[0]:
+            row = trace[k]
+            row[0] = ref
+            row[1] = self._x[self._plot_index]
+            row[2] = command
+
+    def render(self):
+        """An RGB frame (H x W x 3 uint8) of the episode so far, for ``render_mode="rgb_array"``."""
+        if self.render_mode is None:
+            return None
+        if self._figure is None:
+            self._figure = self._new_figure()
+        fig, canvas, ax_state, ax_cmd, (l_ref, l_state, l_cmd), title = self._figure
+        trace = self._trace
+        n = 0 if trace is None else min(self._k + 1, trace.shape[0])
+        t = np.arange(n) * states.DT_S
+        if trace is not None:
+            l_ref.set_data(t, trace[:n, 0])
+            l_state.set_data(t, trace[:n, 1])
+            l_cmd.set_data(t, trace[:n, 2])
+        for ax in (ax_state, ax_cmd):
+            ax.relim()
+            ax.autoscale_view(scalex=False)
+        term = self.plant.termination
+        title.set_text(f"{self.task} on {self.plant.name}, t = {self._k * states.DT_S:.2f} s"
+                       + ("" if term == Termination.NONE else f", {Termination(term).name}"))
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
+    def _new_figure(self):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        w, h = FRAME_SIZE_PX
+        fig = Figure(figsize=(w / _FRAME_DPI, h / _FRAME_DPI), dpi=_FRAME_DPI, layout="constrained")
+        canvas = FigureCanvasAgg(fig)
+        ax_state, ax_cmd = fig.subplots(2, 1, sharex=True)
+        (l_ref,) = ax_state.plot([], [], "k--", lw=1.0, label="reference")
+        (l_state,) = ax_state.plot([], [], "C0", lw=1.2, label=self._plot_labels[0].split(" ")[0])
+        (l_cmd,) = ax_cmd.plot([], [], "C1", lw=1.0, drawstyle="steps-pre")
+        ax_state.set_ylabel(self._plot_labels[0])
+        ax_state.legend(loc="upper right", fontsize="small")
+        ax_cmd.set_ylabel(self._plot_labels[1])
+        ax_cmd.set_xlabel("t (s)")
+        ax_cmd.set_xlim(0.0, self.episode_steps * states.DT_S)
+        for ax in (ax_state, ax_cmd):
+            ax.grid(True, lw=0.3)
+        title = fig.suptitle("", fontsize="medium")
+        return fig, canvas, ax_state, ax_cmd, (l_ref, l_state, l_cmd), title
+
+    # --- pickling ----------------------------------------------------------------------------
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_figure"] = None  # rebuilt on the next render
+        plant = state["plant"]
+        if type(plant) is _AwaitingReset:
+            plant = plant.plant
+        recipe = JSBSimPlantRecipe.of(plant)
+        if recipe is not None:
+            state["plant"] = recipe
+            spec = state.get("spec")
+            if spec is not None and spec.kwargs.get("plant") is plant:
+                state["spec"] = dataclasses.replace(spec, kwargs={**spec.kwargs, "plant": recipe})
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        if isinstance(state["plant"], JSBSimPlantRecipe):
+            state["plant"] = _AwaitingReset(state["plant"].build())
+        self.__dict__.update(state)
+
     def close(self) -> None:
+        self._figure = None
         close = getattr(self.plant, "close", None)
         if close is not None:
             close()
 
 
 class LayerEnv(_PlantEnv):
-    """One HRL layer (Fig. 4): ``q_delta_e``, ``gamma_q`` or ``h_gamma``.
+    """One HRL layer (Fig. 4): ``q_delta_e``, ``gamma_q`` or ``h_gamma``; discrete spaces.
 
     The agent's action is the reference of the layer below, which runs its frozen policy
     (``lower_policies[name]``: greedy action index per error bin); a layer whose policy is
@@ -95,19 +267,21 @@ class LayerEnv(_PlantEnv):
     termination name, the 9-state deviation. Keyword arguments: ``plant`` ("linear",
     "jsbsim" or a Plant), ``trim``, ``plant_kwargs``, ``config`` (LearningConfig),
     ``lower_policies``, ``lower_options`` (lower layers hold actions as options, with the
-    hrl_options terminations of the config).
+    hrl_options terminations of the config), ``render_mode`` (None or "rgb_array").
     """
 
     def __init__(self, layer: str, plant: str | Plant = "linear", *, trim=None, plant_kwargs=None,
                  config: LearningConfig | None = None, lower_policies: dict | None = None,
-                 lower_options: bool = False) -> None:
+                 lower_options: bool = False, render_mode: str | None = None) -> None:
         lay = hierarchy_layer(layer)  # ConfigError for an unknown layer
-        self._init_common(layer, plant, trim, plant_kwargs, config)
+        self._init_common(layer, plant, trim, plant_kwargs, config, render_mode)
         self.state_disc = self.config.discretisation[lay.observed].discretiser()
         self.action_disc = self.config.discretisation[lay.commanded].discretiser()
         self.observed, self.commanded = lay.observed_index, lay.commanded_index
         self.observation_space = spaces.Discrete(self.state_disc.n_bins)
         self.action_space = spaces.Discrete(self.action_disc.n_bins)
+        self._plot_index = lay.observed_index
+        self._plot_labels = (f"{lay.observed} ({lay.observed_unit})", f"{lay.command_name} ({lay.commanded_unit})")
         below = TOP_DOWN.index(layer) + 1
         self.lower = None
         if below < len(TOP_DOWN):
@@ -126,8 +300,7 @@ class LayerEnv(_PlantEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._new_reference(self.state_disc.domain)
-        self._x = self.plant.reset()
-        self._k = 0
+        self._reset_plant()
         if self.lower is not None:
             self.lower.reset()
         return self._obs_info(Termination.NONE)
@@ -139,20 +312,22 @@ class LayerEnv(_PlantEnv):
         de_cmd = value if self.lower is None else self.lower.act(self._x, value)
         term = self._step_plant(de_cmd)
         obs, info = self._obs_info(term)
+        if self._trace is not None:
+            self._record(info["reference"], value)
         err = info["error"]
         reward = -abs(err) if np.isfinite(err) else NON_FINITE_REWARD
         return obs, reward, term != Termination.NONE, False, info
 
 
 class FlatAltitudeEnv(_PlantEnv):
-    """The flat altitude task (Fig. 3): state (h_err, q, gamma), action delta_e.
+    """The flat altitude task (Fig. 3): state (h_err, q, gamma), action delta_e; discrete spaces.
 
     ===========  ==============================================================
     observation  MultiDiscrete (bin of h_err m, bin of q deg/s, bin of gamma deg);
                  frl25: 25 x 25 x 25 over +/-250 m, +/-10 deg/s, +/-20 deg;
                  frl97711: 9 x 7 x 7
     action       Discrete: delta_e_cmd deg; frl25: 25 bins, frl97711: 11 bins,
-                 both over +/-5 deg (section VI.A)
+                 both over +/-2.5 deg (the config's flat tables; Table 5 has +/-5)
     reward       -|h_err|, m
     ===========  ==============================================================
 
@@ -160,11 +335,15 @@ class FlatAltitudeEnv(_PlantEnv):
     tables). Other keyword arguments as :class:`LayerEnv`.
     """
 
+    _plot_index = states.H
+    _plot_labels = ("h (m)", "delta_e_cmd (deg)")
+
     def __init__(self, plant: str | Plant = "linear", *, table: str = "frl25", trim=None, plant_kwargs=None,
-                 config: LearningConfig | None = None) -> None:
-        self._init_common("flat", plant, trim, plant_kwargs, config)
+                 config: LearningConfig | None = None, render_mode: str | None = None) -> None:
+        self._init_common("flat", plant, trim, plant_kwargs, config, render_mode)
         if table not in self.config.flat:
             raise ConfigError(f"unknown flat table {table!r}; allowed: {', '.join(self.config.flat)}")
+        self.table = table
         v = self.config.flat[table]
         self.h_disc, self.q_disc, self.gamma_disc, self.action_disc = (
             v[k].discretiser() for k in ("h", "q", "gamma", "delta_e"))
@@ -185,15 +364,198 @@ class FlatAltitudeEnv(_PlantEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._new_reference(self.h_disc.domain)
-        self._x = self.plant.reset()
-        self._k = 0
+        self._reset_plant()
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
-        term = self._step_plant(float(self.action_disc.values[int(action)]))
+        value = float(self.action_disc.values[int(action)])
+        term = self._step_plant(value)
         obs, info = self._obs_info(term)
+        if self._trace is not None:
+            self._record(info["reference"], value)
         err = info["error"]
         reward = -abs(err) if np.isfinite(err) else NON_FINITE_REWARD
+        return obs, reward, term != Termination.NONE, False, info
+
+
+def _box_action(action, low: float, high: float, space) -> float:
+    """The one command of a Box action, clipped into [low, high]; ValueError if it is not one number."""
+    try:
+        (a,) = action
+        a = float(a)
+    except (TypeError, ValueError):
+        raise ValueError(f"action {action!r} is not in {space}: one command in an array of shape (1,)") from None
+    if not low <= a <= high:
+        if a != a:
+            raise ValueError(f"action {action!r} is NaN")
+        a = low if a < low else high
+    return a
+
+
+class LayerBoxEnv(LayerEnv):
+    """One HRL layer with continuous spaces, for deep RL (ids ``f16rl/<Layer>-Box-v0``).
+
+    Everything but the spaces is :class:`LayerEnv`'s: the plant, the training reference
+    (the same seed draws the same one), the lower layers, reward = -|error| in the error's
+    unit, termination and ``info``.
+
+    ## Action space
+
+    ``Box(shape=(1,), float32)``: the layer's command in its unit, over the config's range of
+    the commanded variable (Table 4 domains); values outside are clipped into it, NaN raises.
+
+    ==========  ==============  ====  =====  =====
+    layer       action          unit  min    max
+    ==========  ==============  ====  =====  =====
+    q_delta_e   delta_e_cmd     deg   -12.4  12.4
+    gamma_q     q_ref           deg/s -10    10
+    h_gamma     gamma_ref       deg   -20    20
+    ==========  ==============  ====  =====  =====
+
+    ## Observation space
+
+    ``Box(shape=(4,), float32)`` over +/-:data:`OBSERVATION_BOUND` (values beyond are clipped;
+    a non-finite state reads 0), each physical value divided by ``observation_scale[i]``.
+    y is the tracked state (q, gamma or h), D its domain (10 deg/s, 20 deg, 250 m) and tau
+    the layer's time-scale (1.05, 9.41, 17.77 s):
+
+    ===  ===========================  ===============================  =======
+    num  observation                  unit (q_delta_e / gamma_q / h)   scale
+    ===  ===========================  ===============================  =======
+    0    error = reference - y        deg/s, deg, m                    D
+    1    reference                    deg/s, deg, m                    D
+    2    y (deviation from trim)      deg/s, deg, m                    D
+    3    dy/dt, backward difference   deg/s^2, deg/s, m/s              D / tau
+         over the last 10 ms step
+         (0 at reset)
+    ===  ===========================  ===============================  =======
+    """
+
+    def __init__(self, layer: str, plant: str | Plant = "linear", **kwargs) -> None:
+        super().__init__(layer, plant, **kwargs)
+        d = self.state_disc.domain
+        self.action_low, self.action_high = -self.action_disc.domain, self.action_disc.domain
+        self.action_space = spaces.Box(self.action_low, self.action_high, shape=(1,), dtype=np.float32)
+        b = OBSERVATION_BOUND
+        self.observation_space = spaces.Box(-b, b, shape=(4,), dtype=np.float32)
+        #: physical value of one observation unit, per component (see the class docstring)
+        self.observation_scale = np.array([d, d, d, d / self.timescale_s])
+        self._inv_scale = tuple(1.0 / self.observation_scale)
+        self._y_prev = 0.0
+
+    def _box_obs(self, err: float, ref: float, y: float, rate: float) -> np.ndarray:
+        s0, s1, s2, s3 = self._inv_scale
+        o0, o1, o2, o3 = err * s0, ref * s1, y * s2, rate * s3
+        b = OBSERVATION_BOUND
+        obs = _empty(4, _float32)
+        if -b <= o0 <= b and -b <= o1 <= b and -b <= o2 <= b and -b <= o3 <= b:
+            _pack4(obs, 0, o0, o1, o2, o3)
+        else:
+            obs[:] = _clipped((o0, o1, o2, o3))
+        return obs
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        _, info = super().reset(seed=seed, options=options)
+        y = float(self._x[self.observed])
+        self._y_prev = y
+        return self._box_obs(info["error"], info["reference"], y, 0.0), info
+
+    def step(self, action):
+        value = _box_action(action, self.action_low, self.action_high, self.action_space)
+        de_cmd = value if self.lower is None else self.lower.act(self._x, value)
+        term = self._step_plant(de_cmd)
+        x = self._x
+        y = float(x[self.observed])
+        ref = self._reference(self._k)
+        err = ref - y
+        rate = (y - self._y_prev) * _PER_DT
+        self._y_prev = y
+        obs = self._box_obs(err, ref, y, rate)
+        info = {"error": err, "reference": ref, "commanded": float(x[self.commanded]),
+                "termination": term.name, "state": x.copy()}
+        if self._trace is not None:
+            self._record(ref, value)
+        reward = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
+        return obs, reward, term != Termination.NONE, False, info
+
+
+class FlatAltitudeBoxEnv(FlatAltitudeEnv):
+    """The flat altitude task with continuous spaces, for deep RL (``f16rl/FlatAltitude-Box-v0``).
+
+    Everything but the spaces is :class:`FlatAltitudeEnv`'s (reward -|h_err| m, the same
+    reference for the same seed, termination, ``info``).
+
+    ## Action space
+
+    ``Box(shape=(1,), float32)``: delta_e_cmd, deg, over the ``table``'s elevator range
+    (default frl25: -2.5 .. 2.5 deg); values outside are clipped into it, NaN raises.
+
+    ## Observation space
+
+    ``Box(shape=(6,), float32)`` over +/-:data:`OBSERVATION_BOUND` (clipped; a non-finite
+    state reads 0), each physical value divided by ``observation_scale[i]``:
+
+    ===  ==========================================  =====  ======================
+    num  observation                                 unit   scale
+    ===  ==========================================  =====  ======================
+    0    h_err = h_ref - h                           m      250 (h domain)
+    1    h_ref                                       m      250
+    2    h (deviation from trim)                     m      250
+    3    dh/dt, backward difference over the last    m/s    250 / 17.77 s
+         10 ms step (0 at reset)
+    4    q                                           deg/s  10 (q domain)
+    5    gamma                                       deg    20 (gamma domain)
+    ===  ==========================================  =====  ======================
+
+    (domains: the ``table``'s; time-scale: the flat task's.)
+    """
+
+    def __init__(self, plant: str | Plant = "linear", **kwargs) -> None:
+        super().__init__(plant, **kwargs)
+        dh, dq, dg = self.h_disc.domain, self.q_disc.domain, self.gamma_disc.domain
+        self.action_low, self.action_high = -self.action_disc.domain, self.action_disc.domain
+        self.action_space = spaces.Box(self.action_low, self.action_high, shape=(1,), dtype=np.float32)
+        b = OBSERVATION_BOUND
+        self.observation_space = spaces.Box(-b, b, shape=(6,), dtype=np.float32)
+        #: physical value of one observation unit, per component (see the class docstring)
+        self.observation_scale = np.array([dh, dh, dh, dh / self.timescale_s, dq, dg])
+        self._inv_scale = tuple(1.0 / self.observation_scale)
+        self._h_prev = 0.0
+
+    def _box_obs(self, err: float, ref: float, h: float, rate: float, q: float, gamma: float) -> np.ndarray:
+        s0, s1, s2, s3, s4, s5 = self._inv_scale
+        o = (err * s0, ref * s1, h * s2, rate * s3, q * s4, gamma * s5)
+        b = OBSERVATION_BOUND
+        obs = _empty(6, _float32)
+        o0, o1, o2, o3, o4, o5 = o
+        if (-b <= o0 <= b and -b <= o1 <= b and -b <= o2 <= b and -b <= o3 <= b
+                and -b <= o4 <= b and -b <= o5 <= b):
+            _pack6(obs, 0, o0, o1, o2, o3, o4, o5)
+        else:
+            obs[:] = _clipped(o)
+        return obs
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        _, info = super().reset(seed=seed, options=options)
+        h, q, gamma = self._x[[states.H, states.Q, states.GAMMA]].tolist()
+        self._h_prev = h
+        return self._box_obs(info["error"], info["reference"], h, 0.0, q, gamma), info
+
+    def step(self, action):
+        value = _box_action(action, self.action_low, self.action_high, self.action_space)
+        term = self._step_plant(value)
+        x = self._x
+        h = float(x[states.H])
+        ref = self._reference(self._k)
+        err = ref - h
+        rate = (h - self._h_prev) * _PER_DT
+        self._h_prev = h
+        obs = self._box_obs(err, ref, h, rate, float(x[states.Q]), float(x[states.GAMMA]))
+        info = {"error": err, "reference": ref, "commanded": float(x[states.DELTA_E]),
+                "termination": term.name, "state": x.copy()}
+        if self._trace is not None:
+            self._record(ref, value)
+        reward = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
         return obs, reward, term != Termination.NONE, False, info
