@@ -17,3 +17,7 @@ Package layout (dependencies point down this list, never up):
 """
 
 __version__ = "0.1.0"
+
+# registers the gymnasium environments (f16rl/QDeltaE-v0, ...; see f16rl.tasks), so that
+# ``import f16rl`` and the ``gymnasium.make("f16rl:f16rl/QDeltaE-v0")`` form both find them
+import f16rl.tasks  # noqa: E402,F401
