@@ -16,8 +16,9 @@ from gymnasium.utils.env_checker import check_env
 
 import f16rl  # noqa: F401  (registers the envs)
 from f16rl.model import states as S
+from f16rl.plants import Dynamics, Plant, Termination
 from f16rl.tasks import ALL_ENV_IDS, BOX_ENV_IDS, ENV_IDS
-from f16rl.tasks.envs import FRAME_SIZE_PX, OBSERVATION_BOUND
+from f16rl.tasks.envs import FRAME_SIZE_PX, NON_FINITE_REWARD, OBSERVATION_BOUND
 
 #: the checker's advice for Box actions; ours are in physical units on purpose
 NORMALISED_ACTION_ADVICE = "symmetric and normalized space"
@@ -126,6 +127,36 @@ def test_box_observation_stays_in_its_space_when_clipped_and_through_an_envelope
         ends[elevator_deg] = (term, trunc, info["termination"], largest)
     assert ends[-2.5] == (False, True, "NONE", OBSERVATION_BOUND)  # clipped, flown to the time limit
     assert ends[2.5][0] and ends[2.5][2] == "ALPHA_LIMIT"
+
+
+class NaNPlant(Plant):
+    """A plant whose state turns non-finite at the first step."""
+
+    name = "nan"
+
+    def reset(self, dynamics=None):
+        self._x = np.zeros(S.N_STATES)
+        return self._x.copy()
+
+    def step(self, u):
+        self._x = np.full(S.N_STATES, np.nan)
+        return self._x.copy()
+
+    def set_dynamics(self, dynamics):
+        pass
+
+    state = property(lambda self: self._x.copy())
+    termination = property(lambda self: Termination.NONE if np.isfinite(self._x).all() else Termination.NON_FINITE)
+    dynamics = property(lambda self: Dynamics())
+
+
+@pytest.mark.parametrize("box_id", ["f16rl/QDeltaE-Box-v0", "f16rl/FlatAltitude-Box-v0"])
+def test_a_non_finite_state_terminates_inside_the_observation_space(box_id):
+    env = gym.make(box_id, plant=NaNPlant(), disable_env_checker=True)
+    env.reset(seed=0)
+    obs, reward, term, _, info = env.step(np.zeros(1, dtype=np.float32))
+    assert env.observation_space.contains(obs) and not np.any(obs[:1])  # error reads 0
+    assert (reward, term, info["termination"]) == (NON_FINITE_REWARD, True, "NON_FINITE")
 
 
 def test_render_returns_a_frame_that_follows_the_episode():
