@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> None:
 
     print(f"\nq -> delta_e, linear plant, {args.eval_episodes} evaluation episodes of 20 s "
           f"(reset seeds {EVAL_SEED0}..{EVAL_SEED0 + args.eval_episodes - 1}), seed {args.seed}\n")
-    print(f"| agent | training wall time | mean abs q error (deg/s) | return per episode | envelope exits |")
+    print("| agent | training wall time | mean abs q error (deg/s) | return per episode | envelope exits |")
     print("|---|---:|---:|---:|---:|")
     for name, wall, r in rows:
         print(f"| {name} | {wall:.0f} s | {r['mean_abs_error_deg_s']:.3f} | {r['return']:.0f} | "

@@ -72,9 +72,8 @@ def test_box_variant_flies_as_its_discrete_twin(box_id):
     _, i_twin = twin.reset(seed=4)
     _, i_box = box.reset(seed=4)
     assert i_twin["reference"] == i_box["reference"]
-    rng = np.random.default_rng(0)
-    for k in range(300):
-        a = int(rng.integers(len(values))) if k % 40 == 0 else a
+    actions = np.repeat(np.random.default_rng(0).integers(len(values), size=8), 40)  # each held 0.4 s
+    for a in actions.tolist():
         _, r_twin, t_twin, _, i_twin = twin.step(a)
         _, r_box, t_box, _, i_box = box.step(np.array([values[a]]))  # float64: the exact value
         assert (r_twin, t_twin, i_twin["reference"]) == (r_box, t_box, i_box["reference"])

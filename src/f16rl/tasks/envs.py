@@ -201,7 +201,8 @@ class _PlantEnv(gym.Env):
 
         w, h = FRAME_SIZE_PX
         fig = Figure(figsize=(w / _FRAME_DPI, h / _FRAME_DPI), dpi=_FRAME_DPI)
-        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.11, top=0.92, hspace=0.12)  # fixed: no layout pass per frame
+        # a fixed layout: no layout pass per frame (constrained layout doubles the draw time)
+        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.11, top=0.92, hspace=0.12)
         canvas = FigureCanvasAgg(fig)
         ax_state, ax_cmd = fig.subplots(2, 1, sharex=True)
         (l_ref,) = ax_state.plot([], [], "k--", lw=1.0, label="reference")
