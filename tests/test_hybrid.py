@@ -147,3 +147,23 @@ def test_a_hybrid_agent_learns_to_hand_over_where_the_classical_loop_is_better(m
         run = Learner(p, seed).learn(240_000, 12_000)
         assert np.mean(run.best.policy == 1) >= 0.75
         assert run.best.score > plain + 0.6 * (classical - plain)  # most of the loop's advantage learned
+
+
+def test_a_hybrid_controller_that_always_hands_over_flies_the_classical_cascade():
+    # the shipped design: "classical everywhere" is exactly f16rl.classical's controller
+    from f16rl.classical import ClassicalController
+    from f16rl.plants import make_plant
+    from f16rl.tasks.controller import fly
+    from f16rl.tasks.layers import strategy_controller
+
+    all_classical = {lay.name: np.full(25, 25) for lay in LEVELS}
+    hybrid = strategy_controller(default_config(), "hybrid_options", all_classical)
+    ref = np.zeros(3000)
+    ref[100:] = 80.0
+    ref[1500:] = -30.0
+    a = fly(hybrid, make_plant("linear"), ref)
+    b = fly(ClassicalController(), make_plant("linear"), ref)
+    assert a.n_steps == b.n_steps == 3000
+    np.testing.assert_array_equal(a.u, b.u)
+    np.testing.assert_array_equal(a.x_next, b.x_next)
+    np.testing.assert_array_equal(a.action_value, b.action_value)

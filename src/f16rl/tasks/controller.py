@@ -25,6 +25,7 @@ on x_k before the decision at step k.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Sequence
 
 import numpy as np
@@ -105,6 +106,10 @@ class HierarchicalController:
         self.layers = tuple(layers)
         self.layer_names = names
         self.classical = classical
+        # the law reads plain floats (numpy scalars cost ~5x per step in this Python loop)
+        self._cl = None if classical is None else SimpleNamespace(
+            **{k: [float(v) for v in getattr(classical, k)] for k in ("kp", "ki", "kd", "limit", "i_limit")},
+            damping=[int(v) for v in classical.damping], dt_s=float(classical.dt_s))
         if classical is None and any(lay.hybrid for lay in layers):
             raise ConfigError("a hybrid layer needs the classical loops (classical=...)")
         self._levels = [layer(name).level for name in names]
@@ -145,7 +150,7 @@ class HierarchicalController:
             if self.classical is not None:
                 from f16rl.learning.plain_loop import classical_command
 
-                u = classical_command(self._levels[i], err, x, self._integ, self.classical)
+                u = classical_command(self._levels[i], err, x, self._integ, self._cl)
                 ref = u if a == lp.classical_action else float(lp.action_values[a])
             else:
                 ref = float(lp.action_values[a])
