@@ -32,7 +32,10 @@ from pathlib import Path
 import numpy as np
 
 
-def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
+TASKS = (("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl25"))
+
+
+def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
     from f16rl.learning.config import default_config
     from f16rl.learning.trainer import train
     from f16rl.model.trimfile import load_trim
@@ -44,7 +47,7 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
     lower = {}
     tmp = Path(tempfile.mkdtemp())
     print(f"training, {samples} samples per run, {repeats} interleaved repeats (medians), "
-          f"{'on_episode, one flush per evaluation interval' if batch else 'on_episodes, one flush per kernel call'}")
+          "on_episodes, one flush per kernel call")
     print("  unlogged: no callback (the kernel runs every episode up to the next evaluation in one call);")
     print("  callback: a no-op on_episodes (the kernel stays batched, keeping every episode's actions);")
     print("  logged: TrainingLog writing every episode (on_episodes, one flush per kernel call) and the")
@@ -54,7 +57,7 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
     print("  logging the evaluation points with their policy/Q tables; us/ep is the episodes part")
     print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'episodes':>11}{'evals':>10}"
           f"{'us/ep':>7}{'M samples/s':>12}{'episodes':>9}{'B/episode':>10}")
-    for task, strategy in (("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl25")):
+    for task, strategy in tasks:
         low = lower if task != "flat" else None
         train(task, strategy, cfg, seed=0, model=model, lower_policies=low, max_samples=2000)  # compile/warm
         plain, noop, logged, share, per_ep = [], [], [], [], []
@@ -71,7 +74,7 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
             with Recorder(path, {"run_id": "bench"}) as rec:
                 t0 = time.perf_counter()
                 tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=r, model=model,
-                                 lower_policies=low, batch_until_evaluation=batch)
+                                 lower_policies=low)
                 # 0: training episodes (the 5 % budget), 1: evaluation points and tables
                 spent = [0.0, 0.0]
 
@@ -82,13 +85,9 @@ def bench_training(samples: int, repeats: int, batch: bool = False) -> None:
                         spent[bucket] += time.perf_counter() - t
                     return call
 
-                if batch:
-                    kw = {"on_episode": timed(tl.on_episode)}
-                else:
-                    kw = {"on_episodes": timed(tl.on_episodes), "evaluation_tables": True}
+                kw = {"on_episodes": timed(tl.on_episodes), "evaluation_tables": True}
                 res_l = train(task, strategy, cfg, seed=r, model=model, lower_policies=low, max_samples=samples,
                               on_evaluation=timed(tl.on_evaluation, 1), **kw)
-                timed(tl._close_batch)()
                 timed(tl._write_tables, 1)()
                 logged.append(time.perf_counter() - t0)
                 share.append((spent[0] / logged[-1], spent[1] / logged[-1]))
@@ -157,12 +156,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--batch", action="store_true",
-                    help="the old path: on_episode (one kernel call per episode) with "
-                         "TrainingLog(batch_until_evaluation=True)")
+    ap.add_argument("--tasks", default="all",
+                    help="comma-separated task/strategy pairs (e.g. q_delta_e/hrl,gamma_q/hrl_options), "
+                         "or 'all'; the gamma_q stages fly the q_delta_e policy trained just before when "
+                         "q_delta_e/hrl runs first, else an empty lower table")
+    ap.add_argument("--no-replay", action="store_true", help="skip the replay timing")
     args = ap.parse_args()
-    bench_training(args.samples, args.repeats, args.batch)
-    bench_replay(args.repeats)
+    tasks = TASKS if args.tasks == "all" else tuple(tuple(t.split("/")) for t in args.tasks.split(","))
+    bench_training(args.samples, args.repeats, tasks)
+    if not args.no_replay:
+        bench_replay(args.repeats)
 
 
 if __name__ == "__main__":
