@@ -61,6 +61,13 @@ def write_log(path: Path, n_train: int = 3, n_eval: int = 2, batch: bool = False
     return played
 
 
+ORIGIN = 1_790_000_000_000_000_000  # a fixed log-time origin (ns since the epoch), for byte comparisons
+
+
+def is_info(schema) -> bool:
+    return schema is not None and schema.name == S.SCHEMA_EPISODE
+
+
 def plain_records(path: Path):
     with open(path, "rb") as f:
         reader = make_reader(f)
@@ -100,22 +107,33 @@ def _decode_v2_by_hand(d: bytes, played) -> int:
 
 
 def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
+    import time
+
     path = tmp_path / "run" / "run.mcap"
+    before = time.time_ns()
     played = write_log(path, batch=True)
     summary, msgs, meta, atts = plain_records(path)
     assert summary is not None and summary.statistics.message_count == len(msgs)
     by_topic = {}
     for schema, channel, message in msgs:
         by_topic.setdefault(channel.topic, []).append((schema, channel, message))
-    # episode info: JSON, one per played episode, strictly finite
-    infos = [json.loads(m.data, parse_constant=lambda c: pytest.fail(f"non-finite {c} in JSON"))
-             for _, _, m in by_topic[S.TOPIC_EPISODE]]
+    # episode info: JSON, one per played episode, strictly finite, on a topic per kind of flight
+    assert {t for t, v in by_topic.items() if is_info(v[0][0])} == {
+        "/training/linear/hrl/h_gamma/episodes", "/evaluation/linear/hrl/h_gamma/episodes"}
+    infos = sorted((json.loads(m.data, parse_constant=lambda c: pytest.fail(f"non-finite {c} in JSON"))
+                    for sc, _, m in msgs if is_info(sc)), key=lambda i: i["episode"])
     assert [i["episode"] for i in infos] == [n for n, _ in played]
     for i, (_, (info, _, _)) in zip(infos, played):
         assert i["return"] == info.return_ and i["length"] == info.length and i["run_id"] == "test-run"
-        assert i["exploration"]["alpha_mean"] is None  # NaN went in, null came out
+        assert i["exploration"]["alpha_mean"] is None  # NaN went into a free-form field, null came out
         assert {"stage", "strategy", "layer", "plant", "seed", "samples", "termination", "kind"} <= set(i)
-    assert by_topic[S.TOPIC_EPISODE][0][0].encoding == "jsonschema"
+    assert all(sc.encoding == "jsonschema" and json.loads(sc.data)["properties"] for sc, _, _ in msgs
+               if sc.encoding == "jsonschema")
+    # log times: the run's start (metadata) plus sim time, ns since the Unix epoch
+    origin = int(meta[S.METADATA_RUN]["log_time_origin_ns"])
+    assert before - 1_000_000 <= origin <= time.time_ns()
+    assert [i["t_start_ns"] for i in infos] == [origin + round(i["sim_time_s"] * 1e9) for i in infos]
+    assert infos[0]["sim_time_s"] == 0.0 and summary.statistics.message_start_time == origin
     # replay records: decode the documented columnar layout (records.py, v2) by hand
     raw = b"".join(m.data for _, _, m in by_topic[S.TOPIC_REPLAY])
     assert by_topic[S.TOPIC_REPLAY][0][1].message_encoding == S.ENCODING_REPLAY == "f16rl-replay-v2"
@@ -126,23 +144,35 @@ def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
     assert len(by_topic[S.TOPIC_REPLAY]) == 1 + 2  # the three batched training episodes share one
     # context: JSON with the action tables, exact
     ctx = json.loads(by_topic[S.TOPIC_CONTEXT][0][2].data)
-    assert ctx["action_values"][2] == list(CTX.action_values[2]) and ctx["layers"] == list(CTX.layers)
-    # series: ros1 float64 rows, sim-time stamps, only for evaluation episodes
-    topic = S.TOPIC_SERIES_PREFIX + "h_gamma_gamma_q_q_delta_e"
+    assert ctx["action_values"][2] == {"layer": "q_delta_e", "values": list(CTX.action_values[2])}
+    assert ctx["layers"] == list(CTX.layers)
+    # series: ros1 float64 rows with units, epoch stamps, only for evaluation episodes
+    topic = "/evaluation/linear/hrl/h_gamma/series"
     schema, channel, _ = by_topic[topic][0]
     assert schema.encoding == "ros1msg" and channel.message_encoding == "ros1"
-    cols = [line.split()[1] for line in schema.data.decode().splitlines()]
-    assert cols[:2] == ["episode", "t"]
-    assert all(line.startswith("float64 ") for line in schema.data.decode().splitlines())
+    cols = list(S.definition_columns(schema.data))
+    assert cols == ["t", *("h theta V alpha q gamma gamma_dot T delta_e".split()), "h_ref", "h_err", "gamma_ref",
+                    "gamma_err", "q_ref", "q_err", "delta_e_cmd", "reward"]  # each once: no episode, no option
+    fields = [ln for ln in schema.data.decode().splitlines() if not ln.startswith("#")]
+    assert all(ln.startswith("float64 ") and "  # " in ln and "[" in ln for ln in fields)
+    assert "# altitude, deviation from trim [m]" in schema.data.decode()
+    units = json.loads(channel.metadata["units"])
+    assert units["h"] == "m" and units["gamma_ref"] == "deg" and units["delta_e_cmd"] == "deg" and units["t"] == "s"
     rows = np.array([np.frombuffer(m.data, "<f8") for _, _, m in by_topic[topic]])
+    stamps = np.array([m.log_time for _, _, m in by_topic[topic]])
     evals = [(n, e) for n, e in played if e[0].kind == "evaluation"]
     assert rows.shape == (sum(e[0].length for _, e in evals), len(cols))
-    assert set(rows[:, 0].astype(int)) == {n for n, _ in evals}
-    first = rows[rows[:, 0] == evals[0][0]]
-    np.testing.assert_array_equal(first[:, cols.index("h_gamma_ref")], evals[0][1][2]["h_gamma_ref"])
-    stamps = np.array([m.log_time for _, _, m in by_topic[topic]])
-    assert np.all(np.diff(stamps[: first.shape[0]]) == 10_000_000)  # 100 Hz in sim time
+    for n, (info, _, series) in evals:  # an episode's rows: its info's t_start_ns + k * 10 ms
+        t0 = infos[n]["t_start_ns"]
+        mine = (stamps >= t0) & (stamps < t0 + info.length * 10_000_000)
+        assert mine.sum() == info.length and np.all(np.diff(stamps[mine]) == 10_000_000)
+        np.testing.assert_array_equal(rows[mine][:, cols.index("h_ref")], series["h_ref"])
+        np.testing.assert_array_equal(rows[mine][:, 0], np.arange(info.length) * 0.01)  # t: sim time in the episode
     assert all(m.publish_time == m.log_time for _, _, m in by_topic[topic])
+    # every message in log-time order in the file
+    with open(path, "rb") as f:
+        times = [r.log_time for r in StreamReader(f).records if isinstance(r, Message)]
+    assert len(times) == len(msgs) and times == sorted(times)
     # metadata and attachments
     run = meta[S.METADATA_RUN]
     assert run["format_version"] == S.FORMAT_VERSION and run["run_id"] == "test-run" and run["trim_digest"] == "demo"
@@ -150,7 +180,7 @@ def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
     assert json.loads(meta[S.METADATA_CONFIG]["bins"]) == 25
     assert meta[S.METADATA_END] == {"status": "complete", "episodes": str(len(played))}
     (att,) = atts
-    assert att.name == "policy/demo.npz"
+    assert att.name == "policy/demo.npz" and att.log_time > infos[-1]["t_start_ns"] and att.create_time >= before
     import io
     with np.load(io.BytesIO(att.data)) as z:
         np.testing.assert_array_equal(z["q_delta_e/policy"], syn.tables()["q_delta_e"][1])
@@ -187,7 +217,7 @@ def test_reference_encoding_is_exact_for_any_signal(tmp_path):
     log = open_log(tmp_path / "r.mcap")
     got = log.episode(0).replay
     assert got.reference.tobytes() == ref.tobytes() and got.x0.tobytes() == np.arange(9.0).tobytes()
-    assert log.infos[0]["return"] is None
+    assert "return" not in log.infos[0]  # -inf: left out (the schema types it as a number)
     e1 = log.episode(1).replay
     assert e1.reference is None and e1.extra["reference_params"] == {"amp": 1.0} and e1.actions.shape == (3, 0)
 
@@ -271,7 +301,7 @@ def test_sigkill_leaves_every_completed_episode_readable_and_recoverable(tmp_pat
     assert n == len(infos)
     summary, msgs, meta, _ = plain_records(out)
     assert summary is not None and meta[S.METADATA_RECOVERED]["episodes"] == str(n)
-    assert sum(c.topic == S.TOPIC_EPISODE for _, c, _ in msgs) == n
+    assert sum(is_info(sc) for sc, _, _ in msgs) == n
     log = open_log(out)
     from f16rl.recording.replay import replay_episode
 
@@ -353,17 +383,17 @@ def test_bulk_series_rows_equal_the_writers_own_messages(tmp_path):
     plant = _plant()
     e = syn.episode(plant, CTX, "validation", 0, 0, syn.step_reference(300, np.random.default_rng(4)))
     rows = {}
-    for chunked in (False, True):  # chunked goes through mcap's add_message, row by row
-        path = tmp_path / f"c{chunked}.mcap"
-        with Recorder(path, {}, chunked=chunked) as rec:
+    for ref in (False, True):  # the reference goes through mcap's own Writer, message by message
+        path = tmp_path / f"c{ref}.mcap"
+        with Recorder(path, {}, reference_writer=ref, log_time_origin_ns=ORIGIN) as rec:
             rec.episode(*e)
         summary, msgs, _, _ = plain_records(path)
-        series = [(m.log_time, m.publish_time, m.data) for _, c, m in msgs if c.topic.startswith(S.TOPIC_SERIES_PREFIX)]
-        assert summary.statistics.message_count == len(msgs)
-        series_channel = [c.id for _, c, _ in msgs if c.topic.startswith("/series")][0]
+        rows[ref] = [(c.topic, m.log_time, m.publish_time, m.data) for _, c, m in msgs]
+        series = [r for r in rows[ref] if r[0].endswith("/series")]
+        assert summary.statistics.message_count == len(msgs) and len(series) == 300
+        series_channel = [c.id for _, c, _ in msgs if c.topic.endswith("/series")][0]
         assert summary.statistics.channel_message_counts[series_channel] == 300
-        rows[chunked] = series
-    assert rows[False] == rows[True] and len(rows[False]) == 300
+    assert rows[False] == rows[True]
 
 
 @pytest.mark.parametrize("task,strategy,cap,bulk", [("q_delta_e", "hrl", 24000, True),
@@ -393,7 +423,7 @@ def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, stra
         evals = tl.finish(res)
     log = open_log(path)
     with open(path, "rb") as f:  # the plain reader sees every episode too
-        plain = sum(1 for _, c, _ in make_reader(f).iter_messages(log_time_order=False) if c.topic == S.TOPIC_EPISODE)
+        plain = sum(1 for sc, _, _ in make_reader(f).iter_messages(log_time_order=False) if is_info(sc))
     assert plain == len(log.infos)
     kinds = [i["kind"] for i in log.infos]
     assert kinds.count("training") == res.episodes and kinds.count("evaluation") == 4
@@ -407,7 +437,8 @@ def test_trainer_episodes_are_all_logged_and_replay_bitwise(tmp_path, task, stra
         assert r.ok and r.checks["termination"], (n, r.mismatches)
     for n in evals.values():
         r = replay_episode(log, n)
-        assert r.checks["return"] and len([k for k in r.checks if k.startswith("series.")]) >= 15
+        assert r.checks["return"] and {k for k in r.checks if k.startswith("series.")} == \
+            {f"series.{c}" for c in log.episode(n).series} and len(log.episode(n).series) >= 14
         assert check_policy(log, r) == r.u.shape[0]
     if bulk:  # the greedy policy (and the small Q-table) of every evaluation point, in stacks
         ev = [e for e in log.events if e["kind"] == "evaluation"]
@@ -428,7 +459,7 @@ def test_compact_episode_writes_what_episode_writes(tmp_path):
     amps, starts = rng.uniform(-50, 50, 3), np.array([0, 300, 600], np.uint32)
     payload = {}
     for how in ("episode", "compact"):
-        with Recorder(tmp_path / f"{how}.mcap", {"run_id": "same"}) as rec:
+        with Recorder(tmp_path / f"{how}.mcap", {"run_id": "same"}, log_time_origin_ns=ORIGIN) as rec:
             if how == "episode":
                 info = EpisodeInfo("training", "st", "HRL", "h_gamma", "linear", 4, 7000, 700, -12.5,
                                    extra={"stage_episode": 3})
@@ -503,24 +534,26 @@ def _as_format_1(src: Path, dst: Path) -> None:
         w.finish()
 
 
+FIXTURE_2_1 = Path(__file__).parent / "data" / "format-2.1.mcap"
+
+
 def test_format_1_logs_still_read_replay_and_recover(tmp_path):
     from f16rl.recording.replay import replay_episode
 
-    path = tmp_path / "v2.mcap"
-    played = write_log(path, n_train=3, batch=True)
     old = tmp_path / "v1.mcap"
-    _as_format_1(path, old)
+    _as_format_1(FIXTURE_2_1, old)  # format 2.1's layout, with row-wise v1 replay batches
     with open(old, "rb") as f:
         assert {c.message_encoding for _, c, _ in make_reader(f).iter_messages() if c.topic == S.TOPIC_REPLAY} \
             == {"f16rl-replay-v1"}
     log = open_log(old)
-    assert log.run["format_version"] == "1.1" and len(log.infos) == len(played)
-    for n, (info, rec, _) in played:
+    ref = open_log(FIXTURE_2_1)
+    assert log.run["format_version"] == "1.1" and len(log.infos) == len(ref.infos) == 4
+    for n in range(len(ref.infos)):
         ep = log.episode(n)
-        np.testing.assert_array_equal(ep.replay.actions, rec.actions)
+        np.testing.assert_array_equal(ep.replay.actions, ref.episode(n).replay.actions)
         assert replay_episode(log, n).ok
     out, n = recover(old, tmp_path / "v1.recovered.mcap")
-    assert n == len(played) and len(open_log(out).infos) == n
+    assert n == len(ref.infos) and len(open_log(out).infos) == n
 
 
 def test_replay_batch_subset_keeps_the_chosen_episodes_bit_for_bit():
@@ -562,7 +595,7 @@ def test_bulk_episodes_write_what_episode_writes(tmp_path):
 
     got = {}
     for how in ("bulk", "episode"):
-        with Recorder(tmp_path / f"{how}.mcap", {"run_id": "same"}) as rec:
+        with Recorder(tmp_path / f"{how}.mcap", {"run_id": "same"}, log_time_origin_ns=ORIGIN) as rec:
             tl = TrainingLog.__new__(TrainingLog)
             tl.rec, tl.context, tl._key = rec, CTX, ("training", "st", "HRL", "h_gamma", "linear", 2)
             tl._starts = np.arange(9, dtype=np.uint32) * np.uint32(100)
@@ -584,13 +617,13 @@ def test_bulk_episodes_write_what_episode_writes(tmp_path):
                                                    reference_runs=(amps[b, :seg], tl._starts[:seg], n + 1)))
         log = open_log(tmp_path / f"{how}.mcap")
         _, msgs, _, _ = plain_records(tmp_path / f"{how}.mcap")
-        got[how] = ([json.loads(m.data) for _, c, m in msgs if c.topic == S.TOPIC_EPISODE],
+        got[how] = ([json.loads(m.data) for sc, _, m in msgs if is_info(sc)],
                     [(log.episode(n).replay.actions.tobytes(), log.episode(n).replay.reference.tobytes())
                      for n in range(len(log.infos))])
         if how == "bulk":
             assert sum(c.topic == S.TOPIC_REPLAY for _, c, _ in msgs) == 2  # one message per batch
     assert len(got["bulk"][0]) == 5 and got["bulk"] == got["episode"]
-    assert got["bulk"][0][1]["return"] is None  # NaN went in, null came out
+    assert "return" not in got["bulk"][0][1]  # NaN went in: left out (the schema types it as a number)
 
 
 def test_runs_started_in_the_same_second_never_share_a_folder(tmp_path):

@@ -97,7 +97,7 @@ def test_check_policy_confirms_and_refutes_the_logged_decisions(tmp_path):
     # change the policy in the most visited error bin of the bottom layer
     tampered = syn.policy_arrays()
     pol = tampered["q_delta_e/policy"].copy()
-    s = np.bincount(np.searchsorted(tampered["q_delta_e/edges"], r.series["q_delta_e_err"], side="right")).argmax()
+    s = np.bincount(np.searchsorted(tampered["q_delta_e/edges"], r.series["q_err"], side="right")).argmax()
     pol[s] = (pol[s] + 5) % 25
     tampered["q_delta_e/policy"] = pol
     log2 = _log(tmp_path, ctx, plant, name="t.mcap", attach=tampered)
@@ -203,9 +203,9 @@ def test_compare_logs_two_episodes_that_replay_bitwise(tmp_path, capsys):
     infos, rows = [], 0
     with open(log_path, "rb") as f:
         for _schema, channel, message in make_reader(f).iter_messages():
-            if channel.topic == "/episode":
+            if channel.topic in ("/compare/jsbsim/open_loop/episodes", "/compare/linear/open_loop/episodes"):
                 infos.append(json.loads(message.data))
-            elif channel.topic.startswith("/series/"):
+            elif channel.topic in ("/compare/jsbsim/open_loop/series", "/compare/linear/open_loop/series"):
                 rows += 1
     assert [(i["kind"], i["stage"], i["plant"], i["length"]) for i in infos] == [
         ("compare", "compare/thrust-step", "jsbsim", 300), ("compare", "compare/thrust-step", "linear", 300)]

@@ -53,17 +53,15 @@ _POINT_FLOATS = ("score", "convergence", "exploration_pct", "td_error_mean", "al
                  "eps_min")
 
 
-def _num(v: float) -> str:
-    return repr(v) if math.isfinite(v) else "null"
-
-
 _KNOWN = frozenset(_POINT_INTS + _POINT_FLOATS + ("signal_scores",))
 _POINT_TMPL: dict[tuple[type, int], tuple[str, tuple[str, ...]]] = {}
 
 
 def _point_json(point) -> str:
     """An EvaluationPoint as JSON object members, from one %-template per point class
-    (json.dumps of a dict per evaluation cost ~4x more); non-finite numbers become null.
+    (json.dumps of a dict per evaluation cost ~4x more). A non-finite number (a NaN
+    convergence: no monitor) is left out, as the event schema types these fields as numbers;
+    so is ``signal_scores`` when one of them is not finite, and a field that is None.
     Fields unknown here (added to the trainer later) go through json."""
     n_sc = len(point.signal_scores)
     hit = _POINT_TMPL.get((type(point), n_sc))
@@ -74,17 +72,27 @@ def _point_json(point) -> str:
         hit = _POINT_TMPL[(type(point), n_sc)] = (tmpl, other)
     tmpl, other = hit
     g = point.__getattribute__
-    floats = tuple(float(g(f)) for f in _POINT_FLOATS) + tuple(float(v) for v in point.signal_scores)
-    if all(map(math.isfinite, floats)):
-        out = tmpl % (tuple(int(g(f)) for f in _POINT_INTS) + floats)
+    floats = tuple(float(g(f)) for f in _POINT_FLOATS)
+    scores = tuple(float(v) for v in point.signal_scores)
+    ints = tuple(int(g(f)) for f in _POINT_INTS)
+    if all(map(math.isfinite, floats)) and all(map(math.isfinite, scores)):
+        out = tmpl % (ints + floats + scores)
     else:
-        out = tmpl.replace("%r", "%s") % (tuple(int(g(f)) for f in _POINT_INTS) + tuple(_num(v) for v in floats))
+        members = [f'"{f}":{v}' for f, v in zip(_POINT_INTS, ints)]
+        members += [f'"{f}":{v!r}' for f, v in zip(_POINT_FLOATS, floats) if math.isfinite(v)]
+        if all(map(math.isfinite, scores)):
+            members.append('"signal_scores":[' + ",".join(map(repr, scores)) + "]")
+        out = ",".join(members)
     for f in other:
         v = g(f)
+        if v is None:
+            continue
         if isinstance(v, bool):
             out += f',"{f}":{"true" if v else "false"}'
         elif isinstance(v, int):
             out += f',"{f}":{v}'
+        elif isinstance(v, float) and not math.isfinite(v):
+            continue
         else:
             out += "," + dumps({f: v}).decode()[1:-1]
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as _dt
 import json
 from collections import Counter
 
@@ -11,6 +12,10 @@ from f16rl.recording.schemas import EPISODE_KINDS
 
 def _fmt_ns(ns: int) -> str:
     return f"{ns / 1e9:.2f} s"
+
+
+def _utc(ns: int) -> str:
+    return _dt.datetime.fromtimestamp(ns / 1e9, _dt.timezone.utc).isoformat(timespec="seconds")
 
 
 def describe(path) -> str:
@@ -38,9 +43,12 @@ def describe(path) -> str:
                        f"{log.recovered.get('lost_episodes', '?')} lost")
         status += ")"
     lines.append(f"status     {status}")
+    origin = log.log_time_origin_ns
     if log.time_span_ns:
         a, b = log.time_span_ns
-        lines.append(f"sim time   {_fmt_ns(a)} .. {_fmt_ns(b)} (episodes laid back to back)")
+        lines.append(f"sim time   {_fmt_ns(a - origin)} .. {_fmt_ns(b - origin)} (episodes laid back to back)")
+        if origin:
+            lines.append(f"log time   {_utc(a)} .. {_utc(b)} (run start + sim time)")
     counts = log.counts()
     stages = list(dict.fromkeys(i["stage"] for i in log.infos))
     lines.append(f"episodes   {len(log.infos)} in {len(stages)} stage(s)")
@@ -52,13 +60,15 @@ def describe(path) -> str:
             plants = ",".join(sorted({i.get("plant", "?") for i in infos}))
             lines.append(f"  {st:<{w}}  " + "  ".join(f"{counts.get((st, k), 0):>10}" for k in EPISODE_KINDS)
                          + f"  {max(i.get('samples', 0) for i in infos):>8}  {plants}")
-    series = sum(c for t, c in log.message_counts.items() if t.startswith("/series/"))
-    lines.append(f"series     {series} rows of 100 Hz data in "
-                 f"{len([t for t in log.message_counts if t.startswith('/series/')])} topic(s)")
+    topics = [t for t in log.series_topics if log.message_counts.get(t)]
+    series = sum(log.message_counts[t] for t in topics)
+    lines.append(f"series     {series} rows of 100 Hz data in {len(topics)} topic(s)")
+    for t in topics:
+        lines.append(f"  {t}  {log.message_counts[t]} rows")
     if log.events:
         kinds = Counter(e.get("kind", "?") for e in log.events)
         lines.append("events     " + ", ".join(f"{k} x{v}" for k, v in kinds.items()))
     lines.append(f"attachments {len(log.attachments)}")
     for a in log.attachments:
-        lines.append(f"  {a.name}  {a.media_type}  {len(a.data)} bytes  at {_fmt_ns(a.log_time_ns)}")
+        lines.append(f"  {a.name}  {a.media_type}  {len(a.data)} bytes  at {_fmt_ns(a.log_time_ns - origin)}")
     return "\n".join(lines)

@@ -38,7 +38,7 @@ def plot_episode(result, path: str | os.PathLike) -> Path:
     n = len(ctx.layers)
     fig, axes = plt.subplots(n, 3, figsize=(13, 2.6 * n + 0.6), sharex=True, squeeze=False)
     for i, layer in enumerate(ctx.layers):
-        c_ref, c_err, c_act = layer_columns(layer)
+        c_ref, c_err, c_act = layer_columns(ctx, i)  # a lower layer's reference is the action above
         var = ctx.tracked[i]
         unit = _UNIT[var]
         cmd = ctx.tracked[i + 1] if i + 1 < n else "delta_e"

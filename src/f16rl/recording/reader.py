@@ -2,7 +2,11 @@
 
 The reader streams the whole file with MCAP's ``StreamReader`` (CRCs checked), so the same
 code reads an indexed file and the stream left by a killed run. Every error of the mcap
-package's family becomes a one-line :class:`LogError`.
+package's family becomes a one-line :class:`LogError`. It reads every format in
+``schemas.READ_MAJORS``: record kinds are told apart by schema name; a format-3 series row
+belongs to the episode whose time window (``t_start_ns`` .. + length steps) holds its log
+time, a format 1-2 row names its episode in column 0, and format 1-2 series columns are
+renamed to format 3's (:func:`f16rl.recording.series.legacy_names`).
 
 ``allow_truncated=True`` (what ``f16rl logs recover`` reads with) salvages instead: the file
 is walked record by record on MCAP's framing (opcode, length); a record cut short at the
@@ -36,6 +40,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from f16rl.errors import LogError
 from f16rl.recording import schemas as S
 from f16rl.recording.records import DecodedReplay, ReplayBatch, ReplayContext
+from f16rl.recording.series import legacy_names
 
 try:  # decompression errors are not McapErrors
     from zstandard import ZstdError as _ZstdError
@@ -73,6 +78,30 @@ class LoggedEpisode:
     series: dict[str, np.ndarray] | None
 
 
+#: record kinds (channel roles), by schema name
+ROLE_EPISODE, ROLE_CONTEXT, ROLE_EVENT, ROLE_REPLAY, ROLE_SERIES = "episode", "context", "event", "replay", "series"
+_ROLES = {S.SCHEMA_EPISODE: ROLE_EPISODE, S.SCHEMA_CONTEXT: ROLE_CONTEXT, S.SCHEMA_EVENT: ROLE_EVENT,
+          S.SCHEMA_REPLAY: ROLE_REPLAY}
+#: by topic, for a channel whose schema record was lost (salvage) or has another name
+_LEGACY_ROLES = {S.LEGACY_TOPIC_EPISODE: ROLE_EPISODE, S.TOPIC_CONTEXT: ROLE_CONTEXT, S.TOPIC_EVENT: ROLE_EVENT,
+                 S.TOPIC_REPLAY: ROLE_REPLAY}
+
+
+def channel_role(topic: str, schema_name: str | None) -> str | None:
+    """What a channel holds (ROLE_*), from its schema name, else its topic; None: not f16rl's."""
+    if schema_name in _ROLES:
+        return _ROLES[schema_name]
+    if schema_name is not None and schema_name.startswith(S.SCHEMA_SERIES_PREFIX):
+        return ROLE_SERIES
+    if topic in _LEGACY_ROLES:
+        return _LEGACY_ROLES[topic]
+    if topic.startswith(S.LEGACY_TOPIC_SERIES_PREFIX) or topic.endswith(S.TOPIC_SERIES_SUFFIX):
+        return ROLE_SERIES
+    if topic.endswith(S.TOPIC_EPISODES_SUFFIX):
+        return ROLE_EPISODE
+    return None
+
+
 @dataclass
 class RunLog:
     path: Path
@@ -86,16 +115,42 @@ class RunLog:
     events: list[dict] = field(default_factory=list)
     attachments: list[LoggedAttachment] = field(default_factory=list)
     message_counts: Counter = field(default_factory=Counter)  # topic -> messages
+    #: topic -> what it holds (ROLE_EPISODE, ROLE_SERIES, ...)
+    topic_roles: dict[str, str] = field(default_factory=dict)
+    #: (first, last) message log time [ns]: since the Unix epoch from format 3 on, sim time before
     time_span_ns: tuple[int, int] | None = None
     #: records skipped as damaged by a salvaging read (allow_truncated=True): (byte offset, reason)
     damaged: list[tuple[int, str]] = field(default_factory=list)
     _replay_at: dict[int, tuple[ReplayBatch, int]] = field(default_factory=dict, repr=False)
+    #: format 1-2: episode -> [(channel, row bytes)]
     _series: dict[int, list[tuple[int, bytes]]] = field(default_factory=lambda: defaultdict(list), repr=False)
     _series_columns: dict[int, tuple[str, ...]] = field(default_factory=dict, repr=False)
+    #: format 3: channel -> ([log times], [row bytes]) in file order; episode -> (channel, first, end row)
+    _rows: dict[int, tuple[list[int], list[bytes]]] = field(default_factory=dict, repr=False)
+    _series_at: dict[int, tuple[int, int, int]] = field(default_factory=dict, repr=False)
 
     @property
     def run_id(self) -> str:
         return self.run.get("run_id", "?")
+
+    @property
+    def format_major(self) -> int:
+        try:
+            return int(str(self.run.get("format_version", S.FORMAT_VERSION)).split(".")[0])
+        except ValueError:
+            return int(S.FORMAT_MAJOR)
+
+    @property
+    def log_time_origin_ns(self) -> int:
+        """Log time of the run's simulated time 0 (ns since the Unix epoch; 0 before format 3)."""
+        try:
+            return int(self.run.get("log_time_origin_ns", 0))
+        except ValueError:
+            return 0
+
+    @property
+    def series_topics(self) -> list[str]:
+        return [t for t, r in self.topic_roles.items() if r == ROLE_SERIES]
 
     def counts(self) -> dict[tuple[str, str], int]:
         """Episodes per (stage, kind)."""
@@ -124,16 +179,38 @@ class RunLog:
         rep = batch.decode(i)
         if rep.context_id not in self.contexts:
             raise LogError(f"{self.path}: episode {n} refers to missing context {rep.context_id}")
-        return LoggedEpisode(info, self.contexts[rep.context_id], rep, self.series(n))
+        ctx = self.contexts[rep.context_id]
+        return LoggedEpisode(info, ctx, rep, self.series(n, ctx))
 
-    def series(self, n: int) -> dict[str, np.ndarray] | None:
-        msgs = self._series.get(n)
-        if not msgs:
-            return None
-        ch = msgs[0][0]
+    def series(self, n: int, context: ReplayContext | None = None) -> dict[str, np.ndarray] | None:
+        """Episode ``n``'s series columns by their format-3 names (format 1-2 columns are renamed
+        when ``context``, the episode's, is given; without it they keep their logged names)."""
+        at = self._series_at.get(n)
+        if at is not None:
+            ch, lo, hi = at
+            data = b"".join(self._rows[ch][1][lo:hi])
+        else:
+            msgs = self._series.get(n)
+            if not msgs:
+                return None
+            ch = msgs[0][0]
+            data = b"".join(d for _, d in msgs)
         cols = self._series_columns[ch]
-        table = np.frombuffer(b"".join(d for _, d in msgs), dtype="<f8").reshape(-1, len(cols))
-        return {c: table[:, j].copy() for j, c in enumerate(cols)}
+        table = np.frombuffer(data, dtype="<f8").reshape(-1, len(cols))
+        names = legacy_names(context, cols) if context is not None and cols and cols[0] == "episode" else \
+            {c: c for c in cols}
+        return {names[c]: table[:, j].copy() for j, c in enumerate(cols) if names[c] is not None}
+
+    def _episode_window(self, info: dict, at: tuple | None = None) -> tuple[int, int]:
+        """[first, end) log times of an episode's steps."""
+        t0 = int(info.get("t_start_ns", 0))
+        dt_ns = 10_000_000
+        at = at or self._replay_at.get(info.get("episode"))
+        if at is not None:
+            ctx = self.contexts.get(int(at[0].rows[at[1]]["context_id"]))
+            if ctx is not None:
+                dt_ns = int(round(ctx.dt_s * 1e9))
+        return t0, t0 + max(int(info.get("length", 0)), 1) * dt_ns
 
 
 def episode_ranges(infos) -> str:
@@ -389,11 +466,12 @@ def _read_into(log: RunLog, allow_truncated: bool) -> None:
     path = log.path
     schemas: dict[int, Schema] = {}
     topics: dict[int, str] = {}
+    roles: dict[int, str | None] = {}
     t_min, t_max = None, None
     footer = False
-    series_topic = {}
     replay_version: dict[int, int] = {}
-    lost: set[int] = set()  # episodes with a message on a channel lost to damage (salvage)
+    lost: set[int] = set()  # episodes with a message on a channel lost to damage (salvage, formats 1-2)
+    lost_times: list[int] = []  # log times of such messages (format 3: the episode's window holds them)
     for rec in iter_records(path, allow_truncated):
         if rec is None:
             log.truncated = True
@@ -402,33 +480,43 @@ def _read_into(log: RunLog, allow_truncated: bool) -> None:
             log.damaged.append((rec.offset, rec.reason))
             continue
         if isinstance(rec, Message):
-            topic = topics.get(rec.channel_id)
-            if topic is None:
-                if allow_truncated:  # its channel record was damaged: a series row names its episode
-                    if len(rec.data) >= 16 and len(rec.data) % 8 == 0:
-                        lost.add(int(np.frombuffer(rec.data, "<f8", 1)[0]))
+            ch = rec.channel_id
+            role = roles.get(ch, False)
+            if role is False:
+                if allow_truncated:  # its channel record was damaged
+                    lost_times.append(rec.log_time)
+                    if log.format_major < 3 and len(rec.data) >= 16 and len(rec.data) % 8 == 0:
+                        lost.add(int(np.frombuffer(rec.data, "<f8", 1)[0]))  # a series row names its episode
                     continue
-                raise LogError(f"{path} is corrupt (message on unknown channel {rec.channel_id})")
-            log.message_counts[topic] += 1
-            t_min = rec.log_time if t_min is None else min(t_min, rec.log_time)
-            t_max = rec.log_time if t_max is None else max(t_max, rec.log_time)
-            if topic == S.TOPIC_EPISODE:
+                raise LogError(f"{path} is corrupt (message on unknown channel {ch})")
+            log.message_counts[topics[ch]] += 1
+            t = rec.log_time
+            if t_min is None or t < t_min:
+                t_min = t
+            if t_max is None or t > t_max:
+                t_max = t
+            if role == ROLE_EPISODE:
                 log.infos.append(_json(rec.data, "episode"))
-            elif topic == S.TOPIC_REPLAY:
-                batch = ReplayBatch(rec.data, replay_version.get(rec.channel_id, 1))
+            elif role == ROLE_REPLAY:
+                batch = ReplayBatch(rec.data, replay_version.get(ch, 1))
                 for i, ep in enumerate(batch.episodes.tolist()):
                     log._replay_at[ep] = (batch, i)
-            elif rec.channel_id in series_topic:
-                # column 0 is the episode number (float64), by the recorder's layout
-                ep = int(np.frombuffer(rec.data, "<f8", 1)[0]) if len(rec.data) >= 8 else -1
-                log._series[ep].append((rec.channel_id, rec.data))
-            elif topic == S.TOPIC_CONTEXT:
+            elif role == ROLE_SERIES:
+                rows = log._rows.get(ch)
+                if rows is not None:  # format 3: by log time
+                    rows[0].append(t)
+                    rows[1].append(rec.data)
+                elif ch in log._series_columns:
+                    # formats 1-2: column 0 is the episode number (float64), by the recorder's layout
+                    ep = int(np.frombuffer(rec.data, "<f8", 1)[0]) if len(rec.data) >= 8 else -1
+                    log._series[ep].append((ch, rec.data))
+            elif role == ROLE_CONTEXT:
                 try:
                     cid, ctx = ReplayContext.from_json(rec.data)
                 except (ValueError, KeyError, TypeError):
                     raise LogError(f"{path} is corrupt (bad context record)") from None
                 log.contexts[cid] = ctx
-            elif topic == S.TOPIC_EVENT:
+            elif role == ROLE_EVENT:
                 log.events.append(_json(rec.data, "event"))
         elif isinstance(rec, Schema):
             schemas.setdefault(rec.id, rec)
@@ -436,16 +524,21 @@ def _read_into(log: RunLog, allow_truncated: bool) -> None:
             if rec.id in topics:  # the summary section repeats the channels
                 continue
             topics[rec.id] = rec.topic
-            if rec.topic == S.TOPIC_REPLAY:
+            schema = schemas.get(rec.schema_id)
+            role = channel_role(rec.topic, schema.name if schema is not None else None)
+            roles[rec.id] = role
+            if role is not None:
+                log.topic_roles.setdefault(rec.topic, role)
+            if role == ROLE_REPLAY:
                 if rec.message_encoding not in S.REPLAY_ENCODINGS:
                     raise LogError(f"{path} has replay records in encoding {rec.message_encoding!r}, this "
                                    f"f16rl reads {', '.join(S.REPLAY_ENCODINGS)}")
                 replay_version[rec.id] = S.REPLAY_ENCODINGS[rec.message_encoding]
-            if rec.topic.startswith(S.TOPIC_SERIES_PREFIX) and rec.schema_id in schemas:
-                cols = tuple(line.split()[1] for line in schemas[rec.schema_id].data.decode().splitlines()
-                             if line.strip())
+            if role == ROLE_SERIES and schema is not None:
+                cols = S.definition_columns(schema.data)
                 log._series_columns[rec.id] = cols
-                series_topic[rec.id] = rec.topic
+                if cols and cols[0] != "episode":
+                    log._rows[rec.id] = ([], [])
         elif isinstance(rec, Metadata):
             if rec.name == S.METADATA_RUN:
                 log.run = dict(rec.metadata)
@@ -469,6 +562,9 @@ def _read_into(log: RunLog, allow_truncated: bool) -> None:
     if version.split(".")[0] not in S.READ_MAJORS:
         raise LogError(f"{path} has log format {version or '?'}, this f16rl reads "
                        f"{', '.join(m + '.x' for m in S.READ_MAJORS)}")
+    _assign_rows(log)
+    if lost_times and log.format_major >= 3:
+        lost |= _episodes_at(log, lost_times)
     # an episode counts once its info and its replay record are in (a killed run may have cut
     # between them); replay records without info are dropped the same way
     keep = log._replay_at
@@ -478,11 +574,49 @@ def _read_into(log: RunLog, allow_truncated: bool) -> None:
     log.time_span_ns = None if t_min is None else (t_min, t_max)
 
 
+def _windows(log: RunLog) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """Start and end log times of every episode with an info, sorted, and their numbers."""
+    wins = sorted((log._episode_window(i) + (int(i["episode"]),)) for i in log.infos if "episode" in i)
+    return (np.array([w[0] for w in wins], np.int64), np.array([w[1] for w in wins], np.int64),
+            [w[2] for w in wins])
+
+
+def _assign_rows(log: RunLog) -> None:
+    """Format 3: each series channel's rows to the episode whose window holds their log times."""
+    if not log._rows:
+        return
+    starts, ends, eps = _windows(log)
+    for ch, (times, _) in log._rows.items():
+        if not times:
+            continue
+        t = np.asarray(times, np.int64)
+        if np.any(np.diff(t) < 0):
+            raise LogError(f"{log.path} is corrupt (series rows out of time order)")
+        lo = np.searchsorted(t, starts, "left")
+        hi = np.searchsorted(t, ends, "left")
+        for k in np.flatnonzero(hi > lo).tolist():
+            log._series_at[eps[k]] = (ch, int(lo[k]), int(hi[k]))
+
+
+def _episodes_at(log: RunLog, times: list[int]) -> set[int]:
+    """The episodes whose windows hold any of ``times``."""
+    starts, ends, eps = _windows(log)
+    if not eps:
+        return set()
+    t = np.asarray(times, np.int64)
+    k = np.searchsorted(starts, t, "right") - 1
+    ok = (k >= 0) & (t < ends[np.maximum(k, 0)])
+    return {eps[i] for i in k[ok].tolist()}
+
+
 def _complete(log: RunLog, ep: int, at: tuple[ReplayBatch, int]) -> bool:
     batch, i = at
     row = batch.rows[i]
     if int(row["context_id"]) not in log.contexts:
         return False
+    got = log._series_at.get(ep)
+    if got is not None:
+        return got[2] - got[1] == int(row["length"])
     msgs = log._series.get(ep)
     if not msgs:
         return True
@@ -491,3 +625,16 @@ def _complete(log: RunLog, ep: int, at: tuple[ReplayBatch, int]) -> bool:
         return False
     rows = sum(len(d) for _, d in msgs) // (8 * len(cols))
     return rows == int(row["length"])
+
+
+def series_row_episode(log: RunLog, channel_id: int, log_time: int, data: bytes) -> int | None:
+    """The episode a series row (on ``channel_id`` of ``log``'s file) belongs to, or None."""
+    cols = log._series_columns.get(channel_id)
+    if cols and cols[0] == "episode":
+        return int(np.frombuffer(data, "<f8", 1)[0]) if len(data) >= 8 else None
+    win = getattr(log, "_win_cache", None)
+    if win is None:
+        win = log._win_cache = _windows(log)
+    starts, ends, eps = win
+    k = int(np.searchsorted(starts, log_time, "right")) - 1
+    return eps[k] if k >= 0 and log_time < ends[k] else None

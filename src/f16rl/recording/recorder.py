@@ -1,13 +1,17 @@
 """The one recording path of every f16rl run: ``Recorder`` writes logs/<run-id>/run.mcap.
 
-The file is written as a stream of zstd-compressed chunks, one per flush, and flushed
-after every episode, or after every batch of episodes that completed together (a bulk
-delivery of the compiled trainer), so a run killed at any moment leaves every completed
-episode readable by MCAP's stream reader and by ``f16rl logs recover`` (see chunks.py). A clean close
-(also on an exception or Ctrl-C, through the context manager) writes the summary and index.
+The file (mcapfile.py) is written as a stream of zstd-compressed chunks, each followed by its
+MessageIndex records, one chunk per flush, and flushed after every episode, or after every
+batch of episodes that completed together (a bulk delivery of the compiled trainer), so a
+run killed at any moment leaves every completed episode readable by MCAP's stream reader
+and by ``f16rl logs recover``. A clean close (also on an exception or Ctrl-C, through the
+context manager) writes the summary and index, which Foxglove's indexed reader needs.
 
-Log and publish times are simulation time in ns: episodes are laid back to back on one
-axis, starting at 0, with :data:`~f16rl.recording.schemas.EPISODE_GAP_NS` between them.
+Log and publish times are nanoseconds since the Unix epoch: the run's start
+(``log_time_origin_ns``, run metadata) plus simulated time, episodes laid back to back with
+:data:`~f16rl.recording.schemas.EPISODE_GAP_NS` between them. Messages are written in
+log-time order: a flush writes the replay batch, then per episode its info and its series
+rows; contexts and events come before the episodes after them.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import os
 import re
 import struct
 import subprocess
+import time
 import zipfile
 from importlib import metadata as _md
 from pathlib import Path
@@ -31,10 +36,11 @@ from mcap.writer import CompressionType, Writer
 
 from f16rl.errors import LogError
 from f16rl.recording import records as _records
-from f16rl.recording.chunks import ChunkWriter
 from f16rl.recording import schemas as S
+from f16rl.recording.mcapfile import MSG_HEAD, MSG_OVERHEAD, LogWriter
 from f16rl.recording.records import (REPLAY_ROW_DTYPE, EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_parts,
-                                     episode_parts)
+                                     episode_parts, finite_members)
+from f16rl.recording.series import column_notes, column_units
 
 _ZERO_X0 = np.zeros(9)
 _BATCH_HEAD = struct.Struct("<I")
@@ -42,8 +48,7 @@ _BATCH_HEAD = struct.Struct("<I")
 _ROW_TRIM = struct.Struct("<QIIIIBI72x")
 assert _ROW_TRIM.size == REPLAY_ROW_DTYPE.itemsize
 
-#: MCAP Message record head: opcode, record length, channel id, sequence, log time, publish time
-_MSG_HEAD = struct.Struct("<BQHIQQ")
+_MSG_HEAD = MSG_HEAD
 
 _PACKAGES = ("f16rl", "numpy", "numba", "jsbsim", "mcap", "scipy", "gymnasium", "control")
 
@@ -162,12 +167,53 @@ def unpack_sparse(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
+class _McapWriter:
+    """mcap's own ``Writer`` (chunked, one chunk per flush) behind :class:`~f16rl.recording.mcapfile.LogWriter`'s
+    interface: the reference path (``Recorder(..., reference_writer=True)``), message by message."""
+
+    def __init__(self, stream, *, profile: str, library: str) -> None:
+        self._w = Writer(stream, chunk_size=1 << 40, compression=CompressionType.ZSTD, enable_data_crcs=True)
+        self._w.start(profile=profile, library=library)
+        self.register_schema = self._w.register_schema
+        self.register_channel = self._w.register_channel
+        self.add_metadata = self._w.add_metadata
+        self.flush = self._w.flush
+
+    def add_attachment(self, create_time, log_time, name, media_type, data) -> None:
+        self._w.flush()
+        self._w.add_attachment(create_time, log_time, name, media_type, data)
+
+    def add_messages(self, msgs) -> None:
+        for ch, t, data in msgs:
+            self._w.add_message(ch, t, data, t)
+
+    def add_packed(self, records: bytes, index, t_min: int, t_max: int) -> None:
+        for _ch, _t, off in index:
+            _, length, ch, seq, t, pub = MSG_HEAD.unpack_from(records, off)
+            self._w.add_message(ch, t, records[off + MSG_OVERHEAD:off + 9 + length], pub, seq)
+
+    def add_rows(self, ch: int, times: np.ndarray, table: np.ndarray) -> None:
+        for t, row in zip(times.tolist(), table):
+            self._w.add_message(ch, t, row.tobytes(), t)
+
+    def finish(self) -> None:
+        self._w.finish()
+
+
+def _origin_now() -> int:
+    """The run's log-time origin: now, in whole milliseconds since the Unix epoch, as ns."""
+    return time.time_ns() // 1_000_000 * 1_000_000
+
+
 class Recorder:
     """Context manager writing one run's MCAP log.
 
     ``run_meta`` is stored as metadata; its keys ``run_id``, ``config`` (dict of sections),
     ``trim_digest`` (or ``trim_path``, digested here) and ``git_revision`` are recognised,
-    every other value is stored as text (JSON for non-strings).
+    every other value is stored as text (JSON for non-strings). ``log_time_origin_ns`` (default:
+    now) is the log time of the run's simulated time 0, in ns since the Unix epoch.
+    ``reference_writer=True`` writes through mcap's own ``Writer`` (message by message: slower,
+    the same messages; kept as a reference for tests).
     """
 
     @classmethod
@@ -177,41 +223,38 @@ class Recorder:
         run_id, run_dir = new_run_dir(what, seed, root)
         return cls(run_dir / "run.mcap", {**(run_meta or {}), "run_id": run_id, "seed": int(seed)}, **kwargs)
 
-    def __init__(self, path: str | os.PathLike, run_meta: dict | None = None, *, chunked: bool = False,
-                 compression: CompressionType = CompressionType.ZSTD, chunk_size: int = 4 << 20):
+    def __init__(self, path: str | os.PathLike, run_meta: dict | None = None, *, reference_writer: bool = False,
+                 log_time_origin_ns: int | None = None):
         self.path = Path(path)
         meta = dict(run_meta or {})
         self.run_id = str(meta.pop("run_id", self.path.parent.name or self.path.stem))
         self._batch_depth = 0
         self._closed = False
         self._episode = 0
-        self._t_ns = 0
+        self._origin = int(_origin_now() if log_time_origin_ns is None else log_time_origin_ns)
+        if self._origin < 0:
+            raise ValueError("log_time_origin_ns must be >= 0")
+        self._t_ns = self._origin
         self._contexts: list[ReplayContext] = []
         self._ctx_by_id: dict[int, tuple[ReplayContext, int]] = {}
-        self._series_channels: dict[tuple[str, ...], int] = {}
-        self._series_topics: set[str] = set()
+        self._episode_channels: dict[tuple, int] = {}
+        self._series_channels: dict[tuple, int] = {}
+        self._series_schemas: dict[bytes, int] = {}
+        self._series_names: set[str] = set()
+        self._topics: set[str] = set()
         self._pending: list[tuple] = []  # records.episode_parts of the episodes not yet written
-        self._pending_infos: list[tuple[int, int, bytes]] = []
+        #: what follows their replay batch, in log-time order: ("m", channel, t, data) or ("r", channel, times, table)
+        self._pending_msgs: list[tuple] = []
         self._pending_t_ns = 0
+        self._info_tmpl: dict[tuple, tuple[str, int]] = {}
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             self._file = open(self.path, "wb")
         except OSError as exc:
             raise LogError(f"cannot write log {self.path}: {exc.strerror}") from None
-        # mcap's Writer stays unchunked (schemas, channels, metadata, attachments, summary);
-        # every message goes into f16rl's own compressed chunk, one per flush (chunks.py:
-        # ~5x cheaper per flush than the Writer's chunking). ``chunked=True`` uses the Writer's
-        # own chunking instead (slower, kept as a reference path for tests).
-        # The data-section CRC (checked by the reader at DataEnd) catches corrupted bytes.
-        self._w = Writer(self._file, chunk_size=chunk_size, compression=compression, use_chunking=chunked,
-                         enable_data_crcs=True)
-        self._info_prefix: dict[tuple, str] = {}
-        self._info_tmpl: dict[tuple, str] = {}
-        self._chunked = bool(chunked)
-        self._cw = None if chunked else ChunkWriter(self._w)
-        self._w.start(profile=S.PROFILE, library=f"f16rl {package_versions()['f16rl']}")
-        self._ch_episode = self._channel(S.TOPIC_EPISODE, S.SCHEMA_EPISODE, S.SCHEMA_ENCODING_JSON,
-                                         S.EPISODE_JSON_SCHEMA, S.ENCODING_JSON)
+        library = f"f16rl {package_versions()['f16rl']}"
+        self._w = (_McapWriter if reference_writer else LogWriter)(self._file, profile=S.PROFILE, library=library)
+        self._sid_episode = self._w.register_schema(S.SCHEMA_EPISODE, S.SCHEMA_ENCODING_JSON, S.EPISODE_JSON_SCHEMA)
         self._ch_context = self._channel(S.TOPIC_CONTEXT, S.SCHEMA_CONTEXT, S.SCHEMA_ENCODING_JSON,
                                          S.CONTEXT_JSON_SCHEMA, S.ENCODING_JSON)
         self._ch_event = self._channel(S.TOPIC_EVENT, S.SCHEMA_EVENT, S.SCHEMA_ENCODING_JSON,
@@ -228,6 +271,7 @@ class Recorder:
         run = {
             "format_version": S.FORMAT_VERSION, "run_id": self.run_id,
             "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "log_time_origin_ns": str(self._origin),
             "git_revision": str(meta.pop("git_revision", git_revision())),
             "trim_digest": str(meta.pop("trim_digest", "")),
             "package_versions": json.dumps(package_versions()),
@@ -254,8 +298,6 @@ class Recorder:
             return
         self._write_pending()
         self._w.add_metadata(S.METADATA_END, {"status": status, "episodes": str(self._episode)})
-        if self._cw is not None:
-            self._cw.index_into_writer()
         self._w.finish()
         self._file.close()
         self._closed = True
@@ -268,13 +310,34 @@ class Recorder:
     def episodes_written(self) -> int:
         return self._episode
 
+    @property
+    def log_time_origin_ns(self) -> int:
+        return self._origin
+
     def _guard(self) -> None:
         if self._closed:
             raise LogError(f"recorder for {self.path} is already closed")
 
-    def _channel(self, topic, schema_name, schema_encoding, schema, encoding) -> int:
+    def _channel(self, topic, schema_name, schema_encoding, schema, encoding, metadata=None) -> int:
         sid = self._w.register_schema(schema_name, schema_encoding, schema)
-        return self._w.register_channel(topic, encoding, sid)
+        self._topics.add(topic)
+        return self._w.register_channel(topic, encoding, sid, metadata or {})
+
+    def _unique_topic(self, topic: str) -> str:
+        base, k = topic, 2
+        while topic in self._topics:
+            topic, k = f"{base}_{k}", k + 1
+        self._topics.add(topic)
+        return topic
+
+    def _episode_channel(self, kind: str, plant: str, strategy: str, layer: str) -> int:
+        """The info channel of one kind of flight (``/<kind>/<plant>/<strategy>/<layer>/episodes``)."""
+        key = (kind, plant, strategy, layer)
+        ch = self._episode_channels.get(key)
+        if ch is None:
+            topic = self._unique_topic(S.episodes_topic(*key))
+            ch = self._episode_channels[key] = self._w.register_channel(topic, S.ENCODING_JSON, self._sid_episode, {})
+        return ch
 
     # -- writing -------------------------------------------------------------------
     @contextlib.contextmanager
@@ -290,34 +353,31 @@ class Recorder:
                 self._write_pending()
 
     def _write_pending(self) -> None:
-        """Replay batch first, then the infos of its episodes, then one flush: a reader (and
-        recover) counts an episode only when its info is there, and then its replay is too."""
+        """The pending episodes into the chunk, then one flush (chunk, message indexes, file
+        flushed): a reader (and recover) counts an episode only when its info is there, and then
+        its replay is too."""
         self._queue_pending()
-        if self._cw is not None:
-            self._cw.flush()
-            self._file.flush()  # to the OS: what a SIGKILL cannot take back
-        else:
-            self._w.flush()
+        self._w.flush()
 
     def _queue_pending(self) -> None:
-        """The pending episodes' replay batch and infos into the next chunk (no flush)."""
-        msgs = []
+        """The pending episodes' replay batch, then their infos and series rows in log-time
+        order, into the open chunk (no flush)."""
+        w = self._w
         if self._pending:
-            msgs.append((self._ch_replay, self._pending_t_ns, encode_parts(self._pending)))
+            w.add_messages([(self._ch_replay, self._pending_t_ns, encode_parts(self._pending))])
             self._pending = []
-        msgs.extend(self._pending_infos)
-        self._pending_infos = []
-        self._emit(msgs)
-
-    def _emit(self, msgs: list[tuple[int, int, bytes]]) -> None:
-        """Messages queued for the next chunk (or handed to mcap's chunking writer)."""
-        if not msgs:
-            return
-        if self._cw is None:
-            for ch, t, data in msgs:
-                self._w.add_message(ch, t, data, t)
-            return
-        self._cw.add_many(msgs)
+        msgs = []
+        for item in self._pending_msgs:
+            if item[0] == "m":
+                msgs.append(item[1:])
+                continue
+            if msgs:
+                w.add_messages(msgs)
+                msgs = []
+            w.add_rows(*item[1:])
+        if msgs:
+            w.add_messages(msgs)
+        self._pending_msgs = []
 
     def _context_id(self, ctx: ReplayContext) -> int:
         # by identity first: callers reuse one context object per stage, and hashing it
@@ -331,9 +391,14 @@ class Recorder:
         else:
             cid = len(self._contexts)
             self._contexts.append(ctx)
-            self._emit([(self._ch_context, self._t_ns, ctx.to_json(cid))])
+            # at the start of the pending episodes (it comes before their replay batch in the file)
+            t = self._pending_t_ns if self._pending else self._t_ns
+            self._w.add_messages([(self._ch_context, t, ctx.to_json(cid))])
         self._ctx_by_id[id(ctx)] = (ctx, cid)
         return cid
+
+    def _sim_s(self, t_ns: int) -> float:
+        return (t_ns - self._origin) / 1e9
 
     def episode(self, info: EpisodeInfo, replay: ReplayRecord,
                 series: dict[str, np.ndarray] | None = None) -> int:
@@ -344,13 +409,16 @@ class Recorder:
         ep = self._episode
         t0 = self._t_ns
         cid = self._context_id(replay.context)
+        dt_ns = int(round(replay.context.dt_s * 1e9))
+        parts = episode_parts(ep, cid, replay)
+        rows = self._series(info, t0, dt_ns, replay.context, series) if series is not None else None
+        ch = self._episode_channel(info.kind, info.plant, info.strategy, info.layer)
         if not self._pending:
             self._pending_t_ns = t0
-        self._pending.append(episode_parts(ep, cid, replay))
-        dt_ns = int(round(replay.context.dt_s * 1e9))
-        if series is not None:
-            self._series(ep, t0, dt_ns, replay.context.layers, series)
-        self._pending_infos.append((self._ch_episode, t0, self._info_json(info, ep, t0)))
+        self._pending.append(parts)
+        self._pending_msgs.append(("m", ch, t0, self._info_json(info, ep, t0)))
+        if rows is not None:
+            self._pending_msgs.append(rows)
         self._episode += 1
         self._t_ns = t0 + max(info.length, replay.length, 1) * dt_ns + S.EPISODE_GAP_NS
         if self._batch_depth == 0:
@@ -375,21 +443,16 @@ class Recorder:
             raise ValueError("actions must be uint8 of shape (n_layers, length)")
         rep = ((ep, cid, n, ref_values.shape[0], 0, n_layers, ref_len, _ZERO_X0), ref_values, ref_starts,
                actions.tobytes(), b"")
-        prefix = self._info_prefix.get(key)
-        if prefix is None:
-            kind, stage, strategy, layer, plant, seed = key
-            prefix = self._info_prefix[key] = dumps(
-                {"run_id": self.run_id, "kind": kind, "stage": stage, "strategy": strategy, "layer": layer,
-                 "plant": plant, "seed": int(seed)}).decode()[:-1]
-        info = (f'{prefix},"episode":{ep},"samples":{samples},"length":{n},'
-                f'"return":{repr(ret) if math.isfinite(ret) else "null"},"termination":"{termination}",'
-                f'"t_start_ns":{t0},"exploration":{{}},"extra":{extra_json}}}').encode()
+        tmpl, ch, _ = self._info_template(key)
+        ret = float(ret)
+        ret_member = f'"return":{ret!r},' if math.isfinite(ret) else ""
+        info = (tmpl % (ep, samples, n, ret_member, termination, t0, self._sim_s(t0), extra_json)).encode()
         self._episode = ep + 1
         self._t_ns = t0 + max(n, 1) * self._dt_ns_of(ctx) + S.EPISODE_GAP_NS
         if not self._pending:
             self._pending_t_ns = t0
         self._pending.append(rep)
-        self._pending_infos.append((self._ch_episode, t0, info))
+        self._pending_msgs.append(("m", ch, t0, info))
         if self._batch_depth == 0:
             self._write_pending()
         return ep
@@ -407,7 +470,7 @@ class Recorder:
         (runs of its reference, which has length + 1 values); ``actions``: every episode's
         (n_layers, length) uint8 block, top layer first, concatenated (bytes-like);
         ``ref_values``/``ref_starts``: the runs' f64 values and u32 starts, concatenated. x0 is
-        the trim (zeros). Per episode only three small Python calls run (row pack, info
+        the trim (zeros). Per episode only a few small Python calls run (row pack, info
         template, message head): numpy's per-call overhead is larger than that for batches
         of a few episodes."""
         self._guard()
@@ -425,112 +488,121 @@ class Recorder:
         t = t0 = self._t_ns
         dt_ns = self._dt_ns_of(ctx)
         gap = S.EPISODE_GAP_NS
-        tmpl = self._info_template(key)
-        if not all(map(math.isfinite, returns)):
-            tmpl = tmpl.replace('"return":%r', '"return":%s')
-            returns = [repr(r) if math.isfinite(r) else "null" for r in returns]
-        pack_row, pack_msg, ch_e = _ROW_TRIM.pack, _MSG_HEAD.pack, self._ch_episode
-        rows, infos = [_BATCH_HEAD.pack(k)], []
-        ep = ep0
-        for n, smp, ret, term, extra, runs in zip(lengths, samples, returns, terminations, extras, ref_runs):
+        origin = self._origin
+        tmpl, ch_e, _ = self._info_template(key)
+        if all(map(math.isfinite, returns)):
+            rets = [f'"return":{r!r},' for r in returns]
+        else:
+            rets = [f'"return":{r!r},' if math.isfinite(r) else "" for r in returns]
+        pack_row, pack_msg = _ROW_TRIM.pack, _MSG_HEAD.pack
+        rows = [_BATCH_HEAD.pack(k)]
+        for ep, n, runs in zip(range(ep0, ep0 + k), lengths, ref_runs):
             rows.append(pack_row(ep, cid, n, runs, 0, n_layers, n + 1))
-            body = (tmpl % (ep, smp, n, ret, term, t, extra)).encode()
-            infos.append(pack_msg(5, 22 + len(body), ch_e, 0, t, t))
-            infos.append(body)
+        rows += (ref_values, ref_starts, actions)
+        replay = b"".join(rows)
+        ch_r = self._ch_replay
+        parts = [pack_msg(5, MSG_OVERHEAD - 9 + len(replay), ch_r, 0, t0, t0), replay]
+        index = [(ch_r, t0, 0)]
+        off = MSG_OVERHEAD + len(replay)
+        ep = ep0
+        head = MSG_OVERHEAD - 9
+        for n, smp, ret, term, extra in zip(lengths, samples, rets, terminations, extras):
+            body = (tmpl % (ep, smp, n, ret, term, t, (t - origin) / 1e9, extra)).encode()
+            parts.append(pack_msg(5, head + len(body), ch_e, 0, t, t))
+            parts.append(body)
+            index.append((ch_e, t, off))
+            off += MSG_OVERHEAD + len(body)
             t_last = t
             t += (n if n > 1 else 1) * dt_ns + gap
             ep += 1
-        rows += (ref_values, ref_starts, actions)
-        replay = b"".join(rows)
         self._episode = ep
         self._t_ns = t
-        ch_r = self._ch_replay
-        if self._cw is None:
-            self._emit([(ch_r, t0, replay)] + [(ch_e, int(_MSG_HEAD.unpack_from(h)[4]), b)
-                                               for h, b in zip(infos[::2], infos[1::2])])
-        else:
-            infos.append(pack_msg(5, 22 + len(replay), ch_r, 0, t0, t0))
-            infos.append(replay)
-            self._cw.add_block(b"".join(infos), {ch_r: 1, ch_e: k}, k + 1, t0, t_last)
+        self._w.add_packed(b"".join(parts), index, t0, t_last)
         if self._batch_depth == 0:
             self._write_pending()
         return ep0
 
-    def _info_template(self, key: tuple) -> str:
-        """The %-template of a compact episode info: the fields fixed over a stage rendered once
-        (json.dumps of a dict per episode was the largest per-episode cost)."""
-        tmpl = self._info_tmpl.get(key)
-        if tmpl is None:
+    def _info_template(self, key: tuple) -> tuple[str, int, str]:
+        """(the %-template of an episode info, its channel, the template's fixed prefix): the
+        fields fixed over a stage rendered once (json.dumps of a dict per episode was the largest
+        per-episode cost). The template takes episode, samples, length, the return member
+        (``"return":x,`` or nothing), termination, t_start_ns, sim_time_s and the extra JSON."""
+        hit = self._info_tmpl.get(key)
+        if hit is None:
             kind, stage, strategy, layer, plant, seed = key
             prefix = dumps({"run_id": self.run_id, "kind": kind, "stage": stage, "strategy": strategy,
-                            "layer": layer, "plant": plant, "seed": int(seed)}).decode()[:-1].replace("%", "%%")
-            tmpl = self._info_tmpl[key] = (prefix + ',"episode":%d,"samples":%d,"length":%d,"return":%r,'
-                                           '"termination":"%s","t_start_ns":%d,"exploration":{},"extra":%s}')
-        return tmpl
+                            "layer": layer, "plant": plant, "seed": int(seed)}).decode()[:-1]
+            tmpl = (prefix.replace("%", "%%") + ',"episode":%d,"samples":%d,"length":%d,%s"termination":"%s",'
+                    '"t_start_ns":%d,"sim_time_s":%r,"exploration":{},"extra":%s}')
+            hit = self._info_tmpl[key] = (tmpl, self._episode_channel(kind, plant, strategy, layer), prefix)
+        return hit
 
     def _dt_ns_of(self, ctx: ReplayContext) -> int:
         return round(ctx.dt_s * 1e9)
 
     def _info_json(self, info: EpisodeInfo, ep: int, t0: int) -> bytes:
-        """``info.to_json`` with the fields that stay fixed over a stage rendered once (JSON is
-        the largest per-episode cost otherwise); the bytes decode to the same object."""
+        """``info.to_json`` with the fields fixed over a stage rendered once (JSON is the largest
+        per-episode cost otherwise); the bytes decode to the same object."""
         key = (info.kind, info.stage, info.strategy, info.layer, info.plant, int(info.seed))
-        prefix = self._info_prefix.get(key)
-        if prefix is None:
-            prefix = self._info_prefix[key] = dumps(
-                {"run_id": self.run_id, "kind": info.kind, "stage": info.stage, "strategy": info.strategy,
-                 "layer": info.layer, "plant": info.plant, "seed": int(info.seed)}).decode()[:-1]
+        prefix = self._info_template(key)[2]
         ret = float(info.return_)
-        return (f'{prefix},"episode":{ep},"samples":{int(info.samples)},"length":{int(info.length)},'
-                f'"return":{repr(ret) if math.isfinite(ret) else "null"},'
+        ret_member = f'"return":{ret!r},' if math.isfinite(ret) else ""
+        return (f'{prefix},"episode":{ep},"samples":{int(info.samples)},"length":{int(info.length)},{ret_member}'
                 f'"termination":{json.dumps(str(info.termination))},"t_start_ns":{t0},'
+                f'"sim_time_s":{self._sim_s(t0)!r},'
                 f'"exploration":{dumps(info.exploration).decode() if info.exploration else "{}"},'
                 f'"extra":{dumps(info.extra).decode() if info.extra else "{}"}}}').encode()
 
-    def _series(self, ep: int, t0: int, dt_ns: int, layers: tuple[str, ...], series: dict) -> None:
+    def _series(self, info: EpisodeInfo, t0: int, dt_ns: int, ctx: ReplayContext, series: dict) -> tuple:
+        """The ("r", channel, times, table) item of an episode's series (columns as given, ``t`` first)."""
         cols = {S.field_name(k): np.asarray(v, dtype=np.float64) for k, v in series.items()}
-        n = len(next(iter(cols.values()))) if cols else 0
         cols.pop("episode", None)
+        n = len(next(iter(cols.values()))) if cols else 0
         t_s = cols.pop("t", None)
         if t_s is None:
-            t_s = (np.arange(n) + 1) * (dt_ns / 1e9)
-        names = ("episode", "t", *cols)
+            t_s = np.arange(n) * (dt_ns / 1e9)
+        names = ("t", *cols)
         table = np.empty((n, len(names)), dtype="<f8")
-        table[:, 0] = ep
-        table[:, 1] = t_s
-        for j, v in enumerate(cols.values(), start=2):
+        table[:, 0] = t_s
+        for j, v in enumerate(cols.values(), start=1):
             if v.shape != (n,):
                 raise ValueError(f"series column {names[j]!r} has shape {v.shape}, expected ({n},)")
             table[:, j] = v
-        ch = self._series_channels.get(names)
+        key = (info.kind, info.plant, info.strategy, info.layer, names)
+        ch = self._series_channels.get(key)
         if ch is None:
-            topic = S.TOPIC_SERIES_PREFIX + "_".join(S.field_name(x) for x in layers)
-            base, k = topic, 1
-            while topic in self._series_topics:
-                topic, k = f"{base}_{k}", k + 1
-            self._series_topics.add(topic)
-            ch = self._channel(topic, S.SCHEMA_SERIES_PREFIX + topic[len(S.TOPIC_SERIES_PREFIX):],
-                               S.SCHEMA_ENCODING_ROS1, S.ros1_float64_schema(names), S.ENCODING_ROS1)
-            self._series_channels[names] = ch
+            ch = self._series_channels[key] = self._series_channel(info, ctx, names)
         # row k is step k, at time k dt from the episode's start (the state the controller saw)
         times = t0 + np.arange(n, dtype=np.int64) * dt_ns
-        self._add_rows(ch, times, table)
+        return ("r", ch, times, table)
 
-    def _add_rows(self, ch: int, times: np.ndarray, table: np.ndarray) -> None:
-        """One message per row, built with numpy in one block into the pending chunk (~0.1 us
-        per row against ~5 us through ``add_message``, bench_recording.py)."""
-        if self._cw is None:
-            for t, row in zip(times.tolist(), table):
-                self._w.add_message(ch, t, row.tobytes(), t)
-            return
-        self._cw.add_rows(ch, times, table)
+    def _series_channel(self, info: EpisodeInfo, ctx: ReplayContext, names: tuple[str, ...]) -> int:
+        title = (f"f16rl 100 Hz series (log format {S.FORMAT_VERSION}): one message per step of an episode, "
+                 f"row k at log time t_start_ns + k dt;\n{info.kind} flights of {info.strategy} "
+                 f"({' -> '.join(ctx.layers)}) on the {info.plant} plant. States are deviations from trim.")
+        definition = S.series_definition(names, column_notes(ctx, names), title)
+        sid = self._series_schemas.get(definition)
+        if sid is None:
+            name = base = S.SCHEMA_SERIES_PREFIX + "_".join(S.field_name(x) for x in ctx.layers)
+            k = 2
+            while name in self._series_names:
+                name, k = f"{base}_{k}", k + 1
+            self._series_names.add(name)
+            sid = self._series_schemas[definition] = self._w.register_schema(name, S.SCHEMA_ENCODING_ROS1, definition)
+        topic = self._unique_topic(S.series_topic(info.kind, info.plant, info.strategy, info.layer))
+        meta = {"units": json.dumps(column_units(ctx, names)), "layers": json.dumps(list(ctx.layers)),
+                "dt_s": repr(float(ctx.dt_s))}
+        return self._w.register_channel(topic, S.ENCODING_ROS1, sid, meta)
 
     def event(self, kind: str, data: dict | None = None, flush: bool = True) -> None:
-        """A run event (stage start, dynamics change...) at the current sim time;
-        ``flush=False`` leaves it for the next flush (the next episode, attachment or close)."""
+        """A run event (stage start, dynamics change...) at the current sim time, after the
+        episodes recorded so far; ``flush=False`` leaves it for the next flush (the next episode,
+        attachment or close). A top-level value that is not a finite number (or None) is left out."""
         self._guard()
-        body = {"kind": kind, "episode": self._episode, **(data or {})}
-        self._emit([(self._ch_event, self._t_ns, dumps(body))])
+        self._queue_pending()
+        body = finite_members({"kind": kind, "episode": self._episode, "sim_time_s": self._sim_s(self._t_ns),
+                               **(data or {})})
+        self._w.add_messages([(self._ch_event, self._t_ns, dumps(body))])
         if self._batch_depth == 0 and flush:
             self._write_pending()
 
@@ -538,18 +610,21 @@ class Recorder:
         """:meth:`event` with the data given as JSON object members already rendered
         (``'"a":1,"b":"x"'``, finite numbers only): for events at every evaluation."""
         self._guard()
-        body = f'{{"kind":"{kind}","episode":{self._episode}{"," if fields else ""}{fields}}}'.encode()
-        self._emit([(self._ch_event, self._t_ns, body)])
+        self._queue_pending()
+        body = (f'{{"kind":"{kind}","episode":{self._episode},"sim_time_s":{self._sim_s(self._t_ns)!r}'
+                f'{"," if fields else ""}{fields}}}').encode()
+        self._w.add_messages([(self._ch_event, self._t_ns, body)])
         if self._batch_depth == 0 and flush:
             self._write_pending()
 
     def attach(self, name: str, data: bytes | dict, media_type: str = S.ATTACHMENT_MEDIA_NPZ,
                compressed: bool = True) -> None:
         """An attachment (Q-table, policy: a dict of arrays is stored as npz bytes, deflated
-        unless ``compressed=False``)."""
+        unless ``compressed=False``) at the current log time, created now (wall clock)."""
         self._guard()
         if isinstance(data, dict):
             data = npz_bytes(data, compressed)
         self._write_pending()
-        self._w.add_attachment(create_time=0, log_time=self._t_ns, name=name, media_type=media_type, data=data)
+        self._w.add_attachment(create_time=time.time_ns(), log_time=self._t_ns, name=name, media_type=media_type,
+                               data=data)
         self._w.flush()

@@ -90,6 +90,19 @@ def finite_json(value):
     return value
 
 
+def finite_members(d: dict) -> dict:
+    """``d`` without its top-level members that are non-finite numbers (or None): a JSON
+    schema types them as numbers (schemas.py), so a missing value is left out."""
+    out = {}
+    for k, v in d.items():
+        if v is None:
+            continue
+        if isinstance(v, (float, np.floating)) and not math.isfinite(v):
+            continue
+        out[k] = v
+    return out
+
+
 def dumps(value) -> bytes:
     try:  # the common case has nothing to replace: skip the recursive walk
         return json.dumps(value, allow_nan=False, separators=(",", ":")).encode()
@@ -114,16 +127,19 @@ class EpisodeInfo:
     exploration: dict = field(default_factory=dict)  # epsilon/alpha summary (mean, min, max...)
     extra: dict = field(default_factory=dict)  # e.g. {"signal": "3211", "policy": "<attachment>"}
 
-    def to_json(self, run_id: str, episode: int, t_start_ns: int) -> bytes:
-        return dumps(
-            {
-                "run_id": run_id, "episode": episode, "kind": self.kind, "stage": self.stage,
-                "strategy": self.strategy, "layer": self.layer, "plant": self.plant,
-                "seed": int(self.seed), "samples": int(self.samples), "length": int(self.length),
-                "return": float(self.return_), "termination": str(self.termination),
-                "t_start_ns": t_start_ns, "exploration": self.exploration, "extra": self.extra,
-            }
-        )
+    def to_json(self, run_id: str, episode: int, t_start_ns: int, sim_time_s: float = 0.0) -> bytes:
+        """The info message (format 3): a non-finite return is left out (schemas.EPISODE_SCHEMA)."""
+        d = {
+            "run_id": run_id, "episode": episode, "kind": self.kind, "stage": self.stage,
+            "strategy": self.strategy, "layer": self.layer, "plant": self.plant,
+            "seed": int(self.seed), "samples": int(self.samples), "length": int(self.length),
+            "return": float(self.return_), "termination": str(self.termination),
+            "t_start_ns": t_start_ns, "sim_time_s": float(sim_time_s), "exploration": self.exploration,
+            "extra": self.extra,
+        }
+        if not math.isfinite(d["return"]):
+            del d["return"]
+        return dumps(d)
 
 
 @dataclass(frozen=True)
@@ -176,10 +192,12 @@ class ReplayContext:
             raise ValueError(f"return_rule must be one of {RETURN_RULES} (got {self.return_rule!r})")
 
     def to_json(self, context_id: int) -> bytes:
+        """The context message (format 3: ``action_values`` as [{"layer", "values"}], schemas.CONTEXT_SCHEMA)."""
         return dumps(
             {
                 "id": context_id, "plant": self.plant, "layers": list(self.layers),
-                "tracked": list(self.tracked), "action_values": [list(t) for t in self.action_values],
+                "tracked": list(self.tracked),
+                "action_values": [{"layer": lay, "values": list(t)} for lay, t in zip(self.layers, self.action_values)],
                 "trim_digest": self.trim_digest, "dt_s": self.dt_s, "dynamics": dict(self.dynamics),
                 "velocity_hold": self.velocity_hold, "velocity_hold_gain": self.velocity_hold_gain,
                 "stepper": self.stepper, "plant_options": dict(self.plant_options), "phi": list(self.phi),
@@ -190,10 +208,12 @@ class ReplayContext:
     @classmethod
     def from_json(cls, data: bytes) -> tuple[int, "ReplayContext"]:
         d = json.loads(data)
-        # JSON floats are written with repr, which round-trips float64 exactly
+        # JSON floats are written with repr, which round-trips float64 exactly; formats 1-2
+        # wrote action_values as a list of lists
+        values = tuple(tuple(t["values"] if isinstance(t, dict) else t) for t in d["action_values"])
         return int(d["id"]), cls(
             plant=d["plant"], layers=tuple(d["layers"]), tracked=tuple(d["tracked"]),
-            action_values=tuple(tuple(t) for t in d["action_values"]), trim_digest=d["trim_digest"],
+            action_values=values, trim_digest=d["trim_digest"],
             dt_s=float(d["dt_s"]), dynamics=tuple(d["dynamics"].items()),
             velocity_hold=bool(d["velocity_hold"]), velocity_hold_gain=float(d["velocity_hold_gain"]),
             stepper=d["stepper"], plant_options=tuple(d["plant_options"].items()), phi=tuple(d["phi"]),

@@ -22,7 +22,8 @@ from mcap.writer import CompressionType, Writer
 
 from f16rl.errors import LogError
 from f16rl.recording import schemas as S
-from f16rl.recording.reader import Damaged, RunLog, _check_path, episode_ranges, iter_records, open_log
+from f16rl.recording.reader import (ROLE_EPISODE, ROLE_REPLAY, ROLE_SERIES, Damaged, RunLog, _check_path,
+                                    channel_role, episode_ranges, iter_records, open_log, series_row_episode)
 from f16rl.recording.records import ReplayBatch
 
 
@@ -68,8 +69,9 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike | None = None) -> Rec
     filter_infos = bool(log.damaged) or bool(set(log._replay_at) - done)
     tmp = dst.with_name(dst.name + ".tmp")
     schema_map: dict[int, int] = {}
+    schema_name: dict[int, str] = {}
     channel_map: dict[int, int] = {}
-    topic_of: dict[int, str] = {}
+    role_of: dict[int, str | None] = {}
     replay_version: dict[int, int] = {}
     truncated = False
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -85,16 +87,17 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike | None = None) -> Rec
                     continue
                 if isinstance(rec, Schema) and rec.id not in schema_map:
                     schema_map[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+                    schema_name[rec.id] = rec.name
                 elif isinstance(rec, Channel) and rec.id not in channel_map:
                     channel_map[rec.id] = w.register_channel(
                         rec.topic, rec.message_encoding, schema_map.get(rec.schema_id, 0), dict(rec.metadata))
-                    topic_of[rec.id] = rec.topic
-                    if rec.topic == S.TOPIC_REPLAY:
+                    role_of[rec.id] = channel_role(rec.topic, schema_name.get(rec.schema_id))
+                    if role_of[rec.id] == ROLE_REPLAY:
                         replay_version[rec.id] = S.REPLAY_ENCODINGS.get(rec.message_encoding, 0)
                 elif isinstance(rec, Message):
                     if rec.channel_id not in channel_map:
                         continue  # its channel record was damaged
-                    data = _keep(rec, topic_of.get(rec.channel_id, ""), done, filter_infos,
+                    data = _keep(log, rec, role_of.get(rec.channel_id), done, filter_infos,
                                  replay_version.get(rec.channel_id, 0))
                     if data is not None:
                         w.add_message(channel_map[rec.channel_id], rec.log_time, data, rec.publish_time,
@@ -118,14 +121,14 @@ def recover(src: str | os.PathLike, dst: str | os.PathLike | None = None) -> Rec
     return Recovered(dst, len(done), list(log.damaged), lost if log.damaged else [])
 
 
-def _keep(rec: Message, topic: str, done: set[int], filter_infos: bool, replay_version: int) -> bytes | None:
-    if topic == S.TOPIC_REPLAY:
+def _keep(log: RunLog, rec: Message, role: str | None, done: set[int], filter_infos: bool,
+          replay_version: int) -> bytes | None:
+    if role == ROLE_REPLAY:
         batch = ReplayBatch(rec.data, replay_version)
         return batch.subset(np.isin(batch.episodes, np.fromiter(done, np.uint64, len(done))))
-    if topic.startswith(S.TOPIC_SERIES_PREFIX):
-        ep = int(np.frombuffer(rec.data, "<f8", 1)[0]) if len(rec.data) >= 8 else -1
-        return rec.data if ep in done else None
-    if topic == S.TOPIC_EPISODE and filter_infos:
+    if role == ROLE_SERIES:
+        return rec.data if series_row_episode(log, rec.channel_id, rec.log_time, rec.data) in done else None
+    if role == ROLE_EPISODE and filter_infos:
         try:
             ep = int(json.loads(rec.data)["episode"])
         except (ValueError, KeyError, TypeError):

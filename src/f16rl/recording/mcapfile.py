@@ -1,0 +1,353 @@
+"""f16rl's MCAP writer: an indexed MCAP file, one zstd chunk per flush, written with mcap's
+public record classes.
+
+Every record goes through ``mcap.records`` (Header, Schema, Channel, Metadata, Attachment,
+Chunk, DataEnd, Statistics, ChunkIndex, AttachmentIndex, MetadataIndex, SummaryOffset,
+Footer) and ``mcap.data_stream.RecordBuilder``; nothing of ``mcap.writer.Writer``'s private
+state is touched. Two kinds of bulk content are packed by numpy/struct instead of one
+Python object per item: the Message records inside a chunk's data (the chunk's opaque
+payload, :data:`MSG_HEAD` + data each) and the (log time, offset) entries of a
+MessageIndex record, which is then framed by the RecordBuilder. The layout is the one
+mcap's own Writer writes (and the one ``@mcap/core``'s ``McapIndexedReader``, Foxglove's
+reader, needs)::
+
+    magic, Header
+    Schema, Channel (each before its channel's first message), Metadata, Attachment,
+    Chunk followed by one MessageIndex per channel in it, ...
+    DataEnd (CRC of the data section)
+    summary: Schema*, Channel*, Statistics, ChunkIndex*, AttachmentIndex*, MetadataIndex*,
+             SummaryOffset*
+    Footer (CRC of the summary), magic
+
+Why not ``mcap.writer.Writer``: it builds a Message object per message (~5 us each, a
+100 Hz series row costs ~0.1 us here) and compresses every chunk with
+``zstandard.compress`` (level 3, a new context per call); f16rl writes one chunk per
+episode or trainer batch, so that per-flush cost was most of the logging budget
+(benchmarks/bench_recording.py). This writer reuses one level-:data:`ZSTD_LEVEL` context.
+
+Crash safety: a chunk and its message indexes are written in one ``write`` at
+:meth:`LogWriter.flush`, then the stream is flushed, so a run killed at any moment leaves
+a file whose every complete chunk a stream reader (and ``f16rl logs recover``) reads.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections import defaultdict
+
+import numpy as np
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata,
+                          MetadataIndex, Schema, Statistics, SummaryOffset)
+
+#: MCAP's magic, at both ends of the file
+MAGIC = b"\x89MCAP0\r\n"
+#: MCAP Message record head: opcode, record length, channel id, sequence, log time, publish time
+MSG_HEAD = struct.Struct("<BQHIQQ")
+#: bytes of a Message record besides its data (the opcode and length included)
+MSG_OVERHEAD = MSG_HEAD.size
+#: zstd level of the chunks: level 1 is within a few per cent of level 3 on these records
+#: (float64 rows, small-integer actions) at ~1.5x the speed
+ZSTD_LEVEL = 1
+
+
+class _ChannelIndex:
+    """The (log time, offset in the chunk's uncompressed data) entries of one channel in the open chunk."""
+
+    __slots__ = ("times", "offsets", "arrays")
+
+    def __init__(self) -> None:
+        self.times: list[int] = []
+        self.offsets: list[int] = []
+        self.arrays: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def entries(self) -> bytes:
+        """The MessageIndex record's entries: u64 log time, u64 offset, in log-time order."""
+        if not self.arrays:
+            n = len(self.times)
+            flat = [0] * (2 * n)
+            flat[0::2] = self.times
+            flat[1::2] = self.offsets
+            return struct.pack(f"<{2 * n}Q", *flat)
+        parts = list(self.arrays)
+        if self.times:
+            parts.append((np.array(self.times, np.int64), np.array(self.offsets, np.int64)))
+        t = np.concatenate([p[0] for p in parts])
+        o = np.concatenate([p[1] for p in parts])
+        order = np.argsort(o, kind="stable")  # parts in the order they were added to the chunk
+        out = np.empty((t.size, 2), "<u8")
+        out[:, 0] = t[order]
+        out[:, 1] = o[order]
+        return out.tobytes()
+
+
+class LogWriter:
+    """An indexed MCAP file on ``stream`` (a binary file object), written as the module says.
+
+    The record methods mirror ``mcap.writer.Writer`` (``register_schema``, ``register_channel``,
+    ``add_metadata``, ``add_attachment``, ``add_message``, ``flush``, ``finish``); messages
+    collect in the open chunk until :meth:`flush`. Fast paths for f16rl's bulk records:
+    :meth:`add_messages`, :meth:`add_packed` (Message records already packed) and
+    :meth:`add_rows` (one message per row of a float64 table).
+    """
+
+    def __init__(self, stream, *, profile: str = "", library: str = "f16rl", zstd_level: int = ZSTD_LEVEL,
+                 data_crc: bool = True) -> None:
+        self._stream = stream
+        self._rb = RecordBuilder()
+        self._zc = zstandard.ZstdCompressor(level=zstd_level)
+        self._data_crc = 0 if data_crc else None
+        self._offset = 0  # bytes written to the stream
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: defaultdict[int, int] = defaultdict(int)
+        self._n_messages = 0
+        self._n_chunks = 0
+        self._t_first: int | None = None
+        self._t_last = 0
+        self._finished = False
+        # the open chunk
+        self._parts: list[bytes] = []
+        self._size = 0
+        self._index: dict[int, _ChannelIndex] = {}
+        self._n = 0
+        self._c_min: int | None = None
+        self._c_max = 0
+        self._write(MAGIC)
+        Header(profile=profile, library=library).write(self._rb)
+        self._write_records()
+
+    # -- output ---------------------------------------------------------------------
+    def _write(self, data: bytes) -> None:
+        self._stream.write(data)
+        self._offset += len(data)
+        if self._data_crc is not None:
+            self._data_crc = zlib.crc32(data, self._data_crc)
+
+    def _write_records(self) -> None:
+        """Whatever the record builder holds, to the stream."""
+        if self._rb.count:
+            self._write(self._rb.end())
+
+    # -- records outside chunks -----------------------------------------------------
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self._schemas) + 1
+        schema = Schema(id=sid, name=name, encoding=encoding, data=bytes(data))
+        self._schemas[sid] = schema
+        schema.write(self._rb)  # written before the next chunk or record
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str] | None = None) -> int:
+        cid = len(self._channels) + 1
+        channel = Channel(id=cid, topic=topic, message_encoding=message_encoding, schema_id=schema_id,
+                          metadata=dict(metadata or {}))
+        self._channels[cid] = channel
+        channel.write(self._rb)
+        return cid
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._write_records()
+        offset = self._offset
+        Metadata(name=name, metadata=dict(data)).write(self._rb)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=self._rb.count, name=name))
+        self._write_records()
+
+    def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str, data: bytes) -> None:
+        """An attachment, after the open chunk (flushed first, so that the file stays in time order)."""
+        self.flush_chunk()
+        self._write_records()
+        offset = self._offset
+        Attachment(create_time=create_time, log_time=log_time, name=name, media_type=media_type,
+                   data=data).write(self._rb)
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=offset, length=self._rb.count, log_time=log_time, create_time=create_time, data_size=len(data),
+            name=name, media_type=media_type))
+        self._write_records()
+
+    # -- messages -------------------------------------------------------------------
+    @property
+    def pending(self) -> int:
+        """Messages in the open chunk."""
+        return self._n
+
+    def _span(self, t_min: int, t_max: int) -> None:
+        if self._c_min is None or t_min < self._c_min:
+            self._c_min = t_min
+        if t_max > self._c_max:
+            self._c_max = t_max
+
+    def _entry(self, ch: int) -> _ChannelIndex:
+        idx = self._index.get(ch)
+        if idx is None:
+            idx = self._index[ch] = _ChannelIndex()
+        return idx
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int | None = None,
+                    sequence: int = 0) -> None:
+        pub = log_time if publish_time is None else publish_time
+        rec = MSG_HEAD.pack(Opcode.MESSAGE, MSG_OVERHEAD - 9 + len(data), channel_id, sequence, log_time, pub) + data
+        idx = self._entry(channel_id)
+        idx.times.append(log_time)
+        idx.offsets.append(self._size)
+        self._parts.append(rec)
+        self._size += len(rec)
+        self._n += 1
+        self._span(log_time, log_time)
+
+    def add_messages(self, msgs: list[tuple[int, int, bytes]]) -> None:
+        """``(channel id, log time, data)`` messages (publish time = log time), in this order."""
+        if not msgs:
+            return
+        pack, head = MSG_HEAD.pack, MSG_OVERHEAD - 9
+        off = self._size
+        t_min = t_max = msgs[0][1]
+        recs = []
+        for ch, t, d in msgs:
+            recs.append(pack(5, head + len(d), ch, 0, t, t))
+            recs.append(d)
+            idx = self._index.get(ch) or self._entry(ch)
+            idx.times.append(t)
+            idx.offsets.append(off)
+            off += MSG_OVERHEAD + len(d)
+            if t < t_min:
+                t_min = t
+            elif t > t_max:
+                t_max = t
+        self._parts.append(b"".join(recs))
+        self._size = off
+        self._n += len(msgs)
+        self._span(t_min, t_max)
+
+    def add_packed(self, records: bytes, index: list[tuple[int, int, int]], t_min: int, t_max: int) -> None:
+        """Message records already packed (:data:`MSG_HEAD` + data each, publish time = log time);
+        ``index``: (channel id, log time, offset of the record in ``records``) of each."""
+        base = self._size
+        for ch, t, off in index:
+            idx = self._index.get(ch) or self._entry(ch)
+            idx.times.append(t)
+            idx.offsets.append(base + off)
+        self._parts.append(records)
+        self._size += len(records)
+        self._n += len(index)
+        self._span(t_min, t_max)
+
+    def add_rows(self, ch: int, times: np.ndarray, table: np.ndarray) -> None:
+        """One message per row of ``table`` (float64 columns) at ``times``, built with numpy in one block."""
+        n, k = table.shape
+        if n == 0:
+            return
+        rec = np.empty(n, dtype=np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"),
+                                           ("log", "<u8"), ("pub", "<u8"), ("row", "<f8", (k,))]))
+        rec["op"] = Opcode.MESSAGE
+        rec["len"] = MSG_OVERHEAD - 9 + 8 * k
+        rec["ch"] = ch
+        rec["seq"] = 0
+        rec["log"] = times
+        rec["pub"] = times
+        rec["row"] = table
+        times = np.asarray(times, np.int64)
+        self._entry(ch).arrays.append((times, self._size + np.arange(n, dtype=np.int64) * rec.itemsize))
+        self._parts.append(rec.tobytes())
+        self._size += rec.nbytes
+        self._n += n
+        self._span(int(times[0]), int(times[-1]))
+
+    def flush_chunk(self) -> None:
+        """Write the open chunk and its message indexes (nothing when it is empty), with the
+        schemas and channels registered before it."""
+        if not self._n:
+            self._write_records()
+            return
+        data = b"".join(self._parts) if len(self._parts) > 1 else self._parts[0]
+        compressed = self._zc.compress(data)
+        rb = self._rb
+        rb_start = rb.count  # schemas/channels registered since the last write come first
+        start = self._offset + rb_start
+        Chunk(compression="zstd", data=compressed, message_start_time=self._c_min, message_end_time=self._c_max,
+              uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)).write(rb)
+        chunk_length = rb.count - rb_start
+        index_start = rb.count
+        offsets = {}
+        for ch, idx in self._index.items():
+            offsets[ch] = self._offset + rb.count
+            entries = idx.entries()
+            rb.start_record(Opcode.MESSAGE_INDEX)  # MessageIndex: channel id, u32-prefixed entries
+            rb.write2(ch)
+            rb.write4(len(entries))
+            rb.write(entries)
+            rb.finish_record()
+            self._counts[ch] += len(entries) // 16
+        index_length = rb.count - index_start
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=self._c_min, message_end_time=self._c_max, chunk_start_offset=start,
+            chunk_length=chunk_length, message_index_offsets=offsets, message_index_length=index_length,
+            compression="zstd", compressed_size=len(compressed), uncompressed_size=len(data)))
+        self._write_records()
+        self._n_chunks += 1
+        self._n_messages += self._n
+        if self._t_first is None or self._c_min < self._t_first:
+            self._t_first = self._c_min
+        self._t_last = max(self._t_last, self._c_max)
+        self._parts = []
+        self._size = 0
+        self._index = {}
+        self._n = 0
+        self._c_min = None
+        self._c_max = 0
+
+    def flush(self) -> None:
+        """The open chunk and every record so far to the stream, and the stream flushed (to the
+        OS: what a SIGKILL cannot take back)."""
+        self.flush_chunk()
+        self._stream.flush()
+
+    # -- end ------------------------------------------------------------------------
+    def finish(self) -> None:
+        """The open chunk, DataEnd, the summary section and the footer. Does not close the stream."""
+        if self._finished:
+            return
+        self.flush_chunk()
+        DataEnd(data_section_crc=self._data_crc or 0).write(self._rb)
+        self._write_records()
+        summary_start = self._offset
+        rb = RecordBuilder()
+        groups: list[SummaryOffset] = []
+
+        def group(opcode, records) -> None:
+            begin = rb.count
+            for r in records:
+                r.write(rb)
+            if rb.count > begin:
+                groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + begin,
+                                            group_length=rb.count - begin))
+
+        group(Opcode.SCHEMA, self._schemas.values())
+        group(Opcode.CHANNEL, self._channels.values())
+        group(Opcode.STATISTICS, [Statistics(
+            message_count=self._n_messages, schema_count=len(self._schemas), channel_count=len(self._channels),
+            attachment_count=len(self._attachment_indexes), metadata_count=len(self._metadata_indexes),
+            chunk_count=self._n_chunks, message_start_time=self._t_first or 0, message_end_time=self._t_last,
+            channel_message_counts=dict(self._counts))])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = summary_start + rb.count
+        for g in groups:
+            g.write(rb)
+        summary = rb.end()
+        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
+        crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self._data_crc = None  # the summary is not part of the data section
+        self._write(summary)
+        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc).write(self._rb)
+        self._write_records()
+        self._write(MAGIC)
+        self._stream.flush()
+        self._finished = True
