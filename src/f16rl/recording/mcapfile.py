@@ -1,4 +1,4 @@
-"""f16rl's MCAP writer: an indexed MCAP file, one zstd chunk per flush, written with mcap's
+"""f16rl's MCAP writer: an indexed MCAP file, one chunk per flush, written with mcap's
 public record classes.
 
 Every record goes through ``mcap.records`` (Header, Schema, Channel, Metadata, Attachment,
@@ -23,7 +23,10 @@ Why not ``mcap.writer.Writer``: it builds a Message object per message (~5 us ea
 100 Hz series row costs ~0.1 us here) and compresses every chunk with
 ``zstandard.compress`` (level 3, a new context per call); f16rl writes one chunk per
 episode or trainer batch, so that per-flush cost was most of the logging budget
-(benchmarks/bench_recording.py). This writer reuses one level-:data:`ZSTD_LEVEL` context.
+(benchmarks/bench_recording.py). This writer reuses one level-:data:`ZSTD_LEVEL` context
+with small match tables, and stores near-random chunks uncompressed (MCAP compression "",
+which every reader reads): an exploring agent's actions (~4.6 bits per byte) shrink by only a
+third under zstd, at half the cost of a training flush (:data:`STORE_RATIO`).
 
 Crash safety: a chunk and its message indexes are written in one ``write`` at
 :meth:`LogWriter.flush`, then the stream is flushed, so a run killed at any moment leaves
@@ -49,6 +52,18 @@ MAGIC = b"\x89MCAP0\r\n"
 MSG_HEAD = struct.Struct("<BQHIQQ")
 #: bytes of a Message record besides its data (the opcode and length included)
 MSG_OVERHEAD = MSG_HEAD.size
+#: MessageIndex record body head: channel id, byte length of the entries
+_INDEX_HEAD = struct.Struct("<HI")
+#: bytes of a MessageIndex record besides its entries, of a Chunk record besides its compression name and data
+_INDEX_FIXED = 9 + _INDEX_HEAD.size
+_CHUNK_FIXED = 9 + 8 + 8 + 8 + 4 + 4 + 8
+#: a chunk that zstd leaves above this share of its size is near-random (an exploring agent's
+#: actions: ~4.6 bits per byte): the next chunks are stored uncompressed (MCAP compression ""),
+#: which halves the cost of a training flush, and every PROBE_EVERY-th chunk is compressed again
+#: to see whether the content has become compressible
+STORE_RATIO = 0.5
+STORE_MIN_BYTES = 4096
+PROBE_EVERY = 16
 #: zstd level of the chunks: level 1 is within a few per cent of level 3 on these records
 #: (float64 rows, small-integer actions) at ~1.5x the speed
 ZSTD_LEVEL = 1
@@ -57,31 +72,57 @@ ZSTD_LEVEL = 1
 class _ChannelIndex:
     """The (log time, offset in the chunk's uncompressed data) entries of one channel in the open chunk."""
 
-    __slots__ = ("times", "offsets", "arrays")
+    __slots__ = ("times", "offsets", "segments", "arrays")
 
     def __init__(self) -> None:
         self.times: list[int] = []
         self.offsets: list[int] = []
+        #: (base offset, log times, offsets from base) of packed blocks
+        self.segments: list[tuple[int, list[int], list[int]]] = []
         self.arrays: list[tuple[np.ndarray, np.ndarray]] = []
 
     def entries(self) -> bytes:
-        """The MessageIndex record's entries: u64 log time, u64 offset, in log-time order."""
+        """The MessageIndex record's entries: u64 log time, u64 offset, in file (= log-time) order."""
+        times, offsets = self.times, self.offsets
+        if self.segments:
+            if not times and len(self.segments) == 1:
+                base, times, offsets = self.segments[0]
+                if base:
+                    offsets = [base + x for x in offsets]
+            else:
+                times, offsets = list(times), list(offsets)
+                for base, t, o in self.segments:
+                    times += t
+                    offsets += [base + x for x in o] if base else o
         if not self.arrays:
-            n = len(self.times)
+            n = len(times)
             flat = [0] * (2 * n)
-            flat[0::2] = self.times
-            flat[1::2] = self.offsets
-            return struct.pack(f"<{2 * n}Q", *flat)
+            flat[0::2] = times
+            flat[1::2] = offsets
+            return _entries_struct(n).pack(*flat)
         parts = list(self.arrays)
-        if self.times:
-            parts.append((np.array(self.times, np.int64), np.array(self.offsets, np.int64)))
+        if times:
+            parts.append((np.array(times, np.int64), np.array(offsets, np.int64)))
         t = np.concatenate([p[0] for p in parts])
         o = np.concatenate([p[1] for p in parts])
-        order = np.argsort(o, kind="stable")  # parts in the order they were added to the chunk
+        order = np.argsort(o, kind="stable")  # in the order they are in the chunk
         out = np.empty((t.size, 2), "<u8")
         out[:, 0] = t[order]
         out[:, 1] = o[order]
         return out.tobytes()
+
+
+_ENTRIES: dict[int, struct.Struct] = {}
+
+
+def _entries_struct(n: int) -> struct.Struct:
+    """The packer of n MessageIndex entries (cached: a trainer batch has a handful of sizes)."""
+    st = _ENTRIES.get(n)
+    if st is None:
+        st = struct.Struct(f"<{2 * n}Q")
+        if len(_ENTRIES) < 256:
+            _ENTRIES[n] = st
+    return st
 
 
 class LogWriter:
@@ -98,12 +139,16 @@ class LogWriter:
                  data_crc: bool = True) -> None:
         self._stream = stream
         self._rb = RecordBuilder()
-        self._zc = zstandard.ZstdCompressor(level=zstd_level)
+        # level 1 with smaller match tables than its default for these (<= 1 MB) chunks: a
+        # chunk's tables are set up again every flush
+        self._zc = zstandard.ZstdCompressor(compression_params=zstandard.ZstdCompressionParameters.from_level(
+            zstd_level, window_log=17, hash_log=12, chain_log=12))
+        self._store_left = 0
         self._data_crc = 0 if data_crc else None
         self._offset = 0  # bytes written to the stream
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
+        self._chunk_indexes: list[tuple] = []  # ChunkIndex fields of every chunk written
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts: defaultdict[int, int] = defaultdict(int)
@@ -225,17 +270,17 @@ class LogWriter:
         self._n += len(msgs)
         self._span(t_min, t_max)
 
-    def add_packed(self, records: bytes, index: list[tuple[int, int, int]], t_min: int, t_max: int) -> None:
-        """Message records already packed (:data:`MSG_HEAD` + data each, publish time = log time);
-        ``index``: (channel id, log time, offset of the record in ``records``) of each."""
+    def add_packed(self, parts: list[bytes], size: int, index: dict[int, tuple[list[int], list[int]]], n: int,
+                   t_min: int, t_max: int) -> None:
+        """``n`` message records already packed (:data:`MSG_HEAD` + data each, publish time = log
+        time), as ``parts`` of ``size`` bytes in all; ``index``: channel id -> (log times, offsets
+        of its records from the start of the first part)."""
         base = self._size
-        for ch, t, off in index:
-            idx = self._index.get(ch) or self._entry(ch)
-            idx.times.append(t)
-            idx.offsets.append(base + off)
-        self._parts.append(records)
-        self._size += len(records)
-        self._n += len(index)
+        for ch, (times, offsets) in index.items():
+            (self._index.get(ch) or self._entry(ch)).segments.append((base, times, offsets))
+        self._parts += parts
+        self._size = base + size
+        self._n += n
         self._span(t_min, t_max)
 
     def add_rows(self, ch: int, times: np.ndarray, table: np.ndarray) -> None:
@@ -259,42 +304,55 @@ class LogWriter:
         self._n += n
         self._span(int(times[0]), int(times[-1]))
 
+    def _compress(self, data: bytes) -> tuple[str, bytes]:
+        """(compression, chunk data): zstd; or, for a chunk after one that zstd left above
+        :data:`STORE_RATIO` of its size (near-random bytes: the actions of an exploring agent),
+        the bytes stored as they are, with a zstd probe every :data:`PROBE_EVERY` chunks."""
+        if self._store_left > 0:
+            self._store_left -= 1
+            return "", data
+        compressed = self._zc.compress(data)
+        if len(compressed) > STORE_RATIO * len(data) and len(data) >= STORE_MIN_BYTES:
+            self._store_left = PROBE_EVERY - 1
+        return "zstd", compressed
+
     def flush_chunk(self) -> None:
         """Write the open chunk and its message indexes (nothing when it is empty), with the
         schemas and channels registered before it."""
         if not self._n:
             self._write_records()
             return
-        data = b"".join(self._parts) if len(self._parts) > 1 else self._parts[0]
-        compressed = self._zc.compress(data)
+        parts = self._parts
+        data = b"".join(parts) if len(parts) > 1 else parts[0]
+        compression, payload = self._compress(data)
         rb = self._rb
-        rb_start = rb.count  # schemas/channels registered since the last write come first
-        start = self._offset + rb_start
-        Chunk(compression="zstd", data=compressed, message_start_time=self._c_min, message_end_time=self._c_max,
+        start = self._offset + rb.count  # schemas/channels registered since the last write come first
+        c_min, c_max = self._c_min, self._c_max
+        Chunk(compression=compression, data=payload, message_start_time=c_min, message_end_time=c_max,
               uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)).write(rb)
-        chunk_length = rb.count - rb_start
-        index_start = rb.count
+        chunk_length = _CHUNK_FIXED + len(compression) + len(payload)
+        at = start + chunk_length
         offsets = {}
+        counts = self._counts
         for ch, idx in self._index.items():
-            offsets[ch] = self._offset + rb.count
             entries = idx.entries()
+            offsets[ch] = at
             rb.start_record(Opcode.MESSAGE_INDEX)  # MessageIndex: channel id, u32-prefixed entries
-            rb.write2(ch)
-            rb.write4(len(entries))
+            rb.write(_INDEX_HEAD.pack(ch, len(entries)))
             rb.write(entries)
             rb.finish_record()
-            self._counts[ch] += len(entries) // 16
-        index_length = rb.count - index_start
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=self._c_min, message_end_time=self._c_max, chunk_start_offset=start,
-            chunk_length=chunk_length, message_index_offsets=offsets, message_index_length=index_length,
-            compression="zstd", compressed_size=len(compressed), uncompressed_size=len(data)))
-        self._write_records()
+            at += _INDEX_FIXED + len(entries)
+            counts[ch] += len(entries) >> 4
+        # the ChunkIndex record, built at finish() (an object per flush costs more than the rest here)
+        self._chunk_indexes.append((c_min, c_max, start, chunk_length, offsets, at - start - chunk_length,
+                                    compression, len(payload), len(data)))
+        self._write(rb.end())
         self._n_chunks += 1
         self._n_messages += self._n
-        if self._t_first is None or self._c_min < self._t_first:
-            self._t_first = self._c_min
-        self._t_last = max(self._t_last, self._c_max)
+        if self._t_first is None or c_min < self._t_first:
+            self._t_first = c_min
+        if c_max > self._t_last:
+            self._t_last = c_max
         self._parts = []
         self._size = 0
         self._index = {}
@@ -335,7 +393,11 @@ class LogWriter:
             attachment_count=len(self._attachment_indexes), metadata_count=len(self._metadata_indexes),
             chunk_count=self._n_chunks, message_start_time=self._t_first or 0, message_end_time=self._t_last,
             channel_message_counts=dict(self._counts))])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.CHUNK_INDEX, (ChunkIndex(
+            message_start_time=t0, message_end_time=t1, chunk_start_offset=start, chunk_length=length,
+            message_index_offsets=offsets, message_index_length=index_length, compression=compression,
+            compressed_size=csize, uncompressed_size=usize)
+            for t0, t1, start, length, offsets, index_length, compression, csize, usize in self._chunk_indexes))
         group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
         summary_offset_start = summary_start + rb.count

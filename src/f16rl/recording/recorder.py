@@ -187,8 +187,9 @@ class _McapWriter:
         for ch, t, data in msgs:
             self._w.add_message(ch, t, data, t)
 
-    def add_packed(self, records: bytes, index, t_min: int, t_max: int) -> None:
-        for _ch, _t, off in index:
+    def add_packed(self, parts: list[bytes], size: int, index, n: int, t_min: int, t_max: int) -> None:
+        records = b"".join(parts)
+        for off in sorted(o for _times, offsets in index.values() for o in offsets):
             _, length, ch, seq, t, pub = MSG_HEAD.unpack_from(records, off)
             self._w.add_message(ch, t, records[off + MSG_OVERHEAD:off + 9 + length], pub, seq)
 
@@ -246,7 +247,9 @@ class Recorder:
         #: what follows their replay batch, in log-time order: ("m", channel, t, data) or ("r", channel, times, table)
         self._pending_msgs: list[tuple] = []
         self._pending_t_ns = 0
-        self._info_tmpl: dict[tuple, tuple[str, int]] = {}
+        self._info_tmpl: dict[tuple, tuple[str, int, str]] = {}
+        self._info_tmpl_finite: dict[tuple, str] = {}  # the same with the return as %r
+        self._dt_ns: dict[int, tuple[ReplayContext, int]] = {}
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             self._file = open(self.path, "wb")
@@ -480,46 +483,44 @@ class Recorder:
         hit = self._ctx_by_id.get(id(ctx))
         cid = hit[1] if hit is not None and hit[0] is ctx else self._context_id(ctx)
         n_layers = len(ctx.layers)
-        if len(actions) != n_layers * sum(lengths) or len(ref_values) != 8 * sum(ref_runs) \
-                or len(ref_starts) != 4 * sum(ref_runs):
+        n_runs = sum(ref_runs)
+        if len(actions) != n_layers * sum(lengths) or len(ref_values) != 8 * n_runs or len(ref_starts) != 4 * n_runs:
             raise ValueError("bulk_episodes: actions or reference runs do not match the lengths")
-        self._queue_pending()  # episodes queued before these stay before them
-        ep0 = self._episode
+        if self._pending or self._pending_msgs:
+            self._queue_pending()  # episodes queued before these stay before them
+        tmpl, ch_e, _ = self._info_tmpl.get(key) or self._info_template(key)
+        finite = all(map(math.isfinite, returns))
+        if finite:  # the return rendered by the template itself
+            tmpl_f = self._info_tmpl_finite[key]
+        ep = ep0 = self._episode
         t = t0 = self._t_ns
-        dt_ns = self._dt_ns_of(ctx)
-        gap = S.EPISODE_GAP_NS
-        origin = self._origin
-        tmpl, ch_e, _ = self._info_template(key)
-        if all(map(math.isfinite, returns)):
-            rets = [f'"return":{r!r},' for r in returns]
-        else:
-            rets = [f'"return":{r!r},' if math.isfinite(r) else "" for r in returns]
+        step, gap, origin = self._dt_ns_of(ctx), S.EPISODE_GAP_NS, self._origin
         pack_row, pack_msg = _ROW_TRIM.pack, _MSG_HEAD.pack
-        rows = [_BATCH_HEAD.pack(k)]
-        for ep, n, runs in zip(range(ep0, ep0 + k), lengths, ref_runs):
-            rows.append(pack_row(ep, cid, n, runs, 0, n_layers, n + 1))
-        rows += (ref_values, ref_starts, actions)
-        replay = b"".join(rows)
-        ch_r = self._ch_replay
-        parts = [pack_msg(5, MSG_OVERHEAD - 9 + len(replay), ch_r, 0, t0, t0), replay]
-        index = [(ch_r, t0, 0)]
-        off = MSG_OVERHEAD + len(replay)
-        ep = ep0
-        head = MSG_OVERHEAD - 9
-        for n, smp, ret, term, extra in zip(lengths, samples, rets, terminations, extras):
-            body = (tmpl % (ep, smp, n, ret, term, t, (t - origin) / 1e9, extra)).encode()
-            parts.append(pack_msg(5, head + len(body), ch_e, 0, t, t))
-            parts.append(body)
-            index.append((ch_e, t, off))
+        size = _BATCH_HEAD.size + REPLAY_ROW_DTYPE.itemsize * k + len(ref_values) + len(ref_starts) + len(actions)
+        parts = [pack_msg(5, MSG_OVERHEAD - 9 + size, self._ch_replay, 0, t0, t0), _BATCH_HEAD.pack(k)]
+        infos, times, offsets = [], [], []
+        off = MSG_OVERHEAD + size
+        for n, smp, ret, term, extra, runs in zip(lengths, samples, returns, terminations, extras, ref_runs):
+            parts.append(pack_row(ep, cid, n, runs, 0, n_layers, n + 1))
+            if finite:
+                body = (tmpl_f % (ep, smp, n, ret, term, t, (t - origin) / 1e9, extra)).encode()
+            else:
+                ret = f'"return":{ret!r},' if math.isfinite(ret) else ""
+                body = (tmpl % (ep, smp, n, ret, term, t, (t - origin) / 1e9, extra)).encode()
+            infos += (pack_msg(5, MSG_OVERHEAD - 9 + len(body), ch_e, 0, t, t), body)
+            times.append(t)
+            offsets.append(off)
             off += MSG_OVERHEAD + len(body)
-            t_last = t
-            t += (n if n > 1 else 1) * dt_ns + gap
             ep += 1
+            t += (n if n > 1 else 1) * step + gap
+        parts += (ref_values, ref_starts, actions)
+        parts += infos
         self._episode = ep
         self._t_ns = t
-        self._w.add_packed(b"".join(parts), index, t0, t_last)
+        w = self._w
+        w.add_packed(parts, off, {self._ch_replay: ([t0], [0]), ch_e: (times, offsets)}, k + 1, t0, times[-1])
         if self._batch_depth == 0:
-            self._write_pending()
+            w.flush()
         return ep0
 
     def _info_template(self, key: tuple) -> tuple[str, int, str]:
@@ -534,11 +535,15 @@ class Recorder:
                             "layer": layer, "plant": plant, "seed": int(seed)}).decode()[:-1]
             tmpl = (prefix.replace("%", "%%") + ',"episode":%d,"samples":%d,"length":%d,%s"termination":"%s",'
                     '"t_start_ns":%d,"sim_time_s":%r,"exploration":{},"extra":%s}')
+            self._info_tmpl_finite[key] = tmpl.replace(',%s"termination"', ',"return":%r,"termination"')
             hit = self._info_tmpl[key] = (tmpl, self._episode_channel(kind, plant, strategy, layer), prefix)
         return hit
 
     def _dt_ns_of(self, ctx: ReplayContext) -> int:
-        return round(ctx.dt_s * 1e9)
+        dt = self._dt_ns.get(id(ctx))
+        if dt is None or dt[0] is not ctx:
+            dt = self._dt_ns[id(ctx)] = (ctx, round(ctx.dt_s * 1e9))
+        return dt[1]
 
     def _info_json(self, info: EpisodeInfo, ep: int, t0: int) -> bytes:
         """``info.to_json`` with the fields fixed over a stage rendered once (JSON is the largest
