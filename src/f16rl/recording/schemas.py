@@ -232,14 +232,15 @@ EVENT_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": SCHEMA_EVENT,
     "description": "A run event: stage_start, stage_done, evaluation (a learning-curve point), change, "
-                   "adaptation_done, fresh_done, change_mid_flight, ...; the fields depend on the kind",
+                   "adaptation_done, fresh_done, change_mid_flight, ...; the fields depend on the kind (those "
+                   "typed here mean the same in every kind; 'task' is a layer name at stage_start, a validation "
+                   "task number at change_mid_flight)",
     "type": "object",
     "properties": {
         "kind": _str("event kind"),
         "episode": _int("the number of episodes recorded before it"),
         "sim_time_s": _num("simulated time since the run started [s]"),
         "stage": _str("the stage it belongs to"),
-        "task": _str("the layer a stage trains"),
         "strategy": _str("the stage's strategy"),
         "seed": _int("the stage's seed", None),
         "samples": _int("samples at the event"),

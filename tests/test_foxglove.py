@@ -1,0 +1,432 @@
+"""Every kind of f16rl log opens in Foxglove (issue 14): a paper, a compare and an adapt log (and
+a synthetic one) checked record by record, and read by Foxglove's own TypeScript reader.
+
+- the raw records: every chunk is followed by a MessageIndex for each channel in it, whose
+  entries point at that channel's messages, and the summary's chunk index names them;
+- every JSON message validates against its channel's JSON schema, and the schemas are ones
+  Foxglove's JSON-schema reader takes (one type per field, objects with properties);
+- log times: ns since the Unix epoch (the run's start + sim time), non-decreasing in the file;
+- ``@mcap/core``'s ``McapIndexedReader`` (what Foxglove reads an indexed file with), installed
+  with npm into a temporary folder once per session, reads and decodes every message (slow;
+  skipped only when node/npm are absent or the npm registry cannot be reached).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import shutil
+import struct
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.reader import make_reader
+from mcap.records import Chunk
+
+from f16rl.cli import main
+from f16rl.recording import schemas as S
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_FOOTER = 0x05, 0x06, 0x07, 0x02
+#: Foxglove refuses a file whose messages span more than ~94 days
+MAX_SPAN_NS = 90 * 86400 * 10**9
+
+
+# -- the logs -----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def paper_log(tiny_paper_run) -> Path:
+    return tiny_paper_run.run_dir / "run.mcap"
+
+
+@pytest.fixture(scope="module")
+def compare_log(tmp_path_factory) -> Path:
+    pytest.importorskip("f16rl.plants.jsbsim")
+    out = tmp_path_factory.mktemp("compare")
+    assert main(["compare", "--signal", "doublet", "--duration-s", "4", "--out", str(out), "--json"]) == 0
+    (path,) = out.glob("*/run.mcap")
+    return path
+
+
+@pytest.fixture(scope="module")
+def adapt_log(tiny_paper_run, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("adapt")
+    assert main(["adapt", "--from", str(tiny_paper_run.run_dir), "--scenario", "elevator-half",
+                 "--layers", "q_delta_e", "--max-samples", "24000", "--fresh-max-samples", "0",
+                 "--round-samples", "24000", "--out", str(out)]) == 0
+    (path,) = out.glob("*/run.mcap")
+    return path
+
+
+@pytest.fixture(scope="module")
+def synthetic_log(tmp_path_factory) -> Path:
+    from f16rl.plants import make_plant
+    from f16rl.recording import Recorder
+    from f16rl.recording import synthetic as syn
+
+    model = syn.demo_model()
+    ctx = syn.context(model, {"input_delay_steps": 1})
+    plant = make_plant("linear", trim=model, input_delay_steps=1)
+    rng = np.random.default_rng(3)
+    path = tmp_path_factory.mktemp("synthetic") / "run.mcap"
+    with Recorder(path, {"run_id": "synthetic"}) as rec:
+        rec.event("stage_start", {"stage": "demo/h_gamma", "score": float("nan")})  # NaN: left out
+        with rec.batch():
+            for i in range(3):
+                rec.episode(*syn.episode(plant, ctx, "training", 1, i * 200, syn.step_reference(200, rng), 0.2, rng))
+        for kind in ("evaluation", "validation"):
+            rec.episode(*syn.episode(plant, ctx, kind, 1, 600, syn.step_reference(250, rng)))
+        rec.attach("policy/demo.npz", syn.policy_arrays())
+    return path
+
+
+LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log"]
+
+
+@pytest.fixture(params=LOGS)
+def log_path(request) -> Path:
+    return request.getfixturevalue(request.param)
+
+
+# -- raw records --------------------------------------------------------------------
+
+def _records(data: bytes, pos: int, end: int):
+    """(offset, opcode, body) of the records in data[pos:end]."""
+    while pos < end:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        yield pos, op, data[pos + 9:pos + 9 + length]
+        pos += 9 + length
+
+
+def _chunk_messages(body: bytes) -> dict[int, tuple[int, int, bytes]]:
+    """offset in the uncompressed chunk -> (channel id, log time, data) of each of its messages."""
+    chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+    assert chunk.compression in ("", "zstd")
+    raw = chunk.data if chunk.compression == "" else \
+        zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    assert len(raw) == chunk.uncompressed_size
+    out = {}
+    for off, op, rec in _records(raw, 0, len(raw)):
+        if op == OP_MESSAGE:
+            ch, _seq, t, pub = struct.unpack_from("<HIQQ", rec, 0)
+            assert pub == t
+            out[off] = (ch, t, rec[22:])
+    return out
+
+
+class Walked:
+    """A log parsed record by record with struct and numpy only (what the tests check against)."""
+
+    def __init__(self, path: Path) -> None:
+        data = path.read_bytes()
+        assert data[:8] == MAGIC and data[-8:] == MAGIC
+        recs = list(_records(data, 8, len(data) - 8))
+        assert recs[-1][1] == OP_FOOTER
+        self.chunks = {}  # offset -> (messages, {channel: (index offset, entries (n, 2))}, index bytes)
+        self.messages = []  # (channel, log time, data) in file order
+        for i, (off, op, body) in enumerate(recs):
+            if op != OP_CHUNK:
+                continue
+            msgs = _chunk_messages(body)
+            indexes, length = {}, 0
+            for ioff, iop, ibody in recs[i + 1:]:
+                if iop != OP_MESSAGE_INDEX:
+                    break
+                ch, n_bytes = struct.unpack_from("<HI", ibody, 0)
+                assert n_bytes == len(ibody) - 6 and ch not in indexes
+                indexes[ch] = (ioff, np.frombuffer(ibody, "<u8", offset=6).reshape(-1, 2))
+                length += 9 + len(ibody)
+            self.chunks[off] = (msgs, indexes, length)
+            self.messages += [msgs[o] for o in sorted(msgs)]
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            self.summary = reader.get_summary()
+            self.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+
+
+_WALKED: dict[Path, Walked] = {}
+
+
+def walked(path: Path) -> Walked:
+    if path not in _WALKED:
+        _WALKED[path] = Walked(path)
+    return _WALKED[path]
+
+
+def test_every_chunk_is_followed_by_a_message_index_for_each_of_its_channels(log_path):
+    w = walked(log_path)
+    assert w.chunks
+    for off, (msgs, indexes, _) in w.chunks.items():
+        channels = {ch for ch, _, _ in msgs.values()}
+        assert msgs and set(indexes) == channels, f"chunk at {off}: indexes for {set(indexes)}, channels {channels}"
+        for ch, (_, entries) in indexes.items():
+            mine = sorted(o for o, (c, _, _) in msgs.items() if c == ch)
+            assert entries[:, 1].tolist() == mine  # every message of the channel, in file order
+            assert entries[:, 0].tolist() == [msgs[o][1] for o in mine]  # at its log time
+    summary = w.summary
+    assert summary.statistics.chunk_count == len(w.chunks) == len(summary.chunk_indexes)
+    for ci in summary.chunk_indexes:
+        _, indexes, length = w.chunks[ci.chunk_start_offset]
+        assert ci.message_index_offsets == {ch: o for ch, (o, _) in indexes.items()}
+        assert ci.message_index_length == length
+        assert (ci.message_start_time, ci.message_end_time) == (
+            min(t for _, t, _ in w.chunks[ci.chunk_start_offset][0].values()),
+            max(t for _, t, _ in w.chunks[ci.chunk_start_offset][0].values()))
+    # the summary's counts are the messages in the file
+    assert summary.statistics.message_count == len(w.messages)
+    counts = {}
+    for ch, _, _ in w.messages:
+        counts[ch] = counts.get(ch, 0) + 1
+    assert summary.statistics.channel_message_counts == counts
+
+
+# -- JSON messages and their schemas --------------------------------------------------
+
+def _is(value, t: str) -> bool:
+    if t == "integer":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if t == "number":
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return isinstance(value, {"object": dict, "array": list, "string": str, "boolean": bool,
+                              "null": type(None)}[t])
+
+
+def validate(value, schema: dict, path: str = "$") -> list[str]:
+    """What of JSON Schema these schemas use: type (one or a list), enum, minimum, properties,
+    required, additionalProperties (bool or schema), items. Returns the violations."""
+    t = schema.get("type")
+    if t is not None and not any(_is(value, x) for x in ([t] if isinstance(t, str) else t)):
+        return [f"{path}: {value!r} is not of type {t}"]
+    errors = []
+    if "enum" in schema and value not in schema["enum"]:
+        errors.append(f"{path}: {value!r} not in {schema['enum']}")
+    if "minimum" in schema and _is(value, "number") and value < schema["minimum"]:
+        errors.append(f"{path}: {value!r} < {schema['minimum']}")
+    if isinstance(value, dict):
+        props = schema.get("properties", {})
+        errors += [f"{path}: {r!r} missing" for r in schema.get("required", []) if r not in value]
+        extra = schema.get("additionalProperties", True)
+        for k, v in value.items():
+            if k in props:
+                errors += validate(v, props[k], f"{path}.{k}")
+            elif extra is False:
+                errors.append(f"{path}: unexpected {k!r}")
+            elif isinstance(extra, dict):
+                errors += validate(v, extra, f"{path}.{k}")
+    if isinstance(value, list) and "items" in schema:
+        for i, v in enumerate(value):
+            errors += validate(v, schema["items"], f"{path}[{i}]")
+    return errors
+
+
+def foxglove_problems(schema: dict, path: str = "$") -> list[str]:
+    """What Foxglove's JSON-schema reader refuses (it builds a message definition from the
+    schema): a field without one plain type, an object without properties, an array whose items
+    are not scalars or objects."""
+    if schema.get("type") != "object" or not isinstance(schema.get("properties"), dict):
+        return [f"{path}: not an object with properties"]
+    out = []
+    for name, field in schema["properties"].items():
+        t = field.get("type")
+        if t == "object":
+            out += foxglove_problems(field, f"{path}.{name}")
+        elif t == "array":
+            item = field.get("items", {})
+            if item.get("type") == "object":
+                out += foxglove_problems(item, f"{path}.{name}[]")
+            elif item.get("type") not in ("boolean", "string", "number", "integer"):
+                out.append(f"{path}.{name}: array items of type {item.get('type')!r}")
+        elif t not in ("boolean", "string", "number", "integer"):
+            out.append(f"{path}.{name}: type {t!r}")
+    return out
+
+
+def _no_constant(c):
+    raise AssertionError(f"non-finite number {c} in a JSON message")
+
+
+def test_every_json_message_validates_against_its_channels_schema(log_path):
+    w = walked(log_path)
+    channels, schemas = w.summary.channels, w.summary.schemas
+    declared = {sc.name: json.loads(sc.data) for sc in schemas.values() if sc.encoding == "jsonschema"}
+    assert set(declared) == {S.SCHEMA_EPISODE, S.SCHEMA_CONTEXT, S.SCHEMA_EVENT}
+    problems = {name: foxglove_problems(sch) for name, sch in declared.items()}
+    assert not any(problems.values()), problems
+    assert all(sch["properties"] and sch["required"] for sch in declared.values())
+    by_channel = {ch.id: declared[schemas[ch.schema_id].name] for ch in channels.values()
+                  if ch.message_encoding == "json"}
+    n = 0
+    for ch, _, data in w.messages:
+        sch = by_channel.get(ch)
+        if sch is None:
+            continue
+        errors = validate(json.loads(data, parse_constant=_no_constant), sch)
+        assert not errors, (channels[ch].topic, errors[:3])
+        n += 1
+    assert n >= 2
+
+
+def test_series_definitions_carry_units_and_each_column_once(log_path):
+    summary = walked(log_path).summary
+    series = [c for c in summary.channels.values() if c.message_encoding == "ros1"]
+    assert series
+    for c in series:
+        assert c.topic.endswith("/series") and c.topic.split("/")[1] in S.EPISODE_KINDS
+        text = summary.schemas[c.schema_id].data.decode()
+        cols = S.definition_columns(text)
+        assert cols[0] == "t" and len(set(cols)) == len(cols) and "episode" not in cols and "option" not in cols
+        units = json.loads(c.metadata["units"])
+        assert set(units) == set(cols) and units["t"] == "s" and units["h"] == "m"
+        fields = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
+        assert all(ln.startswith("float64 ") and "[" in ln.split("#", 1)[1] for ln in fields)
+
+
+def test_topics_say_what_they_hold(log_path):
+    w = walked(log_path)
+    topics = {c.topic for c in w.summary.channels.values()}
+    assert {S.TOPIC_CONTEXT, S.TOPIC_REPLAY, S.TOPIC_EVENT} <= topics
+    for t in topics - {S.TOPIC_CONTEXT, S.TOPIC_REPLAY, S.TOPIC_EVENT}:
+        kind, plant, *_rest, what = t.split("/")[1:]
+        assert kind in S.EPISODE_KINDS and plant in ("linear", "jsbsim") and what in ("episodes", "series"), t
+
+
+def test_log_times_are_epoch_ns_in_file_order(log_path):
+    w = walked(log_path)
+    origin = int(w.metadata[S.METADATA_RUN]["log_time_origin_ns"])
+    assert 1.7e18 < origin < 4e18  # after 2023, ns since the Unix epoch
+    t = np.array([x for _, x, _ in w.messages], dtype=np.int64)
+    assert np.all(np.diff(t) >= 0), "log times go back in the file"
+    assert t[0] >= origin and t[-1] - t[0] < MAX_SPAN_NS
+    stats = w.summary.statistics
+    assert (stats.message_start_time, stats.message_end_time) == (t[0], t[-1])
+    # and the simulated time is in the messages: t_start_ns = origin + sim_time_s, t = k dt in a series
+    info_channels = {c.id for c in w.summary.channels.values() if c.topic.endswith("/episodes")}
+    infos = [json.loads(d) for ch, _, d in w.messages if ch in info_channels]
+    assert infos and all(abs(i["t_start_ns"] - origin - i["sim_time_s"] * 1e9) < 1e3 for i in infos)
+    starts = {i["t_start_ns"] for i in infos}
+    series = {c.id for c in w.summary.channels.values() if c.topic.endswith("/series")}
+    for ch, x, d in w.messages:
+        if ch in series and x in starts:
+            assert np.frombuffer(d, "<f8", 1)[0] == 0.0  # an episode's first row: t = 0
+
+
+# -- Foxglove's reader --------------------------------------------------------------
+
+PACKAGE_JSON = {
+    "name": "f16rl-foxglove-reader", "private": True, "type": "module",
+    "dependencies": {"@mcap/core": "2.2.2", "@mcap/support": "1.1.0", "@foxglove/rosmsg": "5.0.5",
+                     "@foxglove/rosmsg-serialization": "2.0.4"},
+}
+READ_MJS = r"""
+// Read an MCAP file the way Foxglove does (McapIndexedReader, used when a file has a summary),
+// decode every ros1 and json message; print one JSON line of counts, or the error (exit 1).
+import { McapIndexedReader } from "@mcap/core";
+import { loadDecompressHandlers } from "@mcap/support";
+import { parse } from "@foxglove/rosmsg";
+import { MessageReader } from "@foxglove/rosmsg-serialization";
+import { open } from "node:fs/promises";
+const fh = await open(process.argv[2], "r");
+const readable = {
+  size: async () => BigInt((await fh.stat()).size),
+  read: async (offset, length) => {
+    const b = new Uint8Array(Number(length));
+    await fh.read(b, 0, Number(length), Number(offset));
+    return b;
+  },
+};
+try {
+  const reader = await McapIndexedReader.Initialize({ readable, decompressHandlers: await loadDecompressHandlers() });
+  const td = new TextDecoder();
+  const readers = new Map();
+  for (const [id, ch] of reader.channelsById) {
+    const sc = reader.schemasById.get(ch.schemaId);
+    if (ch.messageEncoding === "ros1" && sc?.encoding === "ros1msg") {
+      readers.set(id, new MessageReader(parse(td.decode(sc.data), { ros2: false })));
+    }
+  }
+  let n = 0, ros = 0, js = 0;
+  for await (const m of reader.readMessages()) {
+    n++;
+    const r = readers.get(m.channelId);
+    if (r) { r.readMessage(m.data); ros++; }
+    else if (reader.channelsById.get(m.channelId).messageEncoding === "json") { JSON.parse(td.decode(m.data)); js++; }
+  }
+  console.log(JSON.stringify({ ok: true, messages: n, ros1: ros, json: js, chunks: reader.chunkIndexes.length }));
+} catch (e) {
+  console.log(JSON.stringify({ ok: false, error: String(e).slice(0, 300) }));
+  process.exit(1);
+}
+"""
+#: npm's words for "the registry cannot be reached"
+OFFLINE = ("ENOTFOUND", "EAI_AGAIN", "ECONNREFUSED", "ECONNRESET", "ETIMEDOUT", "ENETUNREACH", "EHOSTUNREACH",
+           "network", "offline", "getaddrinfo", "socket hang up")
+
+
+@pytest.fixture(scope="session")
+def foxglove_reader(tmp_path_factory):
+    """``read(path) -> dict``: Foxglove's TypeScript reader, installed once per session."""
+    node, npm = shutil.which("node"), shutil.which("npm")
+    if node is None or npm is None:
+        pytest.skip("node/npm are not installed: Foxglove's TypeScript MCAP reader (@mcap/core) cannot run")
+    folder = tmp_path_factory.mktemp("foxglove-reader")
+    (folder / "package.json").write_text(json.dumps(PACKAGE_JSON, indent=1))
+    (folder / "read.mjs").write_text(READ_MJS)
+    try:
+        r = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--loglevel=error"], cwd=folder,
+                           capture_output=True, text=True, timeout=900)
+    except subprocess.TimeoutExpired:
+        pytest.skip("npm install timed out after 900 s: the npm registry is not reachable from here")
+    if r.returncode != 0:
+        err = (r.stderr or r.stdout).strip()
+        why = [ln for ln in err.splitlines() if any(w.lower() in ln.lower() for w in OFFLINE)]
+        if why:
+            pytest.skip(f"the npm registry is not reachable, Foxglove's reader cannot be installed: {why[0][:200]}")
+        pytest.fail(f"npm install of @mcap/core failed: {err[-500:]}")
+
+    def read(path: Path) -> dict:
+        out = subprocess.run([node, str(folder / "read.mjs"), str(path)], capture_output=True, text=True, timeout=600)
+        lines = out.stdout.strip().splitlines()
+        assert lines, f"the reader printed nothing: {out.stderr[-500:]}"
+        return json.loads(lines[-1])
+
+    return read
+
+
+def _our_counts(path: Path) -> dict:
+    """Messages in the file by our own record walk, and how many of them are ros1 and json."""
+    w = walked(path) if path in _WALKED else Walked(path)
+    enc = {c.id: c.message_encoding for c in w.summary.channels.values()}
+    counts = {"messages": len(w.messages), "ros1": 0, "json": 0}
+    for ch, _, _ in w.messages:
+        if enc[ch] in ("ros1", "json"):
+            counts[enc[ch]] += 1
+    return counts
+
+
+@pytest.mark.slow
+def test_foxglove_indexed_reader_reads_and_decodes_every_message(foxglove_reader, log_path):
+    got = foxglove_reader(log_path)
+    assert got.get("ok"), got
+    ours = _our_counts(log_path)
+    assert {k: got[k] for k in ours} == ours
+    assert got["chunks"] > 0
+
+
+@pytest.mark.slow
+def test_foxglove_reads_a_recovered_log_and_an_old_format_one_after_recover(foxglove_reader, synthetic_log,
+                                                                              tmp_path):
+    from f16rl.recording import recover
+
+    out, _ = recover(synthetic_log, tmp_path / "recovered.mcap")
+    got = foxglove_reader(out)
+    assert got.get("ok") and got["messages"] == _our_counts(out)["messages"], got
+    old = Path(__file__).parent / "data" / "format-2.1.mcap"
+    assert not foxglove_reader(old).get("ok")  # what issue 14 found: chunks without message indexes
+    fixed, _ = recover(old, tmp_path / "old-recovered.mcap")  # logs recover rewrites it with indexes
+    got = foxglove_reader(fixed)
+    assert got.get("ok") and got["messages"] == _our_counts(fixed)["messages"], got
