@@ -48,7 +48,9 @@ def describe(path) -> str:
         a, b = log.time_span_ns
         lines.append(f"sim time   {_fmt_ns(a - origin)} .. {_fmt_ns(b - origin)} (episodes laid back to back)")
         if origin:
-            lines.append(f"log time   {_utc(a)} .. {_utc(b)} (run start + sim time)")
+            days = (b - a) / 86400e9
+            note = "; Foxglove opens at most ~94 days" if days > 90 else ""
+            lines.append(f"log time   {_utc(a)} .. {_utc(b)} (run start + sim time, {days:.1f} days{note})")
     counts = log.counts()
     stages = list(dict.fromkeys(i["stage"] for i in log.infos))
     lines.append(f"episodes   {len(log.infos)} in {len(stages)} stage(s)")

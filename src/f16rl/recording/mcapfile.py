@@ -57,10 +57,10 @@ _INDEX_HEAD = struct.Struct("<HI")
 #: bytes of a MessageIndex record besides its entries, of a Chunk record besides its compression name and data
 _INDEX_FIXED = 9 + _INDEX_HEAD.size
 _CHUNK_FIXED = 9 + 8 + 8 + 8 + 4 + 4 + 8
-#: a chunk that zstd leaves above this share of its size is near-random (an exploring agent's
-#: actions: ~4.6 bits per byte): the next chunks are stored uncompressed (MCAP compression ""),
-#: which halves the cost of a training flush, and every PROBE_EVERY-th chunk is compressed again
-#: to see whether the content has become compressible
+#: a training-batch chunk that zstd leaves above this share of its size is near-random (an
+#: exploring agent's actions: ~4.6 bits per byte): the next training chunks are stored
+#: uncompressed (MCAP compression ""), which halves the cost of a training flush, and every
+#: PROBE_EVERY-th is compressed again to see whether the content has become compressible
 STORE_RATIO = 0.5
 STORE_MIN_BYTES = 4096
 PROBE_EVERY = 16
@@ -304,27 +304,31 @@ class LogWriter:
         self._n += n
         self._span(int(times[0]), int(times[-1]))
 
-    def _compress(self, data: bytes) -> tuple[str, bytes]:
-        """(compression, chunk data): zstd; or, for a chunk after one that zstd left above
-        :data:`STORE_RATIO` of its size (near-random bytes: the actions of an exploring agent),
-        the bytes stored as they are, with a zstd probe every :data:`PROBE_EVERY` chunks."""
-        if self._store_left > 0:
+    def _compress(self, data: bytes, may_store: bool) -> tuple[str, bytes]:
+        """(compression, chunk data): zstd; or, with ``may_store``, for a chunk after one (also
+        ``may_store``) that zstd left above :data:`STORE_RATIO` of its size (near-random bytes:
+        an exploring agent's actions), the bytes stored as they are, with a zstd probe every
+        :data:`PROBE_EVERY` of these chunks."""
+        if may_store and self._store_left > 0:
             self._store_left -= 1
             return "", data
         compressed = self._zc.compress(data)
-        if len(compressed) > STORE_RATIO * len(data) and len(data) >= STORE_MIN_BYTES:
-            self._store_left = PROBE_EVERY - 1
+        if may_store:
+            random = len(compressed) > STORE_RATIO * len(data) and len(data) >= STORE_MIN_BYTES
+            self._store_left = PROBE_EVERY - 1 if random else 0
         return "zstd", compressed
 
-    def flush_chunk(self) -> None:
+    def flush_chunk(self, may_store: bool = False) -> None:
         """Write the open chunk and its message indexes (nothing when it is empty), with the
-        schemas and channels registered before it."""
+        schemas and channels registered before it; ``may_store``: the chunk may be stored
+        uncompressed when its kind compresses badly (:meth:`_compress`: the recorder's training
+        batches; a series always compresses well)."""
         if not self._n:
             self._write_records()
             return
         parts = self._parts
         data = b"".join(parts) if len(parts) > 1 else parts[0]
-        compression, payload = self._compress(data)
+        compression, payload = self._compress(data, may_store)
         rb = self._rb
         start = self._offset + rb.count  # schemas/channels registered since the last write come first
         c_min, c_max = self._c_min, self._c_max
@@ -360,10 +364,10 @@ class LogWriter:
         self._c_min = None
         self._c_max = 0
 
-    def flush(self) -> None:
-        """The open chunk and every record so far to the stream, and the stream flushed (to the
-        OS: what a SIGKILL cannot take back)."""
-        self.flush_chunk()
+    def flush(self, may_store: bool = False) -> None:
+        """The open chunk (:meth:`flush_chunk`) and every record so far to the stream, and the
+        stream flushed (to the OS: what a SIGKILL cannot take back)."""
+        self.flush_chunk(may_store)
         self._stream.flush()
 
     # -- end ------------------------------------------------------------------------

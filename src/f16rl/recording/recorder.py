@@ -177,7 +177,9 @@ class _McapWriter:
         self.register_schema = self._w.register_schema
         self.register_channel = self._w.register_channel
         self.add_metadata = self._w.add_metadata
-        self.flush = self._w.flush
+
+    def flush(self, may_store: bool = False) -> None:
+        self._w.flush()
 
     def add_attachment(self, create_time, log_time, name, media_type, data) -> None:
         self._w.flush()
@@ -520,7 +522,7 @@ class Recorder:
         w = self._w
         w.add_packed(parts, off, {self._ch_replay: ([t0], [0]), ch_e: (times, offsets)}, k + 1, t0, times[-1])
         if self._batch_depth == 0:
-            w.flush()
+            w.flush(may_store=True)  # a chunk of near-random actions may be stored (mcapfile.py)
         return ep0
 
     def _info_template(self, key: tuple) -> tuple[str, int, str]:
