@@ -430,3 +430,41 @@ def test_foxglove_reads_a_recovered_log_and_an_old_format_one_after_recover(foxg
     fixed, _ = recover(old, tmp_path / "old-recovered.mcap")  # logs recover rewrites it with indexes
     got = foxglove_reader(fixed)
     assert got.get("ok") and got["messages"] == _our_counts(fixed)["messages"], got
+
+
+# -- the shipped layout ---------------------------------------------------------------
+
+LAYOUT = Path(__file__).resolve().parents[1] / "docs" / "foxglove-layout.json"
+
+
+def _layout_paths() -> tuple[list[str], list[str]]:
+    """(the message paths of the layout's plots, the topics of its tables and raw-message panels)."""
+    cfg = json.loads(LAYOUT.read_text())["configById"]
+    paths = [p["value"] for c in cfg.values() for p in c.get("paths", [])]
+    topics = [c["topicPath"] for c in cfg.values() if "topicPath" in c]
+    return paths, topics
+
+
+def test_the_layout_plots_fields_that_the_logs_have(paper_log):
+    from f16rl.recording import synthetic as syn
+    from f16rl.recording.series import build_series
+
+    layout = json.loads(LAYOUT.read_text())
+    assert layout["layout"] in layout["configById"]
+    ctx = syn.context(syn.demo_model())  # the h -> gamma -> q -> delta_e hierarchy a validation flight flies
+    n = 3
+    columns = set(build_series(ctx, np.zeros((n + 1, 9)), np.zeros((n, 2)), np.zeros(n + 1),
+                               np.zeros((3, n), np.uint8)))
+    fields = {"series": columns, "episodes": set(S.EPISODE_SCHEMA["properties"]),
+              "event": set(S.EVENT_SCHEMA["properties"])}
+    paths, topics = _layout_paths()
+    assert len(paths) > 20 and topics
+    for path in paths:
+        topic, field = path.split("{")[0].split(".")[0], path.rsplit(".", 1)[1]
+        what = "event" if topic == S.TOPIC_EVENT else topic.rsplit("/", 1)[1]
+        assert field in fields[what], path
+    # the HRL flights of a paper run are there: the tiny run (tests/conftest.py) validates HRL on the linear plant
+    log_topics = {c.topic for c in walked(paper_log).summary.channels.values()}
+    wanted = {p.split("{")[0].split(".")[0] for p in paths if "/linear/hrl/" in p or p.startswith(S.TOPIC_EVENT)}
+    wanted |= {t for t in topics if "/linear/hrl/" in t or t.count("/") == 1}
+    assert len(wanted) > 5 and wanted <= log_topics, wanted - log_topics
