@@ -19,6 +19,7 @@ import math
 import shutil
 import struct
 import subprocess
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -110,6 +111,10 @@ def _chunk_messages(body: bytes) -> dict[int, tuple[int, int, bytes]]:
     raw = chunk.data if chunk.compression == "" else \
         zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
     assert len(raw) == chunk.uncompressed_size
+    if chunk.compression == "zstd":  # integrity: the zstd frame's own checksum instead of an MCAP CRC
+        assert chunk.uncompressed_crc == 0 and chunk.data[:4] == b"\x28\xb5\x2f\xfd" and chunk.data[4] & 0x04
+    else:
+        assert chunk.uncompressed_crc == zlib.crc32(raw)
     out = {}
     for off, op, rec in _records(raw, 0, len(raw)):
         if op == OP_MESSAGE:

@@ -635,3 +635,54 @@ def test_runs_started_in_the_same_second_never_share_a_folder(tmp_path):
     for r in recs:
         r.close()
     assert recs[0].path != recs[1].path and all(r.path.exists() for r in recs)
+
+
+@pytest.mark.parametrize("k,nan", [(20, False), (24, True)])
+def test_large_bulk_batches_write_what_episode_writes(tmp_path, k, nan):
+    """A batch of many unequal episodes (an options stage's kernel call), packed together
+    (recorder._bulk_parts), against one Recorder.episode per episode: same infos, replay
+    records, log times and message order."""
+    from f16rl.learning.learner import EpisodeBatch
+    from f16rl.recording.adapters import TrainingLog
+
+    rng = np.random.default_rng(k)
+    steps = rng.integers(1, 700, k)
+    steps[3] = 1
+    acts = rng.integers(0, 25, (k, 3, 700)).astype(np.uint8)
+    amps = rng.uniform(-50, 50, (k, 8))
+    rets = rng.normal(-100, 10, k)
+    if nan:
+        rets[[0, 5]] = np.nan
+    term = rng.integers(0, 2, k)
+    samples = rng.integers(1, 700, k)
+    total = np.cumsum(samples) + 1000
+    batch = EpisodeBatch(9, 2, 100, steps, term, samples, total, rets, amps, acts)
+    got = {}
+    for how in ("bulk", "episode"):
+        path = tmp_path / f"{how}.mcap"
+        with Recorder(path, {"run_id": "same"}, log_time_origin_ns=ORIGIN) as rec:
+            tl = TrainingLog.__new__(TrainingLog)
+            tl.rec, tl.context, tl._key = rec, CTX, ("training", "st", "HRL+options", "gamma_q", "linear", 2)
+            tl._starts = np.arange(9, dtype=np.uint32) * np.uint32(100)
+            tl._tiles, tl.recorder_episodes, tl.episodes, tl._batch = {}, [], 0, None
+            if how == "bulk":
+                tl.on_episodes(batch)
+            else:
+                with rec.batch():
+                    for i in range(k):
+                        n = int(steps[i])
+                        info = EpisodeInfo("training", "st", "HRL+options", "gamma_q", "linear", 2, int(total[i]), n,
+                                           float(rets[i]), termination=("NONE", "ALPHA_LIMIT")[term[i]],
+                                           extra={"stage_episode": 9 + i, "episode_samples": int(samples[i])})
+                        seg = n // 100 + 1
+                        rec.episode(info, ReplayRecord(CTX, np.zeros(9), np.ascontiguousarray(acts[i, ::-1, :n]),
+                                                       reference_runs=(amps[i, :seg], tl._starts[:seg], n + 1)))
+        _, msgs, _, _ = plain_records(path)
+        with open(path, "rb") as f:
+            order = [(r.channel_id, r.log_time) for r in StreamReader(f).records if isinstance(r, Message)]
+        log = open_log(path)
+        got[how] = ([(json.loads(m.data), m.log_time) for sc, _, m in msgs if is_info(sc)], order,
+                    [(log.episode(n).replay.actions.tobytes(), log.episode(n).replay.reference.tobytes())
+                     for n in range(k)])
+    assert len(got["bulk"][0]) == k and got["bulk"] == got["episode"]
+    assert ("return" in got["bulk"][0][0][0]) is not nan

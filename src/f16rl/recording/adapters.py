@@ -243,12 +243,15 @@ class TrainingLog:
             actions = top_first[:, :, :lmin].tobytes()
             ref_values = amps[:, :s0].tobytes()
             ref_starts = self._tiled_starts(k, s0)
-        else:
-            nseg = [n // hold + 1 for n in lengths]
-            actions = b"".join([top_first[i, :, :n].tobytes() for i, n in enumerate(lengths)])
-            ref_values = b"".join([amps[i, :s].tobytes() for i, s in enumerate(nseg)])
-            starts = self._starts
-            ref_starts = b"".join([starts[:s] for s in nseg])
+        else:  # episodes of unequal length: the reference runs cut with one mask, the actions per episode
+            nseg_a = batch.steps // hold + 1
+            nseg = nseg_a.tolist()
+            s_max = max(nseg)
+            keep = np.arange(s_max) < nseg_a[:, None]
+            ref_values = amps[:, :s_max][keep].tobytes()
+            ref_starts = np.broadcast_to(self._starts[:s_max], keep.shape)[keep].tobytes()
+            # a list: the recorder puts the parts into the chunk as they are (no joined copy)
+            actions = [top_first[i, :, :n].tobytes() for i, n in enumerate(lengths)]
         first = int(batch.first_episode)
         names = _TERMINATION_NAMES
         term = [names[c] if 0 <= c < len(names) else termination_name(c) for c in batch.termination.tolist()]

@@ -142,7 +142,7 @@ class LogWriter:
         # level 1 with smaller match tables than its default for these (<= 1 MB) chunks: a
         # chunk's tables are set up again every flush
         self._zc = zstandard.ZstdCompressor(compression_params=zstandard.ZstdCompressionParameters.from_level(
-            zstd_level, window_log=17, hash_log=12, chain_log=12))
+            zstd_level, window_log=17, hash_log=12, chain_log=12, write_checksum=True))
         self._store_left = 0
         self._data_crc = 0 if data_crc else None
         self._offset = 0  # bytes written to the stream
@@ -332,8 +332,12 @@ class LogWriter:
         rb = self._rb
         start = self._offset + rb.count  # schemas/channels registered since the last write come first
         c_min, c_max = self._c_min, self._c_max
+        # a zstd frame carries its own checksum (XXH64 of the content, computed while compressing and
+        # checked by every decompressor): no MCAP CRC for it, which would read the data once more
+        # (~15 % of compressing it here); a stored chunk has the CRC
+        crc = zlib.crc32(data) if compression == "" else 0
         Chunk(compression=compression, data=payload, message_start_time=c_min, message_end_time=c_max,
-              uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)).write(rb)
+              uncompressed_crc=crc, uncompressed_size=len(data)).write(rb)
         chunk_length = _CHUNK_FIXED + len(compression) + len(payload)
         at = start + chunk_length
         offsets = {}

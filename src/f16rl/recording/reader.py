@@ -12,7 +12,8 @@ renamed to format 3's (:func:`f16rl.recording.series.legacy_names`).
 is walked record by record on MCAP's framing (opcode, length); a record cut short at the
 end is where the salvage stops, and a damaged record (CRC mismatch, undecodable chunk,
 unknown opcode, impossible length) is skipped: when its framing is intact the walk goes on
-after it, otherwise it resynchronises at the next chunk or attachment whose CRC checks. An
+after it, otherwise it resynchronises at the next chunk or attachment whose CRC checks (for a
+format-3 zstd chunk: the checksum of its zstd frame). An
 episode is kept only when its info, replay record and context all survived, and its series,
 if any, is complete (:attr:`RunLog.damaged` lists what was skipped).
 """
@@ -325,6 +326,18 @@ def _chunk_fields(body: bytes) -> None:
         raise ValueError("chunk lengths do not add up")
 
 
+_ZSTD_FRAME = b"\x28\xb5\x2f\xfd"
+
+
+def _zstd_checksummed(body: bytes) -> bool:
+    """A chunk body (fields checked) whose data is one zstd frame with a content checksum: format 3
+    writes those with no MCAP CRC (the frame's XXH64, checked by the decompressor, takes its place)."""
+    (clen,) = struct.unpack_from("<I", body, 28)
+    data = 32 + clen + 8
+    return (bytes(body[32:32 + clen]) == b"zstd" and bytes(body[data:data + 4]) == _ZSTD_FRAME
+            and len(body) > data + 4 and bool(body[data + 4] & 0x04))
+
+
 def _attachment_fields(body: bytes) -> None:
     """Check an attachment's length fields against its frame length."""
     try:
@@ -356,8 +369,8 @@ def _resync(mm, start: int, size: int) -> int | None:
                 try:
                     if op == Opcode.CHUNK:
                         _chunk_fields(body)
-                        if struct.unpack_from("<I", body, 24)[0] != 0:  # a CRC to check
-                            _parse(op, body)
+                        if struct.unpack_from("<I", body, 24)[0] != 0 or _zstd_checksummed(body):
+                            _parse(op, body)  # a CRC, or the zstd frame's checksum, to check
                             return c
                     elif len(body) >= 4 and struct.unpack_from("<I", body, len(body) - 4)[0] != 0:
                         _parse(op, body)

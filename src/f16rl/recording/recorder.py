@@ -486,44 +486,58 @@ class Recorder:
         cid = hit[1] if hit is not None and hit[0] is ctx else self._context_id(ctx)
         n_layers = len(ctx.layers)
         n_runs = sum(ref_runs)
-        if len(actions) != n_layers * sum(lengths) or len(ref_values) != 8 * n_runs or len(ref_starts) != 4 * n_runs:
+        n_actions = sum(map(len, actions)) if isinstance(actions, list) else len(actions)
+        if n_actions != n_layers * sum(lengths) or len(ref_values) != 8 * n_runs or len(ref_starts) != 4 * n_runs:
             raise ValueError("bulk_episodes: actions or reference runs do not match the lengths")
         if self._pending or self._pending_msgs:
             self._queue_pending()  # episodes queued before these stay before them
         tmpl, ch_e, _ = self._info_tmpl.get(key) or self._info_template(key)
-        finite = all(map(math.isfinite, returns))
-        if finite:  # the return rendered by the template itself
-            tmpl_f = self._info_tmpl_finite[key]
-        ep = ep0 = self._episode
-        t = t0 = self._t_ns
+        if all(map(math.isfinite, returns)):  # the return rendered by the template itself
+            tmpl = self._info_tmpl_finite[key]
+        else:
+            returns = [f'"return":{r!r},' if math.isfinite(r) else "" for r in returns]
+        ep0 = self._episode
+        t0 = self._t_ns
         step, gap, origin = self._dt_ns_of(ctx), S.EPISODE_GAP_NS, self._origin
-        pack_row, pack_msg = _ROW_TRIM.pack, _MSG_HEAD.pack
-        size = _BATCH_HEAD.size + REPLAY_ROW_DTYPE.itemsize * k + len(ref_values) + len(ref_starts) + len(actions)
-        parts = [pack_msg(5, MSG_OVERHEAD - 9 + size, self._ch_replay, 0, t0, t0), _BATCH_HEAD.pack(k)]
-        infos, times, offsets = [], [], []
-        off = MSG_OVERHEAD + size
+        size = _BATCH_HEAD.size + REPLAY_ROW_DTYPE.itemsize * k + len(ref_values) + len(ref_starts) + n_actions
+        head = [_MSG_HEAD.pack(5, MSG_OVERHEAD - 9 + size, self._ch_replay, 0, t0, t0), _BATCH_HEAD.pack(k)]
+        rows, infos, times, offsets, t = self._bulk_parts(tmpl, ch_e, cid, n_layers, ep0, t0, step, gap, origin,
+                                                          lengths, samples, returns, terminations, extras, ref_runs,
+                                                          MSG_OVERHEAD + size)
+        parts = head + rows
+        parts += (ref_values, ref_starts)
+        if isinstance(actions, list):
+            parts += actions
+        else:
+            parts.append(actions)
+        parts += infos
+        self._episode = ep0 + k
+        self._t_ns = t
+        w = self._w
+        end = offsets[-1] + len(infos[-1]) + MSG_OVERHEAD
+        w.add_packed(parts, end, {self._ch_replay: ([t0], [0]), ch_e: (times, offsets)}, k + 1, t0, times[-1])
+        if self._batch_depth == 0:
+            w.flush(may_store=True)  # a chunk of near-random actions may be stored (mcapfile.py)
+        return ep0
+
+    @staticmethod
+    def _bulk_parts(tmpl, ch_e, cid, n_layers, ep, t, step, gap, origin, lengths, samples, returns, terminations,
+                    extras, ref_runs, off):
+        """The episodes' replay rows, info messages (head, body), their log times and offsets, one
+        by one (~3 us per episode here: numpy's per-call overhead made a vectorised version slower
+        up to 128 episodes)."""
+        pack_row, pack_msg, head = _ROW_TRIM.pack, _MSG_HEAD.pack, MSG_OVERHEAD - 9
+        rows, infos, times, offsets = [], [], [], []
         for n, smp, ret, term, extra, runs in zip(lengths, samples, returns, terminations, extras, ref_runs):
-            parts.append(pack_row(ep, cid, n, runs, 0, n_layers, n + 1))
-            if finite:
-                body = (tmpl_f % (ep, smp, n, ret, term, t, (t - origin) / 1e9, extra)).encode()
-            else:
-                ret = f'"return":{ret!r},' if math.isfinite(ret) else ""
-                body = (tmpl % (ep, smp, n, ret, term, t, (t - origin) / 1e9, extra)).encode()
-            infos += (pack_msg(5, MSG_OVERHEAD - 9 + len(body), ch_e, 0, t, t), body)
+            rows.append(pack_row(ep, cid, n, runs, 0, n_layers, n + 1))
+            body = (tmpl % (ep, smp, n, ret, term, t, (t - origin) / 1e9, extra)).encode()
+            infos += (pack_msg(5, head + len(body), ch_e, 0, t, t), body)
             times.append(t)
             offsets.append(off)
             off += MSG_OVERHEAD + len(body)
             ep += 1
             t += (n if n > 1 else 1) * step + gap
-        parts += (ref_values, ref_starts, actions)
-        parts += infos
-        self._episode = ep
-        self._t_ns = t
-        w = self._w
-        w.add_packed(parts, off, {self._ch_replay: ([t0], [0]), ch_e: (times, offsets)}, k + 1, t0, times[-1])
-        if self._batch_depth == 0:
-            w.flush(may_store=True)  # a chunk of near-random actions may be stored (mcapfile.py)
-        return ep0
+        return rows, infos, times, offsets, t
 
     def _info_template(self, key: tuple) -> tuple[str, int, str]:
         """(the %-template of an episode info, its channel, the template's fixed prefix): the
