@@ -111,8 +111,8 @@ def _chunk_messages(body: bytes) -> dict[int, tuple[int, int, bytes]]:
     raw = chunk.data if chunk.compression == "" else \
         zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
     assert len(raw) == chunk.uncompressed_size
-    if chunk.compression == "zstd":  # integrity: the zstd frame's own checksum instead of an MCAP CRC
-        assert chunk.uncompressed_crc == 0 and chunk.data[:4] == b"\x28\xb5\x2f\xfd" and chunk.data[4] & 0x04
+    if chunk.uncompressed_crc == 0:  # f16rl's zstd chunks: the zstd frame's own checksum instead
+        assert chunk.compression == "zstd" and chunk.data[:4] == b"\x28\xb5\x2f\xfd" and chunk.data[4] & 0x04
     else:
         assert chunk.uncompressed_crc == zlib.crc32(raw)
     out = {}
@@ -166,6 +166,11 @@ def walked(path: Path) -> Walked:
 def test_every_chunk_is_followed_by_a_message_index_for_each_of_its_channels(log_path):
     w = walked(log_path)
     assert w.chunks
+    data = log_path.read_bytes()
+    for off in w.chunks:  # integrity of every chunk: a CRC (stored ones) or the zstd frame's checksum
+        (clen,) = struct.unpack_from("<I", data, off + 9 + 28)
+        crc = struct.unpack_from("<I", data, off + 9 + 24)[0]
+        assert (crc == 0) == (data[off + 9 + 32:off + 9 + 32 + clen] == b"zstd")
     for off, (msgs, indexes, _) in w.chunks.items():
         channels = {ch for ch, _, _ in msgs.values()}
         assert msgs and set(indexes) == channels, f"chunk at {off}: indexes for {set(indexes)}, channels {channels}"
