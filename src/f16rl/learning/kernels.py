@@ -208,6 +208,22 @@ def bin_index(x, edges, n_edges):
     return lo
 
 
+@_jit
+def bin_row(x, edges, row, n_edges):
+    """bin_index(x, edges[row], n_edges) without making the row view (a view handed to a
+    call is a new reference: two atomic NRT calls, in the hot loops as costly as the rest of
+    the step)."""
+    lo = 0
+    hi = n_edges
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if x < edges[row, mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
 @_jit_inline
 def plant_step(x, xn, phi, gam, u0, u1):
     """xn = Phi x + Gam u, summed in index order (bit-identical to the Python reference)."""
@@ -316,50 +332,6 @@ def argmax_first(Q, s, n_a):
 
 
 @_jit_inline
-def select_action(E, s, n_a, eps_min, greedy, key, d):
-    """epsilon-greedy on decision ``d`` with the tabled Eq. 9 epsilon of state s;
-    ``greedy`` = argmax_first(Q, s). Returns (action, explored)."""
-    eps = E[s]
-    if eps < eps_min:
-        eps = eps_min
-    if uniform(key, 2 * d) < eps:
-        a = int(uniform(key, 2 * d + 1) * n_a)
-        if a >= n_a:
-            a = n_a - 1
-        return a, True
-    return greedy, False
-
-
-@_jit_inline
-def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term):
-    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1); a
-    terminal s' bootstraps ``v_term`` when the termination penalty is on, else nothing."""
-    target = ret
-    if not terminal:
-        target = ret + disc_tau * Q[s2, argmax_first(Q, s2, Q.shape[1])]
-    elif hy[HY_TERM_PENALTY] != 0.0:
-        target = ret + disc_tau * v_term
-    delta = target - Q[s, o]
-    av = A[s, o]
-    alpha = av
-    if alpha < hy[HY_ALPHA_MIN]:
-        alpha = hy[HY_ALPHA_MIN]
-    Q[s, o] += alpha * delta
-    V[s, o] += 1.0
-    Vs[s] += 1.0
-    N[s, o] += 1
-    av *= tab[TAB_ALPHA, 0]
-    if av < 1e-300:
-        av = 0.0
-    A[s, o] = av
-    ev = E[s] * tab[TAB_EPS, 0]
-    if ev < 1e-300:
-        ev = 0.0
-    E[s] = ev
-    return delta
-
-
-@_jit_inline
 def classical_command(l, e, x, integ, cl):
     """Level l's classical loop (``cl`` = ClassicalArrays.par) on error ``e``
     (f16rl.classical's law, same arithmetic): the command, after which the integrator
@@ -433,13 +405,139 @@ def observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
     return bin_index(err, lv_edges[kind], lv_nedges[kind]), err
 
 
+@_jit_inline
+def level_var_in(l):
+    """The variable level l observes (LEVEL_VAR_IN[l]) as a literal: q, gamma, h."""
+    if l == 0:
+        return _Q
+    if l == 1:
+        return _GAMMA
+    return _H
+
+
+@_jit_inline
+def level_var_out(l):
+    """The variable level l commands (LEVEL_VAR_OUT[l]) as a literal: delta_e, q, gamma."""
+    if l == 0:
+        return _DELTA_E
+    if l == 1:
+        return _Q
+    return _GAMMA
+
+
+@_jit_inline
+def classical_law(e, i_prev, x_damp, kp, ki, kd, lim, ilim, dt):
+    """One classical loop (f16rl.classical's law, same arithmetic) on error ``e``: returns
+    (command, integrator after the step): u = clip(kp*e + ki*I - kd*x_damp, +-lim), then
+    I + e*dt clipped to +-ilim (the integrator runs whether or not the loop is in control,
+    as a loop running in parallel would). Scalars only (the hot-loop rule, above train_episode)."""
+    u = kp * e + ki * i_prev - kd * x_damp
+    if u < -lim:
+        u = -lim
+    if u > lim:
+        u = lim
+    i = i_prev + e * dt
+    if i < -ilim:
+        i = -ilim
+    if i > ilim:
+        i = ilim
+    return u, i
+
+
+@_jit_inline
+def eps_greedy(eps, eps_min, key, d, n_a, greedy):
+    """epsilon-greedy on decision ``d`` with the tabled Eq. 9 epsilon ``eps`` of the state
+    (floored at eps_min); ``greedy`` = its argmax_first. Returns (action, explored)."""
+    if eps < eps_min:
+        eps = eps_min
+    if uniform(key, 2 * d) < eps:
+        a = int(uniform(key, 2 * d + 1) * n_a)
+        if a >= n_a:
+            a = n_a - 1
+        return a, True
+    return greedy, False
+
+
+@_jit_inline
+def envelope_code(finite, h, alpha, v, gamma_dot, gamma, h_min, alpha_min, alpha_max, nz_min, nz_max, v_min,
+                  v_max):
+    """envelope() on scalars: h, alpha, v absolute (trim + deviation), gamma_dot and gamma
+    deviations, ``finite`` = every state finite. Same checks in the same order."""
+    if not finite:
+        return 5
+    if h < h_min:
+        return 4
+    if not (alpha_min <= alpha <= alpha_max):
+        return 1
+    w = v * gamma_dot * _DEG2RAD / _G0
+    if not (nz_min <= w - 1.0 and w + 1.0 <= nz_max):
+        nz = math.cos(gamma * _DEG2RAD) + w
+        if not (nz_min <= nz <= nz_max):
+            return 2
+    if not (v_min <= v <= v_max):
+        return 3
+    return 0
+
+
+@_jit
+def argmax_row(Q, s, n_a):
+    """argmax_first as a called function (not inlined: the hot-loop rule, above train_episode)."""
+    best = 0
+    bv = Q[s, 0]
+    for a in range(1, n_a):
+        if Q[s, a] > bv:
+            bv = Q[s, a]
+            best = a
+    return best
+
+
+@_jit
+def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term):
+    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1); a
+    terminal s' bootstraps ``v_term`` when the termination penalty is on, else nothing.
+    Once per option: a called function (not inlined: the hot-loop rule, above train_episode)."""
+    target = ret
+    if not terminal:
+        target = ret + disc_tau * Q[s2, argmax_row(Q, s2, Q.shape[1])]
+    elif hy[HY_TERM_PENALTY] != 0.0:
+        target = ret + disc_tau * v_term
+    delta = target - Q[s, o]
+    av = A[s, o]
+    alpha = av
+    if alpha < hy[HY_ALPHA_MIN]:
+        alpha = hy[HY_ALPHA_MIN]
+    Q[s, o] += alpha * delta
+    V[s, o] += 1.0
+    Vs[s] += 1.0
+    N[s, o] += 1
+    av *= tab[TAB_ALPHA, 0]
+    if av < 1e-300:
+        av = 0.0
+    A[s, o] = av
+    ev = E[s] * tab[TAB_EPS, 0]
+    if ev < 1e-300:
+        ev = 0.0
+    E[s] = ev
+    return delta
+
+
+# How the hot loops are written (the hot-loop rule). A numba-inlined helper that takes
+# arrays gets reference-counted copies of them, and in loops as large as these the refcount
+# pruning pass cannot remove the pairs: every call of such a helper then costs two atomic
+# NRT calls per array (measured: the old kernel spent as long in them as in the rest of the
+# step). So inside the loops arrays are read and written in the loop body itself; inlined
+# helpers take scalars only, and helpers that run once per option (or per episode) are
+# called, not inlined (a call borrows its array arguments).
+
+
 @_jit
 def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                   key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
-    samples, explorations, return, sum |td error|)."""
+    samples, explorations, return, sum |td error|). The traces: ts/ta/te/tk[:n], oldest
+    first."""
     n_a = Q.shape[1]
     eps_min = hy[HY_EPS_MIN]
     discount = hy[HY_DISCOUNT]
@@ -448,15 +546,37 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     a_floor = hy[HY_ALPHA_MIN]
     lam_a = hy[HY_LAM_ALPHA]
     lam_e = hy[HY_LAM_EPS]
+    max_err = hy[HY_MAX_ERR]
+    bound = hy[HY_BOUND]
+    max_steps = int(hy[HY_MAX_STEPS])
     n_tab = tab.shape[1]
     cap = ts.shape[0]
     # leaving the envelope must not look like a reward: all rewards are < 0 and a terminal
     # state otherwise bootstraps 0, so the learner would prefer crashing to flying on
     penalty = hy[HY_TERM_PENALTY] != 0.0
+    vh_gain = pp[PP_VH_GAIN]
+    h_trim = pp[PP_H_TRIM]
+    alpha_trim = pp[PP_ALPHA_TRIM]
+    v_trim = pp[PP_V_TRIM]
+    h_min = pp[PP_H_MIN]
+    alpha_min = pp[PP_ALPHA_MIN]
+    alpha_max = pp[PP_ALPHA_MAX]
+    nz_min = pp[PP_NZ_MIN]
+    nz_max = pp[PP_NZ_MAX]
+    v_min = pp[PP_V_MIN]
+    v_max = pp[PP_V_MAX]
     for j in range(n_steps // hold_steps + 1):
         out_amps[j] = ref_domain * (2.0 * uniform(key, AMP_COUNTER + j) - 1.0)
     top = 0 if kind == 3 else kind
     out_row = 0 if kind == 3 else kind
+    var_in = _H if kind == 3 else level_var_in(kind)  # the tracked variable
+    var_out = _DELTA_E if kind == 3 else level_var_out(kind)  # the commanded one (beta_B)
+    n_le = lv_nedges[kind] if kind != 3 else 0
+    fl_n0 = fl_nedges[0]
+    fl_n1 = fl_nedges[1]
+    fl_n2 = fl_nedges[2]
+    fl_b1 = fl_nbins[1]
+    fl_b2 = fl_nbins[2]
     x = np.zeros(9)
     xn = np.zeros(9)
     hold = np.zeros((3, 4), dtype=np.int64)
@@ -464,9 +584,16 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     c_act = -1  # the learner's classical action (hybrid: cl given, never for the flat task)
     if cl is not None:
         c_act = cl_action[kind]
-    s, err = observe(kind, out_amps[0], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+    # initial observation (the step loop below repeats this code for s')
+    ref = out_amps[0]
+    err = ref - x[var_in]
+    if kind == 3:
+        s = (bin_row(err, fl_edges, 0, fl_n0) * fl_b1 + bin_row(x[_Q], fl_edges, 1, fl_n1)) * fl_b2 + bin_row(
+            x[_GAMMA], fl_edges, 2, fl_n2)
+    else:
+        s = bin_row(err, lv_edges, kind, n_le)
     d = 0  # decisions taken (counter of the random stream)
-    a, expl = select_action(E, s, n_a, eps_min, argmax_first(Q, s, n_a), key, d)
+    a, expl = eps_greedy(E[s], eps_min, key, d, n_a, argmax_row(Q, s, n_a))
     d += 1
     n_expl = 1 if expl else 0
     n_tr = 0
@@ -479,40 +606,88 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     opt_ret = 0.0
     disc_k = 1.0
     k = 0
-    max_steps = int(hy[HY_MAX_STEPS])
-    vh_gain = pp[PP_VH_GAIN]
     steps = 0
     for t in range(n_steps):
         out_actions[out_row, t] = a
         if cl is None:
             cmd = act_vals[a]
         else:
-            u_cl = classical_command(kind, err, x, integ, cl)
+            u_cl, integ[kind] = classical_law(err, integ[kind], x[int(cl[kind, CL_DAMPING])], cl[kind, CL_KP],
+                                              cl[kind, CL_KI], cl[kind, CL_KD], cl[kind, CL_LIMIT],
+                                              cl[kind, CL_I_LIMIT], cl[kind, CL_DT])
             cmd = u_cl if a == c_act else act_vals[a]
-        de_cmd = cmd
-        if kind != 3:
-            de_cmd = drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                                  options, hold, out_actions, t, cl, cl_action, integ)
-        plant_step(x, xn, phi, gam, -vh_gain * x[_V], de_cmd)
+        # --- the frozen levels below the learner, top-1 .. 0 (drive_levels, written out) ---
+        # hold[l] = (active, start state, action, steps held); level l's classical loop
+        # (hybrid) is action cl_action[l], held as an option it ends by beta_S or beta_T only
+        for l in range(top - 1, -1, -1):
+            e = cmd - x[level_var_in(l)]
+            sl = bin_row(e, lv_edges, l, lv_nedges[l])
+            decide = True
+            if options and hold[l, 0] == 1:
+                c = hold[l, 3]
+                if cl is None:
+                    classical_held = False
+                else:
+                    classical_held = hold[l, 2] == cl_action[l]
+                decide = (sl != hold[l, 1]
+                          or (lv_tmax[l] > 0 and c >= lv_tmax[l])
+                          or (not classical_held
+                              and abs(x[level_var_out(l)] - lv_vals[l, hold[l, 2]]) <= lv_bound[l]))
+            if decide:
+                hold[l, 0] = 1
+                hold[l, 1] = sl
+                hold[l, 2] = lv_pol[l, sl]
+                hold[l, 3] = 0
+            al = hold[l, 2]
+            hold[l, 3] += 1
+            out_actions[l, t] = al
+            if cl is None:
+                cmd = lv_vals[l, al]
+            else:
+                u, integ[l] = classical_law(e, integ[l], x[int(cl[l, CL_DAMPING])], cl[l, CL_KP], cl[l, CL_KI],
+                                            cl[l, CL_KD], cl[l, CL_LIMIT], cl[l, CL_I_LIMIT], cl[l, CL_DT])
+                cmd = u if al == cl_action[l] else lv_vals[l, al]
+        # --- the plant (plant_step written out) ---
+        u0 = -vh_gain * x[_V]
+        for i in range(9):
+            acc = 0.0
+            for j in range(9):
+                acc += phi[i, j] * x[j]
+            acc += gam[i, 0] * u0
+            acc += gam[i, 1] * cmd
+            xn[i] = acc
         for i in range(9):
             x[i] = xn[i]
         steps = t + 1
         ref = out_amps[steps // hold_steps]
-        s2, err = observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+        err = ref - x[var_in]
+        if kind == 3:
+            s2 = (bin_row(err, fl_edges, 0, fl_n0) * fl_b1 + bin_row(x[_Q], fl_edges, 1, fl_n1)) * fl_b2 + bin_row(
+                x[_GAMMA], fl_edges, 2, fl_n2)
+        else:
+            s2 = bin_row(err, lv_edges, kind, n_le)
         r = -abs(err)
-        term = envelope(x, pp)
+        finite = True
+        for i in range(9):
+            finite &= abs(x[i]) < np.inf
+        term = envelope_code(finite, h_trim + x[_H], alpha_trim + x[_ALPHA], v_trim + x[_V], x[_GAMMA_DOT],
+                             x[_GAMMA], h_min, alpha_min, alpha_max, nz_min, nz_max, v_min, v_max)
         terminal = term != 0
         if terminal and not abs(err) < np.inf:
-            r = -hy[HY_MAX_ERR]  # a diverged state scores the domain edge, never NaN
+            r = -max_err  # a diverged state scores the domain edge, never NaN
         ret += r
         if not options:
-            # one greedy search of s' serves both the selection and Watkins' a*
-            g2 = argmax_first(Q, s2, n_a)
-            a2, expl = select_action(E, s2, n_a, eps_min, g2, key, d)
+            # --- argmax of s' (argmax_first written out): one greedy search serves both the
+            # selection and Watkins' a* ---
+            g2 = 0
+            bv = Q[s2, 0]
+            for aa in range(1, n_a):
+                if Q[s2, aa] > bv:
+                    bv = Q[s2, aa]
+                    g2 = aa
+            a2, expl = eps_greedy(E[s2], eps_min, key, d, n_a, g2)
             d += 1
             # --- Watkins Q(lambda), replacing traces in a bounded buffer (oldest first) ---
-            # Written out in the loop on purpose: as a called function (even numba-inlined)
-            # it ran at half this kernel's speed (4.4 vs 9 M samples/s).
             # The visited state's traces (all actions) are replaced by e(s,a) = 1; after
             # that replacement a state has at most one trace, so finding it and closing the
             # gap is the whole filter.
@@ -523,7 +698,7 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             if not terminal:
                 target = r + discount * Q[s2, a_star]
             elif penalty:
-                target = r + discount * crash_value(hy[HY_MAX_ERR], discount, n_steps - steps)
+                target = r + discount * crash_value(max_err, discount, n_steps - steps)
             delta = target - Q[s, a]
             for i in range(n_tr):
                 if ts[i] == s:
@@ -595,21 +770,20 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             a = a2
         else:
             opt_ret += disc_k * r
-            disc_k *= hy[HY_DISCOUNT]
+            disc_k *= discount
             k += 1
-            lv_var = x[LEVEL_VAR_OUT[kind]] if kind != 3 else x[_DELTA_E]
             ended = (terminal or steps == n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
-                     or (a != c_act and abs(lv_var - act_vals[a]) <= hy[HY_BOUND]))
+                     or (a != c_act and abs(x[var_out] - act_vals[a]) <= bound))
             if ended:
                 v_term = 0.0
                 if terminal and penalty:
-                    v_term = crash_value(hy[HY_MAX_ERR], discount, n_steps - steps)
+                    v_term = crash_value(max_err, discount, n_steps - steps)
                 delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy, v_term)
                 td_abs += abs(delta)
                 n_samples += 1
                 if terminal or steps == n_steps:
                     break
-                a, expl = select_action(E, s2, n_a, eps_min, argmax_first(Q, s2, n_a), key, d)
+                a, expl = eps_greedy(E[s2], eps_min, key, d, n_a, argmax_row(Q, s2, n_a))
                 d += 1
                 if expl:
                     n_expl += 1
