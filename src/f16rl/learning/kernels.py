@@ -480,25 +480,39 @@ def envelope_code(finite, h, alpha, v, gamma_dot, gamma, h_min, alpha_min, alpha
 
 
 @_jit
-def argmax_row(Q, s, n_a):
-    """argmax_first as a called function (not inlined: the hot-loop rule, above train_episode)."""
-    best = 0
-    bv = Q[s, 0]
-    for a in range(1, n_a):
-        if Q[s, a] > bv:
-            bv = Q[s, a]
-            best = a
-    return best
+def argmax_guess(Q, s, n_a, guess):
+    """argmax_first(Q, s, n_a), checking the state's last argmax ``guess[s]`` first: g is
+    the first maximum of the row iff no entry is above it and none before it equals it (a
+    NaN anywhere fails the check). The check is a branch-free pass over the row that the
+    loop vectoriser runs as vectors; only when it fails (the row's maximum moved: 11 % of
+    q_delta_e's steps, 40 % of gamma_q's) the search runs and renews the guess. Any guess in
+    [0, n_a) gives argmax_first's answer. Called, not inlined (the hot-loop rule, above
+    train_episode); the Q(lambda) step has the same code written out."""
+    g = guess[s]
+    b = Q[s, g]
+    bad = False
+    for a in range(n_a):
+        v = Q[s, a]
+        bad |= (not v <= b) | ((v == b) & (a < g))
+    if bad:
+        g = 0
+        bv = Q[s, 0]
+        for a in range(1, n_a):
+            if Q[s, a] > bv:
+                bv = Q[s, a]
+                g = a
+        guess[s] = g
+    return g
 
 
 @_jit
-def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term):
+def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term, guess):
     """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1); a
     terminal s' bootstraps ``v_term`` when the termination penalty is on, else nothing.
     Once per option: a called function (not inlined: the hot-loop rule, above train_episode)."""
     target = ret
     if not terminal:
-        target = ret + disc_tau * Q[s2, argmax_row(Q, s2, Q.shape[1])]
+        target = ret + disc_tau * Q[s2, argmax_guess(Q, s2, Q.shape[1], guess)]
     elif hy[HY_TERM_PENALTY] != 0.0:
         target = ret + disc_tau * v_term
     delta = target - Q[s, o]
@@ -533,11 +547,11 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 @_jit
 def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action):
+                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
-    samples, explorations, return, sum |td error|). The traces: ts/ta/te/tk[:n], oldest
-    first."""
+    samples, explorations, return, sum |td error|). ``guess``: per learner state its last
+    argmax (a hint, see argmax_guess). The traces: ts/ta/te/tk[:n], oldest first."""
     n_a = Q.shape[1]
     eps_min = hy[HY_EPS_MIN]
     discount = hy[HY_DISCOUNT]
@@ -593,7 +607,7 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     else:
         s = bin_row(err, lv_edges, kind, n_le)
     d = 0  # decisions taken (counter of the random stream)
-    a, expl = eps_greedy(E[s], eps_min, key, d, n_a, argmax_row(Q, s, n_a))
+    a, expl = eps_greedy(E[s], eps_min, key, d, n_a, argmax_guess(Q, s, n_a, guess))
     d += 1
     n_expl = 1 if expl else 0
     n_tr = 0
@@ -677,14 +691,22 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             r = -max_err  # a diverged state scores the domain edge, never NaN
         ret += r
         if not options:
-            # --- argmax of s' (argmax_first written out): one greedy search serves both the
+            # --- argmax of s' (argmax_guess written out): one greedy search serves both the
             # selection and Watkins' a* ---
-            g2 = 0
-            bv = Q[s2, 0]
-            for aa in range(1, n_a):
-                if Q[s2, aa] > bv:
-                    bv = Q[s2, aa]
-                    g2 = aa
+            g2 = guess[s2]
+            b = Q[s2, g2]
+            bad = False
+            for aa in range(n_a):
+                v = Q[s2, aa]
+                bad |= (not v <= b) | ((v == b) & (aa < g2))
+            if bad:
+                g2 = 0
+                bv = Q[s2, 0]
+                for aa in range(1, n_a):
+                    if Q[s2, aa] > bv:
+                        bv = Q[s2, aa]
+                        g2 = aa
+                guess[s2] = g2
             a2, expl = eps_greedy(E[s2], eps_min, key, d, n_a, g2)
             d += 1
             # --- Watkins Q(lambda), replacing traces in a bounded buffer (oldest first) ---
@@ -778,12 +800,12 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
                 v_term = 0.0
                 if terminal and penalty:
                     v_term = crash_value(max_err, discount, n_steps - steps)
-                delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy, v_term)
+                delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy, v_term, guess)
                 td_abs += abs(delta)
                 n_samples += 1
                 if terminal or steps == n_steps:
                     break
-                a, expl = eps_greedy(E[s2], eps_min, key, d, n_a, argmax_row(Q, s2, n_a))
+                a, expl = eps_greedy(E[s2], eps_min, key, d, n_a, argmax_guess(Q, s2, n_a, guess))
                 d += 1
                 if expl:
                     n_expl += 1
@@ -824,6 +846,7 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     term = 0
     ns = 0
     ret = 0.0
+    guess = np.zeros(Q.shape[0], dtype=np.int64)  # per state its last argmax (argmax_guess)
     while ep < max_episodes:
         row = ep % k_rows
         key = episode_key(base_key, ep0 + ep)
@@ -834,12 +857,13 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
                 kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                 fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                 key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], classical.par,
-                classical.action)
+                classical.action, guess)
         else:
             n, term, ns, ne, ret, td = train_episode(
                 kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                 fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], None, classical.action)
+                key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], None, classical.action,
+                guess)
         out_stats[row, 0] = n
         out_stats[row, 1] = term
         out_stats[row, 2] = ns
