@@ -547,11 +547,13 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 @_jit
 def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess):
+                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
     samples, explorations, return, sum |td error|). ``guess``: per learner state its last
-    argmax (a hint, see argmax_guess). The traces: ts/ta/te/tk[:n], oldest first."""
+    argmax (a hint, see argmax_guess). The traces: ts/ta/te/tk[:n] hold the live traces in
+    no particular order, ``tpos[s]`` where state s's trace is (-1: none); ``tpos`` is all -1
+    between episodes."""
     n_a = Q.shape[1]
     eps_min = hy[HY_EPS_MIN]
     discount = hy[HY_DISCOUNT]
@@ -565,6 +567,13 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     max_steps = int(hy[HY_MAX_STEPS])
     n_tab = tab.shape[1]
     cap = ts.shape[0]
+    # schedule factors of a new trace (eligibility 1, age 0)
+    if n_tab > 0:
+        fa0 = tab[TAB_ALPHA, 0]
+        fe0 = tab[TAB_EPS, 0]
+    else:
+        fa0 = 0.5 ** (1.0 * lam_a)
+        fe0 = 0.5 ** ((1.0 / n_a) * lam_e)
     # leaving the envelope must not look like a reward: all rewards are < 0 and a terminal
     # state otherwise bootstraps 0, so the learner would prefer crashing to flying on
     penalty = hy[HY_TERM_PENALTY] != 0.0
@@ -709,10 +718,12 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
                 guess[s2] = g2
             a2, expl = eps_greedy(E[s2], eps_min, key, d, n_a, g2)
             d += 1
-            # --- Watkins Q(lambda), replacing traces in a bounded buffer (oldest first) ---
-            # The visited state's traces (all actions) are replaced by e(s,a) = 1; after
-            # that replacement a state has at most one trace, so finding it and closing the
-            # gap is the whole filter.
+            # --- Watkins Q(lambda), replacing traces, at most ``cap`` (oldest dropped) ---
+            # The visited state's traces (all actions) are replaced by e(s,a) = 1, so a state
+            # has at most one trace: ts[tpos[s]]. Every trace updates entries (Q, V, A of its
+            # (s, a); Vs, E of its s) that no other trace touches, so the order they are
+            # visited in cannot change a bit: they are kept unordered, and the oldest is the
+            # one of largest age (one trace is added per step).
             a_star = g2
             if Q[s2, a2] == Q[s2, a_star]:
                 a_star = a2
@@ -722,31 +733,50 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             elif penalty:
                 target = r + discount * crash_value(max_err, discount, n_steps - steps)
             delta = target - Q[s, a]
-            for i in range(n_tr):
-                if ts[i] == s:
-                    for j in range(i + 1, n_tr):
-                        ts[j - 1] = ts[j]
-                        ta[j - 1] = ta[j]
-                        te[j - 1] = te[j]
-                        tk[j - 1] = tk[j]
-                    n_tr -= 1
-                    break
-            if n_tr == cap:  # buffer full: drop the oldest (smallest) trace
-                for i in range(1, n_tr):
-                    ts[i - 1] = ts[i]
-                    ta[i - 1] = ta[i]
-                    te[i - 1] = te[i]
-                    tk[i - 1] = tk[i]
+            i = tpos[s]
+            if i >= 0:  # s's old trace is replaced: the last one takes its place
                 n_tr -= 1
-            ts[n_tr] = s
-            ta[n_tr] = a
-            te[n_tr] = 1.0
-            tk[n_tr] = 0
-            n_tr += 1
+                if i != n_tr:
+                    ts[i] = ts[n_tr]
+                    ta[i] = ta[n_tr]
+                    te[i] = te[n_tr]
+                    tk[i] = tk[n_tr]
+                    tpos[ts[i]] = i
+                tpos[s] = -1
+            if n_tr == cap:  # full: drop the oldest (largest age)
+                io = 0
+                for i in range(1, n_tr):
+                    if tk[i] > tk[io]:
+                        io = i
+                tpos[ts[io]] = -1
+                n_tr -= 1
+                if io != n_tr:
+                    ts[io] = ts[n_tr]
+                    ta[io] = ta[n_tr]
+                    te[io] = te[n_tr]
+                    tk[io] = tk[n_tr]
+                    tpos[ts[io]] = io
             N[s, a] += 1
             decay = 0.0
             if a2 == a_star and not terminal:
                 decay = trace_decay
+            # the new trace (s, a), eligibility 1 (alpha*delta*1.0 == alpha*delta), age 0
+            av = A[s, a]
+            alpha = av
+            if alpha < a_floor:
+                alpha = a_floor
+            Q[s, a] += alpha * delta
+            V[s, a] += 1.0
+            Vs[s] += 1.0
+            av *= fa0
+            if av < 1e-300:
+                av = 0.0
+            A[s, a] = av
+            ev = E[s] * fe0
+            if ev < 1e-300:
+                ev = 0.0
+            E[s] = ev
+            # the older traces
             w = 0
             for i in range(n_tr):
                 si = ts[i]
@@ -780,8 +810,18 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
                     ta[w] = ai
                     te[w] = ne
                     tk[w] = ki + 1
+                    tpos[si] = w
                     w += 1
+                else:
+                    tpos[si] = -1
             n_tr = w
+            if decay >= cut:  # 1.0 * decay: the new trace stays, age 1
+                ts[n_tr] = s
+                ta[n_tr] = a
+                te[n_tr] = decay
+                tk[n_tr] = 1
+                tpos[s] = n_tr
+                n_tr += 1
             td_abs += abs(delta)
             n_samples += 1
             if terminal:
@@ -813,6 +853,8 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
                 opt_ret = 0.0
                 disc_k = 1.0
                 k = 0
+    for i in range(n_tr):  # leave tpos all -1 for the next episode
+        tpos[ts[i]] = -1
     return steps, term, n_samples, n_expl, ret, td_abs
 
 
@@ -847,6 +889,7 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     ns = 0
     ret = 0.0
     guess = np.zeros(Q.shape[0], dtype=np.int64)  # per state its last argmax (argmax_guess)
+    tpos = np.full(Q.shape[0], -1, dtype=np.int64)  # per state its trace's place (-1: none)
     while ep < max_episodes:
         row = ep % k_rows
         key = episode_key(base_key, ep0 + ep)
@@ -857,13 +900,13 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
                 kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                 fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                 key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], classical.par,
-                classical.action, guess)
+                classical.action, guess, tpos)
         else:
             n, term, ns, ne, ret, td = train_episode(
                 kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                 fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                 key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], None, classical.action,
-                guess)
+                guess, tpos)
         out_stats[row, 0] = n
         out_stats[row, 1] = term
         out_stats[row, 2] = ns
