@@ -545,16 +545,19 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 
 
 @_jit
-def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+def train_episode(kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                   key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
-    samples, explorations, return, sum |td error|). ``guess``: per learner state its last
-    argmax (a hint, see argmax_guess). The traces: ts/ta/te/tk[:n] hold the live traces in
-    no particular order, ``tpos[s]`` where state s's trace is (-1: none); ``tpos`` is all -1
-    between episodes."""
+    samples, explorations, return, sum |td error|).
+
+    ``phiT``, ``gamT``: Phi and Gam transposed (the step is summed over their columns, all
+    rows side by side). ``guess``: per learner state its last argmax (a hint, see
+    argmax_guess). The traces: ts/ta/te/tk[:n] hold the live traces in no particular order,
+    ``tpos[s]`` where state s's trace is (-1: none); ``tpos`` is all -1 between episodes."""
     n_a = Q.shape[1]
+    n_x = phiT.shape[1]  # 9, read from an argument: LLVM vectorises the row loops instead of unrolling them
     eps_min = hy[HY_EPS_MIN]
     discount = hy[HY_DISCOUNT]
     trace_decay = hy[HY_DISCOUNT] * hy[HY_TRACE_LAMBDA]
@@ -601,7 +604,14 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     fl_b1 = fl_nbins[1]
     fl_b2 = fl_nbins[2]
     x = np.zeros(9)
-    xn = np.zeros(9)
+    part = np.zeros(9)  # the coming step's Phi x + Gam[:, 0] u0 (plant_step's sums, stopped before u1)
+    u0 = -vh_gain * x[_V]
+    for i in range(n_x):
+        acc = 0.0
+        for j in range(9):
+            acc += phiT[j, i] * x[j]
+        acc += gamT[0, i] * u0
+        part[i] = acc
     hold = np.zeros((3, 4), dtype=np.int64)
     integ = np.zeros(3)  # the classical loops' integrators (hybrid)
     c_act = -1  # the learner's classical action (hybrid: cl given, never for the flat task)
@@ -630,6 +640,8 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     disc_k = 1.0
     k = 0
     steps = 0
+    seg = 0  # steps // hold_steps, counted
+    seg_left = hold_steps
     for t in range(n_steps):
         out_actions[out_row, t] = a
         if cl is None:
@@ -670,19 +682,24 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
                 u, integ[l] = classical_law(e, integ[l], x[int(cl[l, CL_DAMPING])], cl[l, CL_KP], cl[l, CL_KI],
                                             cl[l, CL_KD], cl[l, CL_LIMIT], cl[l, CL_I_LIMIT], cl[l, CL_DT])
                 cmd = u if al == cl_action[l] else lv_vals[l, al]
-        # --- the plant (plant_step written out) ---
+        # --- the plant: x' = part + Gam[:, 1] u1, then the next step's part from x' alone,
+        # summed here, before any branch on the new state (a mispredicted branch below does
+        # not throw it away) ---
+        for i in range(n_x):
+            x[i] = part[i] + gamT[1, i] * cmd
         u0 = -vh_gain * x[_V]
-        for i in range(9):
+        for i in range(n_x):
             acc = 0.0
             for j in range(9):
-                acc += phi[i, j] * x[j]
-            acc += gam[i, 0] * u0
-            acc += gam[i, 1] * cmd
-            xn[i] = acc
-        for i in range(9):
-            x[i] = xn[i]
+                acc += phiT[j, i] * x[j]
+            acc += gamT[0, i] * u0
+            part[i] = acc
         steps = t + 1
-        ref = out_amps[steps // hold_steps]
+        seg_left -= 1
+        if seg_left == 0:
+            seg += 1
+            seg_left = hold_steps
+        ref = out_amps[seg]
         err = ref - x[var_in]
         if kind == 3:
             s2 = (bin_row(err, fl_edges, 0, fl_n0) * fl_b1 + bin_row(x[_Q], fl_edges, 1, fl_n1)) * fl_b2 + bin_row(
@@ -888,6 +905,8 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     term = 0
     ns = 0
     ret = 0.0
+    phiT = np.ascontiguousarray(phi.T)  # the step summed over columns (train_episode)
+    gamT = np.ascontiguousarray(gam.T)
     guess = np.zeros(Q.shape[0], dtype=np.int64)  # per state its last argmax (argmax_guess)
     tpos = np.full(Q.shape[0], -1, dtype=np.int64)  # per state its trace's place (-1: none)
     while ep < max_episodes:
@@ -897,13 +916,13 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
         # classical branch, so the plain strategies run the kernel they ran before hybrid HRL
         if hybrid:
             n, term, ns, ne, ret, td = train_episode(
-                kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                 fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                 key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], classical.par,
                 classical.action, guess, tpos)
         else:
             n, term, ns, ne, ret, td = train_episode(
-                kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                 fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                 key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], None, classical.action,
                 guess, tpos)
