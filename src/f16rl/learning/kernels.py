@@ -224,6 +224,27 @@ def bin_row(x, edges, row, n_edges):
     return lo
 
 
+@_jit
+def bin_near(x, edges, row, n_edges, g):
+    """bin_row(x, edges, row, n_edges) for sorted edges, trying bin ``g`` first: on sorted
+    edges the bin bisect_right finds is the one g with edges[g-1] <= x < edges[g] (a NaN
+    falls in the last, as there), so two comparisons confirm a state that did not change
+    bin (most steps) and the bisection runs only when it did."""
+    if (g == 0 or not x < edges[row, g - 1]) and (g == n_edges or x < edges[row, g]):
+        return g
+    return bin_row(x, edges, row, n_edges)
+
+
+@_jit
+def edges_sorted(edges, n_edges):
+    """Every row edges[r, :n_edges[r]] non-decreasing (and NaN-free): bin_near applies."""
+    for r in range(edges.shape[0]):
+        for i in range(1, n_edges[r]):
+            if not edges[r, i - 1] <= edges[r, i]:
+                return False
+    return True
+
+
 @_jit_inline
 def plant_step(x, xn, phi, gam, u0, u1):
     """xn = Phi x + Gam u, summed in index order (bit-identical to the Python reference)."""
@@ -547,7 +568,8 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 @_jit
 def train_episode(kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos):
+                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos,
+                  sorted_bins):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
     samples, explorations, return, sum |td error|).
@@ -620,9 +642,12 @@ def train_episode(kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, l
     # initial observation (the step loop below repeats this code for s')
     ref = out_amps[0]
     err = ref - x[var_in]
+    ih = iq = ig = 0  # the flat state's three bins
     if kind == 3:
-        s = (bin_row(err, fl_edges, 0, fl_n0) * fl_b1 + bin_row(x[_Q], fl_edges, 1, fl_n1)) * fl_b2 + bin_row(
-            x[_GAMMA], fl_edges, 2, fl_n2)
+        ih = bin_row(err, fl_edges, 0, fl_n0)
+        iq = bin_row(x[_Q], fl_edges, 1, fl_n1)
+        ig = bin_row(x[_GAMMA], fl_edges, 2, fl_n2)
+        s = (ih * fl_b1 + iq) * fl_b2 + ig
     else:
         s = bin_row(err, lv_edges, kind, n_le)
     d = 0  # decisions taken (counter of the random stream)
@@ -640,6 +665,7 @@ def train_episode(kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, l
     disc_k = 1.0
     k = 0
     steps = 0
+    s2 = s
     seg = 0  # steps // hold_steps, counted
     seg_left = hold_steps
     for t in range(n_steps):
@@ -685,8 +711,11 @@ def train_episode(kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, l
         # --- the plant: x' = part + Gam[:, 1] u1, then the next step's part from x' alone,
         # summed here, before any branch on the new state (a mispredicted branch below does
         # not throw it away) ---
+        finite = True
         for i in range(n_x):
-            x[i] = part[i] + gamT[1, i] * cmd
+            xi = part[i] + gamT[1, i] * cmd
+            x[i] = xi
+            finite &= abs(xi) < np.inf
         u0 = -vh_gain * x[_V]
         for i in range(n_x):
             acc = 0.0
@@ -702,14 +731,20 @@ def train_episode(kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, l
         ref = out_amps[seg]
         err = ref - x[var_in]
         if kind == 3:
-            s2 = (bin_row(err, fl_edges, 0, fl_n0) * fl_b1 + bin_row(x[_Q], fl_edges, 1, fl_n1)) * fl_b2 + bin_row(
-                x[_GAMMA], fl_edges, 2, fl_n2)
+            if sorted_bins:
+                ih = bin_near(err, fl_edges, 0, fl_n0, ih)
+                iq = bin_near(x[_Q], fl_edges, 1, fl_n1, iq)
+                ig = bin_near(x[_GAMMA], fl_edges, 2, fl_n2, ig)
+            else:
+                ih = bin_row(err, fl_edges, 0, fl_n0)
+                iq = bin_row(x[_Q], fl_edges, 1, fl_n1)
+                ig = bin_row(x[_GAMMA], fl_edges, 2, fl_n2)
+            s2 = (ih * fl_b1 + iq) * fl_b2 + ig
+        elif sorted_bins:
+            s2 = bin_near(err, lv_edges, kind, n_le, s2)
         else:
             s2 = bin_row(err, lv_edges, kind, n_le)
         r = -abs(err)
-        finite = True
-        for i in range(9):
-            finite &= abs(x[i]) < np.inf
         term = envelope_code(finite, h_trim + x[_H], alpha_trim + x[_ALPHA], v_trim + x[_V], x[_GAMMA_DOT],
                              x[_GAMMA], h_min, alpha_min, alpha_max, nz_min, nz_max, v_min, v_max)
         terminal = term != 0
@@ -909,6 +944,7 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     gamT = np.ascontiguousarray(gam.T)
     guess = np.zeros(Q.shape[0], dtype=np.int64)  # per state its last argmax (argmax_guess)
     tpos = np.full(Q.shape[0], -1, dtype=np.int64)  # per state its trace's place (-1: none)
+    sorted_bins = edges_sorted(lv_edges, lv_nedges) and edges_sorted(fl_edges, fl_nedges)  # bin_near applies
     while ep < max_episodes:
         row = ep % k_rows
         key = episode_key(base_key, ep0 + ep)
@@ -919,13 +955,13 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
                 kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                 fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                 key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], classical.par,
-                classical.action, guess, tpos)
+                classical.action, guess, tpos, sorted_bins)
         else:
             n, term, ns, ne, ret, td = train_episode(
                 kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                 fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                 key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], None, classical.action,
-                guess, tpos)
+                guess, tpos, sorted_bins)
         out_stats[row, 0] = n
         out_stats[row, 1] = term
         out_stats[row, 2] = ns
