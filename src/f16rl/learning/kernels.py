@@ -566,7 +566,7 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 
 
 @_jit
-def train_episode(kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                   key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos,
                   sorted_bins):
@@ -574,10 +574,12 @@ def train_episode(kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, l
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
     samples, explorations, return, sum |td error|).
 
-    ``phiT``, ``gamT``: Phi and Gam transposed (the step is summed over their columns, all
+    ``opt``: None for a Q(lambda) episode, any array for an options episode (a None numba
+    compiles the option branches away, as with ``cl``). ``phiT``, ``gamT``: Phi and Gam transposed (the step is summed over their columns, all
     rows side by side). ``guess``: per learner state its last argmax (a hint, see
     argmax_guess). The traces: ts/ta/te/tk[:n] hold the live traces in no particular order,
     ``tpos[s]`` where state s's trace is (-1: none); ``tpos`` is all -1 between episodes."""
+    options = opt is not None
     n_a = Q.shape[1]
     n_x = phiT.shape[1]  # 9, read from an argument: LLVM vectorises the row loops instead of unrolling them
     eps_min = hy[HY_EPS_MIN]
@@ -948,20 +950,22 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     while ep < max_episodes:
         row = ep % k_rows
         key = episode_key(base_key, ep0 + ep)
-        # two call sites, two compiled episodes: with None for the loops numba prunes every
-        # classical branch, so the plain strategies run the kernel they ran before hybrid HRL
+        # four call sites, four compiled episodes: with None for the loops numba prunes every
+        # classical branch, so the plain strategies run the kernel they ran before hybrid HRL;
+        # with None for the options marker the option branches go, and the other way round
+        args = (phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges,
+                fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk, key, ref_domain, hold_steps,
+                n_steps, out_amps[row], out_actions[row])
+        tail = (classical.action, guess, tpos, sorted_bins)
         if hybrid:
-            n, term, ns, ne, ret, td = train_episode(
-                kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], classical.par,
-                classical.action, guess, tpos, sorted_bins)
+            if options:
+                n, term, ns, ne, ret, td = train_episode(kind, hy, *args, classical.par, *tail)
+            else:
+                n, term, ns, ne, ret, td = train_episode(kind, None, *args, classical.par, *tail)
+        elif options:
+            n, term, ns, ne, ret, td = train_episode(kind, hy, *args, None, *tail)
         else:
-            n, term, ns, ne, ret, td = train_episode(
-                kind, options, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], None, classical.action,
-                guess, tpos, sorted_bins)
+            n, term, ns, ne, ret, td = train_episode(kind, None, *args, None, *tail)
         out_stats[row, 0] = n
         out_stats[row, 1] = term
         out_stats[row, 2] = ns
