@@ -569,7 +569,7 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                   key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos,
-                  sorted_bins):
+                  sorted_bins, Qf, Vf, Nf, Af, tab_a, tab_e):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
     samples, explorations, return, sum |td error|).
@@ -770,7 +770,7 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
                         bv = Q[s2, aa]
                         g2 = aa
                 guess[s2] = g2
-            a2, expl = eps_greedy(E[s2], eps_min, key, d, n_a, g2)
+            a2, expl = eps_greedy(E[np.uint64(s2)], eps_min, key, d, n_a, g2)
             d += 1
             # --- Watkins Q(lambda), replacing traces, at most ``cap`` (oldest dropped) ---
             # The visited state's traces (all actions) are replaced by e(s,a) = 1, so a state
@@ -778,16 +778,21 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
             # (s, a); Vs, E of its s) that no other trace touches, so the order they are
             # visited in cannot change a bit: they are kept unordered, and the oldest is the
             # one of largest age (one trace is added per step).
+            # (the tables indexed flat and unsigned: no negative-index fix-up and no row
+            # strides per access; in the trace loop they had cost a third of its time)
+            q2 = np.uint64(s2 * n_a)
             a_star = g2
-            if Q[s2, a2] == Q[s2, a_star]:
+            if Qf[q2 + np.uint64(a2)] == Qf[q2 + np.uint64(a_star)]:
                 a_star = a2
             target = r
             if not terminal:
-                target = r + discount * Q[s2, a_star]
+                target = r + discount * Qf[q2 + np.uint64(a_star)]
             elif penalty:
                 target = r + discount * crash_value(max_err, discount, n_steps - steps)
-            delta = target - Q[s, a]
-            i = tpos[s]
+            qi = np.uint64(s * n_a + a)
+            su = np.uint64(s)
+            delta = target - Qf[qi]
+            i = tpos[su]
             if i >= 0:  # s's old trace is replaced: the last one takes its place
                 n_tr -= 1
                 if i != n_tr:
@@ -796,7 +801,7 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
                     te[i] = te[n_tr]
                     tk[i] = tk[n_tr]
                     tpos[ts[i]] = i
-                tpos[s] = -1
+                tpos[su] = -1
             if n_tr == cap:  # full: drop the oldest (largest age)
                 io = 0
                 for i in range(1, n_tr):
@@ -810,26 +815,26 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
                     te[io] = te[n_tr]
                     tk[io] = tk[n_tr]
                     tpos[ts[io]] = io
-            N[s, a] += 1
+            Nf[qi] += 1
             decay = 0.0
             if a2 == a_star and not terminal:
                 decay = trace_decay
             # the new trace (s, a), eligibility 1 (alpha*delta*1.0 == alpha*delta), age 0
-            av = A[s, a]
+            av = Af[qi]
             alpha = av
             if alpha < a_floor:
                 alpha = a_floor
-            Q[s, a] += alpha * delta
-            V[s, a] += 1.0
-            Vs[s] += 1.0
+            Qf[qi] += alpha * delta
+            Vf[qi] += 1.0
+            Vs[su] += 1.0
             av *= fa0
             if av < 1e-300:
                 av = 0.0
-            A[s, a] = av
-            ev = E[s] * fe0
+            Af[qi] = av
+            ev = E[su] * fe0
             if ev < 1e-300:
                 ev = 0.0
-            E[s] = ev
+            E[su] = ev
             # the older traces
             w = 0
             for i in range(n_tr):
@@ -837,44 +842,46 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
                 ai = ta[i]
                 ei = te[i]
                 ki = tk[i]
-                av = A[si, ai]
+                qj = np.uint64(si * n_a + ai)
+                sj = np.uint64(si)
+                av = Af[qj]
                 alpha = av
                 if alpha < a_floor:
                     alpha = a_floor
-                Q[si, ai] += alpha * delta * ei
-                V[si, ai] += ei
-                Vs[si] += ei
+                Qf[qj] += alpha * delta * ei
+                Vf[qj] += ei
+                Vs[sj] += ei
                 if ki < n_tab:
-                    fa = tab[TAB_ALPHA, ki]
-                    fe = tab[TAB_EPS, ki]
+                    fa = tab_a[np.uint64(ki)]
+                    fe = tab_e[np.uint64(ki)]
                 else:  # a trace older than the table (decay ~ 1): closed form
                     fa = 0.5 ** (ei * lam_a)
                     fe = 0.5 ** ((ei / n_a) * lam_e)
                 av *= fa
                 if av < 1e-300:
                     av = 0.0
-                A[si, ai] = av
-                ev = E[si] * fe
+                Af[qj] = av
+                ev = E[sj] * fe
                 if ev < 1e-300:
                     ev = 0.0
-                E[si] = ev
+                E[sj] = ev
                 ne = ei * decay
                 if ne >= cut:
                     ts[w] = si
                     ta[w] = ai
                     te[w] = ne
                     tk[w] = ki + 1
-                    tpos[si] = w
+                    tpos[sj] = w
                     w += 1
                 else:
-                    tpos[si] = -1
+                    tpos[sj] = -1
             n_tr = w
             if decay >= cut:  # 1.0 * decay: the new trace stays, age 1
                 ts[n_tr] = s
                 ta[n_tr] = a
                 te[n_tr] = decay
                 tk[n_tr] = 1
-                tpos[s] = n_tr
+                tpos[su] = n_tr
                 n_tr += 1
             td_abs += abs(delta)
             n_samples += 1
@@ -947,6 +954,12 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     guess = np.zeros(Q.shape[0], dtype=np.int64)  # per state its last argmax (argmax_guess)
     tpos = np.full(Q.shape[0], -1, dtype=np.int64)  # per state its trace's place (-1: none)
     sorted_bins = edges_sorted(lv_edges, lv_nedges) and edges_sorted(fl_edges, fl_nedges)  # bin_near applies
+    Qf = Q.reshape(Q.size)  # flat views of the tables (train_episode)
+    Vf = V.reshape(V.size)
+    Nf = N.reshape(N.size)
+    Af = A.reshape(A.size)
+    tab_a = tab[TAB_ALPHA]
+    tab_e = tab[TAB_EPS]
     while ep < max_episodes:
         row = ep % k_rows
         key = episode_key(base_key, ep0 + ep)
@@ -956,7 +969,7 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
         args = (phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges,
                 fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk, key, ref_domain, hold_steps,
                 n_steps, out_amps[row], out_actions[row])
-        tail = (classical.action, guess, tpos, sorted_bins)
+        tail = (classical.action, guess, tpos, sorted_bins, Qf, Vf, Nf, Af, tab_a, tab_e)
         if hybrid:
             if options:
                 n, term, ns, ne, ret, td = train_episode(kind, hy, *args, classical.par, *tail)
