@@ -208,6 +208,43 @@ def bin_index(x, edges, n_edges):
     return lo
 
 
+@_jit
+def bin_row(x, edges, row, n_edges):
+    """bin_index(x, edges[row], n_edges) without making the row view (a view handed to a
+    call is a new reference: two atomic NRT calls, in the hot loops as costly as the rest of
+    the step)."""
+    lo = 0
+    hi = n_edges
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if x < edges[row, mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@_jit
+def bin_near(x, edges, row, n_edges, g):
+    """bin_row(x, edges, row, n_edges) for sorted edges, trying bin ``g`` first: on sorted
+    edges the bin bisect_right finds is the one g with edges[g-1] <= x < edges[g] (a NaN
+    falls in the last, as there), so two comparisons confirm a state that did not change
+    bin (most steps) and the bisection runs only when it did."""
+    if (g == 0 or not x < edges[row, g - 1]) and (g == n_edges or x < edges[row, g]):
+        return g
+    return bin_row(x, edges, row, n_edges)
+
+
+@_jit
+def edges_sorted(edges, n_edges):
+    """Every row edges[r, :n_edges[r]] non-decreasing (and NaN-free): bin_near applies."""
+    for r in range(edges.shape[0]):
+        for i in range(1, n_edges[r]):
+            if not edges[r, i - 1] <= edges[r, i]:
+                return False
+    return True
+
+
 @_jit_inline
 def plant_step(x, xn, phi, gam, u0, u1):
     """xn = Phi x + Gam u, summed in index order (bit-identical to the Python reference)."""
@@ -316,50 +353,6 @@ def argmax_first(Q, s, n_a):
 
 
 @_jit_inline
-def select_action(E, s, n_a, eps_min, greedy, key, d):
-    """epsilon-greedy on decision ``d`` with the tabled Eq. 9 epsilon of state s;
-    ``greedy`` = argmax_first(Q, s). Returns (action, explored)."""
-    eps = E[s]
-    if eps < eps_min:
-        eps = eps_min
-    if uniform(key, 2 * d) < eps:
-        a = int(uniform(key, 2 * d + 1) * n_a)
-        if a >= n_a:
-            a = n_a - 1
-        return a, True
-    return greedy, False
-
-
-@_jit_inline
-def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term):
-    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1); a
-    terminal s' bootstraps ``v_term`` when the termination penalty is on, else nothing."""
-    target = ret
-    if not terminal:
-        target = ret + disc_tau * Q[s2, argmax_first(Q, s2, Q.shape[1])]
-    elif hy[HY_TERM_PENALTY] != 0.0:
-        target = ret + disc_tau * v_term
-    delta = target - Q[s, o]
-    av = A[s, o]
-    alpha = av
-    if alpha < hy[HY_ALPHA_MIN]:
-        alpha = hy[HY_ALPHA_MIN]
-    Q[s, o] += alpha * delta
-    V[s, o] += 1.0
-    Vs[s] += 1.0
-    N[s, o] += 1
-    av *= tab[TAB_ALPHA, 0]
-    if av < 1e-300:
-        av = 0.0
-    A[s, o] = av
-    ev = E[s] * tab[TAB_EPS, 0]
-    if ev < 1e-300:
-        ev = 0.0
-    E[s] = ev
-    return delta
-
-
-@_jit_inline
 def classical_command(l, e, x, integ, cl):
     """Level l's classical loop (``cl`` = ClassicalArrays.par) on error ``e``
     (f16rl.classical's law, same arithmetic): the command, after which the integrator
@@ -433,14 +426,162 @@ def observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
     return bin_index(err, lv_edges[kind], lv_nedges[kind]), err
 
 
+@_jit_inline
+def level_var_in(l):
+    """The variable level l observes (LEVEL_VAR_IN[l]) as a literal: q, gamma, h."""
+    if l == 0:
+        return _Q
+    if l == 1:
+        return _GAMMA
+    return _H
+
+
+@_jit_inline
+def level_var_out(l):
+    """The variable level l commands (LEVEL_VAR_OUT[l]) as a literal: delta_e, q, gamma."""
+    if l == 0:
+        return _DELTA_E
+    if l == 1:
+        return _Q
+    return _GAMMA
+
+
+@_jit_inline
+def classical_law(e, i_prev, x_damp, kp, ki, kd, lim, ilim, dt):
+    """One classical loop (f16rl.classical's law, same arithmetic) on error ``e``: returns
+    (command, integrator after the step): u = clip(kp*e + ki*I - kd*x_damp, +-lim), then
+    I + e*dt clipped to +-ilim (the integrator runs whether or not the loop is in control,
+    as a loop running in parallel would). Scalars only (the hot-loop rule, above train_episode)."""
+    u = kp * e + ki * i_prev - kd * x_damp
+    if u < -lim:
+        u = -lim
+    if u > lim:
+        u = lim
+    i = i_prev + e * dt
+    if i < -ilim:
+        i = -ilim
+    if i > ilim:
+        i = ilim
+    return u, i
+
+
+@_jit_inline
+def eps_greedy(eps, eps_min, key, d, n_a, greedy):
+    """epsilon-greedy on decision ``d`` with the tabled Eq. 9 epsilon ``eps`` of the state
+    (floored at eps_min); ``greedy`` = its argmax_first. Returns (action, explored)."""
+    if eps < eps_min:
+        eps = eps_min
+    if uniform(key, 2 * d) < eps:
+        a = int(uniform(key, 2 * d + 1) * n_a)
+        if a >= n_a:
+            a = n_a - 1
+        return a, True
+    return greedy, False
+
+
+@_jit_inline
+def envelope_code(finite, h, alpha, v, gamma_dot, gamma, h_min, alpha_min, alpha_max, nz_min, nz_max, v_min,
+                  v_max):
+    """envelope() on scalars: h, alpha, v absolute (trim + deviation), gamma_dot and gamma
+    deviations, ``finite`` = every state finite. Same checks in the same order."""
+    if not finite:
+        return 5
+    if h < h_min:
+        return 4
+    if not (alpha_min <= alpha <= alpha_max):
+        return 1
+    w = v * gamma_dot * _DEG2RAD / _G0
+    if not (nz_min <= w - 1.0 and w + 1.0 <= nz_max):
+        nz = math.cos(gamma * _DEG2RAD) + w
+        if not (nz_min <= nz <= nz_max):
+            return 2
+    if not (v_min <= v <= v_max):
+        return 3
+    return 0
+
+
 @_jit
-def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+def argmax_guess(Q, s, n_a, guess):
+    """argmax_first(Q, s, n_a), checking the state's last argmax ``guess[s]`` first: g is
+    the first maximum of the row iff no entry is above it and none before it equals it (a
+    NaN anywhere fails the check). The check is a branch-free pass over the row that the
+    loop vectoriser runs as vectors; only when it fails (the row's maximum moved: 11 % of
+    q_delta_e's steps, 40 % of gamma_q's) the search runs and renews the guess. Any guess in
+    [0, n_a) gives argmax_first's answer. Called, not inlined (the hot-loop rule, above
+    train_episode); the Q(lambda) step has the same code written out."""
+    g = guess[s]
+    b = Q[s, g]
+    bad = False
+    for a in range(n_a):
+        v = Q[s, a]
+        bad |= (not v <= b) | ((v == b) & (a < g))
+    if bad:
+        g = 0
+        bv = Q[s, 0]
+        for a in range(1, n_a):
+            if Q[s, a] > bv:
+                bv = Q[s, a]
+                g = a
+        guess[s] = g
+    return g
+
+
+@_jit
+def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term, guess):
+    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1); a
+    terminal s' bootstraps ``v_term`` when the termination penalty is on, else nothing.
+    Once per option: a called function (not inlined: the hot-loop rule, above train_episode)."""
+    target = ret
+    if not terminal:
+        target = ret + disc_tau * Q[s2, argmax_guess(Q, s2, Q.shape[1], guess)]
+    elif hy[HY_TERM_PENALTY] != 0.0:
+        target = ret + disc_tau * v_term
+    delta = target - Q[s, o]
+    av = A[s, o]
+    alpha = av
+    if alpha < hy[HY_ALPHA_MIN]:
+        alpha = hy[HY_ALPHA_MIN]
+    Q[s, o] += alpha * delta
+    V[s, o] += 1.0
+    Vs[s] += 1.0
+    N[s, o] += 1
+    av *= tab[TAB_ALPHA, 0]
+    if av < 1e-300:
+        av = 0.0
+    A[s, o] = av
+    ev = E[s] * tab[TAB_EPS, 0]
+    if ev < 1e-300:
+        ev = 0.0
+    E[s] = ev
+    return delta
+
+
+# How the hot loops are written (the hot-loop rule). A numba-inlined helper that takes
+# arrays gets reference-counted copies of them, and in loops as large as these the refcount
+# pruning pass cannot remove the pairs: every call of such a helper then costs two atomic
+# NRT calls per array (measured: the old kernel spent as long in them as in the rest of the
+# step). So inside the loops arrays are read and written in the loop body itself; inlined
+# helpers take scalars only, and helpers that run once per option (or per episode) are
+# called, not inlined (a call borrows its array arguments).
+
+
+@_jit
+def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action):
+                  key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos,
+                  sorted_bins, Qf, Vf, Nf, Af, tab_a, tab_e):
     """One training episode from trim, random stream ``key``; writes the reference
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
-    samples, explorations, return, sum |td error|)."""
+    samples, explorations, return, sum |td error|).
+
+    ``opt``: None for a Q(lambda) episode, any array for an options episode (a None numba
+    compiles the option branches away, as with ``cl``). ``phiT``, ``gamT``: Phi and Gam transposed (the step is summed over their columns, all
+    rows side by side). ``guess``: per learner state its last argmax (a hint, see
+    argmax_guess). The traces: ts/ta/te/tk[:n] hold the live traces in no particular order,
+    ``tpos[s]`` where state s's trace is (-1: none); ``tpos`` is all -1 between episodes."""
+    options = opt is not None
     n_a = Q.shape[1]
+    n_x = phiT.shape[1]  # 9, read from an argument: LLVM vectorises the row loops instead of unrolling them
     eps_min = hy[HY_EPS_MIN]
     discount = hy[HY_DISCOUNT]
     trace_decay = hy[HY_DISCOUNT] * hy[HY_TRACE_LAMBDA]
@@ -448,25 +589,71 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     a_floor = hy[HY_ALPHA_MIN]
     lam_a = hy[HY_LAM_ALPHA]
     lam_e = hy[HY_LAM_EPS]
+    max_err = hy[HY_MAX_ERR]
+    bound = hy[HY_BOUND]
+    max_steps = int(hy[HY_MAX_STEPS])
     n_tab = tab.shape[1]
     cap = ts.shape[0]
+    # schedule factors of a new trace (eligibility 1, age 0)
+    if n_tab > 0:
+        fa0 = tab[TAB_ALPHA, 0]
+        fe0 = tab[TAB_EPS, 0]
+    else:
+        fa0 = 0.5 ** (1.0 * lam_a)
+        fe0 = 0.5 ** ((1.0 / n_a) * lam_e)
     # leaving the envelope must not look like a reward: all rewards are < 0 and a terminal
     # state otherwise bootstraps 0, so the learner would prefer crashing to flying on
     penalty = hy[HY_TERM_PENALTY] != 0.0
+    vh_gain = pp[PP_VH_GAIN]
+    h_trim = pp[PP_H_TRIM]
+    alpha_trim = pp[PP_ALPHA_TRIM]
+    v_trim = pp[PP_V_TRIM]
+    h_min = pp[PP_H_MIN]
+    alpha_min = pp[PP_ALPHA_MIN]
+    alpha_max = pp[PP_ALPHA_MAX]
+    nz_min = pp[PP_NZ_MIN]
+    nz_max = pp[PP_NZ_MAX]
+    v_min = pp[PP_V_MIN]
+    v_max = pp[PP_V_MAX]
     for j in range(n_steps // hold_steps + 1):
         out_amps[j] = ref_domain * (2.0 * uniform(key, AMP_COUNTER + j) - 1.0)
     top = 0 if kind == 3 else kind
     out_row = 0 if kind == 3 else kind
+    var_in = _H if kind == 3 else level_var_in(kind)  # the tracked variable
+    var_out = _DELTA_E if kind == 3 else level_var_out(kind)  # the commanded one (beta_B)
+    n_le = lv_nedges[kind] if kind != 3 else 0
+    fl_n0 = fl_nedges[0]
+    fl_n1 = fl_nedges[1]
+    fl_n2 = fl_nedges[2]
+    fl_b1 = fl_nbins[1]
+    fl_b2 = fl_nbins[2]
     x = np.zeros(9)
-    xn = np.zeros(9)
+    part = np.zeros(9)  # the coming step's Phi x + Gam[:, 0] u0 (plant_step's sums, stopped before u1)
+    u0 = -vh_gain * x[_V]
+    for i in range(n_x):
+        acc = 0.0
+        for j in range(9):
+            acc += phiT[j, i] * x[j]
+        acc += gamT[0, i] * u0
+        part[i] = acc
     hold = np.zeros((3, 4), dtype=np.int64)
     integ = np.zeros(3)  # the classical loops' integrators (hybrid)
     c_act = -1  # the learner's classical action (hybrid: cl given, never for the flat task)
     if cl is not None:
         c_act = cl_action[kind]
-    s, err = observe(kind, out_amps[0], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+    # initial observation (the step loop below repeats this code for s')
+    ref = out_amps[0]
+    err = ref - x[var_in]
+    ih = iq = ig = 0  # the flat state's three bins
+    if kind == 3:
+        ih = bin_row(err, fl_edges, 0, fl_n0)
+        iq = bin_row(x[_Q], fl_edges, 1, fl_n1)
+        ig = bin_row(x[_GAMMA], fl_edges, 2, fl_n2)
+        s = (ih * fl_b1 + iq) * fl_b2 + ig
+    else:
+        s = bin_row(err, lv_edges, kind, n_le)
     d = 0  # decisions taken (counter of the random stream)
-    a, expl = select_action(E, s, n_a, eps_min, argmax_first(Q, s, n_a), key, d)
+    a, expl = eps_greedy(E[s], eps_min, key, d, n_a, argmax_guess(Q, s, n_a, guess))
     d += 1
     n_expl = 1 if expl else 0
     n_tr = 0
@@ -479,112 +666,223 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
     opt_ret = 0.0
     disc_k = 1.0
     k = 0
-    max_steps = int(hy[HY_MAX_STEPS])
-    vh_gain = pp[PP_VH_GAIN]
     steps = 0
+    s2 = s
+    seg = 0  # steps // hold_steps, counted
+    seg_left = hold_steps
     for t in range(n_steps):
         out_actions[out_row, t] = a
         if cl is None:
             cmd = act_vals[a]
         else:
-            u_cl = classical_command(kind, err, x, integ, cl)
+            u_cl, integ[kind] = classical_law(err, integ[kind], x[int(cl[kind, CL_DAMPING])], cl[kind, CL_KP],
+                                              cl[kind, CL_KI], cl[kind, CL_KD], cl[kind, CL_LIMIT],
+                                              cl[kind, CL_I_LIMIT], cl[kind, CL_DT])
             cmd = u_cl if a == c_act else act_vals[a]
-        de_cmd = cmd
-        if kind != 3:
-            de_cmd = drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                                  options, hold, out_actions, t, cl, cl_action, integ)
-        plant_step(x, xn, phi, gam, -vh_gain * x[_V], de_cmd)
-        for i in range(9):
-            x[i] = xn[i]
+        # --- the frozen levels below the learner, top-1 .. 0 (drive_levels, written out) ---
+        # hold[l] = (active, start state, action, steps held); level l's classical loop
+        # (hybrid) is action cl_action[l], held as an option it ends by beta_S or beta_T only
+        for l in range(top - 1, -1, -1):
+            e = cmd - x[level_var_in(l)]
+            sl = bin_row(e, lv_edges, l, lv_nedges[l])
+            decide = True
+            if options and hold[l, 0] == 1:
+                c = hold[l, 3]
+                if cl is None:
+                    classical_held = False
+                else:
+                    classical_held = hold[l, 2] == cl_action[l]
+                decide = (sl != hold[l, 1]
+                          or (lv_tmax[l] > 0 and c >= lv_tmax[l])
+                          or (not classical_held
+                              and abs(x[level_var_out(l)] - lv_vals[l, hold[l, 2]]) <= lv_bound[l]))
+            if decide:
+                hold[l, 0] = 1
+                hold[l, 1] = sl
+                hold[l, 2] = lv_pol[l, sl]
+                hold[l, 3] = 0
+            al = hold[l, 2]
+            hold[l, 3] += 1
+            out_actions[l, t] = al
+            if cl is None:
+                cmd = lv_vals[l, al]
+            else:
+                u, integ[l] = classical_law(e, integ[l], x[int(cl[l, CL_DAMPING])], cl[l, CL_KP], cl[l, CL_KI],
+                                            cl[l, CL_KD], cl[l, CL_LIMIT], cl[l, CL_I_LIMIT], cl[l, CL_DT])
+                cmd = u if al == cl_action[l] else lv_vals[l, al]
+        # --- the plant: x' = part + Gam[:, 1] u1, then the next step's part from x' alone,
+        # summed here, before any branch on the new state (a mispredicted branch below does
+        # not throw it away) ---
+        finite = True
+        for i in range(n_x):
+            xi = part[i] + gamT[1, i] * cmd
+            x[i] = xi
+            finite &= abs(xi) < np.inf
+        u0 = -vh_gain * x[_V]
+        for i in range(n_x):
+            acc = 0.0
+            for j in range(9):
+                acc += phiT[j, i] * x[j]
+            acc += gamT[0, i] * u0
+            part[i] = acc
         steps = t + 1
-        ref = out_amps[steps // hold_steps]
-        s2, err = observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+        seg_left -= 1
+        if seg_left == 0:
+            seg += 1
+            seg_left = hold_steps
+        ref = out_amps[seg]
+        err = ref - x[var_in]
+        if kind == 3:
+            if sorted_bins:
+                ih = bin_near(err, fl_edges, 0, fl_n0, ih)
+                iq = bin_near(x[_Q], fl_edges, 1, fl_n1, iq)
+                ig = bin_near(x[_GAMMA], fl_edges, 2, fl_n2, ig)
+            else:
+                ih = bin_row(err, fl_edges, 0, fl_n0)
+                iq = bin_row(x[_Q], fl_edges, 1, fl_n1)
+                ig = bin_row(x[_GAMMA], fl_edges, 2, fl_n2)
+            s2 = (ih * fl_b1 + iq) * fl_b2 + ig
+        elif sorted_bins:
+            s2 = bin_near(err, lv_edges, kind, n_le, s2)
+        else:
+            s2 = bin_row(err, lv_edges, kind, n_le)
         r = -abs(err)
-        term = envelope(x, pp)
+        term = envelope_code(finite, h_trim + x[_H], alpha_trim + x[_ALPHA], v_trim + x[_V], x[_GAMMA_DOT],
+                             x[_GAMMA], h_min, alpha_min, alpha_max, nz_min, nz_max, v_min, v_max)
         terminal = term != 0
         if terminal and not abs(err) < np.inf:
-            r = -hy[HY_MAX_ERR]  # a diverged state scores the domain edge, never NaN
+            r = -max_err  # a diverged state scores the domain edge, never NaN
         ret += r
         if not options:
-            # one greedy search of s' serves both the selection and Watkins' a*
-            g2 = argmax_first(Q, s2, n_a)
-            a2, expl = select_action(E, s2, n_a, eps_min, g2, key, d)
+            # --- argmax of s' (argmax_guess written out): one greedy search serves both the
+            # selection and Watkins' a* ---
+            g2 = guess[s2]
+            b = Q[s2, g2]
+            bad = False
+            for aa in range(n_a):
+                v = Q[s2, aa]
+                bad |= (not v <= b) | ((v == b) & (aa < g2))
+            if bad:
+                g2 = 0
+                bv = Q[s2, 0]
+                for aa in range(1, n_a):
+                    if Q[s2, aa] > bv:
+                        bv = Q[s2, aa]
+                        g2 = aa
+                guess[s2] = g2
+            a2, expl = eps_greedy(E[np.uint64(s2)], eps_min, key, d, n_a, g2)
             d += 1
-            # --- Watkins Q(lambda), replacing traces in a bounded buffer (oldest first) ---
-            # Written out in the loop on purpose: as a called function (even numba-inlined)
-            # it ran at half this kernel's speed (4.4 vs 9 M samples/s).
-            # The visited state's traces (all actions) are replaced by e(s,a) = 1; after
-            # that replacement a state has at most one trace, so finding it and closing the
-            # gap is the whole filter.
+            # --- Watkins Q(lambda), replacing traces, at most ``cap`` (oldest dropped) ---
+            # The visited state's traces (all actions) are replaced by e(s,a) = 1, so a state
+            # has at most one trace: ts[tpos[s]]. Every trace updates entries (Q, V, A of its
+            # (s, a); Vs, E of its s) that no other trace touches, so the order they are
+            # visited in cannot change a bit: they are kept unordered, and the oldest is the
+            # one of largest age (one trace is added per step).
+            # (the tables indexed flat and unsigned: no negative-index fix-up and no row
+            # strides per access; in the trace loop they had cost a third of its time)
+            q2 = np.uint64(s2 * n_a)
             a_star = g2
-            if Q[s2, a2] == Q[s2, a_star]:
+            if Qf[q2 + np.uint64(a2)] == Qf[q2 + np.uint64(a_star)]:
                 a_star = a2
             target = r
             if not terminal:
-                target = r + discount * Q[s2, a_star]
+                target = r + discount * Qf[q2 + np.uint64(a_star)]
             elif penalty:
-                target = r + discount * crash_value(hy[HY_MAX_ERR], discount, n_steps - steps)
-            delta = target - Q[s, a]
-            for i in range(n_tr):
-                if ts[i] == s:
-                    for j in range(i + 1, n_tr):
-                        ts[j - 1] = ts[j]
-                        ta[j - 1] = ta[j]
-                        te[j - 1] = te[j]
-                        tk[j - 1] = tk[j]
-                    n_tr -= 1
-                    break
-            if n_tr == cap:  # buffer full: drop the oldest (smallest) trace
-                for i in range(1, n_tr):
-                    ts[i - 1] = ts[i]
-                    ta[i - 1] = ta[i]
-                    te[i - 1] = te[i]
-                    tk[i - 1] = tk[i]
+                target = r + discount * crash_value(max_err, discount, n_steps - steps)
+            qi = np.uint64(s * n_a + a)
+            su = np.uint64(s)
+            delta = target - Qf[qi]
+            i = tpos[su]
+            if i >= 0:  # s's old trace is replaced: the last one takes its place
                 n_tr -= 1
-            ts[n_tr] = s
-            ta[n_tr] = a
-            te[n_tr] = 1.0
-            tk[n_tr] = 0
-            n_tr += 1
-            N[s, a] += 1
+                if i != n_tr:
+                    ts[i] = ts[n_tr]
+                    ta[i] = ta[n_tr]
+                    te[i] = te[n_tr]
+                    tk[i] = tk[n_tr]
+                    tpos[ts[i]] = i
+                tpos[su] = -1
+            if n_tr == cap:  # full: drop the oldest (largest age)
+                io = 0
+                for i in range(1, n_tr):
+                    if tk[i] > tk[io]:
+                        io = i
+                tpos[ts[io]] = -1
+                n_tr -= 1
+                if io != n_tr:
+                    ts[io] = ts[n_tr]
+                    ta[io] = ta[n_tr]
+                    te[io] = te[n_tr]
+                    tk[io] = tk[n_tr]
+                    tpos[ts[io]] = io
+            Nf[qi] += 1
             decay = 0.0
             if a2 == a_star and not terminal:
                 decay = trace_decay
+            # the new trace (s, a), eligibility 1 (alpha*delta*1.0 == alpha*delta), age 0
+            av = Af[qi]
+            alpha = av
+            if alpha < a_floor:
+                alpha = a_floor
+            Qf[qi] += alpha * delta
+            Vf[qi] += 1.0
+            Vs[su] += 1.0
+            av *= fa0
+            if av < 1e-300:
+                av = 0.0
+            Af[qi] = av
+            ev = E[su] * fe0
+            if ev < 1e-300:
+                ev = 0.0
+            E[su] = ev
+            # the older traces
             w = 0
             for i in range(n_tr):
                 si = ts[i]
                 ai = ta[i]
                 ei = te[i]
                 ki = tk[i]
-                av = A[si, ai]
+                qj = np.uint64(si * n_a + ai)
+                sj = np.uint64(si)
+                av = Af[qj]
                 alpha = av
                 if alpha < a_floor:
                     alpha = a_floor
-                Q[si, ai] += alpha * delta * ei
-                V[si, ai] += ei
-                Vs[si] += ei
+                Qf[qj] += alpha * delta * ei
+                Vf[qj] += ei
+                Vs[sj] += ei
                 if ki < n_tab:
-                    fa = tab[TAB_ALPHA, ki]
-                    fe = tab[TAB_EPS, ki]
+                    fa = tab_a[np.uint64(ki)]
+                    fe = tab_e[np.uint64(ki)]
                 else:  # a trace older than the table (decay ~ 1): closed form
                     fa = 0.5 ** (ei * lam_a)
                     fe = 0.5 ** ((ei / n_a) * lam_e)
                 av *= fa
                 if av < 1e-300:
                     av = 0.0
-                A[si, ai] = av
-                ev = E[si] * fe
+                Af[qj] = av
+                ev = E[sj] * fe
                 if ev < 1e-300:
                     ev = 0.0
-                E[si] = ev
+                E[sj] = ev
                 ne = ei * decay
                 if ne >= cut:
                     ts[w] = si
                     ta[w] = ai
                     te[w] = ne
                     tk[w] = ki + 1
+                    tpos[sj] = w
                     w += 1
+                else:
+                    tpos[sj] = -1
             n_tr = w
+            if decay >= cut:  # 1.0 * decay: the new trace stays, age 1
+                ts[n_tr] = s
+                ta[n_tr] = a
+                te[n_tr] = decay
+                tk[n_tr] = 1
+                tpos[su] = n_tr
+                n_tr += 1
             td_abs += abs(delta)
             n_samples += 1
             if terminal:
@@ -595,21 +893,20 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
             a = a2
         else:
             opt_ret += disc_k * r
-            disc_k *= hy[HY_DISCOUNT]
+            disc_k *= discount
             k += 1
-            lv_var = x[LEVEL_VAR_OUT[kind]] if kind != 3 else x[_DELTA_E]
             ended = (terminal or steps == n_steps or s2 != s0 or (max_steps > 0 and k >= max_steps)
-                     or (a != c_act and abs(lv_var - act_vals[a]) <= hy[HY_BOUND]))
+                     or (a != c_act and abs(x[var_out] - act_vals[a]) <= bound))
             if ended:
                 v_term = 0.0
                 if terminal and penalty:
-                    v_term = crash_value(hy[HY_MAX_ERR], discount, n_steps - steps)
-                delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy, v_term)
+                    v_term = crash_value(max_err, discount, n_steps - steps)
+                delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy, v_term, guess)
                 td_abs += abs(delta)
                 n_samples += 1
                 if terminal or steps == n_steps:
                     break
-                a, expl = select_action(E, s2, n_a, eps_min, argmax_first(Q, s2, n_a), key, d)
+                a, expl = eps_greedy(E[s2], eps_min, key, d, n_a, argmax_guess(Q, s2, n_a, guess))
                 d += 1
                 if expl:
                     n_expl += 1
@@ -617,6 +914,8 @@ def train_episode(kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_
                 opt_ret = 0.0
                 disc_k = 1.0
                 k = 0
+    for i in range(n_tr):  # leave tpos all -1 for the next episode
+        tpos[ts[i]] = -1
     return steps, term, n_samples, n_expl, ret, td_abs
 
 
@@ -650,22 +949,36 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     term = 0
     ns = 0
     ret = 0.0
+    phiT = np.ascontiguousarray(phi.T)  # the step summed over columns (train_episode)
+    gamT = np.ascontiguousarray(gam.T)
+    guess = np.zeros(Q.shape[0], dtype=np.int64)  # per state its last argmax (argmax_guess)
+    tpos = np.full(Q.shape[0], -1, dtype=np.int64)  # per state its trace's place (-1: none)
+    sorted_bins = edges_sorted(lv_edges, lv_nedges) and edges_sorted(fl_edges, fl_nedges)  # bin_near applies
+    Qf = Q.reshape(Q.size)  # flat views of the tables (train_episode)
+    Vf = V.reshape(V.size)
+    Nf = N.reshape(N.size)
+    Af = A.reshape(A.size)
+    tab_a = tab[TAB_ALPHA]
+    tab_e = tab[TAB_EPS]
     while ep < max_episodes:
         row = ep % k_rows
         key = episode_key(base_key, ep0 + ep)
-        # two call sites, two compiled episodes: with None for the loops numba prunes every
-        # classical branch, so the plain strategies run the kernel they ran before hybrid HRL
+        # four call sites, four compiled episodes: with None for the loops numba prunes every
+        # classical branch, so the plain strategies run the kernel they ran before hybrid HRL;
+        # with None for the options marker the option branches go, and the other way round
+        args = (phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges,
+                fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk, key, ref_domain, hold_steps,
+                n_steps, out_amps[row], out_actions[row])
+        tail = (classical.action, guess, tpos, sorted_bins, Qf, Vf, Nf, Af, tab_a, tab_e)
         if hybrid:
-            n, term, ns, ne, ret, td = train_episode(
-                kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], classical.par,
-                classical.action)
+            if options:
+                n, term, ns, ne, ret, td = train_episode(kind, hy, *args, classical.par, *tail)
+            else:
+                n, term, ns, ne, ret, td = train_episode(kind, None, *args, classical.par, *tail)
+        elif options:
+            n, term, ns, ne, ret, td = train_episode(kind, hy, *args, None, *tail)
         else:
-            n, term, ns, ne, ret, td = train_episode(
-                kind, options, phi, gam, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
-                key, ref_domain, hold_steps, n_steps, out_amps[row], out_actions[row], None, classical.action)
+            n, term, ns, ne, ret, td = train_episode(kind, None, *args, None, *tail)
         out_stats[row, 0] = n
         out_stats[row, 1] = term
         out_stats[row, 2] = ns
