@@ -19,6 +19,14 @@ Measured (this host, --repeats 3, 1M samples, share of the logged run):
   What remains is mostly fixed cost per kernel call (~6 episodes for q_delta_e): the zstd
   chunk (~35 us for 12 kB of near-random 25-way actions), the chunk write and file flush
   (~25 us); options runs are dominated by compressing ~8 kB of actions per episode (~15 us).
+  format 3.0 (indexed: MessageIndex records per chunk; near-random training chunks stored,
+    zstd frame checksums instead of chunk CRCs), measured 2026-12-15 on a loaded host (load
+    ~3; the format-2.1 path measured 8.9-10.6 % for q_delta_e there, not 6.1 %), 3 rounds
+    interleaved with format 2.1: training episodes q_delta_e/hrl 7.1-10.1 % (2.1: 8.4-10.6 %),
+    gamma_q/hrl 5.1-6.5 % (6.2-7.5 %), gamma_q/hrl_options 7.1-9.4 % (8.2-9.7 %), flat/frl25
+    2.3-3.3 % (2.9-3.7 %); CPU time inside the callbacks, both recorders alternated in one
+    process (7 rounds, medians): q_delta_e -13 %, gamma_q -19 %, gamma_q options +1 %.
+    Bytes per training episode: q_delta_e 3586 (2413), gamma_q 9215 (5941), options 814 (789).
 """
 
 from __future__ import annotations
