@@ -578,7 +578,8 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
     compiles the option branches away, as with ``cl``). ``phiT``, ``gamT``: Phi and Gam
     transposed (the step is summed over their columns, all rows side by side). ``guess``: per
     learner state its last argmax (a hint, see argmax_guess). The traces: ts/ta/te/tk[:n]
-    hold the live traces in no particular order, ``tpos[s]`` where state s's trace is (-1: none); ``tpos`` is all -1 between episodes."""
+    hold the live traces in no particular order, ``tpos[s]`` where state s's trace is (-1:
+    none); ``tpos`` is all -1 between episodes."""
     options = opt is not None
     n_a = Q.shape[1]
     n_x = phiT.shape[1]  # 9, read from an argument: LLVM vectorises the row loops instead of unrolling them
