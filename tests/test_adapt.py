@@ -129,6 +129,11 @@ def test_change_at_step_hits_mid_flight():
     assert plant.dynamics.elevator_effectiveness == 0.5
     proxy.reset()  # back to nominal for the next flight
     assert plant.dynamics == Dynamics()
+    for _ in range(60):
+        proxy.step(u)
+    assert plant.dynamics.elevator_effectiveness == 0.5
+    proxy.restore()  # after the last flight: the wrapped plant's next user gets it nominal
+    assert plant.dynamics == Dynamics()
 
 
 def test_recovery_metrics():
@@ -162,6 +167,9 @@ def test_study_writes_report_summary_figures_and_log(tiny_run, tmp_path):
     if s["samples_to_recover"] is None:
         assert all(p["score"] < s["recovery_target"] for p in s["curve"])
     assert s["fresh_curve"] and s["fresh_curve"][0]["samples"] == 0
+    # the fixed classical cascade flown before and after: the halved elevator costs it too
+    assert s["classical_before"] != s["classical_after"]
+    assert s["classical_before"] == pytest.approx(-8.65, abs=0.01)  # docs/classical.md, linear plant
     for f in s["figures"]:
         assert (run_dir / f).stat().st_size > 1000
     report = (run_dir / "report.md").read_text()

@@ -172,12 +172,24 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
             plant = ChangeAtStep(before.plant, after_cond.dynamics, round(scenario.at_time_s / before.plant.dt_s))
             tasks = [t for t in load_validation_tasks() if t.id == settings.trace_task]
             mid = fly_validation(ctrl_before, plant, tasks, controller_name=f"change at {scenario.at_time_s:g} s")
+            plant.restore()
             rec.event("change_mid_flight", {"task": settings.trace_task, "at_time_s": scenario.at_time_s,
                                             "after": after_cond.as_dict(), "score": mid.mean_score})
             log_val(mid, ctrl_before, "adapt/mid_flight_change", before)
+        # what a fixed classical design loses: the cascade (f16rl.classical) before and after,
+        # never learning (logged like the learned controller's flights)
+        from f16rl.classical import ClassicalController
+
+        classical = ClassicalController()
+        cl_scores = []
+        for env, stage in ((before, "classical/before"), (after, "classical/after")):
+            v = env.validate(classical, "classical")
+            log_val(v, classical, stage, env)
+            cl_scores.append(float(v.mean_score))
         summary = summarise(scenario, settings, trained, before_cond, after_cond, v_before, v_after0,
                             curve.points, fresh_points, learner.samples - change_samples, change_samples,
                             time.perf_counter() - t0)
+        summary = replace(summary, classical_before=cl_scores[0], classical_after=cl_scores[1])
         figs = R.figures(out_dir, summary, curve.points, fresh_points, v_before, v_after0, v_final, mid,
                          settings.trace_task)
         summary = replace(summary, figures=tuple(figs))

@@ -144,6 +144,9 @@ def report_text(s: AdaptSummary) -> str:
                         else f"**did not reach the target within {s.fresh_cap:,} samples** "
                              f"(best {s.fresh_best_score:.2f})"))
         lines.append(f"- adapting faster than fresh: {s.faster_than_fresh}")
+    if s.classical_before is not None:
+        lines.append(f"- the classical cascade (f16rl.classical, fixed, no learning): {s.classical_before:.2f} before, "
+                     f"{s.classical_after:.2f} after the change")
     lines += ["", "## Per task", "", "| task | before | right after |", "|---|---:|---:|"]
     for i, (b, a) in enumerate(zip(s.score_before_tasks, s.score_right_after_tasks), 1):
         lines.append(f"| {i} | {b:.2f} | {a:.2f} |")

@@ -81,6 +81,9 @@ class AdaptSummary:
     fresh_curve: tuple[CurvePoint, ...]
     wall_time_s: float
     figures: tuple[str, ...] = ()
+    #: the classical cascade's six-task score before / after the change (no learning)
+    classical_before: float | None = None
+    classical_after: float | None = None
 
     def to_json(self) -> dict:
         """summary.json's content (curve points as objects)."""

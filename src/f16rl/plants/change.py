@@ -28,6 +28,12 @@ class ChangeAtStep(Plant):
     def set_dynamics(self, dynamics) -> None:
         self._plant.set_dynamics(dynamics)
 
+    def restore(self) -> None:
+        """Put the wrapped plant back to its nominal dynamics: after the last flight it keeps the
+        changed ones (a reset without dynamics keeps the current), which would leak into the
+        plant's next user."""
+        self._plant.reset(self._nominal)
+
     @property
     def state(self):
         return self._plant.state
