@@ -1,0 +1,127 @@
+"""The kernels' exact shortcuts give the answers of the plain computations they replace:
+the argmax checked from the state's last argmax, the bin checked from last step's bin,
+the trace list kept unordered with one slot per state (full buffers, traces older than the
+schedule table), the bisection kept where edges are not sorted; and the compiled training
+stays bit-identical to the plain-Python reference under each of them."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from f16rl.learning import kernels as K
+from f16rl.learning.config import default_config
+from f16rl.learning.learner import Learner
+from f16rl.learning.plain_loop import make_agent, run_episode
+from f16rl.learning.problem import build_problem
+from test_trainer import _lower, hand_model  # noqa: E402
+
+NEVER = 1 << 40
+
+
+def test_bin_near_is_the_bisection_from_any_guess():
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 7, 24):
+        for _ in range(20):
+            edges = np.sort(rng.choice([-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 3.0], n) if rng.random() < 0.5
+                            else rng.normal(size=n))
+            row = np.zeros((2, 32))
+            row[1, :n] = edges
+            xs = np.concatenate([edges, rng.normal(size=20) * 2, [np.nan, np.inf, -np.inf, 0.0, -0.0]])
+            for x in xs:
+                want = K.bin_index(x, edges, n)
+                for g in range(n + 1):
+                    assert K.bin_near(x, row, 1, n, g) == want
+    assert K.edges_sorted(row, np.array([0, 24]))
+    row[1, 3] = 99.0
+    assert not K.edges_sorted(row, np.array([0, 24]))
+    row[1, 3] = np.nan
+    assert not K.edges_sorted(row, np.array([0, 24]))
+
+
+def _argmax_first(row):
+    best, bv = 0, row[0]
+    for a in range(1, len(row)):
+        if row[a] > bv:
+            best, bv = a, row[a]
+    return best
+
+
+def test_argmax_guess_is_argmax_first_from_any_guess():
+    rng = np.random.default_rng(2)
+    values = [-3.0, -1.0, -0.0, 0.0, 2.0, np.inf, -np.inf, np.nan]
+    for n_a in (1, 2, 5, 25, 26):
+        for _ in range(60):
+            Q = np.array([rng.choice(values, n_a) if rng.random() < 0.5 else rng.normal(size=n_a)
+                          for _ in range(3)])
+            for s in range(3):
+                want = _argmax_first(Q[s])
+                for g in range(n_a):
+                    guess = np.full(3, g, dtype=np.int64)
+                    assert K.argmax_guess(Q, s, n_a, guess) == want
+                    assert guess[s] in (g, want)
+
+
+def _kernel_vs_reference(p, seed=11, n_ep=3):
+    """n_ep episodes compiled and in plain Python: identical steps, actions and tables."""
+    agent = make_agent(p)
+    learner = Learner(p, seed)
+    learner.steps_flown = []
+    for ep in range(n_ep):
+        res, batch = learner.run_batch(0, 0, NEVER, NEVER, logged=True, max_episodes=1)
+        n = res.last_steps
+        learner.steps_flown.append(n)
+        rn, rterm, rns, racts = run_episode(p, agent, p.episode_inputs(seed, ep))
+        assert (n, res.last_termination, res.last_samples) == (rn, rterm, rns)
+        np.testing.assert_array_equal(batch.actions[0][:, :n], np.array(racts, dtype=np.uint8)[:, :n])
+    t = learner.tables()
+    rQ, rV, rVs, rN = agent.arrays()
+    rA, rE = agent.schedule_arrays()
+    for a, b in ((t.Q, rQ), (t.V, rV), (t.Vs, rVs), (t.N, rN), (t.A, rA), (t.E, rE)):
+        assert np.array_equal(a, b)
+    return t, learner.steps_flown
+
+
+def _config(**training):
+    cfg = default_config()
+    return dataclasses.replace(cfg, training=dataclasses.replace(cfg.training, **training))
+
+
+def _mostly_greedy(p, eps=0.02):
+    """Explore rarely (traces are cut after every exploratory action), so traces pile up."""
+    p.hyper[K.HY_EPS0] = eps
+    p.hyper[K.HY_EPS_MIN] = eps
+    return p
+
+
+@pytest.mark.parametrize("task,strategy", [("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("flat", "frl97711")])
+@pytest.mark.parametrize("capacity", [1, 2])
+def test_a_full_trace_buffer_drops_the_oldest_trace_as_the_reference_does(task, strategy, capacity):
+    p = _mostly_greedy(build_problem(_config(trace_capacity=capacity, trace_cut=1e-8), task, strategy, hand_model(),
+                                     _lower(task)))
+    t, _ = _kernel_vs_reference(p)
+    if capacity == 1:  # the capacity did bind: the tables differ from an unbounded buffer's
+        wide = _mostly_greedy(build_problem(_config(trace_cut=1e-8), task, strategy, hand_model(), _lower(task)))
+        assert not np.array_equal(t.Q, _kernel_vs_reference(wide)[0].Q)
+
+
+def test_traces_older_than_the_schedule_table_as_the_reference():
+    # greedy only (epsilon 0) and no cut: traces live the whole episode, past the 1024 ages
+    # the schedule table holds, and take its closed form
+    p = build_problem(_config(trace_capacity=4000, trace_cut=1e-300), "q_delta_e", "hrl", hand_model())
+    _mostly_greedy(p, 0.0)
+    assert p.spec.tab.shape[1] == 1024
+    _, flown = _kernel_vs_reference(p, n_ep=2)
+    assert max(flown) > 1024 + 1
+
+
+@pytest.mark.parametrize("task,strategy", [("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl25")])
+def test_unsorted_bin_edges_keep_the_bisection(task, strategy):
+    # bin_near is exact on sorted edges only; on others the kernels bisect as the reference
+    p = build_problem(default_config(), task, strategy, hand_model(), _lower(task))
+    for edges, row in ((p.levels.edges, 0), (p.levels.edges, 1), (p.flat.edges, 0), (p.flat.edges, 1)):
+        edges[row, [5, 6]] = edges[row, [6, 5]]
+    assert not K.edges_sorted(p.levels.edges, p.levels.n_edges)
+    _kernel_vs_reference(p)
