@@ -77,3 +77,19 @@ def hand_plant():
     from f16rl.plants import make_plant
 
     return lambda **kw: make_plant("linear", trim=build_hand_model(), **kw)
+
+
+def _lower_policies(task: str, seed: int = 3) -> dict:
+    """Deterministic non-trivial frozen lower policies for ``task`` (a proportional-looking
+    table, perturbed): the lower_policies argument of build_problem / train."""
+    rng = np.random.default_rng(seed)
+    pols = {"q_delta_e": np.arange(25)[::-1].copy(), "gamma_q": np.arange(25)}
+    for k in pols:
+        pols[k] = np.clip(pols[k] + rng.integers(-2, 3, 25), 0, 24)
+    return {"q_delta_e": {}, "gamma_q": {"q_delta_e": pols["q_delta_e"]}, "h_gamma": pols, "flat": {}}[task]
+
+
+@pytest.fixture(scope="session")
+def lower_policies():
+    """``lower_policies(task)``: the frozen lower layers of the trainer's bit-identity tests."""
+    return _lower_policies

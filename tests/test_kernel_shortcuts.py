@@ -16,7 +16,6 @@ from f16rl.learning.config import default_config
 from f16rl.learning.learner import Learner
 from f16rl.learning.plain_loop import make_agent, run_episode
 from f16rl.learning.problem import build_problem
-from test_trainer import _lower, hand_model  # noqa: E402
 
 NEVER = 1 << 40
 
@@ -98,19 +97,20 @@ def _mostly_greedy(p, eps=0.02):
 
 @pytest.mark.parametrize("task,strategy", [("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("flat", "frl97711")])
 @pytest.mark.parametrize("capacity", [1, 2])
-def test_a_full_trace_buffer_drops_the_oldest_trace_as_the_reference_does(task, strategy, capacity):
-    p = _mostly_greedy(build_problem(_config(trace_capacity=capacity, trace_cut=1e-8), task, strategy, hand_model(),
-                                     _lower(task)))
+def test_a_full_trace_buffer_drops_the_oldest_trace_as_the_reference_does(task, strategy, capacity, hand_model,
+                                                                          lower_policies):
+    p = _mostly_greedy(build_problem(_config(trace_capacity=capacity, trace_cut=1e-8), task, strategy, hand_model,
+                                     lower_policies(task)))
     t, _ = _kernel_vs_reference(p)
     if capacity == 1:  # the capacity did bind: the tables differ from an unbounded buffer's
-        wide = _mostly_greedy(build_problem(_config(trace_cut=1e-8), task, strategy, hand_model(), _lower(task)))
+        wide = _mostly_greedy(build_problem(_config(trace_cut=1e-8), task, strategy, hand_model, lower_policies(task)))
         assert not np.array_equal(t.Q, _kernel_vs_reference(wide)[0].Q)
 
 
-def test_traces_older_than_the_schedule_table_as_the_reference():
+def test_traces_older_than_the_schedule_table_as_the_reference(hand_model):
     # greedy only (epsilon 0) and no cut: traces live the whole episode, past the 1024 ages
     # the schedule table holds, and take its closed form
-    p = build_problem(_config(trace_capacity=4000, trace_cut=1e-300), "q_delta_e", "hrl", hand_model())
+    p = build_problem(_config(trace_capacity=4000, trace_cut=1e-300), "q_delta_e", "hrl", hand_model)
     _mostly_greedy(p, 0.0)
     assert p.spec.tab.shape[1] == 1024
     _, flown = _kernel_vs_reference(p, n_ep=2)
@@ -118,9 +118,9 @@ def test_traces_older_than_the_schedule_table_as_the_reference():
 
 
 @pytest.mark.parametrize("task,strategy", [("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl25")])
-def test_unsorted_bin_edges_keep_the_bisection(task, strategy):
+def test_unsorted_bin_edges_keep_the_bisection(task, strategy, hand_model, lower_policies):
     # bin_near is exact on sorted edges only; on others the kernels bisect as the reference
-    p = build_problem(default_config(), task, strategy, hand_model(), _lower(task))
+    p = build_problem(default_config(), task, strategy, hand_model, lower_policies(task))
     for edges, row in ((p.levels.edges, 0), (p.levels.edges, 1), (p.flat.edges, 0), (p.flat.edges, 1)):
         edges[row, [5, 6]] = edges[row, [6, 5]]
     assert not K.edges_sorted(p.levels.edges, p.levels.n_edges)

@@ -23,16 +23,6 @@ ALL = [("q_delta_e", "hrl"), ("gamma_q", "hrl"), ("h_gamma", "hrl"), ("flat", "f
        ("q_delta_e", "hrl_options"), ("gamma_q", "hrl_options"), ("h_gamma", "hrl_options")]
 
 
-def _lower(task, seed=3):
-    """Deterministic non-trivial lower policies (a proportional-looking table, perturbed)."""
-    rng = np.random.default_rng(seed)
-    base = np.arange(25)[::-1]
-    pols = {"q_delta_e": base.copy(), "gamma_q": np.arange(25)}
-    for k in pols:
-        pols[k] = np.clip(pols[k] + rng.integers(-2, 3, 25), 0, 24)
-    return {"q_delta_e": {}, "gamma_q": {"q_delta_e": pols["q_delta_e"]}, "h_gamma": pols, "flat": {}}[task]
-
-
 #: an evaluation interval and cap no short test reaches
 NEVER = 1 << 40
 
@@ -45,9 +35,9 @@ def run_kernel_episode(learner: Learner):
 
 
 @pytest.mark.parametrize("task,strategy", ALL)
-def test_kernel_matches_python_reference_bit_for_bit(task, strategy, hand_model):
+def test_kernel_matches_python_reference_bit_for_bit(task, strategy, hand_model, lower_policies):
     cfg = default_config()
-    p = build_problem(cfg, task, strategy, hand_model, _lower(task))
+    p = build_problem(cfg, task, strategy, hand_model, lower_policies(task))
     agent = make_agent(p)
     learner = Learner(p, 11)
     n_ep = 2 if task == "h_gamma" else 3
@@ -158,14 +148,14 @@ def test_qtable_round_trip(tmp_path, hand_model):
         load_qtable(tmp_path / "bad.npz")
 
 
-def test_python_plant_evaluation_matches_kernel_evaluation_on_linear_plant(hand_model):
+def test_python_plant_evaluation_matches_kernel_evaluation_on_linear_plant(hand_model, lower_policies):
     # the JSBSim path's greedy loop, flown on the linear plant, scores like the kernel
     from f16rl.learning.trainer import evaluate_policy, evaluate_policy_on_plant
     from f16rl.plants import make_plant
 
     m = hand_model
     for task, strategy in (("gamma_q", "hrl_options"), ("flat", "frl25")):
-        p = build_problem(default_config(), task, strategy, m, _lower(task))
+        p = build_problem(default_config(), task, strategy, m, lower_policies(task))
         pol = np.random.default_rng(0).integers(0, p.n_actions, p.n_states)
         if task != "flat":
             pol = np.clip(np.arange(25) + np.random.default_rng(1).integers(-1, 2, 25), 0, 24)
@@ -244,10 +234,10 @@ class _KernelArithmeticStepper:
 
 
 @pytest.mark.parametrize("task,strategy", ALL)
-def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strategy, hand_model):
+def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strategy, hand_model, lower_policies):
     qs = {}
     for penalty in ("remaining", "none"):
-        p = build_problem(_with_penalty(penalty), task, strategy, hand_model, _lower(task), limits=_tight())
+        p = build_problem(_with_penalty(penalty), task, strategy, hand_model, lower_policies(task), limits=_tight())
         assert p.hyper[K.HY_TERM_PENALTY] == (1.0 if penalty == "remaining" else 0.0)
         learner, agent, agent_pl = Learner(p, 11), make_agent(p), make_agent(p)
         stepper = _KernelArithmeticStepper(p)
