@@ -6,8 +6,8 @@ Test modules do not import each other; what several of them need lives here.
   :class:`LinearModel` per test: its arrays are writable). Variants with
   ``dataclasses.replace(hand_model, h_trim_m=...)``. ``hand_plant()``: a fresh linear plant on it.
 - ``tiny_paper_settings`` / ``tiny_paper_run``: ``f16rl paper`` on a tiny configuration
-  (FRL97711 and HRL, 2 runs per layer, 24000 samples, validated on the linear plant on task 3,
-  MCAP log), trained once per session and shared by test_paper.py and test_adapt.py. Tests
+  (FRL97711 and HRL, 2 runs per layer, 24000 samples, validated on the linear plant on task 3
+  and held-out task 7, MCAP log), trained once per session and shared by test_paper.py and test_adapt.py. Tests
   read it, never write into its folder.
 """
 
@@ -54,7 +54,7 @@ def tiny_paper_settings():
 
     return paper.PaperSettings(runs_per_layer=2, strategies=("frl97711", "hrl"),
                                max_samples={"frl97711": 24_000, "hrl": 24_000}, validation_plants=("linear",),
-                               validation_tasks=(3,), name="paper-test")
+                               validation_tasks=(3,), name="paper-test", heldout_tasks=(7,))
 
 
 @pytest.fixture(scope="session")

@@ -23,7 +23,7 @@ from f16rl.model.trimfile import default_trim_path
 from f16rl.recording.recorder import file_digest
 
 TINY = paper.PaperSettings(runs_per_layer=1, strategies=("hrl",), max_samples={"hrl": 12_000},
-                           validation_plants=("linear",), validation_tasks=(3,), name="paper-cli")
+                           validation_plants=("linear",), validation_tasks=(3,), name="paper-cli", heldout_tasks=(7,))
 DEFAULT_TOML = resources.files("f16rl").joinpath("data/learning_default.toml").read_text()
 
 

@@ -17,7 +17,7 @@ from f16rl.recording import open_log, replay_episode
 def hybrid_run(tmp_path_factory):
     settings = paper.PaperSettings(runs_per_layer=1, strategies=("hybrid_options",),
                                    max_samples={"hybrid_options": 24_000}, validation_plants=("linear",),
-                                   validation_tasks=(1, 6), name="paper-hybrid-test")
+                                   validation_tasks=(1, 6), name="paper-hybrid-test", heldout_tasks=(7,))
     run = paper.prepare_run(tmp_path_factory.mktemp("paper"), seed=2, settings=settings)
     return paper.execute(run, progress=False)
 

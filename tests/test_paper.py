@@ -129,7 +129,8 @@ def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
     counts = log.counts()
     for name, st in tiny_run.stages.items():
         assert counts[(name, "training")] == st.episodes
-    assert sum(v for (s, k), v in counts.items() if k == "validation") == 3  # 2 controllers + classical, task 3
+    # 2 controllers + classical, tuning task 3 and held-out task 7
+    assert sum(v for (s, k), v in counts.items() if k == "validation") == 6
     assert sum(v for (s, k), v in counts.items() if k == "evaluation") == 4 * len(tiny_run.stages)
     evals = [e for e in log.events if e["kind"] == "evaluation"]
     assert len(evals) == sum(len(st.curve) for st in tiny_run.stages.values())

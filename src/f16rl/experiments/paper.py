@@ -25,7 +25,7 @@ import time
 import tomllib
 import zlib
 from contextlib import ExitStack, contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Callable
@@ -47,8 +47,9 @@ class PaperSettings:
     strategies: tuple[str, ...]
     max_samples: dict[str, int]  # strategy -> cap per run (0 = config's training.max_samples)
     validation_plants: tuple[str, ...]
-    validation_tasks: tuple[int, ...] = ()  # empty = all
+    validation_tasks: tuple[int, ...] = ()  # tuning-set task ids (data/validation_tasks.toml); empty = all
     name: str = "paper"
+    heldout_tasks: tuple[int, ...] = ()  # held-out task ids (data/heldout_tasks.toml); empty = all
 
     def cap(self, strategy: str, config: LearningConfig) -> int:
         return int(self.max_samples.get(strategy, 0) or config.training.max_samples)
@@ -83,7 +84,8 @@ def settings_from_dict(raw, name: str = "paper") -> PaperSettings:
     both pass here, so whatever a run accepts, its resume accepts)."""
     if not isinstance(raw, dict):
         raise ConfigError(f"paper settings must be a table (got {type(raw).__name__})")
-    allowed = ("runs_per_layer", "strategies", "max_samples", "validation_plants", "validation_tasks", "name")
+    allowed = ("runs_per_layer", "strategies", "max_samples", "validation_plants", "validation_tasks", "name",
+               "heldout_tasks")
     for k in raw:
         if k not in allowed:
             raise ConfigError(f"unknown paper setting {k!r}; allowed: {', '.join(allowed)}")
@@ -106,20 +108,28 @@ def settings_from_dict(raw, name: str = "paper") -> PaperSettings:
     plants = _str_list(raw, "validation_plants", ("linear", "jsbsim"))
     for p in plants:
         check_plant(p)
-    tasks = raw.get("validation_tasks", ())
-    if not isinstance(tasks, (list, tuple)) or any(isinstance(t, bool) or not isinstance(t, int) for t in tasks):
-        raise ConfigError(f"paper setting validation_tasks must be a list of task ids (got {tasks!r})")
-    if tasks:
-        from f16rl.tasks.altitude_tasks import load_validation_tasks
-
-        known = sorted(t.id for t in load_validation_tasks())
-        for t in tasks:
-            if t not in known:
-                raise ConfigError(f"validation task {t} does not exist; allowed: {', '.join(map(str, known))}")
+    tasks = _task_ids(raw, "validation_tasks", "tuning")
+    heldout = _task_ids(raw, "heldout_tasks", "heldout")
     label = raw.get("name", name)
     if not isinstance(label, str) or not 1 <= len(label) <= 64:
         raise ConfigError(f"paper setting name must be a name of 1 to 64 characters (got {label!r})")
-    return PaperSettings(runs, strategies, caps, plants, tuple(tasks), label)
+    return PaperSettings(runs, strategies, caps, plants, tasks, label, heldout)
+
+
+def _task_ids(raw: dict, key: str, task_set: str) -> tuple[int, ...]:
+    """The task ids of setting ``key``, each a task of the packaged ``task_set``."""
+    tasks = raw.get(key, ())
+    if not isinstance(tasks, (list, tuple)) or any(isinstance(t, bool) or not isinstance(t, int) for t in tasks):
+        raise ConfigError(f"paper setting {key} must be a list of task ids (got {tasks!r})")
+    if tasks:
+        from f16rl.tasks.altitude_tasks import load_task_set
+
+        known = sorted(t.id for t in load_task_set(task_set))
+        for t in tasks:
+            if t not in known:
+                what = "validation task" if task_set == "tuning" else f"{task_set} task"
+                raise ConfigError(f"{what} {t} does not exist; allowed: {', '.join(map(str, known))}")
+    return tuple(tasks)
 
 
 def load_settings(quick: bool = False) -> PaperSettings:
@@ -247,10 +257,15 @@ def load_stage(run_dir: Path, name: str) -> StageResult | None:
 def load_validation_stage(path: Path) -> dict:
     """A finished validation stage's scores json (ConfigError, one line, if damaged)."""
     d = _read_json(path, "a finished validation stage's record")
-    ok = isinstance(d, dict) and isinstance(d.get("controllers"), dict) and all(
-        isinstance(c, dict) and isinstance(c.get("scores"), dict) for c in d["controllers"].values())
-    if not ok:
-        raise _damaged(path, ValueError("expected {'controllers': {name: {'scores': ...}}}"))
+
+    def scored(part) -> bool:
+        return isinstance(part, dict) and isinstance(part.get("controllers"), dict) and all(
+            isinstance(c, dict) and isinstance(c.get("scores"), dict) for c in part["controllers"].values())
+
+    # the held-out set (paper_validate.HELDOUT), in the same shape; absent in runs made before it
+    if not scored(d) or ("heldout" in d and not scored(d["heldout"])):
+        raise _damaged(path, ValueError("expected {'controllers': {name: {'scores': ...}}, "
+                                        "'heldout': {'controllers': ...}}"))
     return d
 
 
@@ -400,9 +415,7 @@ def prepare_run(out: str | os.PathLike, *, seed: int = 0, plant: str = "linear",
     check_seed(seed)
     settings = settings or load_settings()
     if no_jsbsim:
-        settings = PaperSettings(settings.runs_per_layer, settings.strategies, settings.max_samples,
-                                 tuple(p for p in settings.validation_plants if p != "jsbsim"),
-                                 settings.validation_tasks, settings.name)
+        settings = replace(settings, validation_plants=tuple(p for p in settings.validation_plants if p != "jsbsim"))
     # run.json must read back on resume: validate what is written the way resume reads it
     settings = settings_from_dict(json.loads(json.dumps(asdict(settings))), settings.name)
     config = config or load_config(None)

@@ -61,8 +61,12 @@ COLUMN_TITLES = {
     "ours_samples_std": "samples std (ours)", "paper_score_std": "score std (paper)",
     "paper_samples_std": "samples std (paper)", "sample_efficiency": "sample efficiency",
     "samples_to_best": "samples to best", "wall_time_s": "wall time [s]", "samples_per_s": "samples/s",
-    "best_score": "best score", **{f"test{i}": f"test {i}" for i in range(1, 7)},
+    "best_score": "best score", "task_set": "task set", **{f"test{i}": f"test {i}" for i in range(1, 100)},
 }
+
+#: the task sets of a validation stage (f16rl.tasks.altitude_tasks.TASK_SETS): the tuning set
+#: (the paper's six tests, settings were chosen on it) and the held-out set (never used to choose)
+TASK_SETS = ("tuning", "heldout")
 
 
 def _csv_value(key: str, v):
@@ -155,8 +159,17 @@ def table7(run, paper) -> tuple[list[str], list[list]]:
     return header, rows
 
 
-def validation_scores(run, plant: str) -> dict[str, dict]:
-    return run.validation.get(plant, {}).get("controllers", {})
+def validation_scores(run, plant: str, task_set: str = "tuning") -> dict[str, dict]:
+    """controller label -> its record (scores, terminations, mean) of ``task_set`` on ``plant``
+    (empty if not flown: a run validated before the held-out set existed has none)."""
+    stage = run.validation.get(plant, {})
+    part = stage if task_set == "tuning" else stage.get(task_set, {})
+    return part.get("controllers", {})
+
+
+def _validated_labels(run) -> list[str]:
+    """The validated controllers' labels in table order (paper strategies, hybrids, classical)."""
+    return [strategy_label(s) for s in STRATEGIES + extra_strategies(run)] + [CLASSICAL]
 
 
 def table8(run, paper) -> tuple[list[str], list[list]]:
@@ -218,6 +231,58 @@ def table9(run, paper) -> tuple[list[str], list[list], str]:
     return header, rows, base_note
 
 
+def table8_heldout(run) -> tuple[list[str], list[list]]:
+    """Table 8 on the held-out set: every controller's scores on every validation plant (the
+    paper has no such tasks: ours only)."""
+    plants = list(run.validation)
+    ids = sorted({int(k) for p in plants for c in validation_scores(run, p, "heldout").values() for k in c["scores"]})
+    header = ["strategy", "plant"] + [f"test{i}" for i in ids] + ["average"]
+    rows = []
+    for label in _validated_labels(run):
+        for p in plants:
+            c = validation_scores(run, p, "heldout").get(label)
+            if c is not None:
+                rows.append([label, p] + [c["scores"].get(str(i)) for i in ids] + [c["mean"]])
+    return header, rows
+
+
+def table9_sets(run, paper) -> tuple[list[str], list[list], str]:
+    """Table 9 by task set and plant: samples, average tracking error, sample efficiency
+    against our FRL25 on the same set and plant (tuning set without our FRL25: the paper's,
+    as Table 9; held-out set without our FRL25: none)."""
+    header = ["strategy", "task_set", "plant", "samples", "error", "sample_efficiency"]
+    plants = list(run.validation)
+    samples = {}
+    for s in STRATEGIES + extra_strategies(run):
+        if Strategy(s).flat:
+            st = run.best(s, "flat")
+            samples[strategy_label(s)] = float(st.samples) if st else None
+        else:
+            samples[strategy_label(s)] = hier_samples(run, s)
+    samples[CLASSICAL] = 0
+    p25 = paper["table9"]["FRL25"]
+    rows = []
+    for label in _validated_labels(run):
+        for task_set in TASK_SETS:
+            for p in plants:
+                c = validation_scores(run, p, task_set).get(label)
+                n = samples.get(label)
+                if c is None or n is None:
+                    continue
+                ours25 = validation_scores(run, p, task_set).get("FRL25")
+                if ours25 is not None and samples.get("FRL25") is not None:
+                    base = (samples["FRL25"], ours25["mean"])
+                elif task_set == "tuning":
+                    base = (float(p25["samples"]), p25["error"])
+                else:
+                    base = None
+                eff = (base[0] / n) * (base[1] / c["mean"]) if base is not None and label != CLASSICAL else None
+                rows.append([label, task_set, p, n, c["mean"], eff])
+    note = ("our FRL25 on the same task set and plant" if "frl25" in run.settings.strategies else
+            "the paper's FRL25 on the tuning set (ours not run), none on the held-out set")
+    return header, rows, note
+
+
 # -- evidence on the model differences -------------------------------------------------
 
 def model_evidence(paper) -> list[str]:
@@ -267,20 +332,18 @@ def write_report(run) -> Path:
     write_csv(d / "table7.csv", h7, r7)
     write_csv(d / "table8.csv", h8, r8)
     write_csv(d / "table9.csv", h9, r9)
+    h8h, r8h = table8_heldout(run)
+    h9s, r9s, sets_note = table9_sets(run, paper)
+    write_csv(d / "table8_heldout.csv", h8h, r8h)
+    write_csv(d / "table9_sets.csv", h9s, r9s)
     stage_rows = [[s.name, s.strategy, s.task, s.run, s.seed, s.samples, s.steps, s.episodes, s.wall_time_s,
                    s.samples_per_s, s.best_score, s.samples_to_best, s.converged] for s in run.stages.values()]
     stage_header = ["stage", "strategy", "task", "run", "seed", "samples", "steps", "episodes", "wall_time_s",
                     "samples_per_s", "best_score", "samples_to_best", "converged"]
     write_csv(d / "stages.csv", stage_header, stage_rows)
     plants = list(run.validation)
-    vrows = []
-    labels = [strategy_label(s) for s in run.controllers()] + [CLASSICAL]
-    for label in labels:
-        for t in sorted({int(k) for p in plants for k in validation_scores(run, p).get(label, {}).get("scores", {})}):
-            vrows.append([label, t] + [validation_scores(run, p).get(label, {}).get("scores", {}).get(str(t))
-                                       for p in plants])
-        vrows.append([label, "average"] + [validation_scores(run, p).get(label, {}).get("mean") for p in plants])
-    write_csv(d / "validation_plants.csv", ["strategy", "test"] + plants, vrows)
+    hv, vrows = validation_plants_table(run)
+    write_csv(d / "validation_plants.csv", hv, vrows)
     figs = _figures(run)
 
     total_samples = sum(s.samples for s in run.stages.values())
@@ -302,7 +365,14 @@ def write_report(run) -> Path:
            _md_table(h8, r8),
            "", f"## Table 9: samples, tracking error, sample efficiency (baseline: {base_note})", "",
            _md_table(h9, r9),
-           "", "## Validation scores by plant (same controllers)", "", _md_table(["strategy", "test"] + plants, vrows),
+           "", "## Table 8, held-out tasks: validation tracking scores on every validation plant", "",
+           "The held-out tasks (data/heldout_tasks.toml: other step sizes, ramp rates, sine periods and mixes) "
+           "were fixed before any further tuning and never used to choose a setting; every setting was chosen on "
+           "the tuning set (the paper's six tests above).", "",
+           _md_table(h8h, r8h) if r8h else "(not flown: this run's validation predates the held-out set)",
+           "", f"## Table 9 by task set and plant (sample efficiency baseline: {sets_note})", "",
+           _md_table(h9s, r9s),
+           "", "## Validation scores by plant (same controllers)", "", _md_table(hv, vrows),
            "", "## The classical cascade and hybrid HRL", ""] + classical_section(run, plants) + [
            "", "## Wall time and samples/s per stage", "", _md_table(
                ["stage", "samples", "steps", "wall_time_s", "M samples/s", "M steps/s", "best_score", "converged"],
@@ -327,6 +397,19 @@ def write_report(run) -> Path:
     path = d / "report.md"
     write_text_atomic(path, "\n".join(md) + "\n")
     return path
+
+
+def validation_plants_table(run) -> tuple[list[str], list[list]]:
+    """The tuning set's scores per task and their average, one column per validation plant."""
+    plants = list(run.validation)
+    vrows = []
+    labels = [strategy_label(s) for s in run.controllers()] + [CLASSICAL]
+    for label in labels:
+        for t in sorted({int(k) for p in plants for k in validation_scores(run, p).get(label, {}).get("scores", {})}):
+            vrows.append([label, t] + [validation_scores(run, p).get(label, {}).get("scores", {}).get(str(t))
+                                       for p in plants])
+        vrows.append([label, "average"] + [validation_scores(run, p).get(label, {}).get("mean") for p in plants])
+    return ["strategy", "test"] + plants, vrows
 
 
 def classical_section(run, plants: list[str]) -> list[str]:

@@ -88,7 +88,7 @@ def fly_validation(
 
 # -- figures ---------------------------------------------------------------------------
 
-def plot_validation_traces(validations: Sequence[ValidationResult], path: str | Path) -> Path:
+def plot_validation_traces(validations: Sequence[ValidationResult], path: str | Path, title: str = "") -> Path:
     """Fig. 18: altitude reference and each controller's response, one panel per task."""
     plt = pyplot()
     tasks = validations[0].results
@@ -113,7 +113,7 @@ def plot_validation_traces(validations: Sequence[ValidationResult], path: str | 
         ax.legend(fontsize=7)
     for j in range(len(tasks), nrow * ncol):
         axes[j // ncol][j % ncol].axis("off")
-    fig.suptitle(f"Validation tasks, {validations[0].plant_name} plant")
+    fig.suptitle(title or f"Validation tasks, {validations[0].plant_name} plant")
     fig.tight_layout()
     out = save_figure(fig, path)
     return out

@@ -1,7 +1,10 @@
-"""The paper's six altitude validation references (Fig. 10), read from a TOML data file.
+"""The altitude validation references, read from TOML data files of one format.
 
-The exact shapes are our definition (the paper only shows a figure); the data file
-``f16rl/data/validation_tasks.toml`` documents the choice and the segment grammar.
+Two packaged sets (:data:`TASK_SETS`): the *tuning* set, the paper's six tests (Fig. 10;
+the exact shapes are our definition, the paper only shows a figure), on which settings are
+chosen; and the *held-out* set, fixed and never used to choose a setting, flown beside it.
+``f16rl/data/validation_tasks.toml`` documents the choice and the segment grammar,
+``f16rl/data/heldout_tasks.toml`` the held-out tasks.
 """
 
 from __future__ import annotations
@@ -18,8 +21,12 @@ from f16rl.errors import ConfigError
 from f16rl.model import states
 
 FTPMIN_TO_MPS = states.FT_TO_M / 60.0
-#: the packaged paper set (an importlib.resources Traversable)
+#: the packaged paper set, the tuning set (an importlib.resources Traversable)
 DEFAULT_TASKS_PATH = resources.files("f16rl.data").joinpath("validation_tasks.toml")
+#: the packaged held-out set (fixed; never used to choose a setting)
+HELDOUT_TASKS_PATH = resources.files("f16rl.data").joinpath("heldout_tasks.toml")
+#: the packaged task sets by name, in report order
+TASK_SETS = {"tuning": DEFAULT_TASKS_PATH, "heldout": HELDOUT_TASKS_PATH}
 
 _KEYS = {
     "hold": ({"kind"}, {"duration_s"}),
@@ -139,17 +146,31 @@ def _task(raw: dict) -> AltitudeTask:
 
 
 def load_validation_tasks(path: str | Path | None = None) -> tuple[AltitudeTask, ...]:
-    """The tasks of ``path`` (default: the packaged paper set), ordered by id."""
+    """The tasks of ``path`` (default: the packaged paper set, the tuning set), ordered by id."""
+    return _load(DEFAULT_TASKS_PATH if path is None else Path(path))
+
+
+def load_heldout_tasks() -> tuple[AltitudeTask, ...]:
+    """The packaged held-out set (data/heldout_tasks.toml), ordered by id."""
+    return _load(HELDOUT_TASKS_PATH)
+
+
+def load_task_set(name: str) -> tuple[AltitudeTask, ...]:
+    """A packaged task set by name (:data:`TASK_SETS`: ``tuning``, ``heldout``)."""
+    if name not in TASK_SETS:
+        raise ConfigError(f"unknown task set {name!r}; allowed: {', '.join(TASK_SETS)}")
+    return _load(TASK_SETS[name])
+
+
+def _load(path) -> tuple[AltitudeTask, ...]:
+    """The tasks of a file (a Path, or a packaged Traversable), ordered by id."""
     try:
-        if path is None:
-            text = DEFAULT_TASKS_PATH.read_text(encoding="utf-8")
-        else:
-            text = Path(path).read_text()
+        text = path.read_text(encoding="utf-8")
         data = tomllib.loads(text)
     except OSError as exc:
         raise ConfigError(f"cannot read validation tasks {path}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"validation tasks {path or 'validation_tasks.toml'}: {exc}") from None
+        raise ConfigError(f"validation tasks {getattr(path, 'name', path)}: {exc}") from None
     if set(data) != {"tasks"}:
         raise ConfigError(f"validation tasks file must hold only [[tasks]] tables (got {sorted(data)})")
     tasks = tuple(sorted((_task(t) for t in data["tasks"]), key=lambda t: t.id))
