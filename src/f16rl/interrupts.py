@@ -65,6 +65,15 @@ def _handler(signum, frame) -> None:
         raise Interrupted(_pending)
 
 
+def request(signum: int = signal.SIGINT) -> None:
+    """Record an interrupt from any thread, e.g. a watcher of a stop request (a Dask task of
+    ``f16rl paper --seeds`` runs in a worker thread that receives no signals): nothing is
+    raised here; the thread doing the work raises it at its next safe point (:func:`check`)."""
+    global _pending
+    if _pending is None:
+        _pending = int(signum)
+
+
 def check() -> None:
     """A safe point: raise the pending interrupt, if any (also one a finalizer swallowed)."""
     if _pending is not None and _defer_depth == 0:

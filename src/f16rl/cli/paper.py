@@ -28,8 +28,20 @@ def add_parser(sub) -> None:
                         "with changed values (default: that file, the paper's Tables 4-5)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
+    p.add_argument("--seeds", metavar="SPEC",
+                   help="run many seeds, in parallel on Dask, and write one report over them: N (seeds 0..N-1), "
+                        "a list 0,3,7 or a range 0-9; each seed is an ordinary run folder inside the multi-seed "
+                        "run's folder; --resume with the multi-seed run's id finishes the seeds that did not")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --seeds: run the seeds on an existing Dask cluster, tcp://HOST:PORT (started with "
+                        "`dask scheduler` and `dask worker tcp://HOST:PORT --nthreads 1`; the workers must see "
+                        "--out at the same path); default: an embedded local cluster")
+    p.add_argument("--workers", type=int, default=None,
+                   help="with --seeds, the embedded cluster's worker processes (default: one per CPU, at most "
+                        "one per seed)")
     p.epilog = ("Ctrl-C (SIGINT, exit status 130) and SIGTERM (exit status 143) stop the run cleanly: finished "
-                "stages and episodes are kept and the message says how to resume. Bad input: one line, exit 2.")
+                "stages and episodes are kept and the message says how to resume; with --seeds every running seed "
+                "stops at its next safe point. Bad input: one line, exit 2.")
     p.set_defaults(func=run)
 
 
@@ -44,6 +56,13 @@ def run(args: argparse.Namespace) -> int:
     if args.runs is not None:
         paper.check_runs(args.runs, "--runs")  # the settings loader's bound, so resume accepts the run
     config = load_config(args.config) if args.config else None
+    from f16rl.experiments import seeds
+
+    if args.seeds is not None or (args.resume is not None and seeds.is_multi(args.out, args.resume)):
+        return _run_seeds(args, config)
+    for flag, value in (("--scheduler", args.scheduler), ("--workers", args.workers)):
+        if value is not None:
+            raise ConfigError(f"{flag} runs seeds on Dask: it needs --seeds (or --resume of a multi-seed run)")
     if args.resume is not None:  # "" too: an empty id is refused, not a new run
         r = paper.prepare_run(args.out, resume=args.resume)
         _check_resume_flags(args, r, config)
@@ -96,3 +115,65 @@ def _check_resume_flags(args: argparse.Namespace, r, config) -> None:
     if differ:
         raise ConfigError(f"--resume {r.run_id} keeps the run's own settings; drop the flags that differ: "
                           + "; ".join(differ))
+
+
+def _run_seeds(args: argparse.Namespace, config) -> int:
+    """``--seeds``: many seeds of the protocol as Dask tasks, one report over them."""
+    from dataclasses import replace
+
+    from f16rl import interrupts
+    from f16rl.errors import os_error_message
+    from f16rl.experiments import paper, seeds
+
+    if args.seed is not None:
+        raise ConfigError("--seed and --seeds exclude each other: give the seeds as --seeds (e.g. --seeds 3,5)")
+    if args.scheduler is not None:
+        seeds.check_scheduler(args.scheduler)
+        if args.workers is not None:
+            raise ConfigError("--workers sets the embedded cluster's workers; a --scheduler cluster has its own")
+    if args.workers is not None:
+        seeds.local_workers(1, args.workers)
+    if args.resume is not None:
+        multi = seeds.open_multi(args.out, args.resume)
+        if args.seeds is not None and seeds.parse_seeds(args.seeds) != multi.seeds:
+            own = ", ".join(map(str, multi.seeds))
+            raise ConfigError(f"--resume {multi.run_id} keeps the run's own seeds ({own}); drop --seeds {args.seeds}")
+        _check_resume_flags(args, multi.seed_run(multi.seeds[0]), config)
+        if seeds.is_complete(multi):
+            print(f"[paper] multi-seed run {multi.run_id} is complete (all seeds done, report written); nothing to "
+                  "resume", file=sys.stderr)
+            print(multi.run_dir / "report.md")
+            return 0
+        todo = [s for s in multi.seeds if not paper.is_complete(multi.seed_run(s))]
+        new = None
+    else:
+        todo = list(seeds.parse_seeds(args.seeds))
+        settings = paper.load_settings(quick=args.quick)
+        if args.runs is not None:
+            settings = replace(settings, runs_per_layer=args.runs)
+        if args.plant not in (None, "linear"):
+            paper.prepare_run(args.out, plant=args.plant)  # its one-line error, before any cluster or folder
+        new = dict(plant=args.plant or "linear", settings=settings, config=config, no_jsbsim=args.no_jsbsim)
+    # the cluster first (an unreachable scheduler: one line, nothing written), then the folders
+    with seeds.dask_client(args.scheduler, args.workers, max(1, len(todo))) as client:
+        if new is not None:
+            multi = seeds.prepare_multi(args.out, tuple(todo), **new)
+        print(f"[paper] multi-seed run {multi.run_id} in {multi.run_dir}: seeds {', '.join(map(str, multi.seeds))} "
+              f"on {client.f16rl_engine} (trim {multi.trim_digest})", file=sys.stderr, flush=True)
+        hint = f"Resume with: f16rl paper --out {args.out} --resume {multi.run_id}"
+        try:
+            seeds.execute_multi(multi, client, progress=not args.no_progress)
+            interrupts.check()
+        except KeyboardInterrupt as exc:
+            interrupts.clear()
+            print(f"f16rl paper: interrupted; finished seeds and stages are kept in {multi.run_dir}. {hint}",
+                  file=sys.stderr)
+            return interrupts.exit_status(exc)
+        except ConfigError as exc:
+            raise ConfigError(f"{exc}. {hint}") from None
+        except OSError as exc:
+            print(f"f16rl paper: error: {os_error_message(exc, str(multi.run_dir))}; finished seeds are kept. {hint}",
+                  file=sys.stderr)
+            return 2
+    print(multi.run_dir / "report.md")
+    return 0

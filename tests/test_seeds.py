@@ -1,0 +1,238 @@
+"""Issue 10 item 3: many seeds of `f16rl paper` on Dask distributed. The statistics on known
+inputs; the seeds spec; a 2-worker LocalCluster gives bit for bit the results of the same seeds
+run one by one; an interrupted multi-seed run stops cleanly and its resume re-submits only the
+seeds that did not finish; bad input is one line, exit 2, nothing written.
+
+The cluster is started inside a fixture (its workers are spawned processes: nothing may start
+one on import)."""
+
+from __future__ import annotations
+
+import csv
+import math
+import socket
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from f16rl.cli import main
+from f16rl.errors import ConfigError
+from f16rl.experiments import multiseed_report as M
+from f16rl.experiments import paper, seeds
+from f16rl.learning.qtable_io import load_qtable
+
+TINY = paper.PaperSettings(runs_per_layer=1, strategies=("hrl",), max_samples={"hrl": 24_000},
+                           validation_plants=("linear",), validation_tasks=(3,), name="seeds-test",
+                           heldout_tasks=(7,))
+SEEDS = (3, 4)
+
+
+def _csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# -- the statistics -----------------------------------------------------------------------
+
+def test_seed_stats_known_values():
+    st = M.seed_stats([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert st.n == 5 and st.mean == 3.0
+    assert st.std == pytest.approx(math.sqrt(2.5), rel=1e-15)  # sample std, ddof 1
+    assert st.t == pytest.approx(2.7764451051977987, rel=1e-12)  # t(0.975, 4)
+    half = 2.7764451051977987 * math.sqrt(2.5) / math.sqrt(5)  # = 1.9632432...
+    assert (st.ci_low, st.ci_high) == (pytest.approx(3 - half, rel=1e-12), pytest.approx(3 + half, rel=1e-12))
+    assert st.ci_low == pytest.approx(1.0367568, abs=1e-6) and st.half_width == pytest.approx(half)
+    two = M.seed_stats([-20.0, -30.0])  # t(0.975, 1) = 12.7062...
+    assert two.mean == -25.0 and two.std == pytest.approx(math.sqrt(50))
+    assert two.ci_high == pytest.approx(-25.0 + 12.706204736174707 * math.sqrt(50) / math.sqrt(2), rel=1e-12)
+    assert M.seed_stats([2.0, 2.0, 2.0]).std == 0.0 == M.seed_stats([2.0, 2.0, 2.0]).half_width
+    one = M.seed_stats([7.0, None, float("nan")])  # missing values are left out
+    assert one.n == 1 and one.mean == 7.0 and math.isnan(one.std) and math.isnan(one.ci_low)
+    assert M.seed_stats([]).n == 0
+    assert M.seed_stats([1.0, 2.0, 3.0], confidence=0.9).t == pytest.approx(2.919985580355516, rel=1e-12)
+
+
+def test_tables_combine_rows_by_key_and_keep_the_paper_rows_once():
+    header = ["strategy", "source", "samples", "error", "sample_efficiency"]
+    tables = {s: (header, [["HRL", "ours", 10.0 * (s + 1), -20.0 - s, None],
+                           ["HRL", "paper", 10350469.0, -35.3, 34.1]]) for s in (0, 1, 2)}
+    table = M.combine("table9", tables)
+    h, rows = M.csv_rows(table)
+    assert h == ["seed", "stat"] + header
+    assert [r[:2] for r in rows] == [[0, "value"], [1, "value"], [2, "value"], ["", "n"], ["", "mean"], ["", "std"],
+                                     ["", "ci95_low"], ["", "ci95_high"], ["", "paper"]]
+    by = {r[1]: r for r in rows}
+    assert by["mean"][4:6] == [20.0, -21.0] and by["n"][4] == 3 and by["mean"][6] is None
+    assert by["std"][5] == pytest.approx(1.0) and by["paper"][2:] == ["HRL", "paper", 10350469.0, -35.3, 34.1]
+    _, md = M.md_rows(table)
+    ours = md[0]
+    half = 4.302652729911275 * 1.0 / math.sqrt(3)  # t(0.975, 2)
+    assert ours[3] == f"-21.00 +/- 1.00 [{-21 - half:.2f}, {-21 + half:.2f}]" and ours[4] == "-"
+    assert ours[2] == "20 +/- 10 [-5, 45]"  # a count column: whole numbers
+
+
+# -- the seeds spec -------------------------------------------------------------------------
+
+@pytest.mark.parametrize("spec, expected", [("3", (0, 1, 2)), ("0,3,7", (0, 3, 7)), ("0-4", (0, 1, 2, 3, 4)),
+                                            ("5-5", (5,)), ("0-2,10", (0, 1, 2, 10)), (" 1 , 2 ", (1, 2))])
+def test_parse_seeds(spec, expected):
+    assert seeds.parse_seeds(spec) == expected
+
+
+@pytest.mark.parametrize("spec", ["", "0", "-1", "a", "3-1", "1,1", "0-3,2", "1001", "0-1000", "1.5", "1,,2",
+                                  str(2**63)])
+def test_parse_seeds_refuses(spec):
+    with pytest.raises(ConfigError, match="--seeds"):
+        seeds.parse_seeds(spec)
+
+
+# -- Dask against one by one ----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def client():
+    """A 2-worker LocalCluster for this module (started here, never on import)."""
+    with seeds.dask_client(None, workers=2) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def sequential(tmp_path_factory) -> dict[int, paper.PaperRun]:
+    """The same seeds run one by one in this process: prepare_run + execute."""
+    out = tmp_path_factory.mktemp("sequential")
+    return {s: paper.execute(paper.prepare_run(out, seed=s, settings=TINY), progress=False) for s in SEEDS}
+
+
+def _same_run(a: paper.PaperRun, b: paper.PaperRun) -> None:
+    """Bit for bit: every stage's tables, policies, counts and scores, every validation score."""
+    assert list(a.stages) == list(b.stages)
+    for name, st in a.stages.items():
+        other = b.stages[name]
+        for f in ("seed", "best_score", "samples_to_best", "samples", "steps", "episodes", "converged", "curve"):
+            assert getattr(st, f) == getattr(other, f), (name, f)
+        qa = load_qtable(paper.stage_path(a.run_dir, name, ".npz"))
+        qb = load_qtable(paper.stage_path(b.run_dir, name, ".npz"))
+        np.testing.assert_array_equal(qa.q, qb.q)
+        np.testing.assert_array_equal(qa.policy, qb.policy)
+    for p in a.settings.validation_plants:
+        va, vb = a.validation[p], b.validation[p]
+        for part in ("controllers",):
+            assert {k: c["scores"] for k, c in va[part].items()} == {k: c["scores"] for k, c in vb[part].items()}
+        assert {k: c["scores"] for k, c in va["heldout"]["controllers"].items()} == \
+            {k: c["scores"] for k, c in vb["heldout"]["controllers"].items()}
+
+
+def test_dask_runs_equal_the_same_seeds_one_by_one(client, sequential, tmp_path):
+    multi = seeds.prepare_multi(tmp_path, SEEDS, settings=TINY)
+    done = []
+    seeds.execute_multi(multi, client, progress=False, on_task_done=done.append)
+    assert sorted(r["seed"] for r in done) == list(SEEDS) and all(r["status"] == "done" for r in done)
+    for s in SEEDS:
+        run = multi.runs[s]
+        assert run.run_dir.parent == multi.run_dir and (run.run_dir / "run.mcap").is_file()
+        assert (run.run_dir / "report.md").is_file() and paper.is_complete(run)
+        _same_run(run, sequential[s])
+    # the aggregate: per-seed rows as each seed's own table, then the statistics over them
+    d = multi.run_dir
+    for name in M.KEYS:
+        assert (d / f"{name}.csv").is_file(), name
+    rows = [r for r in _csv(d / "table9_sets.csv") if r["strategy"] == "HRL" and r["task_set"] == "heldout"]
+    vals = {r["seed"]: float(r["error"]) for r in rows if r["stat"] == "value"}
+    assert vals == {str(s): sequential[s].validation["linear"]["heldout"]["controllers"]["HRL"]["mean"] for s in SEEDS}
+    stats = {r["stat"]: float(r["error"]) for r in rows if r["stat"] != "value"}
+    expected = M.seed_stats(list(vals.values()))
+    assert stats == {"n": 2, "mean": expected.mean, "std": expected.std, "ci95_low": expected.ci_low,
+                     "ci95_high": expected.ci_high}
+    def hrl(path):
+        return [r for r in _csv(path) if r["strategy"] == "HRL" and r["source"] == "ours"]
+
+    for s in SEEDS:  # a seed's rows are its own table's rows
+        row = next(r for r in hrl(d / "table8.csv") if r["seed"] == str(s))
+        own = hrl(multi.runs[s].run_dir / "table8.csv")[0]
+        assert {k: v for k, v in row.items() if k not in ("seed", "stat")} == own
+    stages = _csv(d / "stages.csv")
+    assert len(stages) == sum(len(multi.runs[s].stages) for s in SEEDS)
+    md = (d / "report.md").read_text()
+    assert "over 2 seeds" in md and "t(0.975, 1) = 12.7062" in md and "+/-" in md
+    assert seeds.is_complete(seeds.open_multi(tmp_path, multi.run_id))
+
+
+def test_interrupt_stops_cleanly_and_resume_resubmits_only_unfinished(client, sequential, tmp_path):
+    from f16rl.recording import open_log
+
+    multi = seeds.prepare_multi(tmp_path, SEEDS + (5,), settings=TINY)
+
+    class Stop(KeyboardInterrupt):
+        pass
+
+    def stop_after_first(res):
+        raise Stop
+
+    with pytest.raises(Stop):
+        seeds.execute_multi(multi, client, progress=False, on_task_done=stop_after_first)
+    assert (multi.run_dir / seeds.STOP_FILE).is_file() and not (multi.run_dir / "report.md").exists()
+    finished = {s for s in multi.seeds if paper.is_complete(multi.seed_run(s))}
+    assert 1 <= len(finished) < 3
+    for s in set(multi.seeds) - finished:  # stopped at a safe point: a valid log, or not started
+        log = multi.seed_run(s).run_dir / "run.mcap"
+        if log.exists():
+            open_log(log)
+    before = {s: (multi.seed_run(s).run_dir / "report.md").stat().st_mtime_ns for s in finished}
+    again = []
+    resumed = seeds.execute_multi(seeds.open_multi(tmp_path, multi.run_id), client, progress=False,
+                                  on_task_done=again.append)
+    assert sorted(r["seed"] for r in again) == sorted(set(multi.seeds) - finished)  # only the unfinished
+    assert all(r["status"] == "done" for r in again)
+    assert before == {s: (multi.seed_run(s).run_dir / "report.md").stat().st_mtime_ns for s in finished}
+    assert not (multi.run_dir / seeds.STOP_FILE).exists() and (multi.run_dir / "report.md").is_file()
+    for s in SEEDS:
+        _same_run(resumed.runs[s], sequential[s])
+
+
+# -- the CLI ----------------------------------------------------------------------------------
+
+def test_cli_runs_seeds_and_reports_a_complete_run(client, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(paper, "load_settings", lambda quick=False: TINY)
+
+    @contextmanager
+    def shared(scheduler=None, workers=None, n_tasks=1):
+        yield client  # this module's cluster, not a new one
+
+    monkeypatch.setattr(seeds, "dask_client", shared)
+    assert main(["paper", "--seeds", "1", "--no-progress", "--no-jsbsim", "--out", str(tmp_path)]) == 0
+    out, err = capsys.readouterr()
+    report = Path(out.strip().splitlines()[-1])
+    assert report.name == "report.md" and "over 1 seed:" in report.read_text()
+    assert "seed 0 finished" in err
+    run_id = report.parent.name
+    assert main(["paper", "--out", str(tmp_path), "--resume", run_id]) == 0
+    assert "is complete" in capsys.readouterr().err
+    assert main(["paper", "--out", str(tmp_path), "--resume", run_id, "--seeds", "0-2"]) == 2
+    assert "keeps the run's own seeds" in capsys.readouterr().err
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--seeds", "0-x"], "--seeds '0-x'"),
+    (["--seeds", "2,2"], "--seeds '2,2'"),
+    (["--seeds", "3", "--seed", "1"], "exclude each other"),
+    (["--seeds", "3", "--scheduler", "localhost"], "tcp://HOST:PORT"),
+    (["--seeds", "3", "--scheduler", "tcp://127.0.0.1:8786", "--workers", "2"], "has its own"),
+    (["--seeds", "3", "--workers", "0"], "--workers"),
+    (["--workers", "2"], "needs --seeds"),
+    (["--scheduler", "tcp://127.0.0.1:8786"], "needs --seeds"),
+    (["--seeds", "2", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
+])
+def test_cli_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, monkeypatch, argv, needle):
+    monkeypatch.setattr(seeds, "CONNECT_TIMEOUT_S", 0.5)
+    argv = [a.format(port=_closed_port()) for a in argv]
+    assert main(["paper", *argv, "--out", str(tmp_path / "out")]) == 2
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if line]
+    assert len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "out").exists()
