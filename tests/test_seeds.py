@@ -9,7 +9,9 @@ one on import)."""
 from __future__ import annotations
 
 import csv
+import io
 import math
+import signal
 import socket
 from contextlib import contextmanager
 from pathlib import Path
@@ -17,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from f16rl import interrupts
 from f16rl.cli import main
 from f16rl.errors import ConfigError
 from f16rl.experiments import multiseed_report as M
@@ -162,22 +165,22 @@ def test_interrupt_stops_cleanly_and_resume_resubmits_only_unfinished(client, se
     from f16rl.recording import open_log
 
     multi = seeds.prepare_multi(tmp_path, SEEDS + (5,), settings=TINY)
+    lines = io.StringIO()
 
-    class Stop(KeyboardInterrupt):
-        pass
+    def ctrl_c_after_first(res):  # as a terminal's Ctrl-C, through the project's handler
+        signal.raise_signal(signal.SIGINT)
 
-    def stop_after_first(res):
-        raise Stop
-
-    with pytest.raises(Stop):
-        seeds.execute_multi(multi, client, progress=False, on_task_done=stop_after_first)
+    with interrupts.handling(), pytest.raises(interrupts.Interrupted):
+        seeds.execute_multi(multi, client, progress=False, on_task_done=ctrl_c_after_first, stream=lines)
+    assert "stopping the seed runs at their next safe point" in lines.getvalue()
     assert (multi.run_dir / seeds.STOP_FILE).is_file() and not (multi.run_dir / "report.md").exists()
     finished = {s for s in multi.seeds if paper.is_complete(multi.seed_run(s))}
     assert 1 <= len(finished) < 3
     for s in set(multi.seeds) - finished:  # stopped at a safe point: a valid log, or not started
         log = multi.seed_run(s).run_dir / "run.mcap"
         if log.exists():
-            open_log(log)
+            open_log(log)  # closed cleanly (a truncated log is refused)
+            assert "interrupted (stop requested)" in (log.parent / seeds.PROGRESS_LOG).read_text()
     before = {s: (multi.seed_run(s).run_dir / "report.md").stat().st_mtime_ns for s in finished}
     again = []
     resumed = seeds.execute_multi(seeds.open_multi(tmp_path, multi.run_id), client, progress=False,

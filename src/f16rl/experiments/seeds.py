@@ -448,11 +448,11 @@ def _wait_first(pending: set, timeout_s: float = 0.25) -> tuple[set, set]:
 def _stop(client, futures: dict, stop: Path, prog: _Progress) -> None:
     """After an interrupt: ask every task to stop at its next safe point and wait for them
     (a second interrupt stops waiting), then cancel what is left."""
-    with interrupts.deferred():
-        stop.write_text("stop requested\n")
-    prog.line("interrupt: stopping the seed runs at their next safe point (Ctrl-C again to stop waiting)")
-    interrupts.clear()
+    interrupts.clear()  # this one is handled here; a second one stops the waiting
     try:
+        with interrupts.deferred():
+            stop.write_text("stop requested\n")
+        prog.line("interrupt: stopping the seed runs at their next safe point (Ctrl-C again to stop waiting)")
         deadline = time.perf_counter() + STOP_GRACE_S
         pending = {f for f in futures if not f.done()}
         while pending and time.perf_counter() < deadline:
