@@ -162,35 +162,65 @@ def test_dask_runs_equal_the_same_seeds_one_by_one(client, sequential, tmp_path)
 
 
 def test_interrupt_stops_cleanly_and_resume_resubmits_only_unfinished(client, sequential, tmp_path):
+    """Ctrl-C after the first finished task (one task per stage: many are still to come), then
+    --resume: only the tasks that had not finished run, and the seeds end as one by one."""
     from f16rl.recording import open_log
 
-    multi = seeds.prepare_multi(tmp_path, SEEDS + (5,), settings=TINY)
-    lines = io.StringIO()
+    multi = seeds.prepare_multi(tmp_path, SEEDS, settings=TINY)
+    lines, first = io.StringIO(), []
 
     def ctrl_c_after_first(res):  # as a terminal's Ctrl-C, through the project's handler
+        first.append(res)
         signal.raise_signal(signal.SIGINT)
 
     with interrupts.handling(), pytest.raises(interrupts.Interrupted):
-        seeds.execute_multi(multi, client, progress=False, on_task_done=ctrl_c_after_first, stream=lines)
+        seeds.execute_multi(multi, client, split="stages", progress=False, on_task_done=ctrl_c_after_first,
+                            stream=lines)
     assert "stopping the seed runs at their next safe point" in lines.getvalue()
     assert (multi.run_dir / seeds.STOP_FILE).is_file() and not (multi.run_dir / "report.md").exists()
-    finished = {s for s in multi.seeds if paper.is_complete(multi.seed_run(s))}
-    assert 1 <= len(finished) < 3
-    for s in set(multi.seeds) - finished:  # stopped at a safe point: a valid log, or not started
-        log = multi.seed_run(s).run_dir / "run.mcap"
-        if log.exists():
-            open_log(log)  # closed cleanly (a truncated log is refused)
-            assert "interrupted (stop requested)" in (log.parent / seeds.PROGRESS_LOG).read_text()
-    before = {s: (multi.seed_run(s).run_dir / "report.md").stat().st_mtime_ns for s in finished}
+    parts = {(s, st) for s in SEEDS for st, _ in seeds.parts(multi.seed_run(s), "stages")}
+    finished = {(s, st) for s, st in parts if st and paper.stage_path(multi.seed_run(s).run_dir, st, ".json").exists()}
+    # the first layer's two runs were the only tasks: the other one stopped or finished
+    assert (first[0]["seed"], first[0]["stage"]) in finished and len(finished) <= 2
+    for s in SEEDS:
+        r = multi.seed_run(s)
+        assert not paper.is_complete(r)
+        for log in r.run_dir.glob("*.mcap"):  # stopped at a safe point: every log closed cleanly
+            open_log(log)
     again = []
-    resumed = seeds.execute_multi(seeds.open_multi(tmp_path, multi.run_id), client, progress=False,
+    resumed = seeds.execute_multi(seeds.open_multi(tmp_path, multi.run_id), client, split="stages", progress=False,
                                   on_task_done=again.append)
-    assert sorted(r["seed"] for r in again) == sorted(set(multi.seeds) - finished)  # only the unfinished
+    assert sorted((r["seed"], r["stage"] or "") for r in again) == \
+        sorted((s, st or "") for s, st in parts - finished)  # only the tasks that had not finished
     assert all(r["status"] == "done" for r in again)
-    assert before == {s: (multi.seed_run(s).run_dir / "report.md").stat().st_mtime_ns for s in finished}
     assert not (multi.run_dir / seeds.STOP_FILE).exists() and (multi.run_dir / "report.md").is_file()
     for s in SEEDS:
         _same_run(resumed.runs[s], sequential[s])
+
+
+def test_stages_of_one_run_side_by_side_equal_the_run_one_by_one(client, tiny_paper_run, tiny_paper_settings,
+                                                                   tiny_paper_seed, tmp_path):
+    """--parallel stages: the runs of a layer, the flat run and the validation plants as tasks,
+    layers bottom-up; the same run as the session's tiny run (one process, stage after stage)."""
+    from f16rl.recording import open_log
+
+    order = []
+    run = paper.prepare_run(tmp_path, seed=tiny_paper_seed, settings=tiny_paper_settings)
+    done = seeds.execute_stages(run, client, progress=False, on_task_done=lambda r: order.append(r["stage"]))
+    names = [n for n, *_ in paper.training_stages(tiny_paper_settings)]
+    assert sorted(order[:-1], key=str) == sorted(names + ["validation/linear"]) and order[-1] is None
+    for layer, below in (("gamma_q", "q_delta_e"), ("h_gamma", "gamma_q")):  # bottom-up
+        assert max(order.index(f"hrl/{below}/run{k}") for k in range(2)) < \
+            min(order.index(f"hrl/{layer}/run{k}") for k in range(2))
+    assert order.index("validation/linear") > max(order.index(n) for n in names)
+    _same_run(done, tiny_paper_run)
+    assert paper.is_complete(done) and not (run.run_dir / "run.mcap").exists()
+    for name, st in done.stages.items():  # each stage logged to its own file
+        log = open_log(run.run_dir / (paper.stage_log_name(name) + ".mcap"))
+        assert log.counts()[(name, "training")] == st.episodes
+    # the same tables as the run made one stage after the other
+    for table in ("table6.csv", "table7.csv", "table8.csv", "table9.csv", "table8_heldout.csv", "table9_sets.csv"):
+        assert (run.run_dir / table).read_bytes() == (tiny_paper_run.run_dir / table).read_bytes(), table
 
 
 # -- the CLI ----------------------------------------------------------------------------------
@@ -230,6 +260,9 @@ def _closed_port() -> int:
     (["--seeds", "3", "--workers", "0"], "--workers"),
     (["--workers", "2"], "needs --seeds"),
     (["--scheduler", "tcp://127.0.0.1:8786"], "needs --seeds"),
+    (["--parallel", "seeds"], "needs --seeds"),
+    (["--parallel", "stages", "--plant", "moon"], "unknown plant"),
+    (["--parallel", "stages", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
     (["--seeds", "2", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
 ])
 def test_cli_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, monkeypatch, argv, needle):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import nullcontext
 
 from f16rl.errors import ConfigError
 
@@ -37,8 +38,13 @@ def add_parser(sub) -> None:
                         "`dask scheduler` and `dask worker tcp://HOST:PORT --nthreads 1`; the workers must see "
                         "--out at the same path); default: an embedded local cluster")
     p.add_argument("--workers", type=int, default=None,
-                   help="with --seeds, the embedded cluster's worker processes (default: one per CPU, at most "
-                        "one per seed)")
+                   help="the embedded cluster's worker processes (default: one per CPU; with --parallel seeds at "
+                        "most one per seed)")
+    p.add_argument("--parallel", choices=("seeds", "stages"), default=None,
+                   help="what one Dask task is: a whole seed run (seeds, the default with --seeds) or one stage "
+                        "(stages: the runs of one layer, the flat runs and the validation plants side by side, "
+                        "layers bottom-up; each stage logs to its own run.<stage>.mcap); stages also runs one "
+                        "seed (without --seeds) on Dask")
     p.epilog = ("Ctrl-C (SIGINT, exit status 130) and SIGTERM (exit status 143) stop the run cleanly: finished "
                 "stages and episodes are kept and the message says how to resume; with --seeds every running seed "
                 "stops at its next safe point. Bad input: one line, exit 2.")
@@ -50,19 +56,16 @@ def run(args: argparse.Namespace) -> int:
 
     from f16rl import interrupts
     from f16rl.errors import os_error_message
-    from f16rl.experiments import paper
+    from f16rl.experiments import paper, seeds
     from f16rl.learning.config import load_config
 
     if args.runs is not None:
         paper.check_runs(args.runs, "--runs")  # the settings loader's bound, so resume accepts the run
     config = load_config(args.config) if args.config else None
-    from f16rl.experiments import seeds
-
+    _check_dask_flags(args)
     if args.seeds is not None or (args.resume is not None and seeds.is_multi(args.out, args.resume)):
         return _run_seeds(args, config)
-    for flag, value in (("--scheduler", args.scheduler), ("--workers", args.workers)):
-        if value is not None:
-            raise ConfigError(f"{flag} runs seeds on Dask: it needs --seeds (or --resume of a multi-seed run)")
+    stages = args.parallel == "stages"
     if args.resume is not None:  # "" too: an empty id is refused, not a new run
         r = paper.prepare_run(args.out, resume=args.resume)
         _check_resume_flags(args, r, config)
@@ -71,29 +74,72 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             print(r.run_dir / "report.md")
             return 0
+        new = None
     else:
         settings = paper.load_settings(quick=args.quick)
         if args.runs is not None:
             settings = replace(settings, runs_per_layer=args.runs)
-        r = paper.prepare_run(args.out, seed=0 if args.seed is None else args.seed,
-                              plant=args.plant or "linear", settings=settings, config=config,
-                              no_jsbsim=args.no_jsbsim)
-    print(f"[paper] run {r.run_id} in {r.run_dir} (trim {r.trim_digest})", file=sys.stderr, flush=True)
-    hint = f"Resume with: f16rl paper --out {args.out} --resume {r.run_id}"
-    try:
-        paper.execute(r, progress=not args.no_progress)
-        interrupts.check()
-    except KeyboardInterrupt as exc:
-        interrupts.clear()  # reported here, once
-        print(f"f16rl paper: interrupted; finished stages are kept in {r.run_dir}/stages and finished episodes "
-              f"in its MCAP log. {hint}", file=sys.stderr)
-        return interrupts.exit_status(exc)
-    except OSError as exc:
-        print(f"f16rl paper: error: {os_error_message(exc, str(r.run_dir))}; finished stages are kept in "
-              f"{r.run_dir}/stages. {hint}", file=sys.stderr)
-        return 2
+        new = dict(seed=0 if args.seed is None else args.seed, plant=args.plant or "linear", settings=settings,
+                   config=config, no_jsbsim=args.no_jsbsim)
+        if not stages:
+            r = paper.prepare_run(args.out, **new)
+        elif new["plant"] != "linear":
+            paper.prepare_run(args.out, plant=new["plant"])  # its one-line error, before any cluster or folder
+    # --parallel stages: the cluster first (an unreachable scheduler: one line, nothing written)
+    with seeds.dask_client(args.scheduler, args.workers, _MANY) if stages else nullcontext() as client:
+        if new is not None and stages:
+            r = paper.prepare_run(args.out, **new)
+        on = f" on {client.f16rl_engine}, one task per stage" if stages else ""
+        print(f"[paper] run {r.run_id} in {r.run_dir}{on} (trim {r.trim_digest})", file=sys.stderr, flush=True)
+        hint = f"Resume with: f16rl paper --out {args.out} --resume {r.run_id}"
+        try:
+            if stages:
+                try:
+                    seeds.execute_stages(r, client, progress=not args.no_progress)
+                except ConfigError as exc:
+                    raise ConfigError(f"{exc}. {hint}") from None
+            else:
+                paper.execute(r, progress=not args.no_progress)
+            interrupts.check()
+        except KeyboardInterrupt as exc:
+            interrupts.clear()  # reported here, once
+            print(f"f16rl paper: interrupted; finished stages are kept in {r.run_dir}/stages and finished episodes "
+                  f"in its MCAP log{'s' if stages else ''}. {hint}", file=sys.stderr)
+            return interrupts.exit_status(exc)
+        except OSError as exc:
+            print(f"f16rl paper: error: {os_error_message(exc, str(r.run_dir))}; finished stages are kept in "
+                  f"{r.run_dir}/stages. {hint}", file=sys.stderr)
+            return 2
     print(r.run_dir / "report.md")
     return 0
+
+
+#: the embedded cluster of --parallel stages: one worker per CPU (no seed count bounds it)
+_MANY = 1 << 20
+
+
+def _check_dask_flags(args: argparse.Namespace) -> None:
+    """--seeds, --parallel, --scheduler, --workers: one-line errors before anything starts."""
+    from f16rl.experiments import seeds
+
+    if args.seeds is not None:
+        if args.seed is not None:
+            raise ConfigError("--seed and --seeds exclude each other: give the seeds as --seeds (e.g. --seeds 3,5)")
+        seeds.parse_seeds(args.seeds)
+    if args.scheduler is not None:
+        seeds.check_scheduler(args.scheduler)
+        if args.workers is not None:
+            raise ConfigError("--workers sets the embedded cluster's workers; a --scheduler cluster has its own")
+    if args.workers is not None:
+        seeds.local_workers(1, args.workers)
+    multi = args.seeds is not None or (args.resume is not None and seeds.is_multi(args.out, args.resume))
+    if args.parallel == "seeds" and not multi:
+        raise ConfigError("--parallel seeds runs whole seeds as tasks: it needs --seeds (or --resume of a "
+                          "multi-seed run)")
+    if not multi and args.parallel != "stages":
+        for flag, value in (("--scheduler", args.scheduler), ("--workers", args.workers)):
+            if value is not None:
+                raise ConfigError(f"{flag} runs on Dask: it needs --seeds or --parallel stages")
 
 
 def _check_resume_flags(args: argparse.Namespace, r, config) -> None:
@@ -125,14 +171,7 @@ def _run_seeds(args: argparse.Namespace, config) -> int:
     from f16rl.errors import os_error_message
     from f16rl.experiments import paper, seeds
 
-    if args.seed is not None:
-        raise ConfigError("--seed and --seeds exclude each other: give the seeds as --seeds (e.g. --seeds 3,5)")
-    if args.scheduler is not None:
-        seeds.check_scheduler(args.scheduler)
-        if args.workers is not None:
-            raise ConfigError("--workers sets the embedded cluster's workers; a --scheduler cluster has its own")
-    if args.workers is not None:
-        seeds.local_workers(1, args.workers)
+    split = args.parallel or "seeds"
     if args.resume is not None:
         multi = seeds.open_multi(args.out, args.resume)
         if args.seeds is not None and seeds.parse_seeds(args.seeds) != multi.seeds:
@@ -155,14 +194,15 @@ def _run_seeds(args: argparse.Namespace, config) -> int:
             paper.prepare_run(args.out, plant=args.plant)  # its one-line error, before any cluster or folder
         new = dict(plant=args.plant or "linear", settings=settings, config=config, no_jsbsim=args.no_jsbsim)
     # the cluster first (an unreachable scheduler: one line, nothing written), then the folders
-    with seeds.dask_client(args.scheduler, args.workers, max(1, len(todo))) as client:
+    n_tasks = max(1, len(todo)) if split == "seeds" else _MANY
+    with seeds.dask_client(args.scheduler, args.workers, n_tasks) as client:
         if new is not None:
             multi = seeds.prepare_multi(args.out, tuple(todo), **new)
         print(f"[paper] multi-seed run {multi.run_id} in {multi.run_dir}: seeds {', '.join(map(str, multi.seeds))} "
               f"on {client.f16rl_engine} (trim {multi.trim_digest})", file=sys.stderr, flush=True)
         hint = f"Resume with: f16rl paper --out {args.out} --resume {multi.run_id}"
         try:
-            seeds.execute_multi(multi, client, progress=not args.no_progress)
+            seeds.execute_multi(multi, client, split=split, progress=not args.no_progress)
             interrupts.check()
         except KeyboardInterrupt as exc:
             interrupts.clear()

@@ -24,7 +24,7 @@ import sys
 import time
 import tomllib
 import zlib
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack, contextmanager, nullcontext
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -460,17 +460,23 @@ def lock_run(run: PaperRun):
         os.close(fd)  # releases the lock; the (empty) lock file stays
 
 
-def _log_path(run_dir: Path) -> Path:
-    path = run_dir / "run.mcap"
+def _log_path(run_dir: Path, name: str = "run") -> Path:
+    path = run_dir / f"{name}.mcap"
     k = 1
     while path.exists():  # a resumed run continues in a new file beside the first
-        path = run_dir / f"run.resume{k}.mcap"
+        path = run_dir / f"{name}.resume{k}.mcap"
         k += 1
     return path
 
 
+def stage_log_name(stage: str) -> str:
+    """The MCAP log (without .mcap) of one stage run on its own (``execute(only=...)``)."""
+    return "run." + stage.replace("/", "__")
+
+
 def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
-            on_stage_done: Callable[[str], None] | None = None, model=None, stream=None) -> PaperRun:
+            on_stage_done: Callable[[str], None] | None = None, model=None, stream=None,
+            only: frozenset[str] | set[str] | None = None) -> PaperRun:
     """Run (or finish) every stage of ``run``, then write the report. ``on_stage_done(name)``
     is called after each stage is persisted (tests interrupt there).
 
@@ -478,14 +484,26 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
     that a killed process's atomic writes left are removed first. The MCAP log of this call is
     opened when the first stage has to run, so finishing a run whose stages are all done
     writes no empty log. Interrupts (f16rl.interrupts) are raised between stages and kernel
-    batches, never inside a stage or log write."""
+    batches, never inside a stage or log write.
+
+    ``only`` (the hook of f16rl.experiments.seeds, which runs the independent stages of a run
+    side by side): run just these stages (training or ``validation/<plant>``) on top of the
+    finished ones, skip the others, write no report. The caller holds the run for these calls
+    (no lock, no temp-file clean-up here: the stages of one run run concurrently), and each
+    call logs to its own file, ``run.<stage>.mcap`` (:func:`stage_log_name`)."""
     from f16rl.fileio import remove_stale_temp_files
     from f16rl.recording import Recorder
 
     t0 = time.perf_counter()
-    with lock_run(run):
-        for folder in (run.run_dir, run.run_dir / "stages"):
-            remove_stale_temp_files(folder)
+    if only is not None:
+        known = {n for n, *_ in training_stages(run.settings)}
+        known |= {f"validation/{p}" for p in run.settings.validation_plants}
+        if not only or set(only) - known:
+            raise ConfigError(f"run {run.run_id} has no stages {sorted(set(only) - known) or '(none given)'}")
+    with lock_run(run) if only is None else nullcontext():
+        if only is None:
+            for folder in (run.run_dir, run.run_dir / "stages"):
+                remove_stale_temp_files(folder)
         if model is None:
             from f16rl.model.trimfile import load_trim
 
@@ -503,13 +521,16 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                 if record and not log:
                     meta = {"run_id": run.run_id, "config": run.config.to_dict(), "seed": run.seed,
                             "settings": asdict(run.settings), "trim_digest": run.trim_digest}
-                    log.append(stack.enter_context(Recorder(_log_path(run.run_dir), meta)))
+                    name = "run" if only is None else stage_log_name(sorted(only)[0])
+                    log.append(stack.enter_context(Recorder(_log_path(run.run_dir, name), meta)))
                 return log[0] if log else None
 
             kernels_loaded = run.plant != "linear"
             for name, strategy, task, k in training_stages(run.settings):
                 interrupts.check()
                 done = load_stage(run.run_dir, name)
+                if done is None and only is not None and name not in only:
+                    continue  # another call's stage
                 if done is None:
                     if not kernels_loaded:  # before the first stage's clock starts
                         _load_kernels(run, model)
@@ -517,7 +538,8 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                     done = _train_stage(run, name, strategy, task, k, recorder(), prog, model)
                 else:
                     run.resumed_stages.append(name)
-                    prog.done(f"{name}: finished earlier, loaded from {run.run_dir.name}/stages")
+                    if only is None:  # (a stage run on its own loads the stages below it: not news)
+                        prog.done(f"{name}: finished earlier, loaded from {run.run_dir.name}/stages")
                 run.stages[name] = done
                 if on_stage_done is not None:
                     on_stage_done(name)
@@ -527,6 +549,8 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                 interrupts.check()
                 name = f"validation/{plant}"
                 path = stage_path(run.run_dir, name, ".json")
+                if only is not None and name not in only:
+                    continue
                 if path.exists():
                     run.validation[plant] = load_validation_stage(path)
                     run.resumed_stages.append(name)
@@ -545,9 +569,10 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                     on_stage_done(name)
             interrupts.check()
         run.wall_time_s = time.perf_counter() - t0
-        from f16rl.experiments.report import write_report
+        if only is None:
+            from f16rl.experiments.report import write_report
 
-        write_report(run)
+            write_report(run)
     return run
 
 

@@ -37,7 +37,7 @@ import sys
 import threading
 import time
 import traceback
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
@@ -192,13 +192,12 @@ def is_complete(multi: MultiRun) -> bool:
     return (multi.run_dir / "report.md").is_file() and all(paper.is_complete(multi.seed_run(s)) for s in multi.seeds)
 
 
-def load_finished(multi: MultiRun, seed: int) -> paper.PaperRun:
-    """A finished seed run with its stages and validation read from its folder."""
-    run = multi.seed_run(seed)
+def load_finished(run: paper.PaperRun) -> paper.PaperRun:
+    """A finished paper run with its stages and validation read from its folder."""
     for name, *_ in paper.training_stages(run.settings):
         st = paper.load_stage(run.run_dir, name)
         if st is None:
-            raise ConfigError(f"seed {seed}: stage {name} of run {run.run_id} has not finished")
+            raise ConfigError(f"stage {name} of run {run.run_id} (seed {run.seed}) has not finished")
         run.stages[name] = st
     for p in run.settings.validation_plants:
         run.validation[p] = paper.load_validation_stage(paper.stage_path(run.run_dir, f"validation/{p}", ".json"))
@@ -230,23 +229,25 @@ class _StopWatcher:
         self._thread.join()
 
 
-def run_seed(run: paper.PaperRun, stop_file: str) -> dict:
-    """One seed of a multi-seed run, in a Dask worker: ``paper.execute(run)``, the ordinary
-    one-seed run (resuming from its finished stages, if any). Returns a summary; an interrupt
-    (the stop file) returns status ``interrupted``, never raises (a KeyboardInterrupt would
-    shut the worker down)."""
+def run_part(run: paper.PaperRun, stop_file: str, stage: str | None = None) -> dict:
+    """One Dask task, in a worker: ``paper.execute(run)``, the ordinary run of one seed
+    (resuming from its finished stages, if any), or with ``stage`` that stage alone
+    (``execute(run, only={stage})``: the engine runs the independent stages of a run side by
+    side). Returns a summary; an interrupt (the stop file) returns status ``interrupted`` and
+    never raises (a KeyboardInterrupt would shut the worker down)."""
     t0 = time.perf_counter()
-    out = {"seed": run.seed, "run_id": run.run_id, "pid": os.getpid()}
+    out = {"seed": run.seed, "run_id": run.run_id, "stage": stage, "pid": os.getpid()}
     if os.path.exists(stop_file):
         return {**out, "status": "interrupted", "wall_time_s": 0.0}
     interrupts.clear()
     try:
         with open(run.run_dir / PROGRESS_LOG, "a", encoding="utf-8") as stream, _StopWatcher(stop_file):
             try:
-                paper.execute(run, progress=False, stream=stream)
+                paper.execute(run, progress=False, stream=stream, only=None if stage is None else {stage})
                 interrupts.check()
             except KeyboardInterrupt:
-                print("[paper] interrupted (stop requested); finished stages are kept", file=stream, flush=True)
+                print(f"[paper] {stage or 'run'} interrupted (stop requested); finished stages are kept", file=stream,
+                      flush=True)
                 return {**out, "status": "interrupted", "wall_time_s": time.perf_counter() - t0}
             except BaseException:
                 traceback.print_exc(file=stream)
@@ -254,6 +255,41 @@ def run_seed(run: paper.PaperRun, stop_file: str) -> dict:
     finally:
         interrupts.clear()
     return {**out, "status": "done", "wall_time_s": time.perf_counter() - t0}
+
+
+#: what one Dask task is: a whole seed run, or one stage of a run (the runs of one layer, the
+#: flat runs and the validation plants side by side; layers bottom-up)
+SPLITS = ("seeds", "stages")
+
+
+def parts(run: paper.PaperRun, split: str) -> list[tuple[str | None, frozenset[str]]]:
+    """The tasks of one run: (stage, or None for the whole run; the stages it needs finished
+    first). ``seeds``: the whole run. ``stages``: every training stage after the runs of the
+    layer below (a flat run after nothing), every validation plant after all training, then
+    the whole run (loads everything, writes the report)."""
+    if split not in SPLITS:
+        raise ConfigError(f"unknown split {split!r}; allowed: {', '.join(SPLITS)}")
+    if split == "seeds":
+        return [(None, frozenset())]
+    from f16rl.hierarchy import LAYERS
+
+    training = paper.training_stages(run.settings)
+    by_layer: dict[tuple[str, str], list[str]] = {}
+    for name, strategy, task, _ in training:
+        by_layer.setdefault((strategy, task), []).append(name)
+    out = []
+    for name, strategy, task, _ in training:
+        below = LAYERS.index(task) - 1 if task in LAYERS else -1
+        out.append((name, frozenset(by_layer[(strategy, LAYERS[below])]) if below >= 0 else frozenset()))
+    trained = frozenset(n for n, *_ in training)
+    plants = [f"validation/{p}" for p in run.settings.validation_plants]
+    out += [(v, trained) for v in plants]
+    out.append((None, trained | frozenset(plants)))
+    return out
+
+
+def _finished(run: paper.PaperRun, stage: str | None) -> bool:
+    return paper.is_complete(run) if stage is None else paper.stage_path(run.run_dir, stage, ".json").is_file()
 
 
 # -- the engine ---------------------------------------------------------------------------------
@@ -346,14 +382,16 @@ def check_workers_see(client, path: Path) -> None:
 class _Progress:
     """A tqdm bar of finished tasks on a tty; always one line per finished task on stderr."""
 
-    def __init__(self, enabled: bool, total: int, done: int, stream=None) -> None:
+    def __init__(self, enabled: bool, total: int = 0, done: int = 0, stream=None) -> None:
         self.stream = stream or sys.stderr
         self.bar = None
-        if enabled and hasattr(self.stream, "isatty") and self.stream.isatty():
+        self.enabled = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def start(self, total: int) -> None:
+        if self.enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, initial=done, desc="seeds", unit="task", file=self.stream,
-                            dynamic_ncols=True, leave=False)
+            self.bar = tqdm(total=total, desc="tasks", unit="task", file=self.stream, dynamic_ncols=True, leave=False)
 
     def line(self, text: str) -> None:
         if self.bar is not None:
@@ -371,92 +409,160 @@ class _Progress:
             self.bar = None
 
 
-def execute_multi(multi: MultiRun, client, *, progress: bool = True, stream=None,
+class _Engine:
+    """Runs the tasks of some paper runs on a Dask client as their dependencies finish."""
+
+    def __init__(self, client, runs: dict[int, paper.PaperRun], split: str, stop: Path, prog: _Progress,
+                 on_task_done: Callable[[dict], None] | None) -> None:
+        self.client, self.runs, self.split, self.stop, self.prog = client, runs, split, stop, prog
+        self.on_task_done = on_task_done
+        self.parts = {s: parts(r, split) for s, r in runs.items()}
+        self.done = {(s, st) for s, ps in self.parts.items() for st, _ in ps if _finished(runs[s], st)}
+        self.futures: dict = {}  # future -> (seed, stage)
+        self.failed: list[str] = []
+        self.event = threading.Event()
+        self.token = os.urandom(4).hex()  # this invocation's task keys: a resume never meets an old one's
+        self.holds: dict[int, ExitStack] = {}
+
+    @property
+    def todo(self) -> int:
+        return sum(len(ps) for ps in self.parts.values()) - len(self.done)
+
+    def _submit_ready(self) -> None:
+        submitted = set(self.futures.values())
+        for s, ps in self.parts.items():
+            finished = {st for (seed, st) in self.done if seed == s}
+            for stage, needs in ps:
+                if (s, stage) in self.done or (s, stage) in submitted or not needs <= finished:
+                    continue
+                if stage is None:  # the whole run takes the run's lock itself
+                    self.holds.pop(s, ExitStack()).close()
+                key = f"f16rl-paper-{self.runs[s].run_id}-{(stage or 'run').replace('/', '-')}-{self.token}"
+                f = self.client.submit(run_part, self.runs[s], str(self.stop), stage, key=key, pure=False)
+                f.add_done_callback(lambda _f: self.event.set())
+                self.futures[f] = (s, stage)
+                submitted.add((s, stage))
+
+    def run(self) -> None:
+        """Until every task is done or has failed; an interrupt stops the tasks cleanly (:meth:`halt`)."""
+        if self.split == "stages":  # stages of one run run side by side: this process holds the run
+            for s, r in self.runs.items():
+                if not _finished(r, None):
+                    self.holds[s] = hold = ExitStack()
+                    hold.enter_context(paper.lock_run(r))
+                    from f16rl.fileio import remove_stale_temp_files
+
+                    for folder in (r.run_dir, r.run_dir / "stages"):
+                        remove_stale_temp_files(folder)
+        try:
+            self._submit_ready()
+            while self.futures:
+                self._wait()
+                self._collect()
+        except KeyboardInterrupt:
+            self.halt()
+            raise
+        finally:
+            for hold in self.holds.values():
+                hold.close()
+            self.prog.close()
+
+    def _wait(self, timeout_s: float = 0.25) -> None:
+        """Until a task finishes or ``timeout_s``; an interrupt (f16rl.interrupts) is raised here."""
+        interrupts.check()
+        if not any(f.done() for f in self.futures):
+            self.event.wait(timeout_s)
+        self.event.clear()
+        interrupts.check()
+
+    def _collect(self) -> None:
+        """Take the finished tasks' results and submit the tasks they made ready."""
+        finished = [f for f in self.futures if f.done()]
+        for f in finished:
+            s, stage = self.futures.pop(f)
+            what = f"seed {s}" + (f" {stage}" if stage else "")
+            try:
+                res = f.result()
+            except Exception as exc:  # noqa: BLE001 - one line per failed task, the others go on
+                self.failed.append(f"{what}: {type(exc).__name__}: {' '.join(str(exc).split())}")
+                self.prog.line(f"{what} failed ({self.failed[-1]}); its traceback is in "
+                               f"{self.runs[s].run_dir / PROGRESS_LOG}")
+                continue
+            if res["status"] == "done":
+                self.done.add((s, stage))
+                self.prog.step()
+                if stage is None:
+                    self.prog.line(f"seed {s} finished: {res['run_id']} in {res['wall_time_s']:.1f} s "
+                                   f"(worker pid {res['pid']})")
+            else:
+                self.failed.append(f"{what}: {res['status']}")
+            if self.on_task_done is not None:
+                self.on_task_done(res)
+        if finished:
+            self._submit_ready()
+
+    def halt(self) -> None:
+        """After an interrupt: ask every task to stop at its next safe point and wait for them
+        (a second interrupt stops waiting), then cancel what is left."""
+        interrupts.clear()  # this one is handled here; a second one stops the waiting
+        try:
+            with interrupts.deferred():
+                self.stop.write_text("stop requested\n")
+            self.prog.line("interrupt: stopping the seed runs at their next safe point (Ctrl-C again to stop waiting)")
+            deadline = time.perf_counter() + STOP_GRACE_S
+            while any(not f.done() for f in self.futures) and time.perf_counter() < deadline:
+                self._wait()
+        except KeyboardInterrupt:
+            pass
+        self.client.cancel(list(self.futures), force=True)
+
+
+def run_all(client, runs: dict[int, paper.PaperRun], stop: Path, *, split: str = "seeds", progress: bool = True,
+            stream=None, on_task_done: Callable[[dict], None] | None = None) -> None:
+    """Run every unfinished task of ``runs`` (seed -> paper run) on ``client`` (:func:`parts`);
+    ConfigError (one line) if a task failed, after the others have finished."""
+    stop.unlink(missing_ok=True)
+    prog = _Progress(progress, 0, 0, stream)
+    engine = _Engine(client, runs, split, stop, prog, on_task_done)
+    complete = [s for s, r in runs.items() if (s, None) in engine.done]
+    if complete:
+        prog.line(f"{len(complete)} of {len(runs)} seeds finished earlier")
+    if engine.todo:
+        check_workers_see(client, next(iter(runs.values())).run_dir)
+        prog.start(engine.todo)
+    engine.run()
+    if engine.failed:
+        raise ConfigError(f"{len(engine.failed)} tasks did not finish ({'; '.join(engine.failed)}); "
+                          "the finished ones are kept")
+
+
+def execute_multi(multi: MultiRun, client, *, split: str = "seeds", progress: bool = True, stream=None,
                   on_task_done: Callable[[dict], None] | None = None) -> MultiRun:
-    """Run every seed that has not finished (one Dask task each), then write the aggregate
-    report. ``on_task_done(summary)`` is called in this process as each task finishes (tests
-    interrupt there). Holds the multi-seed run's lock meanwhile."""
+    """Run every seed that has not finished (one Dask task each, or one per stage with
+    ``split="stages"``), then write the report over the seeds. ``on_task_done(summary)`` is
+    called in this process as each task finishes (tests interrupt there). Holds the multi-seed
+    run's lock meanwhile."""
     from f16rl.experiments.multiseed_report import write_multi_report
     from f16rl.fileio import remove_stale_temp_files
 
     t0 = time.perf_counter()
-    stop = multi.run_dir / STOP_FILE
     with paper.lock_run(multi):
         remove_stale_temp_files(multi.run_dir)
-        stop.unlink(missing_ok=True)
-        seed_runs = {s: multi.seed_run(s) for s in multi.seeds}
-        todo = [s for s in multi.seeds if not paper.is_complete(seed_runs[s])]
-        prog = _Progress(progress, len(multi.seeds), len(multi.seeds) - len(todo), stream)
-        if len(todo) < len(multi.seeds):
-            prog.line(f"{len(multi.seeds) - len(todo)} of {len(multi.seeds)} seeds finished earlier")
-        if todo:
-            check_workers_see(client, multi.run_dir)
-        token = os.urandom(4).hex()  # this invocation's task keys: a resume never meets an old one's
-        futures = {client.submit(run_seed, seed_runs[s], str(stop), key=f"f16rl-paper-{multi.run_id}-seed{s}-{token}",
-                                 pure=False): s for s in todo}
-        failed: list[str] = []
-        try:
-            pending = set(futures)
-            while pending:
-                done, pending = _wait_first(pending)
-                for f in done:
-                    s = futures[f]
-                    try:
-                        res = f.result()
-                    except Exception as exc:  # noqa: BLE001 - one line per failed seed, the rest go on
-                        failed.append(f"seed {s}: {type(exc).__name__}: {' '.join(str(exc).split())}")
-                        prog.line(f"seed {s} failed ({failed[-1]}); its traceback is in "
-                                  f"{seed_runs[s].run_dir / PROGRESS_LOG}")
-                        continue
-                    if res["status"] == "done":
-                        prog.step()
-                        prog.line(f"seed {s} finished: {res['run_id']} in {res['wall_time_s']:.1f} s "
-                                  f"(worker pid {res['pid']})")
-                    else:
-                        failed.append(f"seed {s}: {res['status']}")
-                    if on_task_done is not None:
-                        on_task_done(res)
-        except KeyboardInterrupt:
-            _stop(client, futures, stop, prog)
-            raise
-        finally:
-            prog.close()
-        if failed:
-            raise ConfigError(f"{len(failed)} of {len(todo)} seed runs did not finish ({'; '.join(failed)}); "
-                              f"the finished ones are kept")
-        multi.runs = {s: load_finished(multi, s) for s in multi.seeds}
+        runs = {s: multi.seed_run(s) for s in multi.seeds}
+        run_all(client, runs, multi.run_dir / STOP_FILE, split=split, progress=progress, stream=stream,
+                on_task_done=on_task_done)
+        multi.runs = {s: load_finished(r) for s, r in runs.items()}
         multi.wall_time_s = time.perf_counter() - t0
-        multi.engine = getattr(client, "f16rl_engine", "")
+        multi.engine = getattr(client, "f16rl_engine", "") + (", one task per stage" if split == "stages" else "")
         write_multi_report(multi, multi.runs, wall_time_s=multi.wall_time_s, engine=multi.engine)
     return multi
 
 
-def _wait_first(pending: set, timeout_s: float = 0.25) -> tuple[set, set]:
-    """(done, pending) once a future of ``pending`` is done or after ``timeout_s``; an interrupt
-    (f16rl.interrupts) is raised here, in this (the main) thread."""
-    event = threading.Event()
-    for f in pending:
-        f.add_done_callback(lambda _f: event.set())
-    interrupts.check()
-    if not any(f.done() for f in pending):
-        event.wait(timeout_s)
-    interrupts.check()
-    done = {f for f in pending if f.done()}
-    return done, pending - done
-
-
-def _stop(client, futures: dict, stop: Path, prog: _Progress) -> None:
-    """After an interrupt: ask every task to stop at its next safe point and wait for them
-    (a second interrupt stops waiting), then cancel what is left."""
-    interrupts.clear()  # this one is handled here; a second one stops the waiting
-    try:
-        with interrupts.deferred():
-            stop.write_text("stop requested\n")
-        prog.line("interrupt: stopping the seed runs at their next safe point (Ctrl-C again to stop waiting)")
-        deadline = time.perf_counter() + STOP_GRACE_S
-        pending = {f for f in futures if not f.done()}
-        while pending and time.perf_counter() < deadline:
-            _, pending = _wait_first(pending)
-    except KeyboardInterrupt:
-        pass
-    client.cancel(list(futures), force=True)
+def execute_stages(run: paper.PaperRun, client, *, progress: bool = True, stream=None,
+                   on_task_done: Callable[[dict], None] | None = None) -> paper.PaperRun:
+    """One paper run with its independent stages side by side on Dask (``f16rl paper --parallel
+    stages`` without --seeds): the same stages, files and report as :func:`paper.execute`."""
+    run_all(client, {run.seed: run}, run.run_dir / STOP_FILE, split="stages", progress=progress, stream=stream,
+            on_task_done=on_task_done)
+    (run.run_dir / STOP_FILE).unlink(missing_ok=True)
+    return load_finished(run)
