@@ -551,6 +551,8 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                 path = stage_path(run.run_dir, name, ".json")
                 if only is not None and name not in only:
                     continue
+                if only is not None and len(run.stages) < len(training_stages(run.settings)):
+                    raise ConfigError(f"stage {name} of run {run.run_id} needs every training stage finished")
                 if path.exists():
                     run.validation[plant] = load_validation_stage(path)
                     run.resumed_stages.append(name)

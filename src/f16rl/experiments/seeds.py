@@ -8,11 +8,18 @@ and ``progress.log``, the stage lines its worker printed).
 
 The seed runs are made in this process with :func:`f16rl.experiments.paper.prepare_run`
 (validated before anything is written) and run as Dask tasks, one task per seed, each
-exactly :func:`f16rl.experiments.paper.execute` on its run (:func:`run_seed`). A seed's
+exactly :func:`f16rl.experiments.paper.execute` on its run (:func:`run_part`). A seed's
 results are a pure function of (settings, config, seed): every stage draws from its own named
 ``SeedSequence`` stream, never from worker state, so they are bit for bit those of
 ``f16rl paper --seed K`` run one by one. The workers write into the run folders, so they must
 see ``--out`` at the same path (the same machine, or a shared file system).
+
+With ``split="stages"`` (``--parallel stages``) a task is one stage instead
+(``execute(run, only={stage})``): the runs of one layer, the flat runs and the validation
+plants run side by side as their inputs finish (:func:`parts`: a layer's runs after all runs
+of the layer below, whose best they train on; validation after all training; then the whole
+run, which only loads and reports). Same stages, same results; each stage logs to its own
+``run.<stage>.mcap``. This process holds each run's lock while its stages run.
 
 The engine: an embedded ``LocalCluster`` (one single-threaded worker process per CPU, at most
 one per task, dashboard off) by default; an existing cluster (``dask scheduler`` /
@@ -21,8 +28,8 @@ process writes the stop file ``<multi-run>/.stop``; every task watches it and st
 run's next safe point (f16rl.interrupts: between stages and kernel batches), keeping its
 finished stages and a valid MCAP log; a second Ctrl-C stops waiting and shuts the cluster down.
 The local workers ignore SIGINT (the terminal sends it to the whole process group), so only
-the stop file stops them. ``resume`` re-submits only the seeds that did not finish; each
-finishes its own run as ``f16rl paper --resume`` would.
+the stop file stops them. ``resume`` re-submits only the tasks that did not finish; each
+finishes its own run (or stage) as ``f16rl paper --resume`` would.
 """
 
 from __future__ import annotations
@@ -349,7 +356,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, n_task
         # process group, and a worker killed by it would leave its run's MCAP log truncated
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         try:
+            # no dashboard; the scheduler's HTTP server (health routes) on a free port of localhost,
+            # not on 8787 (taken by the first cluster, the next would warn)
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                    silence_logs=logging.CRITICAL)
             client = Client(cluster, set_as_default=False)
             client.register_plugin(_ignore_sigint_plugin())
