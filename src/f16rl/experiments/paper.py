@@ -24,8 +24,8 @@ import sys
 import time
 import tomllib
 import zlib
-from contextlib import ExitStack, contextmanager
-from dataclasses import asdict, dataclass, field
+from contextlib import ExitStack, contextmanager, nullcontext
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Callable
@@ -47,8 +47,9 @@ class PaperSettings:
     strategies: tuple[str, ...]
     max_samples: dict[str, int]  # strategy -> cap per run (0 = config's training.max_samples)
     validation_plants: tuple[str, ...]
-    validation_tasks: tuple[int, ...] = ()  # empty = all
+    validation_tasks: tuple[int, ...] = ()  # tuning-set task ids (data/validation_tasks.toml); empty = all
     name: str = "paper"
+    heldout_tasks: tuple[int, ...] = ()  # held-out task ids (data/heldout_tasks.toml); empty = all
 
     def cap(self, strategy: str, config: LearningConfig) -> int:
         return int(self.max_samples.get(strategy, 0) or config.training.max_samples)
@@ -83,7 +84,8 @@ def settings_from_dict(raw, name: str = "paper") -> PaperSettings:
     both pass here, so whatever a run accepts, its resume accepts)."""
     if not isinstance(raw, dict):
         raise ConfigError(f"paper settings must be a table (got {type(raw).__name__})")
-    allowed = ("runs_per_layer", "strategies", "max_samples", "validation_plants", "validation_tasks", "name")
+    allowed = ("runs_per_layer", "strategies", "max_samples", "validation_plants", "validation_tasks", "name",
+               "heldout_tasks")
     for k in raw:
         if k not in allowed:
             raise ConfigError(f"unknown paper setting {k!r}; allowed: {', '.join(allowed)}")
@@ -106,20 +108,28 @@ def settings_from_dict(raw, name: str = "paper") -> PaperSettings:
     plants = _str_list(raw, "validation_plants", ("linear", "jsbsim"))
     for p in plants:
         check_plant(p)
-    tasks = raw.get("validation_tasks", ())
-    if not isinstance(tasks, (list, tuple)) or any(isinstance(t, bool) or not isinstance(t, int) for t in tasks):
-        raise ConfigError(f"paper setting validation_tasks must be a list of task ids (got {tasks!r})")
-    if tasks:
-        from f16rl.tasks.altitude_tasks import load_validation_tasks
-
-        known = sorted(t.id for t in load_validation_tasks())
-        for t in tasks:
-            if t not in known:
-                raise ConfigError(f"validation task {t} does not exist; allowed: {', '.join(map(str, known))}")
+    tasks = _task_ids(raw, "validation_tasks", "tuning")
+    heldout = _task_ids(raw, "heldout_tasks", "heldout")
     label = raw.get("name", name)
     if not isinstance(label, str) or not 1 <= len(label) <= 64:
         raise ConfigError(f"paper setting name must be a name of 1 to 64 characters (got {label!r})")
-    return PaperSettings(runs, strategies, caps, plants, tuple(tasks), label)
+    return PaperSettings(runs, strategies, caps, plants, tasks, label, heldout)
+
+
+def _task_ids(raw: dict, key: str, task_set: str) -> tuple[int, ...]:
+    """The task ids of setting ``key``, each a task of the packaged ``task_set``."""
+    tasks = raw.get(key, ())
+    if not isinstance(tasks, (list, tuple)) or any(isinstance(t, bool) or not isinstance(t, int) for t in tasks):
+        raise ConfigError(f"paper setting {key} must be a list of task ids (got {tasks!r})")
+    if tasks:
+        from f16rl.tasks.altitude_tasks import load_task_set
+
+        known = sorted(t.id for t in load_task_set(task_set))
+        for t in tasks:
+            if t not in known:
+                what = "validation task" if task_set == "tuning" else f"{task_set} task"
+                raise ConfigError(f"{what} {t} does not exist; allowed: {', '.join(map(str, known))}")
+    return tuple(tasks)
 
 
 def load_settings(quick: bool = False) -> PaperSettings:
@@ -247,10 +257,15 @@ def load_stage(run_dir: Path, name: str) -> StageResult | None:
 def load_validation_stage(path: Path) -> dict:
     """A finished validation stage's scores json (ConfigError, one line, if damaged)."""
     d = _read_json(path, "a finished validation stage's record")
-    ok = isinstance(d, dict) and isinstance(d.get("controllers"), dict) and all(
-        isinstance(c, dict) and isinstance(c.get("scores"), dict) for c in d["controllers"].values())
-    if not ok:
-        raise _damaged(path, ValueError("expected {'controllers': {name: {'scores': ...}}}"))
+
+    def scored(part) -> bool:
+        return isinstance(part, dict) and isinstance(part.get("controllers"), dict) and all(
+            isinstance(c, dict) and isinstance(c.get("scores"), dict) for c in part["controllers"].values())
+
+    # the held-out set (paper_validate.HELDOUT), in the same shape; absent in runs made before it
+    if not scored(d) or ("heldout" in d and not scored(d["heldout"])):
+        raise _damaged(path, ValueError("expected {'controllers': {name: {'scores': ...}}, "
+                                        "'heldout': {'controllers': ...}}"))
     return d
 
 
@@ -400,9 +415,7 @@ def prepare_run(out: str | os.PathLike, *, seed: int = 0, plant: str = "linear",
     check_seed(seed)
     settings = settings or load_settings()
     if no_jsbsim:
-        settings = PaperSettings(settings.runs_per_layer, settings.strategies, settings.max_samples,
-                                 tuple(p for p in settings.validation_plants if p != "jsbsim"),
-                                 settings.validation_tasks, settings.name)
+        settings = replace(settings, validation_plants=tuple(p for p in settings.validation_plants if p != "jsbsim"))
     # run.json must read back on resume: validate what is written the way resume reads it
     settings = settings_from_dict(json.loads(json.dumps(asdict(settings))), settings.name)
     config = config or load_config(None)
@@ -447,17 +460,23 @@ def lock_run(run: PaperRun):
         os.close(fd)  # releases the lock; the (empty) lock file stays
 
 
-def _log_path(run_dir: Path) -> Path:
-    path = run_dir / "run.mcap"
+def _log_path(run_dir: Path, name: str = "run") -> Path:
+    path = run_dir / f"{name}.mcap"
     k = 1
     while path.exists():  # a resumed run continues in a new file beside the first
-        path = run_dir / f"run.resume{k}.mcap"
+        path = run_dir / f"{name}.resume{k}.mcap"
         k += 1
     return path
 
 
+def stage_log_name(stage: str) -> str:
+    """The MCAP log (without .mcap) of one stage run on its own (``execute(only=...)``)."""
+    return "run." + stage.replace("/", "__")
+
+
 def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
-            on_stage_done: Callable[[str], None] | None = None, model=None, stream=None) -> PaperRun:
+            on_stage_done: Callable[[str], None] | None = None, model=None, stream=None,
+            only: frozenset[str] | set[str] | None = None) -> PaperRun:
     """Run (or finish) every stage of ``run``, then write the report. ``on_stage_done(name)``
     is called after each stage is persisted (tests interrupt there).
 
@@ -465,14 +484,26 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
     that a killed process's atomic writes left are removed first. The MCAP log of this call is
     opened when the first stage has to run, so finishing a run whose stages are all done
     writes no empty log. Interrupts (f16rl.interrupts) are raised between stages and kernel
-    batches, never inside a stage or log write."""
+    batches, never inside a stage or log write.
+
+    ``only`` (the hook of f16rl.experiments.seeds, which runs the independent stages of a run
+    side by side): run just these stages (training or ``validation/<plant>``) on top of the
+    finished ones, skip the others, write no report. The caller holds the run for these calls
+    (no lock, no temp-file clean-up here: the stages of one run run concurrently), and each
+    call logs to its own file, ``run.<stage>.mcap`` (:func:`stage_log_name`)."""
     from f16rl.fileio import remove_stale_temp_files
     from f16rl.recording import Recorder
 
     t0 = time.perf_counter()
-    with lock_run(run):
-        for folder in (run.run_dir, run.run_dir / "stages"):
-            remove_stale_temp_files(folder)
+    if only is not None:
+        known = {n for n, *_ in training_stages(run.settings)}
+        known |= {f"validation/{p}" for p in run.settings.validation_plants}
+        if not only or set(only) - known:
+            raise ConfigError(f"run {run.run_id} has no stages {sorted(set(only) - known) or '(none given)'}")
+    with lock_run(run) if only is None else nullcontext():
+        if only is None:
+            for folder in (run.run_dir, run.run_dir / "stages"):
+                remove_stale_temp_files(folder)
         if model is None:
             from f16rl.model.trimfile import load_trim
 
@@ -490,13 +521,16 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                 if record and not log:
                     meta = {"run_id": run.run_id, "config": run.config.to_dict(), "seed": run.seed,
                             "settings": asdict(run.settings), "trim_digest": run.trim_digest}
-                    log.append(stack.enter_context(Recorder(_log_path(run.run_dir), meta)))
+                    name = "run" if only is None else stage_log_name(sorted(only)[0])
+                    log.append(stack.enter_context(Recorder(_log_path(run.run_dir, name), meta)))
                 return log[0] if log else None
 
             kernels_loaded = run.plant != "linear"
             for name, strategy, task, k in training_stages(run.settings):
                 interrupts.check()
                 done = load_stage(run.run_dir, name)
+                if done is None and only is not None and name not in only:
+                    continue  # another call's stage
                 if done is None:
                     if not kernels_loaded:  # before the first stage's clock starts
                         _load_kernels(run, model)
@@ -504,7 +538,8 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                     done = _train_stage(run, name, strategy, task, k, recorder(), prog, model)
                 else:
                     run.resumed_stages.append(name)
-                    prog.done(f"{name}: finished earlier, loaded from {run.run_dir.name}/stages")
+                    if only is None:  # (a stage run on its own loads the stages below it: not news)
+                        prog.done(f"{name}: finished earlier, loaded from {run.run_dir.name}/stages")
                 run.stages[name] = done
                 if on_stage_done is not None:
                     on_stage_done(name)
@@ -514,6 +549,10 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                 interrupts.check()
                 name = f"validation/{plant}"
                 path = stage_path(run.run_dir, name, ".json")
+                if only is not None and name not in only:
+                    continue
+                if only is not None and len(run.stages) < len(training_stages(run.settings)):
+                    raise ConfigError(f"stage {name} of run {run.run_id} needs every training stage finished")
                 if path.exists():
                     run.validation[plant] = load_validation_stage(path)
                     run.resumed_stages.append(name)
@@ -532,9 +571,10 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                     on_stage_done(name)
             interrupts.check()
         run.wall_time_s = time.perf_counter() - t0
-        from f16rl.experiments.report import write_report
+        if only is None:
+            from f16rl.experiments.report import write_report
 
-        write_report(run)
+            write_report(run)
     return run
 
 
