@@ -93,3 +93,34 @@ def _lower_policies(task: str, seed: int = 3) -> dict:
 def lower_policies():
     """``lower_policies(task)``: the frozen lower layers of the trainer's bit-identity tests."""
     return _lower_policies
+
+
+@pytest.fixture(scope="session")
+def KernelArithmeticStepper():  # noqa: N802 - the fixture is a class
+    """A PlantStepper that steps a problem's linear model in the kernels' arithmetic, for the
+    plain-Python loop's plant branch (the JSBSim path): learning through it must equal the
+    compiled path bit for bit."""
+    from f16rl.learning.plain_loop import PlantStepper, _envelope
+
+    class Stepper(PlantStepper):
+        def __init__(self, p):
+            self.phi, self.gam, self.pp = p.plant.phi.tolist(), p.plant.gam.tolist(), p.plant.par.tolist()
+            self.x = [0.0] * 9
+
+        def reset(self):
+            self.x = [0.0] * 9
+            return list(self.x)
+
+        def __call__(self, u0, cmd):
+            xn = []
+            for i in range(9):
+                acc = 0.0
+                for j in range(9):
+                    acc += self.phi[i][j] * self.x[j]
+                acc += self.gam[i][0] * u0
+                acc += self.gam[i][1] * cmd
+                xn.append(acc)
+            self.x = xn
+            return list(xn), _envelope(xn, self.pp)
+
+    return Stepper

@@ -8,36 +8,10 @@ import pytest
 
 from f16rl.learning.config import default_config
 from f16rl.learning.learner import BestPolicy, Learner, higher_score
-from f16rl.learning.plain_loop import PlantStepper, _envelope
 from f16rl.learning.problem import build_problem, greedy_policy
 from f16rl.model.trimfile import load_trim
 
 NEVER = 1 << 40
-
-
-class KernelArithmeticStepper(PlantStepper):
-    """The problem's linear model stepped by the plain-Python loop's plant branch (the JSBSim
-    path) in the kernels' arithmetic: learning through it must equal the compiled path."""
-
-    def __init__(self, p):
-        self.phi, self.gam, self.pp = p.plant.phi.tolist(), p.plant.gam.tolist(), p.plant.par.tolist()
-        self.x = [0.0] * 9
-
-    def reset(self):
-        self.x = [0.0] * 9
-        return list(self.x)
-
-    def __call__(self, u0, cmd):
-        xn = []
-        for i in range(9):
-            acc = 0.0
-            for j in range(9):
-                acc += self.phi[i][j] * self.x[j]
-            acc += self.gam[i][0] * u0
-            acc += self.gam[i][1] * cmd
-            xn.append(acc)
-        self.x = xn
-        return list(xn), _envelope(xn, self.pp)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +25,7 @@ def _trained_q(p) -> np.ndarray:
 
 
 @pytest.mark.parametrize("path", ["compiled", "plain"])
-def test_learner_starts_from_the_given_q_and_schedules(problem, path):
+def test_learner_starts_from_the_given_q_and_schedules(problem, path, KernelArithmeticStepper):
     # (the adaptation study on JSBSim once started from empty Q-tables instead of the trained ones)
     q0 = _trained_q(problem)
     plant = None if path == "compiled" else KernelArithmeticStepper(problem)
@@ -64,7 +38,7 @@ def test_learner_starts_from_the_given_q_and_schedules(problem, path):
         Learner(problem, 1, plant=plant, q0=q0[:, :3])
 
 
-def test_moving_between_paths_keeps_tables_and_stream(problem):
+def test_moving_between_paths_keeps_tables_and_stream(problem, KernelArithmeticStepper):
     # 2 episodes compiled, 2 on the plain-Python path, 2 compiled == 6 compiled
     ref = Learner(problem, 4, q0=_trained_q(problem), restart=(0.05, 0.02))
     res, _ = ref.run_batch(0, 0, NEVER, NEVER, max_episodes=6)

@@ -205,42 +205,15 @@ def _with_penalty(penalty):
     return replace(cfg, flat=flat, training=replace(cfg.training, termination_penalty=penalty))
 
 
-class _KernelArithmeticStepper:
-    """A PlantStepper stand-in with the kernels' plant arithmetic and envelope: run_episode's
-    plant branch (the JSBSim path) on it must reproduce the kernels bit for bit."""
-
-    def __init__(self, p):
-        from f16rl.learning.plain_loop import _envelope
-
-        self.phi, self.gam, self.pp = p.plant.phi.tolist(), p.plant.gam.tolist(), p.plant.par.tolist()
-        self._env = _envelope
-        self.x = [0.0] * 9
-
-    def reset(self):
-        self.x = [0.0] * 9
-        return list(self.x)
-
-    def __call__(self, u0, cmd):
-        xn = []
-        for i in range(9):
-            acc = 0.0
-            for j in range(9):
-                acc += self.phi[i][j] * self.x[j]
-            acc += self.gam[i][0] * u0
-            acc += self.gam[i][1] * cmd
-            xn.append(acc)
-        self.x = xn
-        return list(xn), self._env(xn, self.pp)
-
-
 @pytest.mark.parametrize("task,strategy", ALL)
-def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strategy, hand_model, lower_policies):
+def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strategy, hand_model, lower_policies,
+                                                                    KernelArithmeticStepper):
     qs = {}
     for penalty in ("remaining", "none"):
         p = build_problem(_with_penalty(penalty), task, strategy, hand_model, lower_policies(task), limits=_tight())
         assert p.hyper[K.HY_TERM_PENALTY] == (1.0 if penalty == "remaining" else 0.0)
         learner, agent, agent_pl = Learner(p, 11), make_agent(p), make_agent(p)
-        stepper = _KernelArithmeticStepper(p)
+        stepper = KernelArithmeticStepper(p)
         terms = []
         for ep in range(3):
             inp = p.episode_inputs(11, ep)
