@@ -7,14 +7,16 @@ Run: python benchmarks/bench_dask.py [--seeds 2] [--cap 300000] [--runs 1] [--re
 The work is the same in every mode: per seed an ordinary paper run (HRL and HRL+options, --runs
 runs per layer capped at --cap samples, validation on the linear plant, both task sets, MCAP
 log, report), then the report over the seeds. One by one: ``prepare_run`` + ``execute`` per seed
-in this process, then the aggregate report; Dask: ``prepare_multi`` + ``execute_multi`` (the
+in a plain spawned process (no Dask threads in it, as ``f16rl paper --seed K``), then the
+aggregate report; Dask: ``prepare_multi`` + ``execute_multi`` (the
 same runs as tasks, the aggregate report written from the seed folders). Every process is warm
-before the clock starts (one tiny paper run in this process and in every worker: numba's kernels
-and the modules loaded), and the clusters are started once, outside the
+before the clock starts (one tiny paper run in the plain process and in every worker: numba's
+kernels and the modules loaded), and the clusters are started once, outside the
 timing (their start-up is printed on its own).
 
 overhead = t(Dask, 1 worker) / t(one by one) - 1 (target: at most 5 %), in wall time and in CPU
-time (this process, which hosts the clusters' schedulers, plus every worker process: the CPU
+time (this process, which hosts the clusters' schedulers, plus every worker process and the
+plain process: the CPU
 time is the robust figure on a host shared with other jobs, whose load moves wall times by tens
 of %); speed-up(k workers) = t(one by one) / t(Dask, k workers); ratios are medians of the
 per-repeat ratios (each repeat runs the three modes back to back). On a machine whose vCPUs
@@ -26,10 +28,12 @@ share of the machine from the other jobs, a speed-up that is not parallelism).
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import shutil
 import statistics
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from f16rl.experiments import paper, seeds
@@ -67,11 +71,14 @@ def _cpu_of(clients) -> float:
     return _cpu_s() + sum(sum(c.run(_cpu_s).values()) for c in clients)
 
 
-def one_by_one(out: Path, seed_list, settings) -> float:
-    t0 = time.perf_counter()
-    runs = {s: paper.execute(paper.prepare_run(out, seed=s, settings=settings), progress=False) for s in seed_list}
+def one_by_one(out: Path, seed_list, settings) -> tuple[float, float]:
+    """The seeds one after the other in a plain process (no Dask threads in it): wall, CPU s."""
+    t0, c0 = time.perf_counter(), _cpu_s()
+    with open(os.devnull, "w") as devnull:
+        runs = {s: paper.execute(paper.prepare_run(out, seed=s, settings=settings), progress=False, stream=devnull)
+                for s in seed_list}
     write_multi_report(_Multi("one-by-one", out), runs)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _cpu_s() - c0
 
 
 def on_dask(out: Path, seed_list, settings, client, split: str) -> float:
@@ -97,7 +104,9 @@ def main() -> None:
     seed_list = list(range(a.seeds))
     out = Path(a.out)
     shutil.rmtree(out, ignore_errors=True)
-    _warm(str(out))
+    # one by one: in a plain spawned process (as `f16rl paper --seed K` runs), warm like the workers
+    plain = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+    plain.submit(_warm, str(out)).result()
     modes = ("one by one", "Dask, 1 worker", "Dask, 2 workers")
     wall: dict[str, list[float]] = {m: [] for m in modes}
     cpu: dict[str, list[float]] = {m: [] for m in modes}
@@ -110,14 +119,16 @@ def main() -> None:
             for m in modes:
                 c0 = _cpu_of((c1, c2))
                 if m == "one by one":
-                    wall[m].append(one_by_one(out / f"seq{r}", seed_list, settings))
+                    t, extra = plain.submit(one_by_one, out / f"seq{r}", seed_list, settings).result()
                 else:
                     c = c1 if m == "Dask, 1 worker" else c2
-                    wall[m].append(on_dask(out / f"{m[-9:].strip().replace(' ', '')}_{r}", seed_list, settings, c,
-                                           a.split))
-                cpu[m].append(_cpu_of((c1, c2)) - c0)
+                    t, extra = on_dask(out / f"{m[-9:].strip().replace(' ', '')}_{r}", seed_list, settings, c,
+                                       a.split), 0.0
+                wall[m].append(t)
+                cpu[m].append(_cpu_of((c1, c2)) - c0 + extra)
             print(f"repeat {r}: " + ", ".join(f"{m} {wall[m][-1]:.1f} s ({cpu[m][-1]:.1f} s CPU)" for m in modes),
                   flush=True)
+    plain.shutdown()
     t0 = time.perf_counter()
     with seeds.dask_client(None, workers=2):
         started = time.perf_counter() - t0

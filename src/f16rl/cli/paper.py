@@ -34,10 +34,11 @@ def add_parser(sub) -> None:
                         "a list 0,3,7 or a range 0-9; each seed is an ordinary run folder inside the multi-seed "
                         "run's folder; --resume with the multi-seed run's id finishes the seeds that did not")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="with --seeds: run the seeds on an existing Dask cluster, tcp://HOST:PORT (started with "
+                   help="with --seeds or --parallel stages: run the tasks on an existing Dask cluster, "
+                        "tcp://HOST:PORT (started with "
                         "`dask scheduler` and `dask worker tcp://HOST:PORT --nthreads 1`; the workers must see "
                         "--out at the same path); default: an embedded local cluster")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="the embedded cluster's worker processes (default: one per CPU; with --parallel seeds at "
                         "most one per seed)")
     p.add_argument("--parallel", choices=("seeds", "stages"), default=None,

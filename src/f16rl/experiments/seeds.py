@@ -67,6 +67,14 @@ CONNECT_TIMEOUT_S = 5.0
 WORKERS_TIMEOUT_S = 10.0
 #: seconds the interrupted run waits for its tasks to stop at a safe point
 STOP_GRACE_S = 120.0
+#: Dask settings of the embedded cluster (its workers get them at start): a task of ours is
+#: pure Python for much of its time (the validation flights), and every wake-up of a worker's
+#: own threads takes the GIL from it; measured here on the validation stage, interleaved
+#: repeats: a default worker 1.04x the wall time (1.09x the CPU time) of a plain process, a
+#: worker with these settings 0.98x (0.98x). No profiler (nobody looks: no dashboard), the
+#: event-loop and memory checks once a second instead of every 20 and 100 ms.
+LOCAL_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                "distributed.worker.memory.monitor-interval": "1s"}
 _SCHEDULER = re.compile(r"(tcp|tls|inproc|ucx|ws|wss)://[^\s/]+:\d{1,5}")
 
 
@@ -216,7 +224,7 @@ def load_finished(run: paper.PaperRun) -> paper.PaperRun:
 class _StopWatcher:
     """Turns the stop file into an interrupt of this process's task (f16rl.interrupts)."""
 
-    def __init__(self, stop_file: str, period_s: float = 0.1) -> None:
+    def __init__(self, stop_file: str, period_s: float = 0.2) -> None:
         self.stop_file, self.period_s = stop_file, period_s
         self._done = threading.Event()
         self._thread = threading.Thread(target=self._watch, name="f16rl-stop-watcher", daemon=True)
@@ -332,6 +340,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, n_task
     """A ``distributed.Client`` on an embedded LocalCluster (default) or on ``scheduler``;
     ConfigError (one line) if the scheduler cannot be reached or has no workers. The client
     has an ``f16rl_engine`` attribute: a one-line description of the cluster."""
+    import dask
     from distributed import Client, LocalCluster
 
     cluster = None
@@ -357,11 +366,13 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, n_task
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         try:
             # no dashboard; the scheduler's HTTP server (health routes) on a free port of localhost,
-            # not on 8787 (taken by the first cluster, the next would warn)
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                   silence_logs=logging.CRITICAL)
-            client = Client(cluster, set_as_default=False)
+            # not on 8787 (taken by the first cluster, the next would warn); the workers quiet
+            # (LOCAL_CONFIG: their threads take the GIL from the task less often)
+            with dask.config.set(LOCAL_CONFIG):
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                       silence_logs=logging.CRITICAL)
+                client = Client(cluster, set_as_default=False)
             client.register_plugin(_ignore_sigint_plugin())
         except BaseException:
             if cluster is not None:
