@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "paper": "f16rl.cli.paper",
     "adapt": "f16rl.cli.adapt",
     "design": "f16rl.cli.design",
+    "validate": "f16rl.cli.validate",
 }
 
 EXIT_USAGE = 2

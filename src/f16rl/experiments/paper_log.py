@@ -12,9 +12,11 @@ from f16rl.model import states
 from f16rl.recording.adapters import classical_extra, record_flight
 
 
-def log_validation(recorder, validation, stage: str, strategy: str, controller, seed: int, model=None) -> None:
+def log_validation(recorder, validation, stage: str, strategy: str, controller, seed: int, model=None,
+                   plant_options: dict | None = None) -> None:
     """Every task flight of a :class:`~f16rl.experiments.validation.ValidationResult` as a
-    ``validation`` episode with its series, in one batch (one flush)."""
+    ``validation`` episode with its series, in one batch (one flush). ``plant_options``: what
+    replay passes to ``make_plant`` besides the name (a trim file, the linear input delay)."""
     if recorder is None:
         return
     classical = None
@@ -34,4 +36,5 @@ def log_validation(recorder, validation, stage: str, strategy: str, controller, 
             record_flight(recorder, r.flight, stage=stage, strategy=strategy, layer=r.flight.layer_names[0],
                           seed=int(seed), action_values=values, tracked=tracked, score=float(r.score),
                           extra={"task": int(r.task.id), "score": float(r.score)},
-                          model=model if validation.plant_name == "linear" else None, classical=classical)
+                          model=model if validation.plant_name == "linear" else None, classical=classical,
+                          plant_options=plant_options)
