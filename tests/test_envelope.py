@@ -79,6 +79,8 @@ def test_the_amplitude_sweep_stops_at_the_first_envelope_exit_and_reports_it(tmp
     # x1 (-400 m from 1000 m) stays up; x4 (-1600 m) reaches the ground; x8 is never flown
     assert [r.scale for r in rows] == [1.0, 4.0]
     assert rows[0].exits_nonlinear == ()
+    # x1 at a grid point is the grid's flight, not flown again
+    assert rows[0].score_nonlinear == res.grid[0].score_nonlinear and rows[0].errors == res.grid[0].errors
     first = res.first_exit("classical")
     assert first is rows[1]
     (ex,) = first.exits_nonlinear

@@ -38,9 +38,10 @@ def add_parser(sub) -> None:
             "with `f16rl replay`)."),
         epilog=("Grid specs: a comma list (5000,15000,30000) or start:stop:count (5000:30000:6). "
                 f"The default ({axis(E.DEFAULT_ALTITUDES_FT)} ft x {axis(E.DEFAULT_SPEEDS_FPS)} ft/s, scales "
-                f"{axis(E.DEFAULT_SCALES)}, HRL, HRL+options and the classical cascade on the six tuning tasks) "
-                "takes a few minutes here. Bad input (no such run folder, a bad grid spec, an unknown or untrained "
-                "controller, an untrimmable sweep point): one line, exit 2, nothing written."))
+                f"{axis(E.DEFAULT_SCALES)}, HRL, HRL+options and the classical cascade on tuning tasks "
+                f"{DEFAULT_TUNING_TASKS}) takes about 3 minutes here; --tasks all about three times that. "
+                "Bad input (no such run folder, a bad grid spec, an unknown or untrained controller, an "
+                "untrimmable sweep point): one line, exit 2, nothing written."))
     p.add_argument("--from", dest="from_run", metavar="RUN", required=True,
                    help="paper run folder (logs/<run-id>/, as `f16rl paper` writes it; for a multi-seed run one "
                         "of its seed folders)")
@@ -58,7 +59,10 @@ def add_parser(sub) -> None:
                    help="trim point of the amplitude sweep (default: the training trim, 15000,500)")
     p.add_argument("--task-set", choices=("tuning", "heldout"), default="tuning",
                    help="validation tasks flown: the six tuning tasks (default) or the held-out set")
-    p.add_argument("--tasks", default="all", metavar="IDS", help="task ids of the set, comma list, or all (default)")
+    p.add_argument("--tasks", default=None, metavar="IDS",
+                   help="task ids of the set, comma list, or all; default: 3,6 of the tuning set (a step inside "
+                        "the h layer's 250 m domain and the paper's hardest test, a step outside it and a climb), "
+                        "all of the held-out set")
     p.add_argument("--linear-delay-steps", type=int, default=1,
                    help="input delay of the linear prediction, steps; 1 mimics JSBSim's timing as `f16rl compare` "
                         "does (default 1; 0 is the plant the controllers were trained on)")
@@ -69,10 +73,16 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _tasks(set_name: str, spec: str):
+#: the default tasks of the tuning set: a default run then takes a few minutes here (all six: ~3x)
+DEFAULT_TUNING_TASKS = "3,6"
+
+
+def _tasks(set_name: str, spec: str | None):
     from f16rl.tasks.altitude_tasks import load_task_set
 
     tasks = load_task_set(set_name)
+    if spec is None:
+        spec = DEFAULT_TUNING_TASKS if set_name == "tuning" else "all"
     if spec.strip() == "all":
         return tasks
     known = {t.id: t for t in tasks}

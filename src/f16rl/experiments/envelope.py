@@ -47,7 +47,7 @@ from f16rl.tasks.altitude_tasks import AltitudeTask
 DEFAULT_ALTITUDES_FT: tuple[float, ...] = (5000.0, 15000.0, 30000.0)
 DEFAULT_SPEEDS_FPS: tuple[float, ...] = (400.0, 500.0, 700.0)
 #: the default amplitude factors (the sweep stops earlier at an envelope exit)
-DEFAULT_SCALES: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 6.0, 8.0)
+DEFAULT_SCALES: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0)
 #: ranges a grid value must lie in (wider than the F-16 can be trimmed in: the trim decides)
 ALTITUDE_RANGE_FT = (0.0, 100_000.0)
 SPEED_RANGE_FPS = (0.0, 3000.0)
@@ -306,11 +306,13 @@ def run_envelope(flown: Sequence[Flown], tasks: Sequence[AltitudeTask], settings
     """The grid, then the sweep (see the module docstring).
 
     ``on_point(kind, point, scale, op, flown_item, pair)`` is called after every pair of
-    flights (logging); ``progress(n)`` after each with the number of flights done (2).
+    flights (logging); ``progress(n)`` after each with the number of flights done (2). The
+    sweep's scale 1 at a grid point is the grid's pair again (not flown, not passed on twice).
     ``trim`` and ``plants`` build the operating point and both plants (the defaults: JSBSim's
     trim and plant, the linear plant of the trim's model)."""
     plants = plants or (lambda op: default_plants(op, settings.linear_delay_steps))
     res = EnvelopeResult(settings, tuple(t.id for t in tasks), tuple(f.name for f in flown))
+    flown_at: dict = {}  # (grid point, controller) -> its pair: the sweep's x1 at a grid point is not flown twice
     t0 = time.perf_counter()
     for point in settings.grid:
         try:
@@ -325,6 +327,7 @@ def run_envelope(flown: Sequence[Flown], tasks: Sequence[AltitudeTask], settings
         nonlinear, linear = plants(op)
         for f in flown:
             pair = fly_pair(f.controller, nonlinear, linear, tasks, f.name)
+            flown_at[(point, f.name)] = pair
             res.grid.append(row_of(GRID, f.name, point, 1.0, op, pair))
             if on_point:
                 on_point(GRID, point, 1.0, op, f, pair)
@@ -338,12 +341,13 @@ def run_envelope(flown: Sequence[Flown], tasks: Sequence[AltitudeTask], settings
         nonlinear, linear = plants(op)
         for f in flown:
             for i, scale in enumerate(settings.scales):
-                scaled = [scaled_task(t, scale) for t in tasks]
-                pair = fly_pair(f.controller, nonlinear, linear, scaled, f.name)
+                pair = flown_at.get((point, f.name)) if scale == 1.0 else None
+                if pair is None:
+                    pair = fly_pair(f.controller, nonlinear, linear, [scaled_task(t, scale) for t in tasks], f.name)
+                    if on_point:
+                        on_point(SWEEP, point, scale, op, f, pair)
                 row = row_of(SWEEP, f.name, point, scale, op, pair)
                 res.sweep.append(row)
-                if on_point:
-                    on_point(SWEEP, point, scale, op, f, pair)
                 if progress:
                     progress(2)
                 if row.exits_nonlinear:
