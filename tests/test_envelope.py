@@ -92,6 +92,14 @@ def test_the_amplitude_sweep_stops_at_the_first_envelope_exit_and_reports_it(tmp
     assert "first envelope exit at x4: 6:GROUND@" in R.report_text(res, {})
 
 
+def test_unpredicted_exits_are_the_jsbsim_exits_on_tasks_the_linear_flight_did_not_leave():
+    row = E.PointRow(E.GRID, "c", 15000.0, 500.0, 1.0,
+                     exits_nonlinear=(E.Exit(3, "ALPHA_LIMIT", 12.0), E.Exit(6, "SPEED", 40.0)),
+                     exits_linear=(E.Exit(3, "ALPHA_LIMIT", 11.5), E.Exit(4, "GROUND", 20.0)))
+    assert row.unpredicted_exits == (E.Exit(6, "SPEED", 40.0),)
+    assert row.as_dict()["unpredicted_exits"] == [{"task": 6, "reason": "SPEED", "t_s": 40.0}]
+
+
 def test_the_difference_is_zero_for_the_same_plant_and_the_pooled_flight_difference_otherwise(hand_model):
     ctrl = ClassicalController()
     tasks = [_task(3, 15.0), _task(6, 20.0)]

@@ -212,6 +212,12 @@ class PointRow:
     errors: tuple[StateError, ...] = ()
 
     @property
+    def unpredicted_exits(self) -> tuple[Exit, ...]:
+        """JSBSim exits on tasks whose linear prediction stayed in the envelope."""
+        predicted = {e.task for e in self.exits_linear}
+        return tuple(e for e in self.exits_nonlinear if e.task not in predicted)
+
+    @property
     def score_gap(self) -> float:
         """JSBSim score minus the linear prediction's (negative: the aircraft does worse)."""
         return self.score_nonlinear - self.score_linear
@@ -231,6 +237,7 @@ class PointRow:
             "score_gap": num(self.score_gap),
             "exits_jsbsim": [e.__dict__ for e in self.exits_nonlinear],
             "exits_linear": [e.__dict__ for e in self.exits_linear],
+            "unpredicted_exits": [e.__dict__ for e in self.unpredicted_exits],
             "steps_jsbsim": self.steps_nonlinear, "steps_linear": self.steps_linear,
             "states": {e.name: {"unit": e.unit, "max_abs_diff": e.max_abs, "rms_diff": e.rms,
                                 "jsbsim_peak": e.reference_peak, "max_diff_pct": num(e.max_pct),

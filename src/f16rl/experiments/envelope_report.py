@@ -72,7 +72,7 @@ def _exits(row: PointRow, linear: bool = False) -> str:
 def csv_rows(res: EnvelopeResult) -> tuple[list[str], list[list]]:
     header = ["kind", "controller", "altitude_ft", "speed_fps", "scale", "trimmed", "note", "alpha_trim_deg",
               "elevator_trim_deg", "mach", "score_jsbsim", "score_linear", "score_gap", "exits_jsbsim",
-              "exits_linear", "steps_jsbsim", "steps_linear"]
+              "exits_linear", "unpredicted_exits", "steps_jsbsim", "steps_linear"]
     for name, unit in zip(states.STATE_NAMES, states.STATE_UNITS):
         u = unit.replace("/", "p")
         header += [f"{name}_max_abs_diff_{u}", f"{name}_rms_diff_{u}", f"{name}_max_diff_pct", f"{name}_rms_diff_pct"]
@@ -81,7 +81,7 @@ def csv_rows(res: EnvelopeResult) -> tuple[list[str], list[list]]:
         row = [r.kind, r.controller, r.altitude_ft, r.speed_fps, r.scale, r.trimmed, r.note, r.alpha_trim_deg,
                r.elevator_trim_deg, r.mach, r.score_nonlinear, r.score_linear, r.score_gap,
                " ".join(e.describe() for e in r.exits_nonlinear), " ".join(e.describe() for e in r.exits_linear),
-               r.steps_nonlinear, r.steps_linear]
+               " ".join(e.describe() for e in r.unpredicted_exits), r.steps_nonlinear, r.steps_linear]
         for name in states.STATE_NAMES:
             e = r.error(name)
             row += [None] * 4 if e is None else [e.max_abs, e.rms, e.max_pct, e.rms_pct]
@@ -241,6 +241,12 @@ def report_text(res: EnvelopeResult, meta: dict) -> str:
         lines += ["Untrimmable (skipped):", ""]
         lines += [f"- {u['altitude_ft']:g} ft, {u['speed_fps']:g} ft/s: {u['reason']}" for u in res.untrimmable]
         lines.append("")
+    lines += ["Envelope exits on JSBSim that the linear prediction did not have (task:reason@time):", ""]
+    for name in res.controllers:
+        missed = [f"{r.altitude_ft:g} ft, {r.speed_fps:g} ft/s ({', '.join(e.describe() for e in r.unpredicted_exits)})"
+                  for r in res.grid if r.controller == name and r.unpredicted_exits]
+        lines.append(f"- {name}: {'; '.join(missed) if missed else 'none'}")
+    lines.append("")
     lines += _table(res.grid, "trim point")
     lines += ["", " ".join(f"![{c}]({heatmap_name(c)})" for c in res.controllers), "",
               "## Amplitude sweep", ""]
