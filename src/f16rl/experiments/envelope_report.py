@@ -257,7 +257,8 @@ def report_text(res: EnvelopeResult, meta: dict) -> str:
             top = f"x{flown[-1]:g}" if flown else "-"
             lines.append(f"- {name}: no envelope exit on JSBSim up to {top}")
         else:
-            pred = "the linear model predicted it" if first.exits_linear else "the linear model did not predict it"
+            pred = ("the linear prediction did not leave the envelope" if not first.exits_linear
+                    else f"the linear prediction: {_exits(first, linear=True)}")
             lines.append(f"- {name}: first envelope exit at x{first.scale:g}: {_exits(first)} ({pred}); "
                          "the sweep stopped there")
     lines += [""] + _table(res.sweep, "scale") + ["", f"![sweep]({SWEEP_FIGURE})", ""]
