@@ -33,6 +33,20 @@ def test_scaled_task_is_the_reference_times_the_scale():
             assert np.allclose(E.scaled_task(task, s).reference_m(), s * ref, rtol=0, atol=1e-9)
 
 
+def test_grid_specs_are_lists_or_ranges_and_bad_ones_are_config_errors():
+    from f16rl.errors import ConfigError
+
+    assert E.parse_values("30000,5000,15000", "--a", E.ALTITUDE_RANGE_FT) == (5000.0, 15000.0, 30000.0)
+    assert E.parse_values("5000:30000:6", "--a", E.ALTITUDE_RANGE_FT) == (5000.0, 10000.0, 15000.0, 20000.0,
+                                                                           25000.0, 30000.0)
+    assert E.parse_point("15000,500", "--p") == (15000.0, 500.0)
+    for bad in ("", "5000:abc:3", "1:2", "1:2:0", "nan", "0", "200000", "5000;6000"):
+        with pytest.raises(ConfigError):
+            E.parse_values(bad, "--a", E.ALTITUDE_RANGE_FT)
+    with pytest.raises(ConfigError, match="at most 400"):
+        E.EnvelopeSettings(altitudes_ft=tuple(range(1, 31)), speeds_fps=tuple(range(1, 21)))
+
+
 def test_an_untrimmable_grid_point_is_reported_and_skipped():
     built = []
 

@@ -70,14 +70,15 @@ def parse_values(spec: str, flag: str, value_range: tuple[float, float]) -> tupl
             if len(parts) != 3:
                 raise ValueError
             start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
-            if count < 1 or count > MAX_AXIS_VALUES:
-                raise ConfigError(f"{flag} {spec}: count must be 1 to {MAX_AXIS_VALUES} (got {count})")
-            values = [start] if count == 1 else list(np.linspace(start, stop, count))
         else:
             values = [float(v) for v in text.split(",")]
     except ValueError:
         raise ConfigError(f"{flag} {spec!r}: give a comma list (5000,15000,30000) or start:stop:count "
                           "(5000:30000:6)") from None
+    if ":" in text:
+        if not 1 <= count <= MAX_AXIS_VALUES:
+            raise ConfigError(f"{flag} {spec}: count must be 1 to {MAX_AXIS_VALUES} (got {count})")
+        values = [start] if count == 1 else list(np.linspace(start, stop, count))
     out = sorted({round(float(v), 6) for v in values})
     if not out:
         raise ConfigError(f"{flag}: no values")
