@@ -34,8 +34,8 @@ def add_parser(sub) -> None:
             "between the JSBSim flight and the prediction. The learned controllers act on deviations from the "
             "trim they fly at (their tables were learned on deviations from 15000 ft / 500 ft/s); the classical "
             "cascade keeps its fixed gains. Writes <out>/validate-..._s<seed>_<utc>/: report.md, envelope.csv, "
-            "summary.json, a heat map per controller, sweep.png, trims/ and run.mcap (every flight, replayable "
-            "with `f16rl replay`)."),
+            "summary.json, a heat map per controller, sweep.png and, unless --no-log, run.mcap (every flight, "
+            "replayable with `f16rl replay`) with the trim files its JSBSim flights need (trims/)."),
         epilog=("Grid specs: a comma list (5000,15000,30000) or start:stop:count (5000:30000:6). "
                 f"The default ({axis(E.DEFAULT_ALTITUDES_FT)} ft x {axis(E.DEFAULT_SPEEDS_FPS)} ft/s, scales "
                 f"{axis(E.DEFAULT_SCALES)}, HRL, HRL+options and the classical cascade on tuning tasks "
