@@ -223,6 +223,11 @@ def run(args: argparse.Namespace) -> int:
             line(kind, point, scale, op, f, pair)
 
         res = E.run_envelope(flown, tasks, settings, trim=trim, on_point=on_point, progress=bar)
+    except KeyboardInterrupt:
+        # the log is closed below into a valid indexed file of the flights so far; say what is kept
+        kept = f"the flights so far are in {out_dir / 'run.mcap'}" if rec is not None else "nothing was kept"
+        print(f"[validate] interrupted before the report: {kept}", file=sys.stderr, flush=True)
+        raise
     finally:
         bar.close()
         if rec is not None:
