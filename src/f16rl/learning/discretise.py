@@ -15,6 +15,10 @@ Action values use the same law on ``w_i = (2i - (n-1)) / (n-1)``, ``i = 0 .. n-1
 first and last actions are exactly ``-domain`` and ``+domain`` (full authority) and for odd
 ``n`` the middle action is exactly 0.
 
+``centred=False`` admits an even ``n_bins`` (no bin or action is then centred on 0): the
+same laws give equidistant torques such as the pendulum study's four, ``[-2, -2/3, 2/3, 2]``
+(thesis Eq. 5.6) and its even Table 5.3 sweeps.
+
 Bin lookup is ``bisect_right`` on the edges (a value on an edge belongs to the bin above
 it; NaN falls in the last bin). The compiled kernels run the same comparisons on the
 same edge array, so the Python and compiled lookups agree bit for bit.
@@ -36,18 +40,20 @@ def _odd_power(u: np.ndarray, d: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Discretiser:
-    """``n_bins`` bins over ``[-domain, +domain]`` with centre scaling ``scale_d``."""
+    """``n_bins`` bins over ``[-domain, +domain]`` with centre scaling ``scale_d``;
+    ``centred`` (default) requires an odd ``n_bins`` so that a bin is centred on 0."""
 
     n_bins: int
     domain: float
     scale_d: float = 1.0
+    centred: bool = True
     edges: np.ndarray = field(init=False, repr=False, compare=False)
     values: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.n_bins, bool) or not isinstance(self.n_bins, (int, np.integer)) or self.n_bins < 1:
             raise ConfigError(f"n_bins must be a positive odd integer (got {self.n_bins!r})")
-        if self.n_bins % 2 == 0:
+        if self.centred and self.n_bins % 2 == 0:
             raise ConfigError(f"n_bins must be odd so that a bin is centred on 0 (got {self.n_bins})")
         if self.n_bins > 255:
             raise ConfigError(f"n_bins must be <= 255 (action indices are uint8; got {self.n_bins})")
