@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "paper": "f16rl.cli.paper",
     "adapt": "f16rl.cli.adapt",
     "design": "f16rl.cli.design",
+    "pendulum": "f16rl.cli.pendulum",
 }
 
 EXIT_USAGE = 2

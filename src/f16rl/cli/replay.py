@@ -25,6 +25,10 @@ def add_parser(sub) -> None:
 def _run(args: argparse.Namespace) -> int:
     import time
 
+    from f16rl.pendulum.log import is_pendulum_log
+
+    if is_pendulum_log(args.log):
+        return _run_pendulum(args)
     from f16rl.recording.reader import open_log
     from f16rl.recording.replay import check_policy, replay_episode
 
@@ -58,4 +62,35 @@ def _run(args: argparse.Namespace) -> int:
 
         plot_episode(result, args.plot)
         print(f"wrote {args.plot}")
+    return 0
+
+
+def _run_pendulum(args: argparse.Namespace) -> int:
+    """A log of ``f16rl pendulum``: re-fly the episode on the compiled dynamics and on Pendulum-v1."""
+    import time
+
+    from f16rl.errors import ConfigError
+    from f16rl.pendulum.log import replay_episode
+
+    if args.plot:
+        raise ConfigError("--plot draws F-16 episodes; a pendulum log's figures are in its report")
+    t0 = time.perf_counter()
+    r = replay_episode(args.log, args.episode)
+    dt_ms = (time.perf_counter() - t0) * 1e3
+    what = f"{r.method}" + (f" {r.torques} torques" if r.method != "pd" else "")
+    print(f"episode {r.episode} ({r.kind}, {what}, run {r.run}, Pendulum-v1 seed {r.seed}, 200 steps): bitwise "
+          f"identical [total reward {r.total!r}] in {dt_ms:.1f} ms; Pendulum-v1 itself within "
+          f"{r.max_gym_difference:.1g}")
+    if r.policy_checked:
+        print("greedy policy re-flown: same option at every step")
+    if args.csv:
+        import numpy as np
+
+        from f16rl.fileio import write_text_atomic
+
+        rows = ["step,theta_rad,thdot_rads,torque_nm"] + [
+            f"{t},{r.theta[t]!r},{r.thdot[t]!r},{(r.torque[t] if t < r.torque.size else np.nan)!r}"
+            for t in range(r.theta.size)]
+        write_text_atomic(args.csv, "\n".join(rows) + "\n")
+        print(f"wrote {args.csv}")
     return 0

@@ -94,17 +94,27 @@ def _check(cond: bool, what: str) -> None:
         raise ConfigError(f"pendulum config: {what}")
 
 
-def load_config(path: str | Path | None = None) -> PendulumConfig:
-    """data/pendulum.toml, or the complete TOML at ``path``; ConfigError on any mistake."""
+def config_text(path: str | Path | None = None) -> str:
+    """The TOML text of data/pendulum.toml or of ``path``."""
     try:
         if path is None:
-            raw = tomllib.loads(resources.files("f16rl.data").joinpath("pendulum.toml").read_text())
-        else:
-            raw = tomllib.loads(Path(path).read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"pendulum config {path or 'pendulum.toml'}: {exc}") from None
+            return resources.files("f16rl.data").joinpath("pendulum.toml").read_text()
+        return Path(path).read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"pendulum config {path}: cannot be read ({exc})") from None
+
+
+def load_config(path: str | Path | None = None) -> PendulumConfig:
+    """data/pendulum.toml, or the complete TOML at ``path``; ConfigError on any mistake."""
+    return load_config_text(config_text(path), str(path or "pendulum.toml"))
+
+
+def load_config_text(text: str, name: str = "pendulum.toml") -> PendulumConfig:
+    """A config from its TOML text (a log keeps the text it ran with)."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"pendulum config {name}: {exc}") from None
     flat: dict = {}
     for sec, keys in _SCHEMA.items():
         got = raw.get(sec)

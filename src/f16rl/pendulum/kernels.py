@@ -19,12 +19,16 @@ random stream (:func:`~f16rl.learning.kernels.episode_key`, :func:`~f16rl.learni
 episode k of a run draws its decisions from ``episode_key(run key, k)`` and its training
 seed at counter ``SEED_COUNTER``, so any episode is regenerated from (run seed, k).
 
-These kernels are not cached on disk (``cache=False``): numba's cache keys a kernel on its
-own source file only, and the core helpers it inlines live in another module, which is being
-changed; a cached copy could outlive a change there. Compiling costs a few seconds per process.
+Numba's disk cache keys a kernel on its own source file only, but these kernels compile the
+core's helpers (and the dynamics and PD modules) into themselves: a cached kernel could outlive
+a change there. So the cache is stamped with a digest of those sources and dropped
+(:func:`_drop_stale_cache`, at import) when they change.
 """
 
 from __future__ import annotations
+
+import hashlib
+from pathlib import Path
 
 import numba as nb
 import numpy as np
@@ -33,7 +37,7 @@ from f16rl.learning import kernels as K
 from f16rl.pendulum import dynamics as D
 from f16rl.pendulum import pd as P
 
-_jit = nb.njit(cache=False, fastmath=False, nogil=True)
+_jit = nb.njit(cache=True, fastmath=False, nogil=True)
 
 #: counter of a training episode's pool-seed draw (its decisions use counters 0 .. 2*steps+1)
 SEED_COUNTER = K.AMP_COUNTER
@@ -217,3 +221,26 @@ def replay_torques(th0, thdot0, torques, hybrid_pd, pd, out_th, out_thdot, out_r
         out_th[t + 1] = th
         out_thdot[t + 1] = thdot
     return total
+
+
+_KERNELS = (state_index, run_episode, train_episodes, greedy_returns, pd_episode, replay_torques)
+#: the sources compiled into these kernels besides this file
+_DEPENDENCIES = (K.__file__, D.__file__, P.__file__)
+
+
+def _drop_stale_cache() -> None:
+    """Flush this module's cached kernels when a source they compile in has changed."""
+    try:
+        digest = hashlib.sha256(b"".join(Path(f).read_bytes() for f in _DEPENDENCIES)).hexdigest()
+        stamp = Path(run_episode._cache.cache_path) / "pendulum_kernels.dependencies"
+        if stamp.is_file() and stamp.read_text() == digest:
+            return
+        for fn in _KERNELS:
+            fn._cache.flush()
+        stamp.write_text(digest)
+    except OSError:  # an unwritable cache: numba compiles in memory anyway
+        for fn in _KERNELS:
+            fn._cache.disable()
+
+
+_drop_stale_cache()
