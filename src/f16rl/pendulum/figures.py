@@ -21,6 +21,18 @@ def _angles(theta: np.ndarray) -> np.ndarray:
     return np.array([thesis_angle(float(t)) for t in theta])
 
 
+def _unwrapped_line(a: np.ndarray, *others: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The series with NaN where the angle wraps at +-pi (upright on the thesis's axis), so a
+    line does not jump across the plot."""
+    jump = np.r_[False, np.abs(np.diff(a)) > np.pi]
+    out = []
+    for y in (a,) + others:
+        y = y.astype(np.float64).copy()
+        y[jump] = np.nan
+        out.append(y)
+    return tuple(out)
+
+
 def _shade(ax, mask: np.ndarray, color: str, label: str) -> None:
     t = np.arange(mask.size)
     if mask.any():
@@ -35,7 +47,7 @@ def trace_figure(flights: list[tuple[str, L.Flight, np.ndarray | None, np.ndarra
     fig, axes = plt.subplots(3, len(flights), figsize=(4.2 * len(flights), 6.5), sharex=True, squeeze=False)
     for c, (title, f, ext, pdm) in enumerate(flights):
         t = np.arange(f.theta.size)
-        series = ((_angles(f.theta), "angle [rad] (0 = down)"), (f.thdot, "velocity [rad/s]"),
+        series = ((_unwrapped_line(_angles(f.theta))[0], "angle [rad] (0 = down)"), (f.thdot, "velocity [rad/s]"),
                   (np.append(f.torque, f.torque[-1]), "torque [N m]"))
         for r, (y, lab) in enumerate(series):
             ax = axes[r, c]
@@ -75,15 +87,18 @@ def _policy_ax(ax, cfg, grid: np.ndarray, visited: np.ndarray, values: np.ndarra
     xe, order = _columns(n_th)
     ye = np.linspace(-MAX_SPEED_RADS, MAX_SPEED_RADS, n_v + 1)
     data = np.where(visited, values[grid].astype(np.float64), np.nan)[order].T
-    cmap = plt.get_cmap("coolwarm", len(labels)).copy() if len(labels) > 1 else plt.get_cmap("coolwarm").copy()
-    cmap.set_bad("#d9d9d9")
-    mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(data), cmap=cmap, vmin=-0.5, vmax=len(labels) - 0.5)
+    from matplotlib.colors import ListedColormap
+
+    # torques blue (negative) to red (positive), the PD option white as in Fig. 5.9, unvisited grey
+    n_t = len(labels) - (1 if labels[-1] == "PD" else 0)
+    colors = [plt.get_cmap("RdYlBu_r")(x) for x in np.linspace(0.0, 1.0, n_t)] + (["white"] if n_t < len(labels)
+                                                                                 else [])
+    cmap = ListedColormap(colors).with_extremes(bad="#8c8c8c")
+    mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(data), cmap=cmap, vmin=-0.5, vmax=len(labels) - 0.5,
+                         edgecolors="face", linewidth=0)
     if flight is not None:
         a, w = _angles(flight.theta), flight.thdot
-        # break the line where the angle wraps at +-pi (upright) so it does not cross the map
-        jump = np.r_[False, np.abs(np.diff(a)) > np.pi]
-        aa, ww = a.copy(), w.copy()
-        aa[jump], ww[jump] = np.nan, np.nan
+        aa, ww = _unwrapped_line(a, w)
         ax.plot(aa, ww, "k-", lw=0.8)
         ax.plot(a[::25], w[::25], "ko", ms=4, mfc="white")
         ax.plot(a[-1], w[-1], "k^", ms=6)

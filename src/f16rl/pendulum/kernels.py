@@ -54,6 +54,42 @@ def state_index(th, thdot, th_edges, n_th_edges, v_edges, n_v_edges, n_v_bins):
 
 
 @_jit
+def option_ends(k, t, slope, d1, d2, opt):
+    """Section 5.3's terminations after step t, the option's k-th: ``k >= max_steps``; the
+    reward slope d_t = r_t - r_(t-1) changed sign (d_t * d_(t-1) < 0); the slope passed its
+    highest point (d_(t-1) > d_(t-2) and d_t < d_(t-1)). The slopes run on across options;
+    d_t exists from t = 1 on, so the sign test needs t >= 2 and the peak test t >= 3."""
+    if k >= opt[OPT_MAX_STEPS]:
+        return True
+    if opt[OPT_SIGN] != 0 and t >= 2 and slope * d1 < 0.0:
+        return True
+    if opt[OPT_PEAK] != 0 and t >= 3 and d1 > d2 and slope < d1:
+        return True
+    return False
+
+
+@_jit
+def decision_steps(rewards, opt, out_end):
+    """The steps after which an option ends for a given reward sequence (out_end[t] = 1),
+    with run_episode's bookkeeping: the conditions of chapter 5 on constructed signals."""
+    r_prev = 0.0
+    d1 = 0.0
+    d2 = 0.0
+    k = 0
+    for t in range(rewards.shape[0]):
+        r = rewards[t]
+        k += 1
+        slope = r - r_prev
+        end = option_ends(k, t, slope, d1, d2, opt)
+        d2 = d1
+        d1 = slope
+        r_prev = r
+        out_end[t] = 1 if end else 0
+        if end:
+            k = 0
+
+
+@_jit
 def run_episode(Q, V, Vs, N, A, E, tab, hy, guess, learn, eps, key, policy, act_vals, n_torques, hybrid, opt, pd,
                 th0, thdot0, th_edges, n_th_edges, v_edges, n_v_edges, n_v_bins, n_steps,
                 out_action, out_torque, out_th, out_thdot, out_len):
@@ -111,13 +147,8 @@ def run_episode(Q, V, Vs, N, A, E, tab, hy, guess, learn, eps, key, policy, act_
         out_torque[t] = u
         out_th[t + 1] = th
         out_thdot[t + 1] = thdot
-        # the reward slope d_t = r_t - r_(t-1) and its two predecessors (across options)
         slope = r - r_prev
-        end = k >= opt[OPT_MAX_STEPS]
-        if opt[OPT_SIGN] != 0 and t >= 2 and slope * d1 < 0.0:
-            end = True
-        if opt[OPT_PEAK] != 0 and t >= 3 and d1 > d2 and slope < d1:
-            end = True
+        end = option_ends(k, t, slope, d1, d2, opt)
         d2 = d1
         d1 = slope
         r_prev = r
@@ -223,7 +254,8 @@ def replay_torques(th0, thdot0, torques, hybrid_pd, pd, out_th, out_thdot, out_r
     return total
 
 
-_KERNELS = (state_index, run_episode, train_episodes, greedy_returns, pd_episode, replay_torques)
+_KERNELS = (state_index, option_ends, decision_steps, run_episode, train_episodes, greedy_returns, pd_episode,
+            replay_torques)
 #: the sources compiled into these kernels besides this file
 _DEPENDENCIES = (K.__file__, D.__file__, P.__file__)
 

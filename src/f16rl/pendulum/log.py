@@ -229,13 +229,17 @@ def _find(p: Path, n: int) -> tuple[str, dict, dict, dict]:
 def replay_episode(path: str | os.PathLike, n: int) -> PendulumReplay:
     """Re-fly episode ``n`` of a pendulum log (module docstring); ReplayMismatch if it differs."""
     from f16rl.pendulum.config import load_config_text
-    from f16rl.pendulum.env import initial_state, make_env
 
     if n < 0:
         raise LogError(f"episode must be >= 0 (got {n})")
-    p = _log_path(path)
-    kind, meta, head, arrays = _find(p, int(n))
-    cfg = load_config_text(meta["config_toml"])
+    kind, meta, head, arrays = _find(_log_path(path), int(n))
+    return replay_record(load_config_text(meta["config_toml"]), kind, head, arrays, int(n))
+
+
+def replay_record(cfg: PendulumConfig, kind: str, head: dict, arrays: dict, n: int) -> PendulumReplay:
+    """:func:`replay_episode` on a decoded message (``kind``, header, arrays) holding episode n."""
+    from f16rl.pendulum.env import initial_state, make_env
+
     i = int(n) - head["episode_first"]
     seed = int(arrays["seed"][i])
     acts = arrays["action"][i].astype(np.int64)
