@@ -215,6 +215,9 @@ def test_pendulum_quick_end_to_end_and_replay(tmp_path, capsys):
     assert main(["replay", str(run_dir), "--episode", str(n_total - 13)]) == 0  # hybrid's last training episode
     assert "bitwise identical" in capsys.readouterr().out
     assert main(["replay", str(log), "--episode", "0"]) == 0
+    assert main(["logs", "info", str(run_dir)]) == 0
+    info = capsys.readouterr().out
+    assert "f16rl pendulum log" in info and f"{n_total} episodes" in info and "status complete" in info
     r = replay_episode(log, n_total - 12 - 100 - 12)  # HRL's first test episode
     assert r.kind == "test" and r.method == "hrl" and r.policy_checked
     assert main(["replay", str(log), "--episode", str(n_total)]) == 2  # past the end: one line
@@ -231,11 +234,10 @@ def test_pendulum_quick_end_to_end_and_replay(tmp_path, capsys):
     bad["action"][-1, 0] = (bad["action"][-1, 0] + 1) % 5
     with pytest.raises(ReplayMismatch):
         replay_record(cfg, kind, head, bad, n_total - 13)
-    # damaged bytes: one line, exit 2
-    data = bytearray(log.read_bytes())
-    data[len(data) // 2: len(data) // 2 + 64] = bytes(64)
+    # a cut-off file (a killed run): one line, exit 2
+    data = log.read_bytes()
     (tmp_path / "bad").mkdir()
-    (tmp_path / "bad" / "run.mcap").write_bytes(bytes(data))
+    (tmp_path / "bad" / "run.mcap").write_bytes(data[: len(data) * 3 // 5])
     assert main(["replay", str(tmp_path / "bad"), "--episode", str(n_total - 13)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
 

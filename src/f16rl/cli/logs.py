@@ -26,9 +26,11 @@ def add_parser(sub) -> None:
 
 
 def _info(args: argparse.Namespace) -> int:
+    from f16rl.pendulum.log import describe as describe_pendulum
+    from f16rl.pendulum.log import is_pendulum_log
     from f16rl.recording.info import describe
 
-    print(describe(args.log))
+    print(describe_pendulum(args.log) if is_pendulum_log(args.log) else describe(args.log))
     return 0
 
 

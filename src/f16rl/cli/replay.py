@@ -88,8 +88,9 @@ def _run_pendulum(args: argparse.Namespace) -> int:
 
         from f16rl.fileio import write_text_atomic
 
+        # repr of Python floats: the shortest text that reads back to the same double
         rows = ["step,theta_rad,thdot_rads,torque_nm"] + [
-            f"{t},{r.theta[t]!r},{r.thdot[t]!r},{(r.torque[t] if t < r.torque.size else np.nan)!r}"
+            f"{t},{float(r.theta[t])!r},{float(r.thdot[t])!r},{float(r.torque[t]) if t < r.torque.size else np.nan!r}"
             for t in range(r.theta.size)]
         write_text_atomic(args.csv, "\n".join(rows) + "\n")
         print(f"wrote {args.csv}")

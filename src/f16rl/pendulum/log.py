@@ -188,6 +188,35 @@ def is_pendulum_log(path: str | os.PathLike) -> bool:
     return False
 
 
+def describe(path: str | os.PathLike) -> str:
+    """``f16rl logs info`` of a pendulum log: run, episodes per topic and learner, status."""
+    from collections import Counter
+
+    from mcap.reader import make_reader
+
+    p = _log_path(path)
+    counts: Counter = Counter()
+    try:
+        with open(p, "rb") as f:
+            r = make_reader(f)
+            metas = {m.name: m.metadata for m in r.iter_metadata()}
+            for _s, ch, msg in r.iter_messages(topics=[TOPIC_TRAINING, TOPIC_TEST]):
+                (hl,) = _HEAD.unpack_from(msg.data)
+                h = json.loads(msg.data[4:4 + hl])
+                what = h["method"] + (f" {h['torques']} torques" if h["method"] != "pd" else "")
+                counts[(ch.topic, h.get("table", 0), what)] += h["n"]
+    except Exception as exc:  # noqa: BLE001 - a damaged file: one line
+        raise LogError(f"{p} cannot be read as a pendulum log ({type(exc).__name__}: {exc})") from None
+    run = metas.get(METADATA, {})
+    end = metas.get(METADATA + ".end", {"status": "no end record (killed run?)"})
+    lines = [f"{p}: f16rl pendulum log ({run.get('format', '?')}), run {run.get('run_id', '?')}, seed "
+             f"{run.get('seed', '?')}, status {end.get('status')}, {sum(counts.values())} episodes"]
+    for (topic, table, what), n in sorted(counts.items()):
+        t = f"table 5.{table}" if table else "test set"
+        lines.append(f"  {topic:20s} {t:10s} {what:20s} {n:8d} episodes")
+    return "\n".join(lines)
+
+
 @dataclass(frozen=True, eq=False)
 class PendulumReplay:
     episode: int
@@ -213,9 +242,18 @@ def _find(p: Path, n: int) -> tuple[str, dict, dict, dict]:
             meta = next((m.metadata for m in r.iter_metadata() if m.name == METADATA), None)
             if meta is None:
                 raise LogError(f"{p} is not a pendulum log (no {METADATA} metadata)")
-            for _s, ch, msg in r.iter_messages(topics=[TOPIC_TRAINING, TOPIC_TEST]):
+            # episode n's message is the last one logged at or before n's log time: read from the
+            # chunk that starts there on (the summary's chunk index), not the whole file
+            t_n = int(meta.get("log_time_origin_ns", 0)) + n * EPISODE_NS
+            summary = r.get_summary()
+            starts = [c.message_start_time for c in (summary.chunk_indexes if summary else [])
+                      if c.message_start_time <= t_n]
+            t_lo = max(starts) if starts else None
+            for _s, ch, msg in r.iter_messages(topics=[TOPIC_TRAINING, TOPIC_TEST], starting_at=t_lo):
                 (hl,) = _HEAD.unpack_from(msg.data)
                 head = json.loads(msg.data[4:4 + hl])
+                if head["episode_first"] > n:
+                    break
                 if head["episode_first"] <= n < head["episode_first"] + head["n"]:
                     h, arrays = _unpack(msg.data)
                     return ("training" if ch.topic == TOPIC_TRAINING else "test"), meta, h, arrays
