@@ -211,34 +211,36 @@ def test_pendulum_quick_end_to_end_and_replay(tmp_path, capsys):
     from f16rl.pendulum.log import _find, replay_episode, replay_record
 
     log = run_dir / "run.mcap"
-    n_total = 12 + sum(int(math.ceil(e * 0.01)) for e in (18750, 12500, 7500, 5000, 10000, 10000, 10000)) + 7 * 12
-    assert main(["replay", str(run_dir), "--episode", str(n_total - 13)]) == 0  # hybrid's last training episode
+    # log order: PD's test set, then per run its training episodes and its test set; Fig. 5.4's run last
+    end54 = 12 + sum(int(math.ceil(e * 0.01)) for e in (18750, 12500, 7500, 5000, 10000, 10000, 10000)) + 7 * 12
+    n_total = end54 + int(math.ceil(31250 * 0.01)) + 12
+    assert main(["replay", str(run_dir), "--episode", str(end54 - 13)]) == 0  # hybrid's last training episode
     assert "bitwise identical" in capsys.readouterr().out
     assert main(["replay", str(log), "--episode", "0"]) == 0
     assert main(["logs", "info", str(run_dir)]) == 0
     info = capsys.readouterr().out
     assert "f16rl pendulum log" in info and f"{n_total} episodes" in info and "status complete" in info
-    r = replay_episode(log, n_total - 12 - 100 - 12)  # HRL's first test episode
+    r = replay_episode(log, end54 - 12 - 100 - 12)  # HRL's first test episode
     assert r.kind == "test" and r.method == "hrl" and r.policy_checked
     assert main(["replay", str(log), "--episode", str(n_total)]) == 2  # past the end: one line
     assert "no episode" in capsys.readouterr().err
     # a logged return one ulp off, or one logged option changed, no longer replays
-    kind, meta, head, arrays = _find(log, n_total - 13)
+    kind, meta, head, arrays = _find(log, end54 - 13)
     cfg = load_config_text(meta["config_toml"])
-    assert replay_record(cfg, kind, head, arrays, n_total - 13).total == arrays["return"][-1]
+    assert replay_record(cfg, kind, head, arrays, end54 - 13).total == arrays["return"][-1]
     bad = dict(arrays, **{"return": arrays["return"].copy()})
     bad["return"][-1] = np.nextafter(bad["return"][-1], 0.0)
     with pytest.raises(ReplayMismatch, match="total reward"):
-        replay_record(cfg, kind, head, bad, n_total - 13)
+        replay_record(cfg, kind, head, bad, end54 - 13)
     bad = dict(arrays, action=arrays["action"].copy())
     bad["action"][-1, 0] = (bad["action"][-1, 0] + 1) % 5
     with pytest.raises(ReplayMismatch):
-        replay_record(cfg, kind, head, bad, n_total - 13)
+        replay_record(cfg, kind, head, bad, end54 - 13)
     # a cut-off file (a killed run): one line, exit 2
     data = log.read_bytes()
     (tmp_path / "bad").mkdir()
     (tmp_path / "bad" / "run.mcap").write_bytes(data[: len(data) * 3 // 5])
-    assert main(["replay", str(tmp_path / "bad"), "--episode", str(n_total - 13)]) == 2
+    assert main(["replay", str(tmp_path / "bad"), "--episode", str(end54 - 13)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
 
 

@@ -20,8 +20,8 @@ _SCHEMA: dict[str, dict[str, type]] = {
     "seeds": {"test_first": int, "test_size": int, "train_first": int, "train_size": int},
     "learning": {"samples_per_pair": int, "discount": float, "alpha": float, "greedy_start": float,
                  "greedy_end": float, "theta_bins": int, "thdot_bins": int, "torque_bins": int},
-    "study": {"sweep_torque_bins": list, "table54_episodes": int, "runs": int, "curve_points": int,
-              "quick_runs": int, "quick_episode_fraction": float},
+    "study": {"sweep_torque_bins": list, "table54_episodes": int, "figure_torque_bins": int, "runs": int,
+              "curve_points": int, "quick_runs": int, "quick_episode_fraction": float},
     "options": {"max_steps": int, "slope_sign_change": bool, "slope_peak": bool},
     "pd": {"p_gain": float, "d_gain": float, "balance_angle": float, "balance_speed": float,
            "zero_torque_speed": float},
@@ -49,6 +49,7 @@ class PendulumConfig:
     torque_bins: int
     sweep_torque_bins: tuple[int, ...]
     table54_episodes: int
+    figure_torque_bins: int
     runs: int
     curve_points: int
     quick_runs: int
@@ -150,6 +151,7 @@ def load_config_text(text: str, name: str = "pendulum.toml") -> PendulumConfig:
            "study.sweep_torque_bins must be a list of integers 2 .. 255")
     flat["sweep_torque_bins"] = tuple(sweep)
     _check(2 <= flat["torque_bins"] <= 255, "learning.torque_bins must be 2 .. 255")
+    _check(2 <= flat["figure_torque_bins"] <= 255, "study.figure_torque_bins must be 2 .. 255")
     _check(1 <= flat["table54_episodes"] <= 10_000_000, "study.table54_episodes must be 1 .. 1e7")
     for k in ("runs", "quick_runs"):
         _check(1 <= flat[k] <= 100, f"study.{k} must be 1 .. 100")

@@ -12,7 +12,7 @@ from f16rl.fileio import pyplot, save_figure
 from f16rl.pendulum import learners as L
 from f16rl.pendulum.dynamics import MAX_SPEED_RADS, thesis_angle
 from f16rl.pendulum.pd import balance_torque
-from f16rl.pendulum.study import TABLE53, TABLE54, StudyResult
+from f16rl.pendulum.study import FIGURE54, TABLE53, TABLE54, StudyResult
 
 _EXT, _PD = "#9ecae1", "#bdbdbd"
 
@@ -181,11 +181,10 @@ def write_figures(res: StudyResult, run_dir: Path) -> list[str]:
     # Fig. 5.3: PD, balance shaded
     trace_figure([("PD (Fig. 5.3)", pdf, None, pdf.action == 1)], run_dir / "fig5_3_pd_trace.png")
     names.append("fig5_3_pd_trace.png")
-    # Fig. 5.4: flat RL with the most and the fewest torques of the sweep
-    sweep = sorted(cfg.sweep_torque_bins)
+    # Fig. 5.4: flat RL with many torques (the figure's own run) and with the fewest of the sweep
     cols = []
-    for n in (sweep[-1], sweep[0]):
-        r = res.of(TABLE53, "flat", n)[0]
+    for table, n in ((FIGURE54, cfg.figure_torque_bins), (TABLE53, min(cfg.sweep_torque_bins))):
+        r = res.of(table, "flat", n)[0]
         cols.append((f"flat RL {n} torques (Fig. 5.4)", L.greedy_flight(cfg, r.method, r.policy, x0), None, None))
     trace_figure(cols, run_dir / "fig5_4_flat_traces.png")
     names.append("fig5_4_flat_traces.png")

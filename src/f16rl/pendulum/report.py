@@ -15,7 +15,7 @@ import numpy as np
 
 from f16rl.fileio import write_text_atomic
 from f16rl.pendulum.dynamics import EPISODE_STEPS
-from f16rl.pendulum.study import TABLE53, TABLE54, StudyResult
+from f16rl.pendulum.study import FIGURE54, TABLE53, TABLE54, StudyResult
 
 _NAMES = {"pd": "PD control", "flat": "Flat-RL", "hrl": "HRL", "hybrid": "Hybrid HRL"}
 _SECTION = {"pd": "5.1", "flat": "5.2", "hrl": "5.3", "hybrid": "5.4"}
@@ -80,8 +80,12 @@ def table54_rows(res: StudyResult) -> list[dict]:
     return rows
 
 
+def _table(t: int) -> str:
+    return {TABLE53: "5.3", TABLE54: "5.4", FIGURE54: "fig5.4"}[t]
+
+
 def runs_rows(res: StudyResult) -> list[dict]:
-    return [{"table": "5.3" if j.table == TABLE53 else "5.4", "method": j.method.kind,
+    return [{"table": _table(j.table), "method": j.method.kind,
              "torque_bins": j.method.n_torques, "run": j.run, "stream_key": r.key, "episodes": r.episodes,
              "plant_steps": r.steps, "updates": r.updates, "explorations": r.explorations,
              "training_s": round(r.seconds, 4), "score": r.score, "score_std_over_seeds": _std(r.test_returns),
@@ -90,7 +94,7 @@ def runs_rows(res: StudyResult) -> list[dict]:
 
 
 def curve_rows(res: StudyResult) -> list[dict]:
-    return [{"table": "5.3" if j.table == TABLE53 else "5.4", "method": j.method.kind,
+    return [{"table": _table(j.table), "method": j.method.kind,
              "torque_bins": j.method.n_torques, "run": j.run, "episodes": p.episodes, "test_mean": p.test_mean,
              "train_mean": p.train_mean}
             for j, r in zip(res.jobs, res.results) for p in r.curve]
@@ -135,6 +139,11 @@ def write_report(res: StudyResult, run_dir: Path, run_id: str, figures: list[str
                    f"{r['updates_mean']:.0f} | {_pm(r['score_mean'], r['score_std'])} | "
                    f"{_pm(r['thesis_mean'], r['thesis_std'])} | {r['difference']:+.0f} | {r['training_s_mean']:.2f} |")
     pd_std = _std(res.pd_returns)
+    fig = [r for j, r in zip(res.jobs, res.results) if j.table == FIGURE54]
+    if fig:
+        f = fig[0]
+        out += ["", f"Fig. 5.4's left trace: one flat-RL run with {f.method.n_torques} torques ({f.episodes} episodes, "
+                f"400 s/sap): test score {f.score:.0f} (the thesis gives no number for it)."]
     out += ["", f"PD's +/- 0 is over runs (it does not learn); over the test seeds its total reward has std "
             f"{pd_std:.0f}. Training s: the compiled training episodes only (test evaluations and logging not "
             "counted).", ""]

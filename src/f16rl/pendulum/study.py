@@ -22,8 +22,9 @@ from f16rl.pendulum import env as E
 from f16rl.pendulum import learners as L
 from f16rl.pendulum.config import PendulumConfig
 
-#: stream "table" ids (the SeedSequence spawn key names the table a run belongs to)
-TABLE53, TABLE54 = 3, 4
+#: stream "table" ids (the SeedSequence spawn key names the table a run belongs to); FIGURE54:
+#: the one flat run of Fig. 5.4's many-torque trace
+TABLE53, TABLE54, FIGURE54 = 3, 4, 5
 
 
 @dataclass(frozen=True)
@@ -35,8 +36,8 @@ class Job:
 
     @property
     def label(self) -> str:
-        t = "5.3" if self.table == TABLE53 else "5.4"
-        return f"table {t} {self.method.kind} {self.method.n_torques} torques run {self.run}"
+        t = {TABLE53: "table 5.3", TABLE54: "table 5.4"}.get(self.table, "fig. 5.4")
+        return f"{t} {self.method.kind} {self.method.n_torques} torques run {self.run}"
 
 
 def plan(cfg: PendulumConfig, quick: bool = False, runs: int | None = None) -> list[Job]:
@@ -53,6 +54,8 @@ def plan(cfg: PendulumConfig, quick: bool = False, runs: int | None = None) -> l
             for n in cfg.sweep_torque_bins for r in range(n_runs)]
     jobs += [Job(TABLE54, L.Method(kind, cfg.torque_bins), eps(cfg.table54_episodes), r)
              for kind in ("flat", "hrl", "hybrid") for r in range(n_runs)]
+    jobs.append(Job(FIGURE54, L.Method("flat", cfg.figure_torque_bins), eps(cfg.episodes_for(cfg.figure_torque_bins)),
+                    0))
     return jobs
 
 
