@@ -275,14 +275,20 @@ def new_tables(p: Problem, q0: np.ndarray | None = None,
     schedules at the config's alpha0 / epsilon0 (or at ``restart`` = (alpha, epsilon))."""
     shape = (p.n_states, p.n_actions)
     alpha0, eps0 = restart if restart is not None else (p.hyper[K.HY_ALPHA0], p.hyper[K.HY_EPS0])
-    Q = np.zeros(shape)
+    t = empty_tables(p.n_states, p.n_actions, alpha0, eps0)
     if q0 is not None:
         q0 = np.asarray(q0, dtype=np.float64)
         if q0.shape != shape:
             raise ConfigError(f"Q-table of {p.task} has shape {q0.shape}, the config needs {shape}")
-        Q[:] = q0
-    return K.Tables(Q, np.zeros(shape), np.zeros(p.n_states), np.zeros(shape, dtype=np.int64),
-                    np.full(shape, float(alpha0)), np.full(p.n_states, float(eps0)))
+        t.Q[:] = q0
+    return t
+
+
+def empty_tables(n_states: int, n_actions: int, alpha0: float, eps0: float) -> K.Tables:
+    """Tables with Q 0, no visits and the schedules at alpha0 / eps0 (also the pendulum study's)."""
+    shape = (n_states, n_actions)
+    return K.Tables(np.zeros(shape), np.zeros(shape), np.zeros(n_states), np.zeros(shape, dtype=np.int64),
+                    np.full(shape, float(alpha0)), np.full(n_states, float(eps0)))
 
 
 def new_traces(p: Problem) -> K.Traces:

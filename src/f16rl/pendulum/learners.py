@@ -18,7 +18,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from f16rl.learning import kernels as K
-from f16rl.learning.problem import greedy_policy
+from f16rl.learning.problem import empty_tables, greedy_policy
 from f16rl.pendulum import kernels as PK
 from f16rl.pendulum.config import LEARNERS, PendulumConfig
 from f16rl.pendulum.dynamics import EPISODE_STEPS
@@ -82,10 +82,9 @@ def kernel_arrays(cfg: PendulumConfig, m: Method) -> Kernel:
 
 
 def new_tables(n_states: int, n_actions: int, alpha: float) -> K.Tables:
-    """Empty core tables: Q 0, no visits, alpha(s,a) = alpha (constant), epsilon unused."""
-    shape = (n_states, n_actions)
-    return K.Tables(np.zeros(shape), np.zeros(shape), np.zeros(n_states), np.zeros(shape, dtype=np.int64),
-                    np.full(shape, float(alpha)), np.ones(n_states))
+    """Empty core tables: Q 0, no visits, alpha(s,a) = alpha (constant: the schedule factors are
+    1), the epsilon table unused (the greediness is the per-episode schedule)."""
+    return empty_tables(n_states, n_actions, alpha, 1.0)
 
 
 def stream_key(seed: int, table: int, m: Method, run: int) -> np.uint64:
