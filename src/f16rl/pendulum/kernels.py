@@ -167,11 +167,11 @@ def run_episode(Q, V, Vs, N, A, E, tab, hy, guess, learn, eps, key, policy, act_
 def train_episodes(Q, V, Vs, N, A, E, tab, hy, guess, base_key, first_episode, n_episodes, total_episodes,
                    greedy_start, greedy_end, pool, act_vals, n_torques, hybrid, opt, pd, th_edges, n_th_edges,
                    v_edges, n_v_edges, n_v_bins, n_steps, out_returns, out_seed, out_actions, out_explore,
-                   out_th, out_thdot, out_torque, out_len):
+                   out_decisions, out_th, out_thdot, out_torque, out_len):
     """Training episodes first_episode .. +n_episodes of a run of ``total_episodes``: episode
     k starts from pool[i] (i drawn at SEED_COUNTER of its key), greediness rises linearly
     from greedy_start (first episode) to greedy_end (last); per episode its return, pool index,
-    option per step and explorations go to the out_* rows."""
+    option per step, explorations and decisions go to the out_* rows."""
     policy = np.zeros(1, dtype=np.int64)
     n_pool = pool.shape[0]
     for e in range(n_episodes):
@@ -191,6 +191,7 @@ def train_episodes(Q, V, Vs, N, A, E, tab, hy, guess, base_key, first_episode, n
         out_returns[e] = total
         out_seed[e] = i
         out_explore[e] = ex
+        out_decisions[e] = dec
 
 
 @_jit

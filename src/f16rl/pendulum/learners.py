@@ -1,12 +1,14 @@
-"""The study's learners on the learning core: tables, training runs, greedy flights.
+"""The study's learners on the learning core: the Learner, its tables, greedy flights.
 
 A :class:`Method` says which learner of chapter 5 runs (flat, hrl, hybrid) with how many
-torques; :func:`train` runs one training of it from empty tables in chunks (a test-set
-evaluation of the greedy policy after each: the learning curve) and returns a
-:class:`TrainedRun`. The tables are the core's (:class:`f16rl.learning.kernels.Tables`,
-alpha table constant at Table 5.2's 0.10: no Eq. 9 decay), the greedy policy the core's
-Eq. 3 rule (:func:`f16rl.learning.problem.greedy_policy`), the episode loop
-:mod:`f16rl.pendulum.kernels`.
+torques; :func:`train` runs one training of it from empty tables as a
+:class:`PendulumLearner`, the core's :class:`~f16rl.learning.learner.Learner` (its training
+loop ``learn``: batches of episodes between evaluations, the curve of evaluation points, the
+kept policy) with the pendulum's episode kernel and test-set evaluation, and returns a
+:class:`TrainedRun`. The tables are the core's (:class:`f16rl.learning.kernels.Tables`, built by
+:func:`f16rl.learning.problem.empty_tables`; alpha constant at Table 5.2's 0.10: no Eq. 9
+decay), the greedy policy the core's Eq. 3 rule, the update the core's ``smdp_update``
+(:mod:`f16rl.pendulum.kernels`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from f16rl.learning import kernels as K
-from f16rl.learning.problem import empty_tables, greedy_policy
+from f16rl.learning.learner import Learner
+from f16rl.learning.problem import empty_tables
 from f16rl.pendulum import kernels as PK
 from f16rl.pendulum.config import LEARNERS, PendulumConfig
 from f16rl.pendulum.dynamics import EPISODE_STEPS
@@ -63,6 +66,11 @@ class Kernel(NamedTuple):
     n_v_bins: int
     hy: np.ndarray
     tab: np.ndarray
+
+    @property
+    def hyper(self) -> np.ndarray:
+        """The HY_* layout under the name Learner.learn reads it by (its schedule statistics)."""
+        return self.hy
 
 
 def kernel_arrays(cfg: PendulumConfig, m: Method) -> Kernel:
@@ -186,6 +194,7 @@ class EpisodeChunk(NamedTuple):
     epsilon: np.ndarray
     returns: np.ndarray
     actions: np.ndarray  # (n, steps) uint8
+    explorations: int  # exploratory decisions of these episodes
 
 
 def epsilons(cfg: PendulumConfig, first: int, n: int, total: int) -> np.ndarray:
@@ -195,43 +204,102 @@ def epsilons(cfg: PendulumConfig, first: int, n: int, total: int) -> np.ndarray:
     return 1.0 - (cfg.greedy_start + (cfg.greedy_end - cfg.greedy_start) * frac)
 
 
+class PendulumLearner(Learner):
+    """The core's :class:`~f16rl.learning.learner.Learner` on the pendulum: its tables, episode
+    counter, greedy policy and training loop (:meth:`~f16rl.learning.learner.Learner.learn`),
+    with the pendulum's episodes (:func:`f16rl.pendulum.kernels.train_episodes`) and evaluation
+    (the greedy options flown from every test seed). A *sample* here is one plant step, the
+    thesis's count (chapter 5: episodes x 200 = state-action pairs x s/sap); each evaluation's
+    ``signal_scores`` are the test seeds' total rewards, its score their mean."""
+
+    def __init__(self, cfg: PendulumConfig, m: Method, episodes: int, key: np.uint64, pool_x0: np.ndarray,
+                 test_x0: np.ndarray) -> None:
+        # not Learner.__init__: that builds an F-16 Problem's arrays; the state it sets up is set here
+        self.cfg, self.method, self.total_episodes = cfg, m, int(episodes)
+        self.seed = int(key)
+        self.key = np.uint64(key)
+        self.episodes = 0
+        self._agent = None
+        self.stepper = None
+        self._k = kernel_arrays(cfg, m)
+        self._problem = self._k  # what Learner.learn reads of its problem: the hyper-parameters
+        self._tables = new_tables(cfg.n_states, m.n_actions, cfg.alpha)
+        self._guess = np.zeros(cfg.n_states, dtype=np.int64)
+        self._pool = np.ascontiguousarray(pool_x0)
+        self._test_x0 = np.ascontiguousarray(test_x0)
+        self._bufs: tuple | None = None
+        self.kernel_seconds = 0.0
+
+    def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        r = greedy_returns(self.cfg, self.method, policy, self._test_x0)
+        return tuple(float(x) for x in r), (0,) * r.size
+
+    def run_batch(self, samples: int, last_eval: int, every: int, cap: int, td0: float = 0.0,
+                  logged: bool = False, sample_offset: int = 0,
+                  max_episodes: int | None = None) -> tuple[K.BatchResult, EpisodeChunk]:
+        """Episodes from the counter on until the next evaluation is due (or the cap): one
+        kernel call; the chunk (for ``learn``'s on_episodes) holds their seeds, epsilons,
+        returns and options."""
+        n = max(1, -(-(min(last_eval + every, cap) - samples) // EPISODE_STEPS))
+        n = min(n, self.total_episodes - self.episodes) if self.episodes < self.total_episodes else n
+        if max_episodes is not None:
+            n = min(n, int(max_episodes))
+        if self._bufs is None or self._bufs[0].size < n:
+            self._bufs = (np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                          np.zeros(n, dtype=np.int64), np.zeros((n, EPISODE_STEPS), dtype=np.int64),
+                          np.zeros(EPISODE_STEPS + 1), np.zeros(EPISODE_STEPS + 1), np.zeros(EPISODE_STEPS),
+                          np.zeros(EPISODE_STEPS, dtype=np.int64))
+        rets, seeds, expl, dec, acts, th, w, tq, ln = self._bufs
+        k, cfg = self._k, self.cfg
+        t0 = time.perf_counter()
+        PK.train_episodes(*self._tables, k.tab, k.hy, self._guess, self.key, self.episodes, n, self.total_episodes,
+                          cfg.greedy_start, cfg.greedy_end, self._pool, k.act_vals, k.n_torques, k.hybrid, k.opt, k.pd,
+                          k.th_edges, k.n_th_edges, k.v_edges, k.n_v_edges, k.n_v_bins, EPISODE_STEPS, rets, seeds,
+                          acts, expl, dec, th, w, tq, ln)
+        self.kernel_seconds += time.perf_counter() - t0
+        n_expl = int(expl[:n].sum())
+        chunk = EpisodeChunk(self.episodes, seeds[:n], epsilons(cfg, self.episodes, n, self.total_episodes), rets[:n],
+                             acts[:n].astype(np.uint8), n_expl)
+        self.episodes += n
+        steps = n * EPISODE_STEPS
+        res = K.BatchResult(n, steps, steps, n_expl, int(dec[:n].sum()), td0, EPISODE_STEPS, 0, EPISODE_STEPS,
+                            float(rets[n - 1]))
+        return res, chunk
+
+
+def _latest(point, best) -> bool:
+    """The best-policy rule of the study: the latest evaluation's policy (the final greedy
+    policy is scored; picking the best evaluation would select on the test set)."""
+    return True
+
+
 def train(cfg: PendulumConfig, m: Method, episodes: int, key: np.uint64, pool_x0: np.ndarray, test_x0: np.ndarray,
           *, run: int = 0, curve_points: int | None = None,
           on_chunk: Callable[[EpisodeChunk], None] | None = None,
           on_progress: Callable[[int], None] | None = None) -> TrainedRun:
-    """One training run of ``m`` for ``episodes`` episodes from empty tables on stream ``key``."""
-    k = kernel_arrays(cfg, m)
-    tables = new_tables(cfg.n_states, m.n_actions, cfg.alpha)
-    guess = np.zeros(cfg.n_states, dtype=np.int64)
+    """One training run of ``m`` for ``episodes`` episodes from empty tables on stream ``key``:
+    :meth:`PendulumLearner.learn`, the greedy policy evaluated on the test set every
+    ``episodes / curve_points`` episodes and at the end (the learning curve)."""
+    learner = PendulumLearner(cfg, m, episodes, key, pool_x0, test_x0)
     points = max(1, min(int(curve_points or cfg.curve_points), episodes))
-    bounds = np.linspace(0, episodes, points + 1).round().astype(np.int64)
-    n_max = int(np.diff(bounds).max())
-    rets, seeds, expl = np.zeros(n_max), np.zeros(n_max, dtype=np.int64), np.zeros(n_max, dtype=np.int64)
-    acts = np.zeros((n_max, EPISODE_STEPS), dtype=np.int64)
-    th, w, tq, ln = np.zeros(EPISODE_STEPS + 1), np.zeros(EPISODE_STEPS + 1), np.zeros(EPISODE_STEPS), np.zeros(
-        EPISODE_STEPS, dtype=np.int64)
+    every = max(1, episodes // points) * EPISODE_STEPS
     train_returns = np.zeros(episodes)
-    curve: list[CurvePoint] = []
-    explorations = 0
-    seconds = 0.0
-    pool = np.ascontiguousarray(pool_x0)
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        n = int(b - a)
-        t0 = time.perf_counter()
-        PK.train_episodes(*tables, k.tab, k.hy, guess, key, int(a), n, episodes, cfg.greedy_start, cfg.greedy_end,
-                          pool, k.act_vals, k.n_torques, k.hybrid, k.opt, k.pd, k.th_edges, k.n_th_edges, k.v_edges,
-                          k.n_v_edges, k.n_v_bins, EPISODE_STEPS, rets, seeds, acts, expl, th, w, tq, ln)
-        seconds += time.perf_counter() - t0
-        train_returns[a:b] = rets[:n]
-        explorations += int(expl[:n].sum())
+    chunk_means: list[float] = []
+    explorations = [0]
+
+    def on_episodes(c: EpisodeChunk) -> None:
+        train_returns[c.first:c.first + c.returns.size] = c.returns
+        chunk_means.append(float(c.returns.mean()))
+        explorations[0] += c.explorations
         if on_chunk is not None:
-            on_chunk(EpisodeChunk(int(a), seeds[:n], epsilons(cfg, int(a), n, episodes), rets[:n],
-                                  acts[:n].astype(np.uint8)))
-        pol = greedy_policy(tables.Q)
-        curve.append(CurvePoint(int(b), float(greedy_returns(cfg, m, pol, test_x0).mean()), float(rets[:n].mean())))
+            on_chunk(c)
         if on_progress is not None:
-            on_progress(n)
-    policy = greedy_policy(tables.Q)
-    test = greedy_returns(cfg, m, policy, test_x0)
-    return TrainedRun(m, run, int(key), episodes, episodes * EPISODE_STEPS, int(tables.N.sum()), explorations,
-                      seconds, tables.Q.copy(), tables.V.copy(), policy, test, tuple(curve), train_returns)
+            on_progress(int(c.returns.size))
+
+    run_ = learner.learn(episodes * EPISODE_STEPS, every, rule=_latest, on_episodes=on_episodes)
+    curve = tuple(CurvePoint(p.episodes, p.score, cm) for p, cm in zip(run_.curve, chunk_means))
+    tables = learner.tables()
+    return TrainedRun(m, run, int(key), run_.episodes, run_.steps, int(tables.N.sum()), explorations[0],
+                      learner.kernel_seconds,
+                      tables.Q.copy(), tables.V.copy(), run_.best.policy, np.array(run_.curve[-1].signal_scores),
+                      curve, train_returns)
