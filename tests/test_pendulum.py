@@ -274,3 +274,37 @@ def test_bad_config_key_exit_2(tmp_path, capsys):
 def test_seed_set_refuses_empty():
     with warnings.catch_warnings(), pytest.raises(ConfigError):
         seed_set(0, 0)
+
+
+# -- known answers (golden digests, as tests/test_golden.py keeps them for the F-16 side) ------
+
+PENDULUM_GOLDEN = __import__("pathlib").Path(__file__).resolve().parent / "golden" / "pendulum.json"
+
+
+def _golden_case(cfg, sets, kind: str) -> dict:
+    import hashlib
+
+    (_, pool), (_, test_x0) = sets
+    m = L.Method(kind, 4)
+    r = L.train(cfg, m, 300, L.stream_key(0, 4, m, 0), pool, test_x0[:20], curve_points=3)
+    return {"q": hashlib.sha256(np.ascontiguousarray(r.q).tobytes()).hexdigest(),
+            "returns": hashlib.sha256(np.ascontiguousarray(r.train_returns).tobytes()).hexdigest(),
+            "score": r.score}
+
+
+@pytest.mark.parametrize("kind", ["flat", "hrl", "hybrid"])
+def test_known_answers(cfg, sets, kind):
+    """A seeded 300-episode run of each learner: Q-table and training returns bit for bit as
+    committed (a change of the core's compiled helpers that moves the pendulum's numbers shows
+    here). Regenerate on purpose with F16RL_REGENERATE_GOLDEN=1 (prints old -> new)."""
+    import json
+    import os
+
+    got = _golden_case(cfg, sets, kind)
+    table = json.loads(PENDULUM_GOLDEN.read_text()) if PENDULUM_GOLDEN.exists() else {}
+    if os.environ.get("F16RL_REGENERATE_GOLDEN"):
+        print(f"{kind}: {table.get(kind)} -> {got}")
+        table[kind] = got
+        PENDULUM_GOLDEN.write_text(json.dumps(table, indent=1, sort_keys=True) + "\n")
+        return
+    assert table.get(kind) == got
