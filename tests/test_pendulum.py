@@ -242,12 +242,15 @@ def test_pendulum_quick_end_to_end_and_replay(tmp_path, capsys):
     bad["action"][-1, 0] = (bad["action"][-1, 0] + 1) % 5
     with pytest.raises(ReplayMismatch):
         replay_record(cfg, kind, head, bad, end54 - 13)
-    # a cut-off file (a killed run): one line, exit 2
+    # a cut-off file (a killed run): the episodes before the cut still replay; after it one line, exit 2
     data = log.read_bytes()
     (tmp_path / "bad").mkdir()
     (tmp_path / "bad" / "run.mcap").write_bytes(data[: len(data) * 3 // 5])
-    assert main(["replay", str(tmp_path / "bad"), "--episode", str(end54 - 13)]) == 2
-    assert capsys.readouterr().err.count("\n") == 1
+    assert main(["replay", str(tmp_path / "bad"), "--episode", "20"]) == 0
+    capsys.readouterr()
+    assert main(["replay", str(tmp_path / "bad"), "--episode", str(n_total - 1)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "killed run" in err
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -172,8 +172,11 @@ def _log_path(path: str | os.PathLike) -> Path:
 
 
 def is_pendulum_log(path: str | os.PathLike) -> bool:
-    """The file (or folder's run.mcap) is an MCAP log of ``f16rl pendulum``."""
-    from mcap.reader import make_reader
+    """The file (or folder's run.mcap) is an MCAP log of ``f16rl pendulum``: its first
+    metadata record (written right after the header) is the study's, read as a stream so that a
+    killed run's log without a summary is recognised too."""
+    from mcap.records import Metadata
+    from mcap.stream_reader import StreamReader
 
     try:
         p = _log_path(path)
@@ -181,8 +184,11 @@ def is_pendulum_log(path: str | os.PathLike) -> bool:
             if f.read(8) != b"\x89MCAP0\r\n":
                 return False
             f.seek(0)
-            for rec in make_reader(f).iter_metadata():
-                return rec.name == METADATA
+            for i, rec in enumerate(StreamReader(f).records):
+                if isinstance(rec, Metadata):
+                    return rec.name == METADATA
+                if i > 8:
+                    return False
     except Exception:  # noqa: BLE001 - any unreadable file is simply not ours; the F-16 reader explains
         return False
     return False
@@ -259,9 +265,40 @@ def _find(p: Path, n: int) -> tuple[str, dict, dict, dict]:
                     return ("training" if ch.topic == TOPIC_TRAINING else "test"), meta, h, arrays
     except LogError:
         raise
-    except Exception as exc:  # noqa: BLE001 - a damaged file: one line
-        raise LogError(f"{p} cannot be read as a pendulum log ({type(exc).__name__}: {exc})") from None
+    except Exception:  # noqa: BLE001 - no summary (a killed run) or damage: read it as a stream
+        return _stream_find(p, n)
     raise LogError(f"{p} has no episode {n}")
+
+
+def _stream_find(p: Path, n: int) -> tuple[str, dict, dict, dict]:
+    """:func:`_find` on a log without a usable summary (a killed run, damaged bytes): the
+    records in file order up to the first one that cannot be read (the writer flushes after
+    every message, so every episode before a kill is there)."""
+    from mcap.records import Channel, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    meta, topics, last = None, {}, -1
+    problem = ""
+    with open(p, "rb") as f:
+        try:
+            for rec in StreamReader(f).records:
+                if isinstance(rec, Metadata) and rec.name == METADATA:
+                    meta = rec.metadata
+                elif isinstance(rec, Channel):
+                    topics[rec.id] = rec.topic
+                elif isinstance(rec, Message) and topics.get(rec.channel_id) in (TOPIC_TRAINING, TOPIC_TEST):
+                    (hl,) = _HEAD.unpack_from(rec.data)
+                    head = json.loads(rec.data[4:4 + hl])
+                    last = max(last, head["episode_first"] + head["n"] - 1)
+                    if meta is not None and head["episode_first"] <= n <= last:
+                        h, arrays = _unpack(rec.data)
+                        return ("training" if topics[rec.channel_id] == TOPIC_TRAINING else "test"), meta, h, arrays
+        except Exception as exc:  # noqa: BLE001 - the end of what is readable
+            problem = f"{type(exc).__name__}"
+    if meta is None:
+        raise LogError(f"{p} cannot be read as a pendulum log{f' ({problem})' if problem else ''}")
+    cut = f"; the log ends ({problem or 'no summary'}) after episode {last}: a killed run?" if problem else ""
+    raise LogError(f"{p} has no episode {n}{cut}")
 
 
 def replay_episode(path: str | os.PathLike, n: int) -> PendulumReplay:
