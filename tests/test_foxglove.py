@@ -86,6 +86,22 @@ def synthetic_log(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.fixture(scope="module")
+def pendulum_log(tmp_path_factory) -> Path:
+    """A tiny `f16rl pendulum --quick` (12 test seeds, a hundredth of the episodes)."""
+    from f16rl.pendulum.config import config_text
+
+    out = tmp_path_factory.mktemp("pendulum")
+    cfg = out / "tiny.toml"
+    cfg.write_text(config_text().replace("test_size = 200", "test_size = 12")
+                   .replace("train_size = 2000", "train_size = 40")
+                   .replace("quick_episode_fraction = 0.2", "quick_episode_fraction = 0.01"))
+    assert main(["pendulum", "--quick", "--config", str(cfg), "--out", str(out / "logs"), "--no-figures",
+                 "--no-progress"]) == 0
+    (path,) = out.glob("logs/*/run.mcap")
+    return path
+
+
 LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log"]
 
 
@@ -478,3 +494,24 @@ def test_the_layout_plots_fields_that_the_logs_have(paper_log):
     wanted = {p.split("{")[0].split(".")[0] for p in paths if "/linear/hrl/" in p or p.startswith(S.TOPIC_EVENT)}
     wanted |= {t for t in topics if "/linear/hrl/" in t or t.count("/") == 1}
     assert len(wanted) > 5 and wanted <= log_topics, wanted - log_topics
+
+
+# -- the pendulum study's log (its own format: the format-agnostic checks) ----------------
+
+def test_pendulum_log_is_indexed_and_in_time_order(pendulum_log):
+    from f16rl.pendulum import log as PL
+
+    test_every_chunk_is_followed_by_a_message_index_for_each_of_its_channels(pendulum_log)
+    w = walked(pendulum_log)
+    t = np.array([x for _, x, _ in w.messages], dtype=np.int64)
+    assert np.all(np.diff(t) >= 0) and t[-1] - t[0] < MAX_SPAN_NS and t[0] > 1.7e18
+    (rows_ch,) = [c for c in w.summary.channels.values() if c.topic == PL.TOPIC_EPISODES]
+    cols = S.definition_columns(w.summary.schemas[rows_ch.schema_id].data)
+    assert cols == PL.EPISODE_COLUMNS
+    rows = np.array([np.frombuffer(d, "<f8") for ch, _, d in w.messages if ch == rows_ch.id])
+    assert rows.shape[1] == len(cols) and np.array_equal(rows[:, 0], np.arange(rows.shape[0]))
+
+
+@pytest.mark.slow
+def test_foxglove_reads_the_pendulum_log(foxglove_reader, pendulum_log):
+    test_foxglove_indexed_reader_reads_and_decodes_every_message(foxglove_reader, pendulum_log)

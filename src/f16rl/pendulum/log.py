@@ -12,7 +12,10 @@ the deterministic dynamics regenerate the rest:
   index of every step (uint8);
 * ``/pendulum/test``: one message per test-set evaluation (each run's final greedy policy,
   and the PD controller): per test seed its total reward and per-step option index (PD:
-  1 where the balance PD is in control), and the greedy policy flown.
+  1 where the balance PD is in control), and the greedy policy flown;
+* ``/pendulum/episodes``: one ros1 float64 row per episode (:data:`EPISODE_COLUMNS`: episode,
+  run, method, torques, test or training, seed, epsilon, total reward), which Foxglove
+  decodes and plots (the learning curves over log time).
 
 Message bytes: ``u32 header length | JSON header | arrays`` (little-endian, in the order and
 dtypes the header's ``arrays`` lists). :func:`replay_episode` takes episode N's initial state
@@ -48,6 +51,17 @@ ENCODING = "f16rl.pendulum.columns"
 #: log time between episode starts: 200 steps of 50 ms and a 1 s gap
 EPISODE_NS = int(round(EPISODE_STEPS * DT_S * 1e9)) + 1_000_000_000
 _HEAD = struct.Struct("<I")
+TOPIC_EPISODES = "/pendulum/episodes"
+#: /pendulum/episodes columns (ros1 float64 fields) and what they hold
+EPISODE_COLUMNS = ("episode", "table", "method", "torques", "run", "test", "seed", "epsilon", "total_reward")
+_COLUMN_NOTES = {
+    "episode": "global episode number in the log (f16rl replay --episode)",
+    "table": "3: Table 5.3, 4: Table 5.4, 5: Fig. 5.4's run, 0: PD's test set",
+    "method": "0 PD, 1 flat RL, 2 HRL, 3 hybrid HRL", "torques": "torque options (PD: 0)",
+    "run": "run of the learner (PD: -1)", "test": "1 test-set episode of the final greedy policy, 0 training",
+    "seed": "Pendulum-v1 reset seed", "epsilon": "exploration share 1 - greediness (test: 0)",
+    "total_reward": "sum of Eq. 5.1 over the 200 steps"}
+_METHOD_CODE = {"pd": 0, "flat": 1, "hrl": 2, "hybrid": 3}
 
 
 def _pack(header: dict, arrays: list[tuple[str, np.ndarray]]) -> bytes:
@@ -95,6 +109,11 @@ class PendulumLog:
         sid = self._w.register_schema("f16rl.pendulum.Columns", "", (__doc__ or "").encode())
         self._ch_train = self._w.register_channel(TOPIC_TRAINING, ENCODING, sid)
         self._ch_test = self._w.register_channel(TOPIC_TEST, ENCODING, sid)
+        from f16rl.recording import schemas as S
+
+        rid = self._w.register_schema("f16rl.pendulum.Episode", S.SCHEMA_ENCODING_ROS1, S.series_definition(
+            EPISODE_COLUMNS, _COLUMN_NOTES, "one pendulum episode (f16rl pendulum)"))
+        self._ch_rows = self._w.register_channel(TOPIC_EPISODES, S.ENCODING_ROS1, rid)
         self._w.flush()
 
     def __enter__(self) -> "PendulumLog":
@@ -117,7 +136,21 @@ class PendulumLog:
 
     def _add(self, ch: int, header: dict, arrays, n: int) -> None:
         header = {**header, "episode_first": self._episode, "n": n}
-        self._w.add_messages([(ch, self._origin + self._episode * EPISODE_NS, _pack(header, arrays))])
+        ep = self._episode + np.arange(n)
+        times = self._origin + ep * EPISODE_NS
+        self._w.add_messages([(ch, int(times[0]), _pack(header, arrays))])
+        a = dict(arrays)
+        rows = np.zeros((n, len(EPISODE_COLUMNS)))
+        rows[:, 0] = ep
+        rows[:, 1] = header.get("table", 0)
+        rows[:, 2] = _METHOD_CODE[header["method"]]
+        rows[:, 3] = header.get("torques", 0)
+        rows[:, 4] = header["run"]
+        rows[:, 5] = 1.0 if ch == self._ch_test else 0.0
+        rows[:, 6] = a["seed"]
+        rows[:, 7] = a["epsilon"] if "epsilon" in a else 0.0
+        rows[:, 8] = a["return"]
+        self._w.add_rows(self._ch_rows, times, rows)
         self._w.flush()
         self._episode += n
 
