@@ -38,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
             "Hierarchical reinforcement learning for F-16 longitudinal flight control "
             "(Hoogvliet 2019): trim and linearise JSBSim's F-16, train flat and hierarchical "
             "Q(lambda) agents on the linear model, validate them on the nonlinear JSBSim plant, "
-            "log every episode to MCAP and replay it."
+            "log every episode to MCAP and replay it; and the thesis's inverted-pendulum study "
+            "(f16rl pendulum) on Gymnasium's Pendulum-v1."
         ),
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
