@@ -10,6 +10,7 @@ status 2, never a traceback. SIGINT (Ctrl-C) and SIGTERM stop a command cleanly 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -30,8 +31,24 @@ COMMANDS: dict[str, str] = {
 EXIT_USAGE = 2
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with a one-line usage error (its own prints the usage first); every sub-command's
+    parser is one too (add_subparsers makes its parsers of the parent's class)."""
+
+    def error(self, message: str):
+        message = " ".join(message.split())
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def version() -> str:
+    """``f16rl --version``: the package's one version (f16rl.__version__, which pyproject.toml reads)."""
+    from f16rl import __version__
+
+    return f"f16rl {__version__}"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="f16rl",
         description=(
             "Hierarchical reinforcement learning for F-16 longitudinal flight control "
@@ -40,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
             "log every episode to MCAP and replay it."
         ),
     )
+    parser.add_argument("--version", action="version", version=version(), help="print f16rl's version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module_name in COMMANDS.values():
@@ -49,15 +67,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from f16rl import interrupts
+    from f16rl.cli import output
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    as_json = output.wants_json(args)
     try:
         # SIGINT and SIGTERM both stop the command cleanly (exit 130 and 143); an interrupt
         # swallowed by a finalizer is raised again at the next safe point (f16rl.interrupts)
         with interrupts.handling():
-            status = args.func(args)
-            interrupts.check()
+            # --json: whatever the command prints goes to stderr; its document comes after
+            with output.stdout_to_stderr() if as_json else contextlib.nullcontext():
+                status = args.func(args)
+                interrupts.check()
+        if as_json and not status:
+            doc = output.take_document(args)
+            if doc is None:  # a command that takes --json must emit its document
+                raise RuntimeError(f"f16rl {args.command} --json emitted no document")
+            sys.stdout.write(output.dumps(doc) + "\n")
+            sys.stdout.flush()
     except F16rlError as exc:
         print(f"f16rl {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from f16rl.cli.output import add_json_flag, comma_names, emit_json, names_help
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("adapt", help="adaptation study: change the dynamics under a trained controller",
@@ -13,14 +15,25 @@ def add_parser(sub) -> None:
                                    "validation tasks before and right after a dynamics change (scenario), keep "
                                    "learning online on the changed plant and report the recovery, beside a fresh "
                                    "agent. Writes <out>/<run-id>/report.md, summary.json, figures and run.mcap.")
+    from f16rl.experiments.adapt_scenarios import load_scenarios
+    from f16rl.hierarchy import STRATEGIES, TASKS
+    from f16rl.plants import PLANT_NAMES
+
+    controllers = [str(s) for s in STRATEGIES]
+    shipped = ", ".join(load_scenarios())
     p.add_argument("--list", action="store_true", help="list the scenarios and exit")
     p.add_argument("--from", dest="from_run", metavar="RUN", help="paper run folder (e.g. logs/paper_s0_...)")
-    p.add_argument("--scenario", metavar="NAME", help="scenario name (see --list)")
-    p.add_argument("--scenarios", metavar="FILE", help="scenarios TOML (default: the shipped data/scenarios.toml)")
-    p.add_argument("--controller", default="hrl", help="hrl, hrl_options, frl25 or frl97711 (default hrl)")
-    p.add_argument("--layers", default="all", help="layers that keep learning: all or a comma list "
-                                                  "(q_delta_e,gamma_q,h_gamma; flat for FRL)")
-    p.add_argument("--plant", default="linear", help="plant flown before the change: linear (default) or jsbsim")
+    p.add_argument("--scenario", metavar="NAME",
+                   help=f"scenario name: one of --scenarios (the shipped ones: {shipped}; see --list)")
+    p.add_argument("--scenarios", metavar="FILE",
+                   help="scenarios TOML (default: the packaged f16rl/data/scenarios.toml)")
+    p.add_argument("--controller", default="hrl", choices=controllers, metavar="NAME",
+                   help=f"the paper run's controller: {names_help(controllers)} (default hrl)")
+    p.add_argument("--layers", default="all", type=comma_names(TASKS, ("all",)),
+                   help="layers that keep learning: all or a comma list of the controller's layers "
+                        f"({','.join(t for t in TASKS if t != 'flat')}; flat for FRL) (default all)")
+    p.add_argument("--plant", default="linear", choices=PLANT_NAMES, metavar="PLANT",
+                   help=f"plant flown before the change: {names_help(PLANT_NAMES)} (default linear)")
     p.add_argument("--max-samples", type=int, default=None,
                    help="online samples after the change (default 1000000 linear, 200000 jsbsim)")
     p.add_argument("--fresh-max-samples", type=int, default=None,
@@ -32,6 +45,8 @@ def add_parser(sub) -> None:
                    help="exploration rate the adapting agent's Eq. 9 table restarts at (default 0.02)")
     p.add_argument("--seed", type=int, default=0, help="seed of the online learning streams")
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
+    add_json_flag(p, "the summary (summary.json's content) and the paths of the files written (with --list: "
+                     "the scenarios)")
     p.set_defaults(func=run)
 
 
@@ -43,6 +58,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.list:
         scenarios = load_scenarios(args.scenarios)
+        if args.json:
+            emit_json(args, {"scenarios": [{"name": s.name, "description": s.description}
+                                           for s in scenarios.values()]})
+            return 0
         width = max(map(len, scenarios), default=0)
         for s in scenarios.values():
             print(f"{s.name:<{width}}  {s.description}")
@@ -73,5 +92,12 @@ def run(args: argparse.Namespace) -> int:
     fresh = "not within its cap" if s.fresh_samples_to_target is None else s.fresh_samples_to_target
     print(f"[adapt] before {s.score_before:.2f}, right after {s.score_right_after:.2f}, final "
           f"{s.score_final:.2f}; back within 5 %: {back}; fresh: {fresh}", file=sys.stderr)
+    if args.json:
+        from f16rl.experiments.adapt_report import REPORT_FILE, SUMMARY_FILE
+
+        emit_json(args, {"run_dir": str(out_dir), "report": str(out_dir / REPORT_FILE),
+                         "summary_file": str(out_dir / SUMMARY_FILE), "log": str(out_dir / "run.mcap"),
+                         "figures": [str(out_dir / f) for f in s.figures], "summary": s.to_json()})
+        return 0
     print(out_dir / "report.md")
     return 0

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
-import sys
 from pathlib import Path
 
+from f16rl.cli.output import add_json_flag, emit_json
 from f16rl.errors import ConfigError
 
 #: inside the run's log folder, beside run.mcap
@@ -38,7 +37,8 @@ def add_parser(sub) -> None:
                    help="length of one doublet/3211 unit, s (default 1)")
     p.add_argument("--start-s", type=float, default=1.0, help="input start time, s (default 1)")
     p.add_argument("--trim", metavar="PATH", default=None,
-                   help="trim file (default: the committed trim/f16_h15000ft_v500fps.json)")
+                   help="trim file (default: the packaged trim, f16rl/data/f16_h15000ft_v500fps.json: "
+                        "15000 ft, 500 ft/s)")
     p.add_argument("--delay-steps", type=int, default=1,
                    help="linear plant's input delay in steps; 1 mimics JSBSim (default 1)")
     p.add_argument("--plot", metavar="PATH", default=None,
@@ -46,7 +46,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     p.add_argument("--out", metavar="DIR", default="logs",
                    help="log root: the run is written to DIR/<run-id>/run.mcap (default logs)")
-    p.add_argument("--json", action="store_true", help="print the errors as JSON")
+    add_json_flag(p, "the errors, the settings and the plot and log paths")
     p.set_defaults(func=run)
 
 
@@ -73,8 +73,7 @@ def run(args: argparse.Namespace) -> int:
         doc.update(signal=args.signal, amplitude_deg=args.amplitude_deg, amplitude_lbf=args.amplitude_lbf,
                    unit_s=args.unit_s, start_s=args.start_s, linear_input_delay_steps=args.delay_steps,
                    plot=plot_path, log=str(log_path))
-        json.dump(doc, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        emit_json(args, doc)
     else:
         print(title)
         print(compare.format_table(result))

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 from pathlib import Path
+
+from f16rl.cli.output import add_json_flag, emit_json
 
 
 def add_parser(sub) -> None:
@@ -15,17 +15,19 @@ def add_parser(sub) -> None:
         help="design the classical altitude hold (h -> gamma -> q -> elevator) for a trim, print its margins",
         description=(
             "Design the classical cascaded altitude hold with python-control on a trim file's linear "
-            "model (inner loop first: q -> delta_e_cmd, gamma -> q_ref, h -> gamma_ref; docs/classical.md), "
+            "model (inner loop first: q -> delta_e_cmd, gamma -> q_ref, h -> gamma_ref; docs/classical.md in "
+            "the source repository), "
             "print the gains and, per loop, the gain and phase margins and the closed-loop bandwidth, and "
             "write the design TOML (the packaged f16rl/data/classical_default.toml is the design for the "
-            "committed trim). An unstable design or one that misses its margins writes nothing (exit 2)."
+            "packaged trim). An unstable design or one that misses its margins writes nothing (exit 2)."
         ),
     )
     p.add_argument("--trim", metavar="FILE", default=None,
-                   help="trim file (default: the committed trim/f16_h15000ft_v500fps.json)")
+                   help="trim file (default: the packaged trim, f16rl/data/f16_h15000ft_v500fps.json: "
+                        "15000 ft, 500 ft/s)")
     p.add_argument("--out", metavar="FILE", type=Path, default=None,
                    help="design TOML to write (default classical_<trim name>.toml in the current folder)")
-    p.add_argument("--json", action="store_true", help="print the design as JSON")
+    add_json_flag(p, "the design and the file written")
     p.set_defaults(func=run)
 
 
@@ -59,8 +61,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path(f"classical_{d.trim_name}.toml")
     path = write_design(out, d)
     if args.json:
-        json.dump({**design_to_dict(d), "written": str(path)}, sys.stdout, indent=2)
-        print()
+        emit_json(args, {**design_to_dict(d), "written": str(path)})
         return 0
     print(f"Classical altitude hold for trim {d.trim_name} (designed on its linear model; gains in "
           f"command units per error unit, limits of the commands)")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from f16rl.cli.output import add_json_flag, emit_json
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("logs", help="inspect or recover an MCAP run log",
@@ -13,6 +15,7 @@ def add_parser(sub) -> None:
     cmds.required = True
     info = cmds.add_parser("info", help="runs, stages, episode counts per stage and kind, time span, attachments")
     info.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
+    add_json_flag(info, "the same facts (run, format, status, time span, stages, series, events, attachments)")
     info.set_defaults(func=_info)
     rec = cmds.add_parser("recover",
                           help="salvage every completed episode of a killed or damaged run into a valid file",
@@ -26,9 +29,12 @@ def add_parser(sub) -> None:
 
 
 def _info(args: argparse.Namespace) -> int:
-    from f16rl.recording.info import describe
+    from f16rl.recording import info
 
-    print(describe(args.log))
+    if args.json:
+        emit_json(args, info.summary(args.log))
+    else:
+        print(info.describe(args.log))
     return 0
 
 

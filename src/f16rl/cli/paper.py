@@ -6,6 +6,7 @@ import argparse
 import sys
 from contextlib import nullcontext
 
+from f16rl.cli.output import add_json_flag, emit_json
 from f16rl.errors import ConfigError
 
 
@@ -15,7 +16,10 @@ def add_parser(sub) -> None:
                                    "each layer on the best run below), fly the six altitude validation tasks on "
                                    "the linear and the JSBSim plant, and write a report with Tables 6-9 beside "
                                    "the paper's numbers, figures and the MCAP log of every episode.")
-    p.add_argument("--plant", default=None, help="training plant (default linear; the only one trainable)")
+    from f16rl.plants import PLANT_NAMES
+
+    p.add_argument("--plant", default=None, choices=PLANT_NAMES, metavar="PLANT",
+                   help="training plant: linear or jsbsim (default linear; the only one trainable)")
     p.add_argument("--seed", type=int, default=None, help="run seed (default 0); every stage gets its own named stream")
     p.add_argument("--runs", type=int, default=None, help="runs per HRL layer, 1 to 100 (default 5, --quick 2)")
     p.add_argument("--quick", action="store_true", help="HRL and HRL+options only, fewer runs, lower caps")
@@ -25,7 +29,7 @@ def add_parser(sub) -> None:
                         "seed, runs, config and plants (--seed/--runs/--config/--quick/--no-jsbsim/--plant may be "
                         "given only with the run's values); a finished run is reported complete, nothing written")
     p.add_argument("--config", metavar="FILE",
-                   help="a complete learning config TOML, e.g. a copy of src/f16rl/data/learning_default.toml "
+                   help="a complete learning config TOML, e.g. a copy of the packaged f16rl/data/learning_default.toml "
                         "with changed values (default: that file, the paper's Tables 4-5)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
@@ -45,6 +49,7 @@ def add_parser(sub) -> None:
                         "(stages: the runs of one layer, the flat runs and the validation plants side by side, "
                         "layers bottom-up; each stage logs to its own run.<stage>.mcap); stages also runs one "
                         "seed (without --seeds) on Dask")
+    add_json_flag(p, "the run's summary (training stages, validation records) and the paths of its files")
     p.epilog = ("Ctrl-C (SIGINT, exit status 130) and SIGTERM (exit status 143) stop the run cleanly: finished "
                 "stages and episodes are kept and the message says how to resume; with --seeds every running seed "
                 "stops at its next safe point. Bad input: one line, exit 2.")
@@ -72,8 +77,7 @@ def run(args: argparse.Namespace) -> int:
         if paper.is_complete(r):
             print(f"[paper] run {r.run_id} is complete (all stages done, report written); nothing to resume",
                   file=sys.stderr)
-            print(r.run_dir / "report.md")
-            return 0
+            return _finished(args, r)
         new = None
     else:
         settings = paper.load_settings(quick=args.quick)
@@ -110,7 +114,17 @@ def run(args: argparse.Namespace) -> int:
             print(f"f16rl paper: error: {os_error_message(exc, str(r.run_dir))}; finished stages are kept in "
                   f"{r.run_dir}/stages. {hint}", file=sys.stderr)
             return 2
-    print(r.run_dir / "report.md")
+    return _finished(args, r)
+
+
+def _finished(args: argparse.Namespace, run, multi: bool = False) -> int:
+    """The report's path, or with --json the run's summary (experiments.paper_summary)."""
+    if args.json:
+        from f16rl.experiments import paper_summary
+
+        emit_json(args, paper_summary.multi_summary(run) if multi else paper_summary.run_summary(run))
+    else:
+        print(run.run_dir / "report.md")
     return 0
 
 
@@ -181,8 +195,7 @@ def _run_seeds(args: argparse.Namespace, config) -> int:
         if seeds.is_complete(multi):
             print(f"[paper] multi-seed run {multi.run_id} is complete (all seeds done, report written); nothing to "
                   "resume", file=sys.stderr)
-            print(multi.run_dir / "report.md")
-            return 0
+            return _finished(args, multi, multi=True)
         todo = [s for s in multi.seeds if not paper.is_complete(multi.seed_run(s))]
         new = None
     else:
@@ -215,5 +228,4 @@ def _run_seeds(args: argparse.Namespace, config) -> int:
             print(f"f16rl paper: error: {os_error_message(exc, str(multi.run_dir))}; finished seeds are kept. {hint}",
                   file=sys.stderr)
             return 2
-    print(multi.run_dir / "report.md")
-    return 0
+    return _finished(args, multi, multi=True)

@@ -8,18 +8,13 @@ import math
 import re
 from pathlib import Path
 
+from f16rl.cli.output import add_json_flag, emit_json
 from f16rl.errors import ConfigError
 
 #: --name: a plain file name (letters, digits, . _ -), no leading dot, at most 100 characters
 NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
 #: the condition fields of a trim file, as TrimCondition names them
 _CONDITION = ("altitude_ft", "speed_fps", "cg_shift_in", "mass_change_lb", "elevator_effectiveness")
-
-
-def _default_out_dir() -> Path:
-    from f16rl.model.trimfile import _REPO_TRIM_DIR
-
-    return _REPO_TRIM_DIR if _REPO_TRIM_DIR.is_dir() else Path("trim")
 
 
 def add_parser(sub) -> None:
@@ -38,9 +33,11 @@ def add_parser(sub) -> None:
     p.add_argument("--mass-change-lb", type=float, default=0.0, help="mass added (+) or removed (-), lb (default 0)")
     p.add_argument("--name", default=None, help="file name without .json: letters, digits, . _ -, no leading dot, "
                                                 "at most 100 characters (default f16_h<alt>ft_v<speed>fps[...])")
-    p.add_argument("--out-dir", type=Path, default=None, help="output folder (default: the repository's trim/)")
+    p.add_argument("--out-dir", type=Path, default=None,
+                   help="output folder, created if missing (default: trim/ under the current working directory)")
     p.add_argument("--force", action="store_true",
                    help="overwrite an existing trim file made at another condition (default: refuse)")
+    add_json_flag(p, "the trim file's content (Tables 1-2, the linear model) and its path")
     p.set_defaults(func=run)
 
 
@@ -92,13 +89,16 @@ def run(args: argparse.Namespace) -> int:
 
     cond = TrimCondition(args.altitude_ft, args.speed_fps, args.cg_shift_in, args.mass_change_lb)
     name = args.name or trim_name(cond)
-    out_dir = args.out_dir if args.out_dir is not None else _default_out_dir()
+    out_dir = args.out_dir if args.out_dir is not None else trimfile.DEFAULT_TRIM_OUT_DIR
     target = out_dir / f"{name}.json"
     if not args.force:
         check_overwrite(target, cond)  # before the trim: a refused name costs nothing
     op = operating_point(cond)  # TrimError (exit 2, no file) if untrimmable
     data = trim_data(op, name)
     path = trimfile.write_trim(target, data)
+    if args.json:
+        emit_json(args, {**data, "written": str(path)})
+        return 0
 
     p = op.point
     print(f"Trim: {name}  (jsbsim {data['jsbsim_version']}, aircraft {op.aircraft_digest[:16]})")

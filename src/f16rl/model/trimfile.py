@@ -35,7 +35,6 @@ FORMAT = "f16rl-trim/1"
 DEFAULT_TRIM_NAME = "f16_h15000ft_v500fps"
 #: where ``f16rl trim`` writes by default: ``trim/`` under the working directory
 DEFAULT_TRIM_OUT_DIR = Path("trim")
-_REPO_TRIM_DIR = DEFAULT_TRIM_OUT_DIR  # the name cli.trim imports
 
 
 def packaged_trim():

@@ -10,67 +10,98 @@ from f16rl.recording.reader import open_log
 from f16rl.recording.schemas import EPISODE_KINDS
 
 
-def _fmt_ns(ns: int) -> str:
-    return f"{ns / 1e9:.2f} s"
-
-
 def _utc(ns: int) -> str:
     return _dt.datetime.fromtimestamp(ns / 1e9, _dt.timezone.utc).isoformat(timespec="seconds")
 
 
-def describe(path) -> str:
+def summary(path) -> dict:
+    """What ``f16rl logs info`` shows, as a JSON-ready dict (``--json`` prints it)."""
     log = open_log(path)
     run = log.run
-    lines = [f"log        {log.path}", f"run        {log.run_id}",
-             f"format     {run.get('format_version', '?')}   created {run.get('created_utc', '?')}   "
-             f"git {run.get('git_revision', '?')}"]
-    if run.get("trim_digest"):
-        lines.append(f"trim       {run['trim_digest']}")
     try:
         versions = json.loads(run.get("package_versions", "{}"))
-        lines.append("packages   " + " ".join(f"{k}={v}" for k, v in versions.items()))
     except ValueError:
-        pass
-    status = log.end.get("status", "?") if log.end else "not closed"
+        versions = None
     if log.recovered:
-        status += f" (recovered from {log.recovered.get('source', '?')}"
         try:
             damaged = json.loads(log.recovered.get("damaged_records", "[]"))
         except ValueError:
             damaged = []
-        if damaged:
-            status += (f"; {len(damaged)} damaged record(s) skipped, episodes "
-                       f"{log.recovered.get('lost_episodes', '?')} lost")
-        status += ")"
-    lines.append(f"status     {status}")
+        recovered = {"source": log.recovered.get("source"), "damaged_records": len(damaged),
+                     "lost_episodes": log.recovered.get("lost_episodes")}
+    else:
+        recovered = None
     origin = log.log_time_origin_ns
+    span = None
     if log.time_span_ns:
         a, b = log.time_span_ns
-        lines.append(f"sim time   {_fmt_ns(a - origin)} .. {_fmt_ns(b - origin)} (episodes laid back to back)")
+        span = {"sim_time_s": [(a - origin) / 1e9, (b - origin) / 1e9], "log_time_ns": [a, b]}
         if origin:
-            days = (b - a) / 86400e9
-            note = "; Foxglove opens at most ~94 days" if days > 90 else ""
-            lines.append(f"log time   {_utc(a)} .. {_utc(b)} (run start + sim time, {days:.1f} days{note})")
+            span["log_time_utc"] = [_utc(a), _utc(b)]
+            span["days"] = (b - a) / 86400e9
     counts = log.counts()
-    stages = list(dict.fromkeys(i["stage"] for i in log.infos))
-    lines.append(f"episodes   {len(log.infos)} in {len(stages)} stage(s)")
-    if stages:
-        w = max(len(s) for s in stages)
-        lines.append(f"  {'stage':<{w}}  " + "  ".join(f"{k:>10}" for k in EPISODE_KINDS) + "  samples   plant")
-        for st in stages:
-            infos = [i for i in log.infos if i["stage"] == st]
-            plants = ",".join(sorted({i.get("plant", "?") for i in infos}))
-            lines.append(f"  {st:<{w}}  " + "  ".join(f"{counts.get((st, k), 0):>10}" for k in EPISODE_KINDS)
-                         + f"  {max(i.get('samples', 0) for i in infos):>8}  {plants}")
+    stages = []
+    for st in dict.fromkeys(i["stage"] for i in log.infos):
+        infos = [i for i in log.infos if i["stage"] == st]
+        stages.append({"stage": st, "episodes": {k: counts.get((st, k), 0) for k in EPISODE_KINDS},
+                       "samples": max(i.get("samples", 0) for i in infos),
+                       "plants": sorted({i.get("plant", "?") for i in infos})})
     topics = [t for t in log.series_topics if log.message_counts.get(t)]
-    series = sum(log.message_counts[t] for t in topics)
-    lines.append(f"series     {series} rows of 100 Hz data in {len(topics)} topic(s)")
-    for t in topics:
-        lines.append(f"  {t}  {log.message_counts[t]} rows")
-    if log.events:
-        kinds = Counter(e.get("kind", "?") for e in log.events)
-        lines.append("events     " + ", ".join(f"{k} x{v}" for k, v in kinds.items()))
-    lines.append(f"attachments {len(log.attachments)}")
-    for a in log.attachments:
-        lines.append(f"  {a.name}  {a.media_type}  {len(a.data)} bytes  at {_fmt_ns(a.log_time_ns - origin)}")
+    return {
+        "log": str(log.path), "run_id": log.run_id, "format_version": run.get("format_version"),
+        "created_utc": run.get("created_utc"), "git_revision": run.get("git_revision"),
+        "trim_digest": run.get("trim_digest") or None, "package_versions": versions,
+        "status": log.end.get("status") if log.end else "not closed", "recovered": recovered,
+        "time_span": span, "episodes": len(log.infos), "stages": stages,
+        "series": {t: log.message_counts[t] for t in topics},
+        "events": dict(Counter(e.get("kind", "?") for e in log.events)),
+        "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data),
+                         "sim_time_s": (a.log_time_ns - origin) / 1e9} for a in log.attachments],
+    }
+
+
+def describe(path) -> str:
+    """The text of ``f16rl logs info``, from :func:`summary`."""
+    d = summary(path)
+    lines = [f"log        {d['log']}", f"run        {d['run_id']}",
+             f"format     {d['format_version'] or '?'}   created {d['created_utc'] or '?'}   "
+             f"git {d['git_revision'] or '?'}"]
+    if d["trim_digest"]:
+        lines.append(f"trim       {d['trim_digest']}")
+    if d["package_versions"] is not None:
+        lines.append("packages   " + " ".join(f"{k}={v}" for k, v in d["package_versions"].items()))
+    status = d["status"] or "?"
+    rec = d["recovered"]
+    if rec:
+        status += f" (recovered from {rec['source'] or '?'}"
+        if rec["damaged_records"]:
+            status += (f"; {rec['damaged_records']} damaged record(s) skipped, episodes "
+                       f"{rec['lost_episodes'] or '?'} lost")
+        status += ")"
+    lines.append(f"status     {status}")
+    span = d["time_span"]
+    if span:
+        a, b = span["sim_time_s"]
+        lines.append(f"sim time   {a:.2f} s .. {b:.2f} s (episodes laid back to back)")
+        if "days" in span:
+            note = "; Foxglove opens at most ~94 days" if span["days"] > 90 else ""
+            u0, u1 = span["log_time_utc"]
+            lines.append(f"log time   {u0} .. {u1} (run start + sim time, {span['days']:.1f} days{note})")
+    stages = d["stages"]
+    lines.append(f"episodes   {d['episodes']} in {len(stages)} stage(s)")
+    if stages:
+        w = max(len(s["stage"]) for s in stages)
+        lines.append(f"  {'stage':<{w}}  " + "  ".join(f"{k:>10}" for k in EPISODE_KINDS) + "  samples   plant")
+        for s in stages:
+            lines.append(f"  {s['stage']:<{w}}  " + "  ".join(f"{s['episodes'][k]:>10}" for k in EPISODE_KINDS)
+                         + f"  {s['samples']:>8}  {','.join(s['plants'])}")
+    series = d["series"]
+    lines.append(f"series     {sum(series.values())} rows of 100 Hz data in {len(series)} topic(s)")
+    for t, n in series.items():
+        lines.append(f"  {t}  {n} rows")
+    if d["events"]:
+        lines.append("events     " + ", ".join(f"{k} x{v}" for k, v in d["events"].items()))
+    lines.append(f"attachments {len(d['attachments'])}")
+    for a in d["attachments"]:
+        lines.append(f"  {a['name']}  {a['media_type']}  {a['bytes']} bytes  at {a['sim_time_s']:.2f} s")
     return "\n".join(lines)
