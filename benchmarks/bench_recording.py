@@ -63,7 +63,10 @@ def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
     print("  share of the logged run (the robust figure on a noisy host)")
     print("  'episodes' = time logging the training episodes (the issue's <= 5 % budget), 'evals' = time")
     print("  logging the evaluation points with their policy/Q tables; us/ep is the episodes part")
-    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'episodes':>11}{'evals':>10}"
+    print("  'cpu' = the episodes part in CPU time of this thread over the logged run's CPU time (on a host")
+    print("  shared with other processes the wall-time share also counts the time they hold the core)")
+    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'episodes':>11}{'cpu':>10}"
+          f"{'evals':>10}"
           f"{'us/ep':>7}{'M samples/s':>12}{'episodes':>9}{'B/episode':>10}")
     for task, strategy in tasks:
         low = lower if task != "flat" else None
@@ -83,14 +86,18 @@ def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
                 t0 = time.perf_counter()
                 tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=r, model=model,
                                  lower_policies=low)
-                # 0: training episodes (the issue's 5 % budget), 1: evaluation points and tables
-                spent = [0.0, 0.0]
+                # 0: training episodes (the issue's 5 % budget), 1: evaluation points and tables;
+                # 2: the episodes' CPU time (this thread's: not the time other processes hold the core)
+                spent = [0.0, 0.0, 0.0]
+                c0 = time.thread_time()
 
                 def timed(fn, bucket=0):
                     def call(*a, **k):
-                        t = time.perf_counter()
+                        t, c = time.perf_counter(), time.thread_time()
                         fn(*a, **k)
                         spent[bucket] += time.perf_counter() - t
+                        if bucket == 0:
+                            spent[2] += time.thread_time() - c
                     return call
 
                 kw = {"on_episodes": timed(tl.on_episodes), "evaluation_tables": True}
@@ -98,7 +105,7 @@ def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
                               on_evaluation=timed(tl.on_evaluation, 1), **kw)
                 timed(tl._write_tables, 1)()
                 logged.append(time.perf_counter() - t0)
-                share.append((spent[0] / logged[-1], spent[1] / logged[-1]))
+                share.append((spent[0] / logged[-1], spent[1] / logged[-1], spent[2] / (time.thread_time() - c0)))
                 per_ep.append(spent[0] / res_l.episodes)
             assert res_l.samples == res.samples and np.array_equal(res_l.final_q, res.final_q)
             size, episodes = path.stat().st_size, res.episodes
@@ -106,8 +113,10 @@ def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
         a, c, b = statistics.median(plain), statistics.median(noop), statistics.median(logged)
         ep_share = statistics.median(x[0] for x in share)
         ev_share = statistics.median(x[1] for x in share)
+        cpu_share = statistics.median(x[2] for x in share)
         print(f"{task + '/' + strategy:<22}{a:>11.3f}{c:>11.3f}{b:>10.3f}{100 * ep_share:>10.1f}%"
-              f"{100 * ev_share:>9.1f}%{1e6 * statistics.median(per_ep):>7.1f}{res.samples / a / 1e6:>12.2f}"
+              f"{100 * cpu_share:>9.1f}%{100 * ev_share:>9.1f}%{1e6 * statistics.median(per_ep):>7.1f}"
+              f"{res.samples / a / 1e6:>12.2f}"
               f"{episodes:>9}{size / max(episodes, 1):>10.0f}")
         if task == "q_delta_e":
             lower["q_delta_e"] = res.best_policy

@@ -22,6 +22,7 @@ import subprocess
 import zlib
 from pathlib import Path
 
+import lz4.frame
 import numpy as np
 import pytest
 import zstandard
@@ -86,7 +87,31 @@ def synthetic_log(tmp_path_factory) -> Path:
     return path
 
 
-LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log"]
+@pytest.fixture(scope="module")
+def options_log(tmp_path_factory) -> Path:
+    """A logged HRL+options training of the gamma layer: its batches compress (the options hold
+    their actions), so they are LZ4 chunks; with its evaluation tables and evaluation flights."""
+    from f16rl.learning.config import default_config
+    from f16rl.learning.problem import build_problem
+    from f16rl.learning.trainer import train
+    from f16rl.model.trimfile import load_trim
+    from f16rl.recording import Recorder
+    from f16rl.recording.adapters import TrainingLog
+
+    cfg, model = default_config(), load_trim().linear_model
+    p0 = build_problem(cfg, "q_delta_e", "hrl", model)  # a frozen q layer: a proportional stand-in table
+    lower = {"q_delta_e": np.abs(p0.act_vals[None, :] + 0.8 * np.linspace(-10, 10, p0.n_states)[:, None]).argmin(1)}
+    path = tmp_path_factory.mktemp("options") / "run.mcap"
+    with Recorder(path, {"run_id": "options"}) as rec:
+        tl = TrainingLog(rec, task="gamma_q", strategy="hrl_options", config=cfg, seed=2, model=model,
+                         lower_policies=lower)
+        res = train("gamma_q", "hrl_options", cfg, seed=2, model=model, lower_policies=lower, max_samples=20000,
+                    on_episodes=tl.on_episodes, on_evaluation=tl.on_evaluation, evaluation_tables=True)
+        tl.finish(res)
+    return path
+
+
+LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log", "options_log"]
 
 
 @pytest.fixture(params=LOGS)
@@ -107,9 +132,11 @@ def _records(data: bytes, pos: int, end: int):
 def _chunk_messages(body: bytes) -> dict[int, tuple[int, int, bytes]]:
     """offset in the uncompressed chunk -> (channel id, log time, data) of each of its messages."""
     chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
-    assert chunk.compression in ("", "zstd")
-    raw = chunk.data if chunk.compression == "" else \
-        zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    assert chunk.compression in ("", "zstd", "lz4")
+    if chunk.compression == "zstd":
+        raw = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    else:  # LZ4 frames: the training batches
+        raw = lz4.frame.decompress(chunk.data) if chunk.compression == "lz4" else chunk.data
     assert len(raw) == chunk.uncompressed_size
     if chunk.uncompressed_crc == 0:  # f16rl's zstd chunks: the zstd frame's own checksum instead
         assert chunk.compression == "zstd" and chunk.data[:4] == b"\x28\xb5\x2f\xfd" and chunk.data[4] & 0x04
@@ -167,7 +194,7 @@ def test_every_chunk_is_followed_by_a_message_index_for_each_of_its_channels(log
     w = walked(log_path)
     assert w.chunks
     data = log_path.read_bytes()
-    for off in w.chunks:  # integrity of every chunk: a CRC (stored ones) or the zstd frame's checksum
+    for off in w.chunks:  # integrity of every chunk: a CRC (stored and LZ4 ones) or the zstd frame's checksum
         (clen,) = struct.unpack_from("<I", data, off + 9 + 28)
         crc = struct.unpack_from("<I", data, off + 9 + 24)[0]
         assert (crc == 0) == (data[off + 9 + 32:off + 9 + 32 + clen] == b"zstd")
@@ -258,6 +285,22 @@ def foxglove_problems(schema: dict, path: str = "$") -> list[str]:
 
 def _no_constant(c):
     raise AssertionError(f"non-finite number {c} in a JSON message")
+
+
+def _chunk_kinds(path: Path) -> set[bytes]:
+    data = path.read_bytes()
+    kinds = set()
+    for off in walked(path).chunks:
+        (clen,) = struct.unpack_from("<I", data, off + 9 + 28)
+        kinds.add(data[off + 9 + 32:off + 9 + 32 + clen])
+    return kinds
+
+
+def test_the_logs_have_every_kind_of_chunk(paper_log, options_log):
+    """Stored (near-random training actions), LZ4 (training batches that compress: options) and
+    zstd (series and records): the readers tested here read all three."""
+    assert _chunk_kinds(paper_log) == {b"", b"zstd"}
+    assert b"lz4" in _chunk_kinds(options_log)
 
 
 def test_every_json_message_validates_against_its_channels_schema(log_path):

@@ -23,10 +23,16 @@ Why not ``mcap.writer.Writer``: it builds a Message object per message (~5 us ea
 100 Hz series row costs ~0.1 us here) and compresses every chunk with
 ``zstandard.compress`` (level 3, a new context per call); f16rl writes one chunk per
 episode or trainer batch, so that per-flush cost was most of the logging budget
-(benchmarks/bench_recording.py). This writer reuses one level-:data:`ZSTD_LEVEL` context
-with small match tables, and stores near-random chunks uncompressed (MCAP compression "",
-which every reader reads): an exploring agent's actions (~4.6 bits per byte) shrink by only a
-third under zstd, at half the cost of a training flush (:data:`STORE_RATIO`).
+(benchmarks/bench_recording.py). This writer compresses a chunk of series and records
+(evaluation, validation, compare episodes) with one reused level-:data:`ZSTD_LEVEL` zstd context
+with small match tables, and a chunk of training batches (``may_store``: the hot path) with LZ4
+(MCAP compression "lz4", LZ4 frames: ~half zstd's time on these chunks, a larger file), or stores
+it uncompressed (compression "", which every reader reads) when it is near-random: an exploring
+agent's actions (~4.6 bits per byte) shrink by only a third under zstd and not at all under fast
+compressors (:data:`STORE_RATIO`). Every reader of MCAP (mcap's, which depends on lz4, and
+Foxglove's) reads all three. No data-section CRC (DataEnd's 0, "not computed", as mcap's own
+Writer writes by default): each chunk carries its own check (a CRC, or the zstd frame's checksum)
+and the summary its CRC, and summing every byte once more cost ~5 % of a training flush.
 
 Crash safety: a chunk and its message indexes are written in one ``write`` at
 :meth:`LogWriter.flush`, then the stream is flushed, so a run killed at any moment leaves
@@ -39,6 +45,7 @@ import struct
 import zlib
 from collections import defaultdict
 
+import lz4.frame
 import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
@@ -57,10 +64,11 @@ _INDEX_HEAD = struct.Struct("<HI")
 #: bytes of a MessageIndex record besides its entries, of a Chunk record besides its compression name and data
 _INDEX_FIXED = 9 + _INDEX_HEAD.size
 _CHUNK_FIXED = 9 + 8 + 8 + 8 + 4 + 4 + 8
-#: a training-batch chunk that zstd leaves above this share of its size is near-random (an
-#: exploring agent's actions: ~4.6 bits per byte): the next training chunks are stored
-#: uncompressed (MCAP compression ""), which halves the cost of a training flush, and every
-#: PROBE_EVERY-th is compressed again to see whether the content has become compressible
+#: a training-batch chunk that LZ4 leaves above this share of its size is near-random (an
+#: exploring agent's actions: ~4.6 bits per byte, which LZ4 does not shrink): the next training
+#: chunks are stored uncompressed (MCAP compression ""), which halves the cost of a training
+#: flush, and every PROBE_EVERY-th is compressed again to see whether the content has become
+#: compressible
 STORE_RATIO = 0.5
 STORE_MIN_BYTES = 4096
 PROBE_EVERY = 16
@@ -136,7 +144,7 @@ class LogWriter:
     """
 
     def __init__(self, stream, *, profile: str = "", library: str = "f16rl", zstd_level: int = ZSTD_LEVEL,
-                 data_crc: bool = True) -> None:
+                 data_crc: bool = False) -> None:
         self._stream = stream
         self._rb = RecordBuilder()
         # level 1 with smaller match tables than its default for these (<= 1 MB) chunks: a
@@ -305,18 +313,21 @@ class LogWriter:
         self._span(int(times[0]), int(times[-1]))
 
     def _compress(self, data: bytes, may_store: bool) -> tuple[str, bytes]:
-        """(compression, chunk data): zstd; or, with ``may_store``, for a chunk after one (also
-        ``may_store``) that zstd left above :data:`STORE_RATIO` of its size (near-random bytes:
-        an exploring agent's actions), the bytes stored as they are, with a zstd probe every
+        """(compression, chunk data): zstd; or, with ``may_store`` (a training batch), LZ4, and for a
+        chunk after one that LZ4 left above :data:`STORE_RATIO` of its size (near-random bytes: an
+        exploring agent's actions) the bytes stored as they are, with an LZ4 probe every
         :data:`PROBE_EVERY` of these chunks."""
-        if may_store and self._store_left > 0:
+        if not may_store:
+            return "zstd", self._zc.compress(data)
+        if self._store_left > 0:
             self._store_left -= 1
             return "", data
-        compressed = self._zc.compress(data)
-        if may_store:
-            random = len(compressed) > STORE_RATIO * len(data) and len(data) >= STORE_MIN_BYTES
-            self._store_left = PROBE_EVERY - 1 if random else 0
-        return "zstd", compressed
+        # LZ4 at its fastest level, no frame checksum (the chunk's CRC checks the content)
+        compressed = lz4.frame.compress(data, content_checksum=False)
+        if len(compressed) > STORE_RATIO * len(data) and len(data) >= STORE_MIN_BYTES:
+            self._store_left = PROBE_EVERY - 1
+            return "", data
+        return "lz4", compressed
 
     def flush_chunk(self, may_store: bool = False) -> None:
         """Write the open chunk and its message indexes (nothing when it is empty), with the
@@ -334,8 +345,8 @@ class LogWriter:
         c_min, c_max = self._c_min, self._c_max
         # a zstd frame carries its own checksum (XXH64 of the content, computed while compressing and
         # checked by every decompressor): no MCAP CRC for it, which would read the data once more
-        # (~15 % of compressing it here); a stored chunk has the CRC
-        crc = zlib.crc32(data) if compression == "" else 0
+        # (~15 % of compressing it here); a stored or LZ4 chunk has the CRC
+        crc = 0 if compression == "zstd" else zlib.crc32(data)
         Chunk(compression=compression, data=payload, message_start_time=c_min, message_end_time=c_max,
               uncompressed_crc=crc, uncompressed_size=len(data)).write(rb)
         chunk_length = _CHUNK_FIXED + len(compression) + len(payload)
