@@ -27,6 +27,14 @@ Measured (this host, --repeats 3, 1M samples, share of the logged run):
     2.3-3.3 % (2.9-3.7 %); CPU time inside the callbacks, both recorders alternated in one
     process (7 rounds, medians): q_delta_e -13 %, gamma_q -19 %, gamma_q options +1 %.
     Bytes per training episode: q_delta_e 3586 (2413), gamma_q 9215 (5941), options 814 (789).
+  format 3.0 with LZ4 training chunks and no data-section CRC, measured 2026-12-15 04:01-04:04 on a
+    host loaded by other processes (load 10-12; unlogged q_delta_e 0.46 s per 1M samples, 2.7x its
+    quiet-host time), 9 rounds interleaved in one process with the previous 3.0 writer
+    (zstd training chunks, data CRC), the training-episode part: wall time per episode
+    q_delta_e/hrl x0.82, gamma_q/hrl_options x0.75; CPU-time shares 12.9 -> 12.1 %, 9.5 -> 8.0 %.
+    This script right after (--repeats 7): episodes 8.7 % (cpu 11.1 %), options 7.8 % (7.8 %);
+    the previous writer measured 8.5 % and 9.1 % here at load ~4. Bytes per training episode:
+    options 1.3-1.7x (LZ4 leaves 0.24 of a chunk, zstd 0.14), q_delta_e +3 % (its probes stored).
 """
 
 from __future__ import annotations
