@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import signal
 import socket
@@ -243,6 +244,12 @@ def test_cli_runs_seeds_and_reports_a_complete_run(client, tmp_path, capsys, mon
     assert "is complete" in capsys.readouterr().err
     assert main(["paper", "--out", str(tmp_path), "--resume", run_id, "--seeds", "0-2"]) == 2
     assert "keeps the run's own seeds" in capsys.readouterr().err
+    # --json: the multi-seed run's files and each seed's summary, nothing else on stdout
+    assert main(["paper", "--out", str(tmp_path), "--resume", run_id, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["run_id"] == run_id and doc["seeds"] == [0] and doc["files"]["report"] == str(report)
+    seed0 = doc["seed_runs"]["0"]
+    assert seed0["complete"] and {s["name"] for s in seed0["stages"]} == {n for n, *_ in paper.training_stages(TINY)}
 
 
 def _closed_port() -> int:
