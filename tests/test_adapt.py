@@ -226,7 +226,9 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tiny_run, tmp_path, capsys):
     _fails(capsys, ["--from", str(tiny_run), "--scenario", "elevator-half", "--controller", "frl25", *common],
            "has no trained frl25 controller")
     _fails(capsys, ["--from", str(tiny_run), "--scenario", "elevator-half", "--layers", "wings", *common],
-           "--layers for hrl")
+           "argument --layers: unknown wings")
+    _fails(capsys, ["--from", str(tiny_run), "--scenario", "elevator-half", "--layers", "flat", *common],
+           "--layers for hrl")  # a layer name, not one of this controller's
     _fails(capsys, ["--from", str(tiny_run), "--scenario", "to-jsbsim", "--plant", "jsbsim", *common],
            "already flies")
     assert not out.exists()

@@ -180,7 +180,7 @@ def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run, tiny_pa
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["paper", "--plant", "moon"], "unknown plant"),
+    (["paper", "--plant", "moon"], "argument --plant: invalid choice: 'moon'"),
     (["paper", "--plant", "jsbsim"], "not available"),
     (["paper", "--resume", "nope"], "no run 'nope'"),
     (["paper", "--runs", "0"], "--runs"),

@@ -268,7 +268,7 @@ def _closed_port() -> int:
     (["--workers", "2"], "needs --seeds"),
     (["--scheduler", "tcp://127.0.0.1:8786"], "needs --seeds"),
     (["--parallel", "seeds"], "needs --seeds"),
-    (["--parallel", "stages", "--plant", "moon"], "unknown plant"),
+    (["--parallel", "stages", "--plant", "moon"], "argument --plant: invalid choice: 'moon'"),
     (["--parallel", "stages", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
     (["--seeds", "2", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
 ])

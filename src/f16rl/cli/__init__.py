@@ -70,7 +70,12 @@ def main(argv: list[str] | None = None) -> int:
     from f16rl.cli import output
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (its one line printed): returned, like every failure's status
+        if exc.code in (0, None):  # --help and --version exit as argparse's do
+            raise
+        return int(exc.code) if isinstance(exc.code, int) else EXIT_USAGE
     as_json = output.wants_json(args)
     try:
         # SIGINT and SIGTERM both stop the command cleanly (exit 130 and 143); an interrupt

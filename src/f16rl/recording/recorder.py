@@ -50,7 +50,7 @@ assert _ROW_TRIM.size == REPLAY_ROW_DTYPE.itemsize
 
 _MSG_HEAD = MSG_HEAD
 
-_PACKAGES = ("f16rl", "numpy", "numba", "jsbsim", "mcap", "scipy", "gymnasium", "control")
+_PACKAGES = ("f16rl", "numpy", "numba", "jsbsim", "mcap", "zstandard", "lz4", "scipy", "gymnasium", "control")
 
 
 def make_run_id(what: str, seed: int, now: _dt.datetime | None = None) -> str:
