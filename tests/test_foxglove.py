@@ -303,6 +303,28 @@ def test_the_logs_have_every_kind_of_chunk(paper_log, options_log):
     assert b"lz4" in _chunk_kinds(options_log)
 
 
+def test_a_damaged_lz4_chunk_is_refused_and_recover_skips_only_it(options_log, tmp_path):
+    from f16rl.errors import LogError
+    from f16rl.recording import open_log, recover
+
+    data = bytearray(options_log.read_bytes())
+    lz4_chunks = [off for off in walked(options_log).chunks
+                  if data[off + 9 + 32:off + 9 + 32 + struct.unpack_from("<I", data, off + 9 + 28)[0]] == b"lz4"]
+    off = lz4_chunks[len(lz4_chunks) // 2]
+    (length,) = struct.unpack_from("<Q", data, off + 1)
+    data[off + 9 + length - 40] ^= 0xFF  # a byte of its compressed actions
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(LogError, match="corrupt"):
+        open_log(bad)
+    out, _ = recover(bad, tmp_path / "recovered.mcap")
+    lost = {i["episode"] for i in open_log(options_log).infos} - {i["episode"] for i in open_log(out).infos}
+    topics = {c.id: c.topic for c in walked(options_log).summary.channels.values()}
+    in_chunk = {json.loads(d)["episode"] for ch, _, d in walked(options_log).chunks[off][0].values()
+                if topics[ch].endswith("/episodes")}
+    assert lost == in_chunk and lost  # exactly the damaged chunk's episodes
+
+
 def test_every_json_message_validates_against_its_channels_schema(log_path):
     w = walked(log_path)
     channels, schemas = w.summary.channels, w.summary.schemas

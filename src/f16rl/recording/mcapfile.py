@@ -26,13 +26,14 @@ episode or trainer batch, so that per-flush cost was most of the logging budget
 (benchmarks/bench_recording.py). This writer compresses a chunk of series and records
 (evaluation, validation, compare episodes) with one reused level-:data:`ZSTD_LEVEL` zstd context
 with small match tables, and a chunk of training batches (``may_store``: the hot path) with LZ4
-(MCAP compression "lz4", LZ4 frames: ~half zstd's time on these chunks, a larger file), or stores
+(MCAP compression "lz4", LZ4 frames: 55-60 % of zstd's time on these chunks, measured, for a file
+~1.3-1.7x as large on HRL+options batches), or stores
 it uncompressed (compression "", which every reader reads) when it is near-random: an exploring
 agent's actions (~4.6 bits per byte) shrink by only a third under zstd and not at all under fast
 compressors (:data:`STORE_RATIO`). Every reader of MCAP (mcap's, which depends on lz4, and
 Foxglove's) reads all three. No data-section CRC (DataEnd's 0, "not computed", as mcap's own
 Writer writes by default): each chunk carries its own check (a CRC, or the zstd frame's checksum)
-and the summary its CRC, and summing every byte once more cost ~5 % of a training flush.
+and the summary its CRC; summing every byte once more was a few per cent of a training flush.
 
 Crash safety: a chunk and its message indexes are written in one ``write`` at
 :meth:`LogWriter.flush`, then the stream is flushed, so a run killed at any moment leaves
