@@ -60,8 +60,9 @@ MAGIC = b"\x89MCAP0\r\n"
 MSG_HEAD = struct.Struct("<BQHIQQ")
 #: bytes of a Message record besides its data (the opcode and length included)
 MSG_OVERHEAD = MSG_HEAD.size
-#: MessageIndex record body head: channel id, byte length of the entries
+#: MessageIndex record body head: channel id, byte length of the entries; with the record's opcode and length
 _INDEX_HEAD = struct.Struct("<HI")
+_INDEX_RECORD_HEAD = struct.Struct("<BQHI")
 #: bytes of a MessageIndex record besides its entries, of a Chunk record besides its compression name and data
 _INDEX_FIXED = 9 + _INDEX_HEAD.size
 _CHUNK_FIXED = 9 + 8 + 8 + 8 + 4 + 4 + 8
@@ -357,10 +358,9 @@ class LogWriter:
         for ch, idx in self._index.items():
             entries = idx.entries()
             offsets[ch] = at
-            rb.start_record(Opcode.MESSAGE_INDEX)  # MessageIndex: channel id, u32-prefixed entries
-            rb.write(_INDEX_HEAD.pack(ch, len(entries)))
+            # MessageIndex: channel id, u32-prefixed entries (its length known: no start/finish_record)
+            rb.write(_INDEX_RECORD_HEAD.pack(Opcode.MESSAGE_INDEX, _INDEX_HEAD.size + len(entries), ch, len(entries)))
             rb.write(entries)
-            rb.finish_record()
             at += _INDEX_FIXED + len(entries)
             counts[ch] += len(entries) >> 4
         # the ChunkIndex record, built at finish() (an object per flush costs more than the rest here)
