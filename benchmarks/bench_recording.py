@@ -31,7 +31,10 @@ Measured (this host, --repeats 3, 1M samples, share of the logged run):
     host loaded by other processes (load 10-12; unlogged q_delta_e 0.46 s per 1M samples, 2.7x its
     quiet-host time), 9 rounds interleaved in one process with the previous 3.0 writer
     (zstd training chunks, data CRC), the training-episode part: wall time per episode
-    q_delta_e/hrl x0.82, gamma_q/hrl_options x0.75; CPU-time shares 12.9 -> 12.1 %, 9.5 -> 8.0 %.
+    q_delta_e/hrl x0.82, gamma_q/hrl_options x0.75; CPU-time shares 12.9 -> 12.1 %, 9.5 -> 8.0 %;
+    a second such run at load 13-15 (with the MessageIndex framing in one pack): x0.97 and x0.87,
+    CPU-time shares 11.7 -> 11.5 % and 9.9 -> 8.3 %. So: options ~12-16 % less CPU per episode,
+    q_delta_e (its chunks stored, not compressed: only the data CRC and framing saved) 2-7 %.
     This script right after (--repeats 7): episodes 8.7 % (cpu 11.1 %), options 7.8 % (7.8 %);
     the previous writer measured 8.5 % and 9.1 % here at load ~4. Bytes per training episode:
     options 1.3-1.7x (LZ4 leaves 0.24 of a chunk, zstd 0.14), q_delta_e +3 % (its probes stored).
