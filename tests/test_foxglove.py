@@ -151,6 +151,20 @@ def _chunk_messages(body: bytes) -> dict[int, tuple[int, int, bytes]]:
     return out
 
 
+@pytest.mark.parametrize("compression, size", [("", 16000), ("lz4", 3000), ("zstd", 0), ("zstd", 70000)])
+def test_the_chunk_head_is_what_mcaps_own_chunk_record_writes(compression, size):
+    from mcap.data_stream import RecordBuilder
+
+    from f16rl.recording.mcapfile import chunk_head
+
+    data = bytes(range(256)) * (size // 256) + b"x" * (size % 256)
+    t0, t1, usize, crc = 1797307644167000000, 1797307644167000000 + 2**40, 3 * size + 1, 0xDEADBEEF
+    rb = RecordBuilder()
+    Chunk(compression=compression, data=data, message_start_time=t0, message_end_time=t1, uncompressed_crc=crc,
+          uncompressed_size=usize).write(rb)
+    assert chunk_head(t0, t1, usize, crc, compression, len(data)) + data == rb.end()
+
+
 class Walked:
     """A log parsed record by record with struct and numpy only (what the tests check against)."""
 

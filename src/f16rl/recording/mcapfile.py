@@ -2,12 +2,13 @@
 public record classes.
 
 Every record goes through ``mcap.records`` (Header, Schema, Channel, Metadata, Attachment,
-Chunk, DataEnd, Statistics, ChunkIndex, AttachmentIndex, MetadataIndex, SummaryOffset,
-Footer) and ``mcap.data_stream.RecordBuilder``; nothing of ``mcap.writer.Writer``'s private
-state is touched. Two kinds of bulk content are packed by numpy/struct instead of one
-Python object per item: the Message records inside a chunk's data (the chunk's opaque
-payload, :data:`MSG_HEAD` + data each) and the (log time, offset) entries of a
-MessageIndex record, which is then framed by the RecordBuilder. The layout is the one
+DataEnd, Statistics, ChunkIndex, AttachmentIndex, MetadataIndex, SummaryOffset, Footer) and
+``mcap.data_stream.RecordBuilder``; nothing of ``mcap.writer.Writer``'s private state is
+touched. What every flush writes is packed by numpy/struct instead of one Python object per
+item: the Message records inside a chunk's data (the chunk's opaque payload, :data:`MSG_HEAD`
++ data each), the MessageIndex records (channel, (log time, offset) entries) and the Chunk
+record's head (:func:`chunk_head`, byte for byte what ``mcap.records.Chunk.write`` writes:
+tests/test_foxglove.py compares them). The layout is the one
 mcap's own Writer writes (and the one ``@mcap/core``'s ``McapIndexedReader``, Foxglove's
 reader, needs)::
 
@@ -51,7 +52,7 @@ import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata,
+from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd, Footer, Header, Metadata,
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 
 #: MCAP's magic, at both ends of the file
@@ -66,6 +67,10 @@ _INDEX_RECORD_HEAD = struct.Struct("<BQHI")
 #: bytes of a MessageIndex record besides its entries, of a Chunk record besides its compression name and data
 _INDEX_FIXED = 9 + _INDEX_HEAD.size
 _CHUNK_FIXED = 9 + 8 + 8 + 8 + 4 + 4 + 8
+#: a Chunk record up to its compression name: opcode, record length, message start and end time,
+#: uncompressed size, uncompressed CRC, length of the compression name
+_CHUNK_HEAD = struct.Struct("<BQQQQII")
+_U64 = struct.Struct("<Q")
 #: a training-batch chunk that LZ4 leaves above this share of its size is near-random (an
 #: exploring agent's actions: ~4.6 bits per byte, which LZ4 does not shrink): the next training
 #: chunks are stored uncompressed (MCAP compression ""), which halves the cost of a training
@@ -77,6 +82,16 @@ PROBE_EVERY = 16
 #: zstd level of the chunks: level 1 is within a few per cent of level 3 on these records
 #: (float64 rows, small-integer actions) at ~1.5x the speed
 ZSTD_LEVEL = 1
+
+
+def chunk_head(start_ns: int, end_ns: int, uncompressed_size: int, crc: int, compression: str,
+               data_length: int) -> bytes:
+    """The bytes of a Chunk record before its data, exactly as ``mcap.records.Chunk.write`` frames
+    them (tests/test_foxglove.py checks the two agree), in one pack: the Chunk object and a dozen
+    RecordBuilder calls per training flush were ~7 % of its cost."""
+    name = compression.encode()
+    return (_CHUNK_HEAD.pack(Opcode.CHUNK, _CHUNK_FIXED - 9 + len(name) + data_length, start_ns, end_ns,
+                             uncompressed_size, crc, len(name)) + name + _U64.pack(data_length))
 
 
 class _ChannelIndex:
@@ -349,9 +364,9 @@ class LogWriter:
         # checked by every decompressor): no MCAP CRC for it, which would read the data once more
         # (~15 % of compressing it here); a stored or LZ4 chunk has the CRC
         crc = 0 if compression == "zstd" else zlib.crc32(data)
-        Chunk(compression=compression, data=payload, message_start_time=c_min, message_end_time=c_max,
-              uncompressed_crc=crc, uncompressed_size=len(data)).write(rb)
         chunk_length = _CHUNK_FIXED + len(compression) + len(payload)
+        rb.write(chunk_head(c_min, c_max, len(data), crc, compression, len(payload)))
+        rb.write(payload)
         at = start + chunk_length
         offsets = {}
         counts = self._counts
