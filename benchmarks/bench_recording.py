@@ -33,8 +33,11 @@ Measured (this host, --repeats 3, 1M samples, share of the logged run):
     (zstd training chunks, data CRC), the training-episode part: wall time per episode
     q_delta_e/hrl x0.82, gamma_q/hrl_options x0.75; CPU-time shares 12.9 -> 12.1 %, 9.5 -> 8.0 %;
     a second such run at load 13-15 (with the MessageIndex framing in one pack): x0.97 and x0.87,
-    CPU-time shares 11.7 -> 11.5 % and 9.9 -> 8.3 %. So: options ~12-16 % less CPU per episode,
-    q_delta_e (its chunks stored, not compressed: only the data CRC and framing saved) 2-7 %.
+    CPU-time shares 11.7 -> 11.5 % and 9.9 -> 8.3 %; a third at load ~8 with the Chunk head in one
+    pack (04:41): x0.75 and x0.77, CPU-time shares 10.3 -> 9.3 % and 9.7 -> 8.5 %, and this script
+    right after: episodes 7.9 % (cpu 9.7 %), options 6.3 % (6.7 %). So: options 12-16 % less CPU
+    per logged episode, q_delta_e (its chunks stored, not compressed: the data CRC and the framing
+    saved) 2-9 %; the shares on this loaded host stay above the 5 % that a quiet host needs.
     This script right after (--repeats 7): episodes 8.7 % (cpu 11.1 %), options 7.8 % (7.8 %);
     the previous writer measured 8.5 % and 9.1 % here at load ~4. Bytes per training episode:
     options 1.3-1.7x (LZ4 leaves 0.24 of a chunk, zstd 0.14), q_delta_e +3 % (its probes stored).
