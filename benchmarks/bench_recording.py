@@ -27,6 +27,20 @@ Measured (this host, --repeats 3, 1M samples, share of the logged run):
     2.3-3.3 % (2.9-3.7 %); CPU time inside the callbacks, both recorders alternated in one
     process (7 rounds, medians): q_delta_e -13 %, gamma_q -19 %, gamma_q options +1 %.
     Bytes per training episode: q_delta_e 3586 (2413), gamma_q 9215 (5941), options 814 (789).
+  format 3.0 with LZ4 training chunks and no data-section CRC, measured 2026-12-15 04:01-04:04 on a
+    host loaded by other processes (load 10-12; unlogged q_delta_e 0.46 s per 1M samples, 2.7x its
+    quiet-host time), 9 rounds interleaved in one process with the previous 3.0 writer
+    (zstd training chunks, data CRC), the training-episode part: wall time per episode
+    q_delta_e/hrl x0.82, gamma_q/hrl_options x0.75; CPU-time shares 12.9 -> 12.1 %, 9.5 -> 8.0 %;
+    a second such run at load 13-15 (with the MessageIndex framing in one pack): x0.97 and x0.87,
+    CPU-time shares 11.7 -> 11.5 % and 9.9 -> 8.3 %; a third at load ~8 with the Chunk head in one
+    pack (04:41): x0.75 and x0.77, CPU-time shares 10.3 -> 9.3 % and 9.7 -> 8.5 %, and this script
+    right after: episodes 7.9 % (cpu 9.7 %), options 6.3 % (6.7 %). So: options 12-16 % less CPU
+    per logged episode, q_delta_e (its chunks stored, not compressed: the data CRC and the framing
+    saved) 2-9 %; the shares on this loaded host stay above the 5 % that a quiet host needs.
+    This script right after (--repeats 7): episodes 8.7 % (cpu 11.1 %), options 7.8 % (7.8 %);
+    the previous writer measured 8.5 % and 9.1 % here at load ~4. Bytes per training episode:
+    options 1.3-1.7x (LZ4 leaves 0.24 of a chunk, zstd 0.14), q_delta_e +3 % (its probes stored).
 """
 
 from __future__ import annotations
@@ -63,7 +77,10 @@ def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
     print("  share of the logged run (the robust figure on a noisy host)")
     print("  'episodes' = time logging the training episodes (the issue's <= 5 % budget), 'evals' = time")
     print("  logging the evaluation points with their policy/Q tables; us/ep is the episodes part")
-    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'episodes':>11}{'evals':>10}"
+    print("  'cpu' = the episodes part in CPU time of this thread over the logged run's CPU time (on a host")
+    print("  shared with other processes the wall-time share also counts the time they hold the core)")
+    print(f"{'task/strategy':<22}{'unlogged s':>11}{'callback s':>11}{'logged s':>10}{'episodes':>11}{'cpu':>10}"
+          f"{'evals':>10}"
           f"{'us/ep':>7}{'M samples/s':>12}{'episodes':>9}{'B/episode':>10}")
     for task, strategy in tasks:
         low = lower if task != "flat" else None
@@ -83,14 +100,18 @@ def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
                 t0 = time.perf_counter()
                 tl = TrainingLog(rec, task=task, strategy=strategy, config=cfg, seed=r, model=model,
                                  lower_policies=low)
-                # 0: training episodes (the issue's 5 % budget), 1: evaluation points and tables
-                spent = [0.0, 0.0]
+                # 0: training episodes (the issue's 5 % budget), 1: evaluation points and tables;
+                # 2: the episodes' CPU time (this thread's: not the time other processes hold the core)
+                spent = [0.0, 0.0, 0.0]
+                c0 = time.thread_time()
 
                 def timed(fn, bucket=0):
                     def call(*a, **k):
-                        t = time.perf_counter()
+                        t, c = time.perf_counter(), time.thread_time()
                         fn(*a, **k)
                         spent[bucket] += time.perf_counter() - t
+                        if bucket == 0:
+                            spent[2] += time.thread_time() - c
                     return call
 
                 kw = {"on_episodes": timed(tl.on_episodes), "evaluation_tables": True}
@@ -98,7 +119,7 @@ def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
                               on_evaluation=timed(tl.on_evaluation, 1), **kw)
                 timed(tl._write_tables, 1)()
                 logged.append(time.perf_counter() - t0)
-                share.append((spent[0] / logged[-1], spent[1] / logged[-1]))
+                share.append((spent[0] / logged[-1], spent[1] / logged[-1], spent[2] / (time.thread_time() - c0)))
                 per_ep.append(spent[0] / res_l.episodes)
             assert res_l.samples == res.samples and np.array_equal(res_l.final_q, res.final_q)
             size, episodes = path.stat().st_size, res.episodes
@@ -106,8 +127,10 @@ def bench_training(samples: int, repeats: int, tasks=TASKS) -> None:
         a, c, b = statistics.median(plain), statistics.median(noop), statistics.median(logged)
         ep_share = statistics.median(x[0] for x in share)
         ev_share = statistics.median(x[1] for x in share)
+        cpu_share = statistics.median(x[2] for x in share)
         print(f"{task + '/' + strategy:<22}{a:>11.3f}{c:>11.3f}{b:>10.3f}{100 * ep_share:>10.1f}%"
-              f"{100 * ev_share:>9.1f}%{1e6 * statistics.median(per_ep):>7.1f}{res.samples / a / 1e6:>12.2f}"
+              f"{100 * cpu_share:>9.1f}%{100 * ev_share:>9.1f}%{1e6 * statistics.median(per_ep):>7.1f}"
+              f"{res.samples / a / 1e6:>12.2f}"
               f"{episodes:>9}{size / max(episodes, 1):>10.0f}")
         if task == "q_delta_e":
             lower["q_delta_e"] = res.best_policy

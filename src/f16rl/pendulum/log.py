@@ -227,8 +227,8 @@ def is_pendulum_log(path: str | os.PathLike) -> bool:
     return False
 
 
-def describe(path: str | os.PathLike) -> str:
-    """``f16rl logs info`` of a pendulum log: run, episodes per topic and learner, status."""
+def summary(path: str | os.PathLike) -> dict:
+    """What ``f16rl logs info`` shows of a pendulum log, as a JSON-ready dict (``--json``)."""
     from collections import Counter
 
     from mcap.reader import make_reader
@@ -242,17 +242,26 @@ def describe(path: str | os.PathLike) -> str:
             for _s, ch, msg in r.iter_messages(topics=[TOPIC_TRAINING, TOPIC_TEST]):
                 (hl,) = _HEAD.unpack_from(msg.data)
                 h = json.loads(msg.data[4:4 + hl])
-                what = h["method"] + (f" {h['torques']} torques" if h["method"] != "pd" else "")
-                counts[(ch.topic, h.get("table", 0), what)] += h["n"]
+                counts[(ch.topic, int(h.get("table", 0)), h["method"], int(h["torques"]))] += h["n"]
     except Exception as exc:  # noqa: BLE001 - a damaged file: one line
         raise LogError(f"{p} cannot be read as a pendulum log ({type(exc).__name__}: {exc})") from None
     run = metas.get(METADATA, {})
     end = metas.get(METADATA + ".end", {"status": "no end record (killed run?)"})
-    lines = [f"{p}: f16rl pendulum log ({run.get('format', '?')}), run {run.get('run_id', '?')}, seed "
-             f"{run.get('seed', '?')}, status {end.get('status')}, {sum(counts.values())} episodes"]
-    for (topic, table, what), n in sorted(counts.items()):
-        t = f"table 5.{table}" if table else "test set"
-        lines.append(f"  {topic:20s} {t:10s} {what:20s} {n:8d} episodes")
+    return {"log": str(p), "kind": "pendulum", "format": run.get("format"), "run_id": run.get("run_id"),
+            "seed": run.get("seed"), "status": end.get("status"), "episodes": sum(counts.values()),
+            "groups": [{"topic": topic, "table": table or None, "method": method, "torques": torques,
+                        "episodes": n} for (topic, table, method, torques), n in sorted(counts.items())]}
+
+
+def describe(path: str | os.PathLike) -> str:
+    """``f16rl logs info`` of a pendulum log: run, episodes per topic and learner, status."""
+    d = summary(path)
+    lines = [f"{d['log']}: f16rl pendulum log ({d['format'] or '?'}), run {d['run_id'] or '?'}, seed "
+             f"{'?' if d['seed'] is None else d['seed']}, status {d['status']}, {d['episodes']} episodes"]
+    for g in d["groups"]:
+        t = f"table 5.{g['table']}" if g["table"] else "test set"
+        what = g["method"] + (f" {g['torques']} torques" if g["method"] != "pd" else "")
+        lines.append(f"  {g['topic']:20s} {t:10s} {what:20s} {g['episodes']:8d} episodes")
     return "\n".join(lines)
 
 

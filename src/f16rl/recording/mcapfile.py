@@ -2,12 +2,13 @@
 public record classes.
 
 Every record goes through ``mcap.records`` (Header, Schema, Channel, Metadata, Attachment,
-Chunk, DataEnd, Statistics, ChunkIndex, AttachmentIndex, MetadataIndex, SummaryOffset,
-Footer) and ``mcap.data_stream.RecordBuilder``; nothing of ``mcap.writer.Writer``'s private
-state is touched. Two kinds of bulk content are packed by numpy/struct instead of one
-Python object per item: the Message records inside a chunk's data (the chunk's opaque
-payload, :data:`MSG_HEAD` + data each) and the (log time, offset) entries of a
-MessageIndex record, which is then framed by the RecordBuilder. The layout is the one
+DataEnd, Statistics, ChunkIndex, AttachmentIndex, MetadataIndex, SummaryOffset, Footer) and
+``mcap.data_stream.RecordBuilder``; nothing of ``mcap.writer.Writer``'s private state is
+touched. What every flush writes is packed by numpy/struct instead of one Python object per
+item: the Message records inside a chunk's data (the chunk's opaque payload, :data:`MSG_HEAD`
++ data each), the MessageIndex records (channel, (log time, offset) entries) and the Chunk
+record's head (:func:`chunk_head`, byte for byte what ``mcap.records.Chunk.write`` writes:
+tests/test_foxglove.py compares them). The layout is the one
 mcap's own Writer writes (and the one ``@mcap/core``'s ``McapIndexedReader``, Foxglove's
 reader, needs)::
 
@@ -23,10 +24,17 @@ Why not ``mcap.writer.Writer``: it builds a Message object per message (~5 us ea
 100 Hz series row costs ~0.1 us here) and compresses every chunk with
 ``zstandard.compress`` (level 3, a new context per call); f16rl writes one chunk per
 episode or trainer batch, so that per-flush cost was most of the logging budget
-(benchmarks/bench_recording.py). This writer reuses one level-:data:`ZSTD_LEVEL` context
-with small match tables, and stores near-random chunks uncompressed (MCAP compression "",
-which every reader reads): an exploring agent's actions (~4.6 bits per byte) shrink by only a
-third under zstd, at half the cost of a training flush (:data:`STORE_RATIO`).
+(benchmarks/bench_recording.py). This writer compresses a chunk of series and records
+(evaluation, validation, compare episodes) with one reused level-:data:`ZSTD_LEVEL` zstd context
+with small match tables, and a chunk of training batches (``may_store``: the hot path) with LZ4
+(MCAP compression "lz4", LZ4 frames: 55-60 % of zstd's time on these chunks, measured, for a file
+~1.3-1.7x as large on HRL+options batches), or stores
+it uncompressed (compression "", which every reader reads) when it is near-random: an exploring
+agent's actions (~4.6 bits per byte) shrink by only a third under zstd and not at all under fast
+compressors (:data:`STORE_RATIO`). Every reader of MCAP (mcap's, which depends on lz4, and
+Foxglove's) reads all three. No data-section CRC (DataEnd's 0, "not computed", as mcap's own
+Writer writes by default): each chunk carries its own check (a CRC, or the zstd frame's checksum)
+and the summary its CRC; summing every byte once more was a few per cent of a training flush.
 
 Crash safety: a chunk and its message indexes are written in one ``write`` at
 :meth:`LogWriter.flush`, then the stream is flushed, so a run killed at any moment leaves
@@ -39,11 +47,12 @@ import struct
 import zlib
 from collections import defaultdict
 
+import lz4.frame
 import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata,
+from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd, Footer, Header, Metadata,
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 
 #: MCAP's magic, at both ends of the file
@@ -52,21 +61,37 @@ MAGIC = b"\x89MCAP0\r\n"
 MSG_HEAD = struct.Struct("<BQHIQQ")
 #: bytes of a Message record besides its data (the opcode and length included)
 MSG_OVERHEAD = MSG_HEAD.size
-#: MessageIndex record body head: channel id, byte length of the entries
+#: MessageIndex record body head: channel id, byte length of the entries; with the record's opcode and length
 _INDEX_HEAD = struct.Struct("<HI")
+_INDEX_RECORD_HEAD = struct.Struct("<BQHI")
 #: bytes of a MessageIndex record besides its entries, of a Chunk record besides its compression name and data
 _INDEX_FIXED = 9 + _INDEX_HEAD.size
 _CHUNK_FIXED = 9 + 8 + 8 + 8 + 4 + 4 + 8
-#: a training-batch chunk that zstd leaves above this share of its size is near-random (an
-#: exploring agent's actions: ~4.6 bits per byte): the next training chunks are stored
-#: uncompressed (MCAP compression ""), which halves the cost of a training flush, and every
-#: PROBE_EVERY-th is compressed again to see whether the content has become compressible
+#: a Chunk record up to its compression name: opcode, record length, message start and end time,
+#: uncompressed size, uncompressed CRC, length of the compression name
+_CHUNK_HEAD = struct.Struct("<BQQQQII")
+_U64 = struct.Struct("<Q")
+#: a training-batch chunk that LZ4 leaves above this share of its size is near-random (an
+#: exploring agent's actions: ~4.6 bits per byte, which LZ4 does not shrink): the next training
+#: chunks are stored uncompressed (MCAP compression ""), which halves the cost of a training
+#: flush, and every PROBE_EVERY-th is compressed again to see whether the content has become
+#: compressible
 STORE_RATIO = 0.5
 STORE_MIN_BYTES = 4096
 PROBE_EVERY = 16
 #: zstd level of the chunks: level 1 is within a few per cent of level 3 on these records
 #: (float64 rows, small-integer actions) at ~1.5x the speed
 ZSTD_LEVEL = 1
+
+
+def chunk_head(start_ns: int, end_ns: int, uncompressed_size: int, crc: int, compression: str,
+               data_length: int) -> bytes:
+    """The bytes of a Chunk record before its data, exactly as ``mcap.records.Chunk.write`` frames
+    them (tests/test_foxglove.py checks the two agree), in one pack: the Chunk object and a dozen
+    RecordBuilder calls per training flush were ~7 % of its cost."""
+    name = compression.encode()
+    return (_CHUNK_HEAD.pack(Opcode.CHUNK, _CHUNK_FIXED - 9 + len(name) + data_length, start_ns, end_ns,
+                             uncompressed_size, crc, len(name)) + name + _U64.pack(data_length))
 
 
 class _ChannelIndex:
@@ -136,7 +161,7 @@ class LogWriter:
     """
 
     def __init__(self, stream, *, profile: str = "", library: str = "f16rl", zstd_level: int = ZSTD_LEVEL,
-                 data_crc: bool = True) -> None:
+                 data_crc: bool = False) -> None:
         self._stream = stream
         self._rb = RecordBuilder()
         # level 1 with smaller match tables than its default for these (<= 1 MB) chunks: a
@@ -305,18 +330,21 @@ class LogWriter:
         self._span(int(times[0]), int(times[-1]))
 
     def _compress(self, data: bytes, may_store: bool) -> tuple[str, bytes]:
-        """(compression, chunk data): zstd; or, with ``may_store``, for a chunk after one (also
-        ``may_store``) that zstd left above :data:`STORE_RATIO` of its size (near-random bytes:
-        an exploring agent's actions), the bytes stored as they are, with a zstd probe every
+        """(compression, chunk data): zstd; or, with ``may_store`` (a training batch), LZ4, and for a
+        chunk after one that LZ4 left above :data:`STORE_RATIO` of its size (near-random bytes: an
+        exploring agent's actions) the bytes stored as they are, with an LZ4 probe every
         :data:`PROBE_EVERY` of these chunks."""
-        if may_store and self._store_left > 0:
+        if not may_store:
+            return "zstd", self._zc.compress(data)
+        if self._store_left > 0:
             self._store_left -= 1
             return "", data
-        compressed = self._zc.compress(data)
-        if may_store:
-            random = len(compressed) > STORE_RATIO * len(data) and len(data) >= STORE_MIN_BYTES
-            self._store_left = PROBE_EVERY - 1 if random else 0
-        return "zstd", compressed
+        # LZ4 at its fastest level, no frame checksum (the chunk's CRC checks the content)
+        compressed = lz4.frame.compress(data, content_checksum=False)
+        if len(compressed) > STORE_RATIO * len(data) and len(data) >= STORE_MIN_BYTES:
+            self._store_left = PROBE_EVERY - 1
+            return "", data
+        return "lz4", compressed
 
     def flush_chunk(self, may_store: bool = False) -> None:
         """Write the open chunk and its message indexes (nothing when it is empty), with the
@@ -334,21 +362,20 @@ class LogWriter:
         c_min, c_max = self._c_min, self._c_max
         # a zstd frame carries its own checksum (XXH64 of the content, computed while compressing and
         # checked by every decompressor): no MCAP CRC for it, which would read the data once more
-        # (~15 % of compressing it here); a stored chunk has the CRC
-        crc = zlib.crc32(data) if compression == "" else 0
-        Chunk(compression=compression, data=payload, message_start_time=c_min, message_end_time=c_max,
-              uncompressed_crc=crc, uncompressed_size=len(data)).write(rb)
+        # (~15 % of compressing it here); a stored or LZ4 chunk has the CRC
+        crc = 0 if compression == "zstd" else zlib.crc32(data)
         chunk_length = _CHUNK_FIXED + len(compression) + len(payload)
+        rb.write(chunk_head(c_min, c_max, len(data), crc, compression, len(payload)))
+        rb.write(payload)
         at = start + chunk_length
         offsets = {}
         counts = self._counts
         for ch, idx in self._index.items():
             entries = idx.entries()
             offsets[ch] = at
-            rb.start_record(Opcode.MESSAGE_INDEX)  # MessageIndex: channel id, u32-prefixed entries
-            rb.write(_INDEX_HEAD.pack(ch, len(entries)))
+            # MessageIndex: channel id, u32-prefixed entries (its length known: no start/finish_record)
+            rb.write(_INDEX_RECORD_HEAD.pack(Opcode.MESSAGE_INDEX, _INDEX_HEAD.size + len(entries), ch, len(entries)))
             rb.write(entries)
-            rb.finish_record()
             at += _INDEX_FIXED + len(entries)
             counts[ch] += len(entries) >> 4
         # the ChunkIndex record, built at finish() (an object per flush costs more than the rest here)
