@@ -5,6 +5,7 @@ end to end with its log replayed bit for bit."""
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 
@@ -226,6 +227,10 @@ def test_pendulum_quick_end_to_end_and_replay(tmp_path, capsys):
     assert main(["logs", "info", str(run_dir)]) == 0
     info = capsys.readouterr().out
     assert "f16rl pendulum log" in info and f"{n_total} episodes" in info and "status complete" in info
+    assert main(["logs", "info", str(run_dir), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)  # stdout is the one JSON document
+    assert doc["kind"] == "pendulum" and doc["status"] == "complete" and doc["episodes"] == n_total
+    assert sum(g["episodes"] for g in doc["groups"]) == n_total
     r = replay_episode(log, end54 - 12 - 100 - 12)  # HRL's first test episode
     assert r.kind == "test" and r.method == "hrl" and r.policy_checked
     assert main(["replay", str(log), "--episode", str(n_total)]) == 2  # past the end: one line
