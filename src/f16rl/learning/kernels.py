@@ -566,7 +566,7 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 
 
 @_jit
-def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+def train_episode(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                   key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos,
                   sorted_bins, Qf, Vf, Nf, Af, tab_a, tab_e):
@@ -581,7 +581,7 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
     ``tpos[s]`` where state s's trace is (-1: none); ``tpos`` is all -1 between episodes."""
     options = opt is not None
     n_a = Q.shape[1]
-    n_x = phiT.shape[1]  # 9, read from an argument: LLVM vectorises the row loops instead of unrolling them
+    n_x = pg.shape[0] // 11  # 9, read from an argument: LLVM vectorises the row loops instead of unrolling them
     eps_min = hy[HY_EPS_MIN]
     discount = hy[HY_DISCOUNT]
     trace_decay = hy[HY_DISCOUNT] * hy[HY_TRACE_LAMBDA]
@@ -633,8 +633,8 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
     for i in range(n_x):
         acc = 0.0
         for j in range(9):
-            acc += phiT[j, i] * x[j]
-        acc += gamT[0, i] * u0
+            acc += pg[9 * j + i] * x[j]
+        acc += pg[81 + i] * u0
         part[i] = acc
     hold = np.zeros((3, 4), dtype=np.int64)
     integ = np.zeros(3)  # the classical loops' integrators (hybrid)
@@ -715,15 +715,15 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
         # not throw it away) ---
         finite = True
         for i in range(n_x):
-            xi = part[i] + gamT[1, i] * cmd
+            xi = part[i] + pg[90 + i] * cmd
             x[i] = xi
             finite &= abs(xi) < np.inf
         u0 = -vh_gain * x[_V]
         for i in range(n_x):
             acc = 0.0
             for j in range(9):
-                acc += phiT[j, i] * x[j]
-            acc += gamT[0, i] * u0
+                acc += pg[9 * j + i] * x[j]
+            acc += pg[81 + i] * u0
             part[i] = acc
         steps = t + 1
         seg_left -= 1
@@ -951,6 +951,9 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     ret = 0.0
     phiT = np.ascontiguousarray(phi.T)  # the step summed over columns (train_episode)
     gamT = np.ascontiguousarray(gam.T)
+    # one flat array: Phi's columns, then Gam's (pg[9j + i] = Phi[i, j], pg[81 + 9k + i] =
+    # Gam[i, k]): constant offsets the compiler folds into the loads
+    pg = np.concatenate((phiT.reshape(81), gamT.reshape(18)))
     guess = np.zeros(Q.shape[0], dtype=np.int64)  # per state its last argmax (argmax_guess)
     tpos = np.full(Q.shape[0], -1, dtype=np.int64)  # per state its trace's place (-1: none)
     sorted_bins = edges_sorted(lv_edges, lv_nedges) and edges_sorted(fl_edges, fl_nedges)  # bin_near applies
@@ -966,7 +969,7 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
         # four call sites, four compiled episodes: with None for the loops numba prunes every
         # classical branch, so the plain strategies run the kernel they ran before hybrid HRL;
         # with None for the options marker the option branches go, and the other way round
-        args = (phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges,
+        args = (pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges,
                 fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk, key, ref_domain, hold_steps,
                 n_steps, out_amps[row], out_actions[row])
         tail = (classical.action, guess, tpos, sorted_bins, Qf, Vf, Nf, Af, tab_a, tab_e)
