@@ -343,6 +343,8 @@ def uniform(key, i):
 
 @_jit_inline
 def argmax_first(Q, s, n_a):
+    """The first index of row s's maximum (the greedy action; a NaN row entry is skipped,
+    a NaN in column 0 makes it 0)."""
     best = 0
     bv = Q[s, 0]
     for a in range(1, n_a):
@@ -350,80 +352,6 @@ def argmax_first(Q, s, n_a):
             bv = Q[s, a]
             best = a
     return best
-
-
-@_jit_inline
-def classical_command(l, e, x, integ, cl):
-    """Level l's classical loop (``cl`` = ClassicalArrays.par) on error ``e``
-    (f16rl.classical's law, same arithmetic): the command, after which the integrator
-    integ[l] advances by e*dt (it runs whether or not the loop is in control, as a loop
-    running in parallel would)."""
-    u = cl[l, CL_KP] * e + cl[l, CL_KI] * integ[l] - cl[l, CL_KD] * x[int(cl[l, CL_DAMPING])]
-    lim = cl[l, CL_LIMIT]
-    if u < -lim:
-        u = -lim
-    if u > lim:
-        u = lim
-    i = integ[l] + e * cl[l, CL_DT]
-    ilim = cl[l, CL_I_LIMIT]
-    if i < -ilim:
-        i = -ilim
-    if i > ilim:
-        i = ilim
-    integ[l] = i
-    return u
-
-
-@_jit_inline
-def drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                 options, hold, out_actions, t, cl, cl_action, integ):
-    """Run frozen levels top-1 .. 0 from command ``cmd``; return the elevator command.
-
-    hold[l] = (active, start state, action, steps held). ``cl`` (hybrid: ClassicalArrays.par;
-    None otherwise, and numba then compiles the classical branches away): action
-    cl_action[l] is level l's classical loop, held as an option it ends by beta_S or
-    beta_T only."""
-    for l in range(top - 1, -1, -1):
-        e = cmd - x[LEVEL_VAR_IN[l]]
-        s = bin_index(e, lv_edges[l], lv_nedges[l])
-        decide = True
-        if options and hold[l, 0] == 1:
-            c = hold[l, 3]
-            if cl is None:
-                classical_held = False
-            else:
-                classical_held = hold[l, 2] == cl_action[l]
-            decide = (s != hold[l, 1]
-                      or (lv_tmax[l] > 0 and c >= lv_tmax[l])
-                      or (not classical_held
-                          and abs(x[LEVEL_VAR_OUT[l]] - lv_vals[l, hold[l, 2]]) <= lv_bound[l]))
-        if decide:
-            hold[l, 0] = 1
-            hold[l, 1] = s
-            hold[l, 2] = lv_pol[l, s]
-            hold[l, 3] = 0
-        a = hold[l, 2]
-        hold[l, 3] += 1
-        out_actions[l, t] = a
-        if cl is None:
-            cmd = lv_vals[l, a]
-        else:
-            u = classical_command(l, e, x, integ, cl)
-            cmd = u if a == cl_action[l] else lv_vals[l, a]
-    return cmd
-
-
-@_jit_inline
-def observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
-    """Learner state index and tracking error for reference ``ref``."""
-    if kind == 3:
-        err = ref - x[_H]
-        ih = bin_index(err, fl_edges[0], fl_nedges[0])
-        iq = bin_index(x[_Q], fl_edges[1], fl_nedges[1])
-        ig = bin_index(x[_GAMMA], fl_edges[2], fl_nedges[2])
-        return (ih * fl_nbins[1] + iq) * fl_nbins[2] + ig, err
-    err = ref - x[LEVEL_VAR_IN[kind]]
-    return bin_index(err, lv_edges[kind], lv_nedges[kind]), err
 
 
 @_jit_inline
@@ -463,6 +391,16 @@ def classical_law(e, i_prev, x_damp, kp, ki, kd, lim, ilim, dt):
     if i > ilim:
         i = ilim
     return u, i
+
+
+@_jit_inline
+def classical_command(l, e, x, integ, cl):
+    """Level l's classical loop (``cl`` = ClassicalArrays.par) on error ``e``: the command,
+    after which the integrator integ[l] advances (classical_law on level l's row; the hot
+    loops call classical_law with the row's values)."""
+    u, integ[l] = classical_law(e, integ[l], x[int(cl[l, CL_DAMPING])], cl[l, CL_KP], cl[l, CL_KI], cl[l, CL_KD],
+                                cl[l, CL_LIMIT], cl[l, CL_I_LIMIT], cl[l, CL_DT])
+    return u
 
 
 @_jit_inline
@@ -516,12 +454,7 @@ def argmax_guess(Q, s, n_a, guess):
         v = Q[s, a]
         bad |= (not v <= b) | ((v == b) & (a < g))
     if bad:
-        g = 0
-        bv = Q[s, 0]
-        for a in range(1, n_a):
-            if Q[s, a] > bv:
-                bv = Q[s, a]
-                g = a
+        g = argmax_first(Q, s, n_a)
         guess[s] = g
     return g
 
@@ -566,6 +499,14 @@ def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v
 
 
 @_jit
+def flat_plant(plant):
+    """The plant arrays as the step kernels read them: Phi's columns, then Gam's, one flat
+    array (pg[9j + i] = Phi[i, j], pg[81 + 9k + i] = Gam[i, k])."""
+    phi, gam, pp = plant
+    return np.concatenate((np.ascontiguousarray(phi.T).reshape(81), np.ascontiguousarray(gam.T).reshape(18)))
+
+
+@_jit
 def train_episode(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
                   fl_edges, fl_nedges, fl_nbins, act_vals, Q, V, Vs, N, A, E, hy, tab, ts, ta, te, tk,
                   key, ref_domain, hold_steps, n_steps, out_amps, out_actions, cl, cl_action, guess, tpos,
@@ -574,11 +515,13 @@ def train_episode(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bo
     amplitudes to out_amps[:n_steps // hold_steps + 1]. Returns (steps, termination,
     samples, explorations, return, sum |td error|).
 
-    ``opt``: None for a Q(lambda) episode, any array for an options episode (a None numba
-    compiles the option branches away, as with ``cl``). ``phiT``, ``gamT``: Phi and Gam transposed (the step is summed over their columns, all
-    rows side by side). ``guess``: per learner state its last argmax (a hint, see
-    argmax_guess). The traces: ts/ta/te/tk[:n] hold the live traces in no particular order,
-    ``tpos[s]`` where state s's trace is (-1: none); ``tpos`` is all -1 between episodes."""
+    ``opt``: None for a Q(lambda) episode, any array for an options episode (numba compiles
+    the branches of a None away, as with ``cl``). ``pg``: flat_plant's Phi and Gam columns
+    (the step's nine rows summed side by side). ``guess``: per learner state its last argmax
+    (a hint, see argmax_guess). The traces: ts/ta/te/tk[:n] hold the live traces in no
+    particular order, ``tpos[s]`` where state s's trace is (-1: none; all -1 between
+    episodes). ``sorted_bins``: bin_near applies. ``Qf``, ``Vf``, ``Nf``, ``Af``: flat views
+    of Q, V, N, A; ``tab_a``, ``tab_e``: the rows TAB_ALPHA, TAB_EPS of ``tab``."""
     options = opt is not None
     n_a = Q.shape[1]
     n_x = pg.shape[0] // 11  # 9, read from an argument: LLVM vectorises the row loops instead of unrolling them
@@ -930,7 +873,7 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     logger passes k = max_episodes rows and gets every episode). Returns the fields of
     :class:`BatchResult`; the sum of |td| continues from ``td0`` (so an evaluation interval
     split over calls sums in the order one call would)."""
-    phi, gam, pp = plant
+    pp = plant.par
     lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax = levels
     fl_edges, fl_nedges, fl_nbins = flat
     kind, options, hybrid, act_vals, hy, tab, ref_domain, hold_steps, n_steps = spec
@@ -949,11 +892,7 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     term = 0
     ns = 0
     ret = 0.0
-    phiT = np.ascontiguousarray(phi.T)  # the step summed over columns (train_episode)
-    gamT = np.ascontiguousarray(gam.T)
-    # one flat array: Phi's columns, then Gam's (pg[9j + i] = Phi[i, j], pg[81 + 9k + i] =
-    # Gam[i, k]): constant offsets the compiler folds into the loads
-    pg = np.concatenate((phiT.reshape(81), gamT.reshape(18)))
+    pg = flat_plant(plant)  # Phi's and Gam's columns (train_episode)
     guess = np.zeros(Q.shape[0], dtype=np.int64)  # per state its last argmax (argmax_guess)
     tpos = np.full(Q.shape[0], -1, dtype=np.int64)  # per state its trace's place (-1: none)
     sorted_bins = edges_sorted(lv_edges, lv_nedges) and edges_sorted(fl_edges, fl_nedges)  # bin_near applies
@@ -997,28 +936,159 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
     return ep, samples - samples0, steps_sum, n_expl, n_dec, td_sum, n, term, ns, ret
 
 
-# The evaluation loop runs faster calling these than with the helpers inlined into it
-# (11 vs 9 M steps/s measured), the training loop the other way round.
 @_jit
-def _observe_call(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins):
-    return observe(kind, ref, x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
+def eval_flight(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges,
+                fl_nbins, fl_vals, fl_pol, cl, cl_action, sorted_bins, ref, n_steps, out_actions, read):
+    """One greedy flight of frozen policies on reference ``ref[:n_steps + 1]``: level ``kind``
+    on top (its policy is lv_pol[kind]), or the flat policy ``fl_pol`` (kind 3). Returns
+    (steps, termination, sum over the steps of |error| after each step); every level's
+    action indices go to ``out_actions``, and read[s] is set for every top-level state s
+    whose policy entry the flight read. ``opt``, ``cl``: None or not, as in train_episode
+    (the branches of a None are compiled away); written by the hot-loop rule, with
+    train_episode's step (pg, the next step summed ahead, bin_near)."""
+    options = opt is not None
+    n_x = pg.shape[0] // 11
+    vh_gain = pp[PP_VH_GAIN]
+    var = _H if kind == 3 else level_var_in(kind)
+    fl_b1 = fl_nbins[1]
+    fl_b2 = fl_nbins[2]
+    x = np.zeros(9)
+    part = np.zeros(9)
+    u0 = -vh_gain * x[_V]
+    for i in range(n_x):
+        acc = 0.0
+        for j in range(9):
+            acc += pg[9 * j + i] * x[j]
+        acc += pg[81 + i] * u0
+        part[i] = acc
+    hold = np.zeros((3, 4), dtype=np.int64)
+    integ = np.zeros(3)  # the classical loops' integrators (hybrid)
+    lg = np.zeros(3, dtype=np.int64)  # each level's last bin (bin_near)
+    ih = iq = ig = 0
+    err_sum = 0.0
+    steps = 0
+    term = 0
+    for t in range(n_steps):
+        if kind == 3:
+            e = ref[t] - x[_H]
+            if sorted_bins:
+                ih = bin_near(e, fl_edges, 0, fl_nedges[0], ih)
+                iq = bin_near(x[_Q], fl_edges, 1, fl_nedges[1], iq)
+                ig = bin_near(x[_GAMMA], fl_edges, 2, fl_nedges[2], ig)
+            else:
+                ih = bin_row(e, fl_edges, 0, fl_nedges[0])
+                iq = bin_row(x[_Q], fl_edges, 1, fl_nedges[1])
+                ig = bin_row(x[_GAMMA], fl_edges, 2, fl_nedges[2])
+            s = (ih * fl_b1 + iq) * fl_b2 + ig
+            read[s] = True
+            a = fl_pol[s]
+            out_actions[0, t] = a
+            cmd = fl_vals[a]
+        else:
+            # the levels kind .. 0 (train_episode's cascade, the top level included)
+            cmd = ref[t]
+            for l in range(kind, -1, -1):
+                e = cmd - x[level_var_in(l)]
+                if sorted_bins:
+                    sl = bin_near(e, lv_edges, l, lv_nedges[l], lg[l])
+                else:
+                    sl = bin_row(e, lv_edges, l, lv_nedges[l])
+                lg[l] = sl
+                decide = True
+                if options and hold[l, 0] == 1:
+                    c = hold[l, 3]
+                    if cl is None:
+                        classical_held = False
+                    else:
+                        classical_held = hold[l, 2] == cl_action[l]
+                    decide = (sl != hold[l, 1]
+                              or (lv_tmax[l] > 0 and c >= lv_tmax[l])
+                              or (not classical_held
+                                  and abs(x[level_var_out(l)] - lv_vals[l, hold[l, 2]]) <= lv_bound[l]))
+                if decide:
+                    hold[l, 0] = 1
+                    hold[l, 1] = sl
+                    hold[l, 2] = lv_pol[l, sl]
+                    hold[l, 3] = 0
+                    if l == kind:
+                        read[sl] = True
+                al = hold[l, 2]
+                hold[l, 3] += 1
+                out_actions[l, t] = al
+                if cl is None:
+                    cmd = lv_vals[l, al]
+                else:
+                    u, integ[l] = classical_law(e, integ[l], x[int(cl[l, CL_DAMPING])], cl[l, CL_KP], cl[l, CL_KI],
+                                                cl[l, CL_KD], cl[l, CL_LIMIT], cl[l, CL_I_LIMIT], cl[l, CL_DT])
+                    cmd = u if al == cl_action[l] else lv_vals[l, al]
+        finite = True
+        for i in range(n_x):
+            xi = part[i] + pg[90 + i] * cmd
+            x[i] = xi
+            finite &= abs(xi) < np.inf
+        u0 = -vh_gain * x[_V]
+        for i in range(n_x):
+            acc = 0.0
+            for j in range(9):
+                acc += pg[9 * j + i] * x[j]
+            acc += pg[81 + i] * u0
+            part[i] = acc
+        steps = t + 1
+        err = ref[steps] - x[var]
+        term = envelope_code(finite, pp[PP_H_TRIM] + x[_H], pp[PP_ALPHA_TRIM] + x[_ALPHA], pp[PP_V_TRIM] + x[_V],
+                             x[_GAMMA_DOT], x[_GAMMA], pp[PP_H_MIN], pp[PP_ALPHA_MIN], pp[PP_ALPHA_MAX],
+                             pp[PP_NZ_MIN], pp[PP_NZ_MAX], pp[PP_V_MIN], pp[PP_V_MAX])
+        if term != 0:
+            break
+        err_sum += abs(err)
+    return steps, term, err_sum
 
 
 @_jit
-def _envelope_call(x, pp):
-    return envelope(x, pp)
+def _fly_one(plant, levels, classical, flat, spec, fl_pol, pg, sorted_bins, ref, n, out_actions, read):
+    """eval_flight for the problem's arrays: four call sites, as in train_batch (a None for
+    the options marker or the loops compiles their branches away)."""
+    pp = plant.par
+    lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax = levels
+    fl_edges, fl_nedges, fl_nbins = flat
+    kind = spec.kind
+    if spec.hybrid:
+        if spec.options:
+            return eval_flight(kind, spec.hyper, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                               fl_edges, fl_nedges, fl_nbins, spec.act_vals, fl_pol, classical.par, classical.action,
+                               sorted_bins, ref, n, out_actions, read)
+        return eval_flight(kind, None, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                           fl_edges, fl_nedges, fl_nbins, spec.act_vals, fl_pol, classical.par, classical.action,
+                           sorted_bins, ref, n, out_actions, read)
+    if spec.options:
+        return eval_flight(kind, spec.hyper, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                           fl_edges, fl_nedges, fl_nbins, spec.act_vals, fl_pol, None, classical.action,
+                           sorted_bins, ref, n, out_actions, read)
+    return eval_flight(kind, None, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                       fl_edges, fl_nedges, fl_nbins, spec.act_vals, fl_pol, None, classical.action,
+                       sorted_bins, ref, n, out_actions, read)
 
 
 @_jit
-def _plant_step_call(x, xn, phi, gam, u0, u1):
-    plant_step(x, xn, phi, gam, u0, u1)
-
-
-@_jit
-def _drive_levels_call(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, options, hold,
-                       out_actions, t, cl, cl_action, integ):
-    return drive_levels(top, cmd, x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, options, hold,
-                        out_actions, t, cl, cl_action, integ)
+def eval_flights(plant, levels, classical, flat, spec, fl_pol, refs, n_steps, out_actions, read, res_int, res_err):
+    """Greedy flights of frozen policies (eval_flight) on references refs[i, :n_steps[i] + 1],
+    every i with n_steps[i] >= 0 (the others are skipped): steps and termination to
+    res_int[i], the error sum to res_err[i], action indices to out_actions[i], read marks to
+    read[i] (cleared first). One call for an evaluation's four signals."""
+    pg = flat_plant(plant)
+    sorted_bins = edges_sorted(levels.edges, levels.n_edges) and edges_sorted(flat.edges, flat.n_edges)
+    for i in range(refs.shape[0]):
+        n = n_steps[i]
+        if n < 0:
+            continue
+        rd = read[i]
+        for s in range(rd.shape[0]):
+            rd[s] = False
+        st, tm, er = _fly_one(plant, levels, classical, flat, spec, fl_pol, pg, sorted_bins, refs[i], n,
+                              out_actions[i], rd)
+        res_int[i, 0] = st
+        res_int[i, 1] = tm
+        res_err[i] = er
 
 
 @_jit
@@ -1026,49 +1096,12 @@ def eval_episode(plant, levels, classical, flat, spec, fl_pol, ref, out_actions)
     """Greedy run of frozen policies on reference ``ref`` (len n_steps+1). Level
     ``spec.kind`` is the top (its policy is levels.policy[kind]); kind 3 is the flat policy
     fl_pol. Returns the fields of :class:`EvalResult`: (steps, termination, sum over steps
-    of |error| after each step)."""
-    phi, gam, pp = plant
-    lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax = levels
-    fl_edges, fl_nedges, fl_nbins = flat
-    kind = spec.kind
-    options = spec.options
-    hybrid = spec.hybrid
-    fl_vals = spec.act_vals
-    integ = np.zeros(3)
-    n_steps = ref.shape[0] - 1
-    x = np.zeros(9)
-    xn = np.zeros(9)
-    hold = np.zeros((3, 4), dtype=np.int64)
-    err_sum = 0.0
-    steps = 0
-    term = 0
-    for t in range(n_steps):
-        if kind == 3:
-            s, err = _observe_call(3, ref[t], x, lv_edges, lv_nedges, fl_edges, fl_nedges, fl_nbins)
-            a = fl_pol[s]
-            out_actions[0, t] = a
-            de_cmd = fl_vals[a]
-        else:
-            if hybrid:
-                de_cmd = _drive_levels_call(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
-                                            lv_tmax, options, hold, out_actions, t, classical.par, classical.action,
-                                            integ)
-            else:
-                de_cmd = _drive_levels_call(kind + 1, ref[t], x, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
-                                            lv_tmax, options, hold, out_actions, t, None, classical.action, integ)
-        _plant_step_call(x, xn, phi, gam, -pp[PP_VH_GAIN] * x[_V], de_cmd)
-        for i in range(9):
-            x[i] = xn[i]
-        steps = t + 1
-        if kind == 3:
-            err = ref[steps] - x[_H]
-        else:
-            err = ref[steps] - x[LEVEL_VAR_IN[kind]]
-        term = _envelope_call(x, pp)
-        if term != 0:
-            break
-        err_sum += abs(err)
-    return steps, term, err_sum
+    of |error| after each step). One flight of :func:`eval_flights`."""
+    pg = flat_plant(plant)
+    sorted_bins = edges_sorted(levels.edges, levels.n_edges) and edges_sorted(flat.edges, flat.n_edges)
+    read = np.zeros(max(MAX_BINS, fl_pol.shape[0]), dtype=np.bool_)
+    return _fly_one(plant, levels, classical, flat, spec, fl_pol, pg, sorted_bins, ref, ref.shape[0] - 1,
+                    out_actions, read)
 
 
 @_jit
