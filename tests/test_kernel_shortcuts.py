@@ -125,3 +125,48 @@ def test_unsorted_bin_edges_keep_the_bisection(task, strategy):
         edges[row, [5, 6]] = edges[row, [6, 5]]
     assert not K.edges_sorted(p.levels.edges, p.levels.n_edges)
     _kernel_vs_reference(p)
+
+
+def test_level_variables_as_literals_match_the_tables():
+    for l in range(3):
+        assert K.level_var_in(l) == K.LEVEL_VAR_IN[l] and K.level_var_out(l) == K.LEVEL_VAR_OUT[l]
+
+
+@pytest.mark.parametrize("task,strategy", [("q_delta_e", "hrl"), ("h_gamma", "hrl_options"), ("flat", "frl25")])
+def test_evaluator_flies_again_only_the_signals_that_read_a_changed_state(task, strategy, monkeypatch):
+    from f16rl.learning import learner as L
+
+    p = build_problem(default_config(), task, strategy, hand_model(), _lower(task))
+    rng = np.random.default_rng(3)
+    ev = L.KernelEvaluator(p)
+    flown = []
+    real = K.eval_flights
+
+    def spy(*args):
+        flown.append(np.asarray(args[7]) >= 0)
+        return real(*args)
+
+    monkeypatch.setattr(L.K, "eval_flights", spy)
+    pol = rng.integers(0, p.n_actions, p.n_states)
+    ev.evaluate(pol)
+    for _ in range(12):
+        read = ev._read[:, : p.n_states].copy()
+        # change one state no signal read (when there is one) or any state
+        unread = np.flatnonzero(~read.any(axis=0))
+        s = int(rng.choice(unread)) if unread.size and rng.random() < 0.5 else int(rng.integers(p.n_states))
+        new = pol.copy()
+        new[s] = (new[s] + 1) % p.n_actions
+        n_calls = len(flown)
+        got = ev.evaluate(new)
+        calls = flown[n_calls:]
+        # a signal is flown again exactly when its last flight read the changed state
+        if read[:, s].any():
+            assert len(calls) == 1 and np.array_equal(calls[0], read[:, s])
+        else:
+            assert not calls
+        fresh = L.KernelEvaluator(p)
+        assert got == fresh.evaluate(new)  # the scores and terminations of a fresh evaluator
+        for i, (a, b) in enumerate(zip(ev.outs, fresh.outs)):
+            n = fresh._res_int[i, 0]
+            assert ev._res_int[i, 0] == n and np.array_equal(a[:, :n], b[:, :n])  # and its action indices
+        pol = new

@@ -177,14 +177,46 @@ class _CachedEvaluation:
         raise NotImplementedError
 
 
+#: the evaluation signals per (domain, time-scale), built once per process (read-only)
+_EVALUATION_REFS: dict[tuple[float, float], tuple[np.ndarray, ...]] = {}
+
+
+def _evaluation_refs(domain: float, timescale_s: float) -> tuple[np.ndarray, ...]:
+    key = (float(domain), float(timescale_s))
+    refs = _EVALUATION_REFS.get(key)
+    if refs is None:
+        refs = tuple(signals.evaluation_set(domain, timescale_s).values())
+        for r in refs:
+            r.setflags(write=False)
+        _EVALUATION_REFS[key] = refs
+    return refs
+
+
 class KernelEvaluator(_CachedEvaluation):
     """Greedy flights in the compiled kernel on the problem's linear model; the signals
-    and buffers are built once per learner."""
+    and buffers are built once per learner, the four signals flown in one kernel call.
+
+    A signal is flown again only if the policy changed in a state its last flight read: a
+    flight is deterministic and reads the policy only at the top level's decisions, so a
+    policy that agrees with the one last flown on every state that flight read flies it
+    the same way (same Eq. 10 score, termination and action indices). Near convergence
+    the greedy policy changes in a few states, often ones a signal never visits."""
 
     def __init__(self, problem: Problem) -> None:
         self.p = problem
-        self.refs = list(signals.evaluation_set(problem.ref_domain, problem.timescale_s).values())
-        self.outs = [np.zeros((problem.n_levels, r.size - 1), dtype=np.uint8) for r in self.refs]
+        self.refs = list(_evaluation_refs(problem.ref_domain, problem.timescale_s))
+        n, width = len(self.refs), max(r.size for r in self.refs)
+        self._refs = np.zeros((n, width))
+        for i, r in enumerate(self.refs):
+            self._refs[i, : r.size] = r
+        self._n_steps = np.array([r.size - 1 for r in self.refs], dtype=np.int64)
+        self._outs = np.zeros((n, problem.n_levels, width - 1), dtype=np.uint8)
+        self.outs = [self._outs[i, :, : r.size - 1] for i, r in enumerate(self.refs)]
+        # read[i, s]: the last flight of signal i read the policy of state s
+        self._read = np.zeros((n, max(K.MAX_BINS, problem.n_states)), dtype=np.bool_)
+        self._flown: list[np.ndarray | None] = [None] * n  # the policy each signal was last flown with
+        self._res_int = np.zeros((n, 2), dtype=np.int64)
+        self._res_err = np.zeros(n)
         # the learning level's row is overwritten with the policy under evaluation
         self.levels = problem.levels._replace(policy=problem.levels.policy.copy())
         self._no_flat = np.zeros(1, dtype=np.int64)
@@ -202,11 +234,27 @@ class KernelEvaluator(_CachedEvaluation):
                                             out_actions))
 
     def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        p = self.p
+        n_steps = self._n_steps.copy()
+        for i, flown in enumerate(self._flown):
+            if flown is not None:
+                read = self._read[i, : p.n_states]
+                if np.array_equal(policy[read], flown[read]):
+                    n_steps[i] = -1  # flies as last time: its results stand
+        if (n_steps >= 0).any():
+            fl_pol = self._no_flat
+            if p.kind == 3:
+                fl_pol = policy
+            else:
+                self.levels.policy[p.kind, : p.n_states] = policy
+            K.eval_flights(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, self._refs, n_steps,
+                           self._outs, self._read, self._res_int, self._res_err)
+            for i in np.flatnonzero(n_steps >= 0):
+                self._flown[i] = policy.copy()
         out, terms = [], []
-        for ref, buf in zip(self.refs, self.outs):
-            r = self.fly(policy, ref, buf)
-            out.append(signal_score(r.abs_error_sum, r.steps, ref.size - 1, self.p.ref_domain))
-            terms.append(int(r.termination))
+        for i, ref in enumerate(self.refs):
+            out.append(signal_score(float(self._res_err[i]), int(self._res_int[i, 0]), ref.size - 1, p.ref_domain))
+            terms.append(int(self._res_int[i, 1]))
         return tuple(out), tuple(terms)
 
 
