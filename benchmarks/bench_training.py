@@ -34,6 +34,8 @@ from f16rl.model.trimfile import load_trim
 
 #: an evaluation interval and cap the timed batches never reach
 NEVER = 1 << 62
+#: samples of one timed Learner.learn call (20 evaluations)
+LEARN_SAMPLES = 240_000
 
 
 def _kernel_run(learner: Learner, n_episodes: int, logged: bool = False) -> float:
@@ -60,7 +62,7 @@ def main() -> None:
              ("flat", "frl97711"), ("q_delta_e", "hrl_options"), ("h_gamma", "hrl_options")]
     print(f"model: {src}; {args.repeats} interleaved repeats, medians")
     print(f"{'task':10s} {'strategy':12s} {'kernel samples/s':>17s} {'logged':>12s} {'python samples/s':>17s}"
-          f" {'ratio':>7s} {'with eval':>12s}")
+          f" {'ratio':>7s} {'with eval':>12s} {'learn loop':>12s}")
     for task, strat in cases:
         p = build_problem(cfg, task, strat, model, {k: v for k, v in lower.items()
                                                     if task != "flat" and k != task})
@@ -82,10 +84,17 @@ def main() -> None:
             t0 = time.process_time()
             evaluate_policy(p, greedy_policy(learner.q))
             t_eval.append(time.process_time() - t0)
+        # the trainer's loop itself: Learner.learn, an evaluation (Eq. 10 on the four signals,
+        # the learner's own evaluator) every 12000 samples
+        learn = []
+        for _ in range(args.repeats):
+            t0 = time.process_time()
+            run = learner.learn(LEARN_SAMPLES, 12000)
+            learn.append(run.samples / (time.process_time() - t0))
         k_med, p_med = statistics.median(kern), statistics.median(py)
         with_eval = 12000 / (12000 / k_med + statistics.median(t_eval))
         print(f"{task:10s} {strat:12s} {k_med:17,.0f} {statistics.median(logged):12,.0f} {p_med:17,.0f}"
-              f" {k_med / p_med:6.0f}x {with_eval:12,.0f}")
+              f" {k_med / p_med:6.0f}x {with_eval:12,.0f} {statistics.median(learn):12,.0f}")
     if not args.no_jsbsim:
         bench_jsbsim(cfg, args.repeats)
 

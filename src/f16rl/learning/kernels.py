@@ -459,43 +459,15 @@ def argmax_guess(Q, s, n_a, guess):
     return g
 
 
-@_jit
-def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term, guess):
-    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1); a
-    terminal s' bootstraps ``v_term`` when the termination penalty is on, else nothing.
-    Once per option: a called function (not inlined: the hot-loop rule, above train_episode)."""
-    target = ret
-    if not terminal:
-        target = ret + disc_tau * Q[s2, argmax_guess(Q, s2, Q.shape[1], guess)]
-    elif hy[HY_TERM_PENALTY] != 0.0:
-        target = ret + disc_tau * v_term
-    delta = target - Q[s, o]
-    av = A[s, o]
-    alpha = av
-    if alpha < hy[HY_ALPHA_MIN]:
-        alpha = hy[HY_ALPHA_MIN]
-    Q[s, o] += alpha * delta
-    V[s, o] += 1.0
-    Vs[s] += 1.0
-    N[s, o] += 1
-    av *= tab[TAB_ALPHA, 0]
-    if av < 1e-300:
-        av = 0.0
-    A[s, o] = av
-    ev = E[s] * tab[TAB_EPS, 0]
-    if ev < 1e-300:
-        ev = 0.0
-    E[s] = ev
-    return delta
-
-
 # How the hot loops are written (the hot-loop rule). A numba-inlined helper that takes
 # arrays gets reference-counted copies of them, and in loops as large as these the refcount
 # pruning pass cannot remove the pairs: every call of such a helper then costs two atomic
 # NRT calls per array (measured: the old kernel spent as long in them as in the rest of the
 # step). So inside the loops arrays are read and written in the loop body itself; inlined
-# helpers take scalars only, and helpers that run once per option (or per episode) are
-# called, not inlined (a call borrows its array arguments).
+# helpers take scalars only, and the few helpers that take arrays (argmax_guess, bin_near)
+# are called, not inlined (a call borrows its array arguments; LLVM inlines the small ones).
+# A called function passes every field of every array argument, so the per-option SMDP
+# update is written out too (as a call it had cost HRL+options almost half its time).
 
 
 @_jit
@@ -581,6 +553,7 @@ def train_episode(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bo
         part[i] = acc
     hold = np.zeros((3, 4), dtype=np.int64)
     integ = np.zeros(3)  # the classical loops' integrators (hybrid)
+    lg = np.zeros(3, dtype=np.int64)  # each frozen level's last bin (bin_near)
     c_act = -1  # the learner's classical action (hybrid: cl given, never for the flat task)
     if cl is not None:
         c_act = cl_action[kind]
@@ -627,7 +600,11 @@ def train_episode(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bo
         # (hybrid) is action cl_action[l], held as an option it ends by beta_S or beta_T only
         for l in range(top - 1, -1, -1):
             e = cmd - x[level_var_in(l)]
-            sl = bin_row(e, lv_edges, l, lv_nedges[l])
+            if sorted_bins:
+                sl = bin_near(e, lv_edges, l, lv_nedges[l], lg[l])
+            else:
+                sl = bin_row(e, lv_edges, l, lv_nedges[l])
+            lg[l] = sl
             decide = True
             if options and hold[l, 0] == 1:
                 c = hold[l, 3]
@@ -844,7 +821,32 @@ def train_episode(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bo
                 v_term = 0.0
                 if terminal and penalty:
                     v_term = crash_value(max_err, discount, n_steps - steps)
-                delta = smdp_update(Q, V, Vs, N, A, E, tab, s0, a, opt_ret, disc_k, s2, terminal, hy, v_term, guess)
+                # --- Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces
+                # (e = 1); a terminal s' bootstraps v_term when the termination penalty is on ---
+                target = opt_ret
+                if not terminal:
+                    target = opt_ret + disc_k * Q[s2, argmax_guess(Q, s2, n_a, guess)]
+                elif penalty:
+                    target = opt_ret + disc_k * v_term
+                qi = np.uint64(s0 * n_a + a)
+                su = np.uint64(s0)
+                delta = target - Qf[qi]
+                av = Af[qi]
+                alpha = av
+                if alpha < a_floor:
+                    alpha = a_floor
+                Qf[qi] += alpha * delta
+                Vf[qi] += 1.0
+                Vs[su] += 1.0
+                Nf[qi] += 1
+                av *= fa0
+                if av < 1e-300:
+                    av = 0.0
+                Af[qi] = av
+                ev = E[su] * fe0
+                if ev < 1e-300:
+                    ev = 0.0
+                E[su] = ev
                 td_abs += abs(delta)
                 n_samples += 1
                 if terminal or steps == n_steps:
