@@ -698,8 +698,8 @@ def train_episode(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bo
             # (s, a); Vs, E of its s) that no other trace touches, so the order they are
             # visited in cannot change a bit: they are kept unordered, and the oldest is the
             # one of largest age (one trace is added per step).
-            # (the tables indexed flat and unsigned: no negative-index fix-up and no row
-            # strides per access; in the trace loop they had cost a third of its time)
+            # (the tables indexed flat and unsigned from here on: no negative-index fix-up
+            # and no row strides per access, fewer values live across the loop)
             q2 = np.uint64(s2 * n_a)
             a_star = g2
             if Qf[q2 + np.uint64(a2)] == Qf[q2 + np.uint64(a_star)]:
