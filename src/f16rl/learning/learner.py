@@ -212,9 +212,10 @@ class KernelEvaluator(_CachedEvaluation):
         self._n_steps = np.array([r.size - 1 for r in self.refs], dtype=np.int64)
         self._outs = np.zeros((n, problem.n_levels, width - 1), dtype=np.uint8)
         self.outs = [self._outs[i, :, : r.size - 1] for i, r in enumerate(self.refs)]
-        # read[i, s]: the last flight of signal i read the policy of state s
-        self._read = np.zeros((n, max(K.MAX_BINS, problem.n_states)), dtype=np.bool_)
-        self._flown: list[np.ndarray | None] = [None] * n  # the policy each signal was last flown with
+        # read[i, s]: the last flight of signal i read the policy of state s; flown[i]: the
+        # policy it flew (its read row all True until it flew)
+        self._read = np.ones((n, max(K.MAX_BINS, problem.n_states)), dtype=np.bool_)
+        self._flown = np.full((n, problem.n_states), -1, dtype=np.int64)
         self._res_int = np.zeros((n, 2), dtype=np.int64)
         self._res_err = np.zeros(n)
         # the learning level's row is overwritten with the policy under evaluation
@@ -235,22 +236,18 @@ class KernelEvaluator(_CachedEvaluation):
 
     def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
         p = self.p
-        n_steps = self._n_steps.copy()
-        for i, flown in enumerate(self._flown):
-            if flown is not None:
-                read = self._read[i, : p.n_states]
-                if np.array_equal(policy[read], flown[read]):
-                    n_steps[i] = -1  # flies as last time: its results stand
-        if (n_steps >= 0).any():
+        # a signal whose last flight read no state where the policy changed flies as last
+        # time: its results stand
+        fly = (self._read[:, : p.n_states] & (self._flown != policy)).any(axis=1)
+        if fly.any():
             fl_pol = self._no_flat
             if p.kind == 3:
                 fl_pol = policy
             else:
                 self.levels.policy[p.kind, : p.n_states] = policy
-            K.eval_flights(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, self._refs, n_steps,
-                           self._outs, self._read, self._res_int, self._res_err)
-            for i in np.flatnonzero(n_steps >= 0):
-                self._flown[i] = policy.copy()
+            K.eval_flights(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, self._refs,
+                           np.where(fly, self._n_steps, -1), self._outs, self._read, self._res_int, self._res_err)
+            self._flown[fly] = policy
         out, terms = [], []
         for i, ref in enumerate(self.refs):
             out.append(signal_score(float(self._res_err[i]), int(self._res_int[i, 0]), ref.size - 1, p.ref_domain))
