@@ -170,3 +170,23 @@ def test_evaluator_flies_again_only_the_signals_that_read_a_changed_state(task, 
             n = fresh._res_int[i, 0]
             assert ev._res_int[i, 0] == n and np.array_equal(a[:, :n], b[:, :n])  # and its action indices
         pol = new
+
+
+def test_envelope_on_scalars_is_the_envelope():
+    from f16rl.learning.problem import _plant_par
+    from f16rl.plants.base import Limits
+
+    m = hand_model()
+    pp = _plant_par(m, Limits())
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(3000):
+        x = rng.normal(size=9) * np.array([3000, 5, 100, 30, 10, 10, 60, 1, 1])
+        if rng.random() < 0.02:
+            x[rng.integers(9)] = rng.choice([np.nan, np.inf, -np.inf])
+        code = K.envelope_code(bool(np.all(np.abs(x) < np.inf)), pp[K.PP_H_TRIM] + x[0], pp[K.PP_ALPHA_TRIM] + x[3],
+                               pp[K.PP_V_TRIM] + x[2], x[6], x[5], pp[K.PP_H_MIN], pp[K.PP_ALPHA_MIN],
+                               pp[K.PP_ALPHA_MAX], pp[K.PP_NZ_MIN], pp[K.PP_NZ_MAX], pp[K.PP_V_MIN], pp[K.PP_V_MAX])
+        assert code == K._envelope_call(x, pp)
+        seen.add(code)
+    assert seen == {0, 1, 2, 3, 4, 5}

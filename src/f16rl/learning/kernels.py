@@ -283,6 +283,12 @@ def envelope(x, pp):
 
 
 @_jit
+def _envelope_call(x, pp):
+    """envelope() as a compiled call (tests compare it with the plants' termination)."""
+    return envelope(x, pp)
+
+
+@_jit
 def schedule(base, floor, visits, lam):
     """Eq. 9 in closed form: base * 0.5**(visits*lam), flushed to 0 before it goes
     subnormal, floored (statistics and tests; the kernels use the tables)."""
