@@ -1,16 +1,34 @@
 """Training speed on the linear plant: samples/s of the compiled episode kernel for each
-layer and the flat agent, beside the plain-Python reference, interleaved, medians; and one
-layer trained on the JSBSim plant. Rates are per CPU second (time.process_time): the host
-is shared, and wall-clock rates swing with the other jobs on it.
+layer and the flat agent, beside the plain-Python reference, interleaved, medians; the
+same with the trainer's evaluations (one evaluation of the greedy policy on the four
+signals per 12000 samples: "with eval" from a fresh evaluator, "learn loop" = Learner.learn
+with its own evaluator); and one layer trained on the JSBSim plant. Rates are per CPU
+second (time.process_time): the host is shared, and wall-clock rates swing with the other
+jobs on it.
 
-Measured here (--repeats 3, samples per CPU second, medians; q_delta_e / gamma_q /
-h_gamma / flat frl25 / flat frl97711, Q(lambda)):
-  before (commit 6eb988a): 3.56 / 3.45 / 3.39 / 3.25 / 3.80 M, 35-40x the reference
-  after:                   8.8 / 7.7 / 7.2 / 7.3 / 9.9 M, 82-100x the reference
-  jsbsim q_delta_e: ~42 k samples/s (the plant alone ~63 k steps/s)
-The 2x step came from writing the Q(lambda) update out inside the episode loop instead
-of calling it (even numba-inlined); pow-free Eq. 9 tables, the in-kernel random stream and
-batching episodes between evaluations gave the rest.
+Measured here (--repeats 3; 10 runs alternating main's c4dde4b and this version, medians
+of the runs, x = median of the per-pair ratios; the other vCPU was busy during most runs,
+a quiet host gives up to 1.4x these rates; M samples per CPU second):
+                  kernel                with eval             learn loop
+  q_delta_e hrl   7.50 -> 15.90  1.93x  5.11 ->  8.68  1.75x  4.95 -> 10.54  1.98x
+  gamma_q   hrl   6.76 -> 11.85  1.65x  2.04 ->  4.41  2.20x  2.23 ->  7.36  3.17x
+  h_gamma   hrl   6.09 -> 13.76  1.94x  1.17 ->  2.88  2.50x  1.28 ->  2.60  1.95x
+  flat frl25      6.74 -> 11.21  1.61x  0.99 ->  1.82  1.67x  1.00 ->  1.88  1.84x
+  flat frl97711   8.74 -> 17.04  1.66x  3.60 ->  7.82  2.09x  2.53 ->  5.21  2.00x
+  q_delta_e opt.  2.63 ->  5.13  1.99x  2.33 ->  4.54  2.06x  2.54 ->  4.69  1.87x
+  h_gamma opt.    0.36 ->  0.70  1.94x  0.29 ->  0.55  1.93x  0.43 ->  0.81  1.89x
+  plain-Python reference 70-95 k (unchanged), 140-190x below the kernel now;
+  jsbsim q_delta_e ~38 k samples/s (unchanged: the plain loop around JSBSim)
+What bought it (q_delta_e hrl against a bit-identical C version of its loop, the
+kernel-limit tool, numba / C in one run: 0.39 before, 0.73 after): no array-taking
+numba-inlined helpers in the hot loops (their arrays were reference-counted at every call),
+the argmax checked from the state's last argmax, one trace slot per state, the next plant
+step summed over Phi's columns before the step's branches, each bin checked from last step's
+bin, options and classical loops as compile-time markers, flat unsigned table indices; the
+per-option SMDP update written out (HRL+options 2x); evaluations flown by the same rules,
+the four signals in one call, a signal flown again only if the policy changed in a state it
+read. Earlier (commit 6eb988a -> 2x): the Q(lambda) update written out in the episode loop,
+pow-free Eq. 9 tables, the in-kernel random stream, batches of episodes between evaluations.
 
 Run: /work/venv/bin/python benchmarks/bench_training.py [--repeats 5] [--no-jsbsim]
 Uses the committed trim's linear model when available, else a stable stand-in.
