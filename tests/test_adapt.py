@@ -11,7 +11,7 @@ import pytest
 
 from f16rl.cli import main
 from f16rl.errors import ConfigError
-from f16rl.experiments import adapt, paper
+from f16rl.experiments import adapt
 from f16rl.experiments.adapt_scenarios import Condition, get_scenario, load_scenarios
 from f16rl.experiments.adapt_summary import CurvePoint, recovered_fraction, recovery_target, samples_to_reach
 from f16rl.experiments.aircraft import Aircraft
@@ -22,14 +22,10 @@ from f16rl.model import states
 from f16rl.plants.base import Dynamics
 from f16rl.plants.linear import scale_elevator_effectiveness
 
-TINY = paper.PaperSettings(runs_per_layer=1, strategies=("hrl",), max_samples={"hrl": 36_000},
-                           validation_plants=(), name="paper-adapt-test")
-
-
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory) -> Path:
-    run = paper.prepare_run(tmp_path_factory.mktemp("paper"), seed=3, settings=TINY)
-    return paper.execute(run, progress=False, record=False).run_dir
+def tiny_run(tiny_paper_run) -> Path:
+    """The folder of the session's tiny paper run (tests/conftest.py), with its HRL controller."""
+    return tiny_paper_run.run_dir
 
 
 @pytest.fixture(scope="module")
@@ -133,6 +129,11 @@ def test_change_at_step_hits_mid_flight():
     assert plant.dynamics.elevator_effectiveness == 0.5
     proxy.reset()  # back to nominal for the next flight
     assert plant.dynamics == Dynamics()
+    for _ in range(60):
+        proxy.step(u)
+    assert plant.dynamics.elevator_effectiveness == 0.5
+    proxy.restore()  # after the last flight: the wrapped plant's next user gets it nominal
+    assert plant.dynamics == Dynamics()
 
 
 def test_recovery_metrics():
@@ -166,6 +167,9 @@ def test_study_writes_report_summary_figures_and_log(tiny_run, tmp_path):
     if s["samples_to_recover"] is None:
         assert all(p["score"] < s["recovery_target"] for p in s["curve"])
     assert s["fresh_curve"] and s["fresh_curve"][0]["samples"] == 0
+    # the fixed classical cascade flown before and after: the halved elevator costs it too
+    assert s["classical_before"] != s["classical_after"]
+    assert s["classical_before"] == pytest.approx(-8.65, abs=0.01)  # docs/classical.md, linear plant
     for f in s["figures"]:
         assert (run_dir / f).stat().st_size > 1000
     report = (run_dir / "report.md").read_text()

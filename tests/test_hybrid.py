@@ -120,9 +120,11 @@ def test_python_controller_flies_like_the_kernel_evaluation(model, strategy):
     f = fly(ctrl, make_plant("linear", trim=model, input_delay_steps=0), ref[:2000])
     assert (res.steps, res.termination) == (f.n_steps, int(f.termination))
     for col, name in enumerate(f.layer_names):  # top first
-        np.testing.assert_array_equal(f.action_index[:, col], out[LEVELS.index(next(x for x in LEVELS if x.name == name)), :f.n_steps])
+        level = LEVELS.index(next(x for x in LEVELS if x.name == name))
+        np.testing.assert_array_equal(f.action_index[:, col], out[level, :f.n_steps])
     assert (f.action_index == 25).any()
-    np.testing.assert_allclose(np.sum(np.abs(ref[1:f.n_steps + 1] - f.x_next[:, states.H])), res.abs_error_sum, rtol=1e-9)
+    abs_error_sum = np.sum(np.abs(ref[1:f.n_steps + 1] - f.x_next[:, states.H]))
+    np.testing.assert_allclose(abs_error_sum, res.abs_error_sum, rtol=1e-9)
 
 
 def test_a_hybrid_agent_learns_to_hand_over_where_the_classical_loop_is_better(model):
@@ -133,7 +135,8 @@ def test_a_hybrid_agent_learns_to_hand_over_where_the_classical_loop_is_better(m
     from f16rl.learning.learner import KernelEvaluator
 
     cfg = default_config()
-    cfg = replace(cfg, discretisation=dict(cfg.discretisation, delta_e=replace(cfg.discretisation["delta_e"], bins=1)))
+    one_bin = replace(cfg.discretisation["delta_e"], bins=1)
+    cfg = replace(cfg, discretisation=dict(cfg.discretisation, delta_e=one_bin))
     loops = SimpleNamespace(kp=[-1.0, 0.8, 0.04], ki=[0.0] * 3, kd=[0.0] * 3, damping=[states.Q, 6, 5],
                             limit=[2.5, 10.0, 20.0], i_limit=[0.0] * 3, dt_s=states.DT_S)
     p = build_problem(cfg, "q_delta_e", "hybrid", model, classical=loops)
@@ -144,3 +147,23 @@ def test_a_hybrid_agent_learns_to_hand_over_where_the_classical_loop_is_better(m
         run = Learner(p, seed).learn(240_000, 12_000)
         assert np.mean(run.best.policy == 1) >= 0.75
         assert run.best.score > plain + 0.6 * (classical - plain)  # most of the loop's advantage learned
+
+
+def test_a_hybrid_controller_that_always_hands_over_flies_the_classical_cascade():
+    # the shipped design: "classical everywhere" is exactly f16rl.classical's controller
+    from f16rl.classical import ClassicalController
+    from f16rl.plants import make_plant
+    from f16rl.tasks.controller import fly
+    from f16rl.tasks.layers import strategy_controller
+
+    all_classical = {lay.name: np.full(25, 25) for lay in LEVELS}
+    hybrid = strategy_controller(default_config(), "hybrid_options", all_classical)
+    ref = np.zeros(3000)
+    ref[100:] = 80.0
+    ref[1500:] = -30.0
+    a = fly(hybrid, make_plant("linear"), ref)
+    b = fly(ClassicalController(), make_plant("linear"), ref)
+    assert a.n_steps == b.n_steps == 3000
+    np.testing.assert_array_equal(a.u, b.u)
+    np.testing.assert_array_equal(a.x_next, b.x_next)
+    np.testing.assert_array_equal(a.action_value, b.action_value)

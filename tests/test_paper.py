@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,24 +16,15 @@ from f16rl.experiments.report import paper_results
 from f16rl.learning.config import LAYERS
 from f16rl.learning.qtable_io import load_qtable
 
-TINY = paper.PaperSettings(runs_per_layer=2, strategies=("frl97711", "hrl"),
-                           max_samples={"frl97711": 24_000, "hrl": 24_000}, validation_plants=("linear",),
-                           validation_tasks=(3,), name="paper-test")
-
-
-def _run(out: Path, settings=TINY, **kw) -> paper.PaperRun:
-    run = paper.prepare_run(out, seed=7, settings=settings)
-    return paper.execute(run, progress=False, **kw)
-
-
 def _csv(path: Path) -> list[dict]:
     with open(path) as f:
         return list(csv.DictReader(f))
 
 
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory) -> paper.PaperRun:
-    return _run(tmp_path_factory.mktemp("paper"))
+@pytest.fixture
+def tiny_run(tiny_paper_run) -> paper.PaperRun:
+    """The session's tiny paper run (tests/conftest.py): FRL97711 and HRL, seed 7."""
+    return tiny_paper_run
 
 
 def test_stage_seeds_are_named_streams():
@@ -41,8 +33,8 @@ def test_stage_seeds_are_named_streams():
     assert a != paper.stage_seed(3, "hrl/q_delta_e/run1") != paper.stage_seed(4, "hrl/q_delta_e/run1")
 
 
-def test_protocol_layers_bottom_up_on_best_run(tiny_run):
-    names = [n for n, *_ in paper.training_stages(TINY)]
+def test_protocol_layers_bottom_up_on_best_run(tiny_run, tiny_paper_settings):
+    names = [n for n, *_ in paper.training_stages(tiny_paper_settings)]
     assert names == ["frl97711"] + [f"hrl/{layer}/run{k}" for layer in LAYERS for k in range(2)]
     assert list(tiny_run.stages) == names
     for layer in LAYERS:
@@ -57,8 +49,8 @@ def _stage(run: int, score: float, completed: bool) -> paper.StageResult:
                              (), np.zeros(1), np.zeros(1), completed)
 
 
-def test_best_run_is_a_completing_one_before_a_higher_score():
-    run = paper.PaperRun("r", Path("."), 0, "linear", TINY, None)
+def test_best_run_is_a_completing_one_before_a_higher_score(tiny_paper_settings):
+    run = paper.PaperRun("r", Path("."), 0, "linear", tiny_paper_settings, None)
     # run 0 scores highest but its best policy leaves the envelope; run 2 ties run 1
     for st in (_stage(0, -5.0, False), _stage(1, -20.0, True), _stage(2, -20.0, True), _stage(3, -30.0, True)):
         run.stages[st.name] = st
@@ -105,7 +97,7 @@ def test_report_csvs_hold_the_computed_numbers(tiny_run):
         np.mean([r.best_score for r in tiny_run.runs("hrl", "q_delta_e")]))
     val = tiny_run.validation["linear"]["controllers"]
     t8 = [r for r in _csv(d / "table8.csv") if r["source"] == "ours"]
-    assert {r["strategy"] for r in t8} == {"FRL97711", "HRL"}
+    assert {r["strategy"] for r in t8} == {"FRL97711", "HRL", "classical"}  # the cascade flies every validation
     for r in t8:
         assert float(r["test3"]) == pytest.approx(val[r["strategy"]]["scores"]["3"])
         assert float(r["average"]) == pytest.approx(val[r["strategy"]]["mean"])
@@ -119,6 +111,15 @@ def test_report_csvs_hold_the_computed_numbers(tiny_run):
     gap = abs(e - paper_results()["table9"]["HRL"]["error"])
     assert f"by {gap:.4g}" in md  # the gap is computed, not written by hand
     assert "A[q, delta_e]" in md
+    # counts are whole numbers in the CSVs and in report.md, the markdown titles are not CSV keys
+    assert t9["HRL"]["samples"] == str(int(n)) and int(t7[("HRL", "q - delta_e")]["paper_samples"]) > 0
+    assert all(r["samples"].isdigit() and r["steps"].isdigit() and r["episodes"].isdigit() for r in stages.values())
+    lines = md.splitlines()
+    titles = [lines[i - 1] for i, line in enumerate(lines) if line.startswith("|---")]
+    assert titles and not [t for t in titles if re.search(r"\b[a-z]+_[a-z_]+\b", t)], titles
+    stage_rows = [line.split(" | ") for line in lines if line.startswith("| hrl/") or line.startswith("| frl")]
+    assert stage_rows and all(re.fullmatch(r"\d{1,3}(,\d{3})*", r[1]) for r in stage_rows)
+    assert "| HRL | total |  | - | - | " + f"{round(sum(layer_means)):,d}" in md
 
 
 def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
@@ -128,7 +129,8 @@ def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
     counts = log.counts()
     for name, st in tiny_run.stages.items():
         assert counts[(name, "training")] == st.episodes
-    assert sum(v for (s, k), v in counts.items() if k == "validation") == 2  # 2 controllers x task 3
+    # 2 controllers + classical, tuning task 3 and held-out task 7
+    assert sum(v for (s, k), v in counts.items() if k == "validation") == 6
     assert sum(v for (s, k), v in counts.items() if k == "evaluation") == 4 * len(tiny_run.stages)
     evals = [e for e in log.events if e["kind"] == "evaluation"]
     assert len(evals) == sum(len(st.curve) for st in tiny_run.stages.values())
@@ -142,20 +144,28 @@ def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
     assert r.ok and r.context.layers == ("h_gamma", "gamma_q", "q_delta_e")
 
 
-def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run):
+def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run, tiny_paper_settings, tiny_paper_seed,
+                                                     monkeypatch):
     class Stop(KeyboardInterrupt):
         pass
+
+    # numba's kernels are loaded right before the first stage this invocation trains, so that
+    # stage's wall time and samples/s count training only
+    loaded = []
+    load = paper._load_kernels
+    monkeypatch.setattr(paper, "_load_kernels", lambda run, model: (loaded.append(len(run.stages)), load(run, model)))
 
     def stop_after_third(name):
         if name == "hrl/q_delta_e/run1":
             raise Stop
 
-    run = paper.prepare_run(tmp_path, seed=7, settings=TINY)
+    run = paper.prepare_run(tmp_path, seed=tiny_paper_seed, settings=tiny_paper_settings)
     with pytest.raises(Stop):
         paper.execute(run, progress=False, on_stage_done=stop_after_third)
     assert not (run.run_dir / "report.md").exists()
     resumed = paper.execute(paper.prepare_run(tmp_path, resume=run.run_id), progress=False)
     assert resumed.resumed_stages == ["frl97711", "hrl/q_delta_e/run0", "hrl/q_delta_e/run1"]
+    assert loaded == [0, 3]
     assert (run.run_dir / "run.resume1.mcap").exists()
     for name, st in tiny_run.stages.items():
         other = resumed.stages[name]

@@ -13,12 +13,12 @@ from f16rl.model import trimfile
 
 pytestmark = pytest.mark.jsbsim
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT = REPO / "trim" / "f16_h15000ft_v500fps.json"
+DEFAULT = REPO / "src" / "f16rl" / "data" / "f16_h15000ft_v500fps.json"
 
 
 def test_default_trim_values():
     t = trimfile.load_trim()
-    # measured on this F-16 (notes/jsbsim-f16.md): flaps fixed do not move the trim at 4.1 deg
+    # measured on this F-16 (docs/jsbsim-f16.md): flaps fixed do not move the trim at 4.1 deg
     assert t.alpha_deg == pytest.approx(4.112, abs=0.005)
     assert t.theta_deg == pytest.approx(t.alpha_deg, abs=1e-9)
     assert t.elevator_deg == pytest.approx(-1.351, abs=0.005)
@@ -29,9 +29,10 @@ def test_default_trim_values():
         "h", "theta", "V", "alpha", "q", "gamma", "gamma_dot", "T", "delta_e"]
 
 
-def test_packaged_copy_is_identical():
-    assert trimfile.PACKAGED_TRIM_PATH.read_bytes() == DEFAULT.read_bytes()
+def test_the_default_is_the_packaged_file():
     assert trimfile.default_trim_path() == DEFAULT
+    a, b = trimfile.load_trim(), trimfile.load_trim(DEFAULT)
+    assert a.point == b.point and np.array_equal(a.linear_model.A, b.linear_model.A)
 
 
 @pytest.mark.parametrize("alt_ft, speed_fps", [(15000.0, 150.0), (60000.0, 500.0)])
@@ -67,7 +68,8 @@ def test_cli_untrimmable_exit_2_no_file(tmp_path, flags):
 def test_cli_options_change_the_trim(tmp_path):
     from f16rl.cli import main
 
-    assert main(["trim", "--cg-shift-in", "2", "--mass-change-lb", "1000", "--out-dir", str(tmp_path), "--name", "x"]) == 0
+    argv = ["trim", "--cg-shift-in", "2", "--mass-change-lb", "1000", "--out-dir", str(tmp_path), "--name", "x"]
+    assert main(argv) == 0
     t = trimfile.load_trim(tmp_path / "x.json")
     d = trimfile.load_trim()
     assert t.weight_lbs == pytest.approx(d.weight_lbs + 1000.0)

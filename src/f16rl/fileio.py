@@ -2,30 +2,103 @@
 
 A file is written under a temporary name in its target folder and renamed into place, so a
 crash, a Ctrl-C or an error never leaves a half-written trim file, report, figure or table.
+The temporary file is made by :func:`mkstemp`: unique like :func:`tempfile.mkstemp`, but with the
+mode of any other file the process creates (``0o666 & ~umask``, e.g. 0644), not 0600.
+The temporary name is ``.<name>.<random>.tmp``; a process killed with SIGKILL leaves it
+behind, and :func:`remove_stale_temp_files` (run when a run is resumed) removes it. An OSError
+while writing (a full disk: ENOSPC from ``write`` names no file) is raised with the target's
+path as its filename, so the CLI can say which file could not be written.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
+
+
+def umask() -> int:
+    """The process umask, read without changing it where the OS tells it (Linux), else set
+    and restored at once."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
+
+
+def new_file_mode() -> int:
+    """The mode ``open()`` gives a new file: 0o666 less the umask."""
+    return 0o666 & ~umask()
+
+
+def mkstemp(dir: str | Path, prefix: str = "", suffix: str = "") -> tuple[int, str]:
+    """:func:`tempfile.mkstemp` whose file has :func:`new_file_mode` instead of 0600, so that
+    renamed into place it is readable like any other output."""
+    fd, tmp = tempfile.mkstemp(dir=dir, prefix=prefix, suffix=suffix)
+    try:
+        os.fchmod(fd, new_file_mode())
+    except BaseException:
+        os.close(fd)
+        os.unlink(tmp)
+        raise
+    return fd, tmp
+
+
+#: names of the atomic writers' temporary files: ours (figures' before they used ``.tmp``
+#: too) and qtable_io's ``<name>.npz<8 random characters>.tmp``
+_TEMP_NAME = re.compile(r"\..+\.(tmp|png)|.+\.npz[a-z0-9_]{8}\.tmp")
+
+
+def _temp_for(path: Path) -> tuple[int, str]:
+    return mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+
+
+def _named(exc: OSError, path: Path) -> OSError:
+    """``exc`` with ``path`` as its filename if it names none (same errno, same subclass)."""
+    if exc.filename is not None or exc.errno is None:
+        return exc
+    return OSError(exc.errno, exc.strerror or os.strerror(exc.errno), str(path))
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (parents created)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = _temp_for(path)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise _named(exc, path) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def remove_stale_temp_files(folder: str | Path) -> list[Path]:
+    """Remove the temporary files that atomic writes of a killed process left in ``folder``
+    (not its subfolders); call only while no other process writes there (a run's lock)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for p in folder.iterdir():
+        if _TEMP_NAME.fullmatch(p.name) and p.is_file():
+            p.unlink(missing_ok=True)
+            removed.append(p)
+    return removed
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
@@ -46,13 +119,6 @@ def pyplot():
     return plt
 
 
-def _umask_mode() -> int:
-    """The mode a plain ``open(path, "w")`` would give a new file (0o666 less the umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
 #: figure formats save_figure writes by the file name's extension (any other name: PNG)
 FIGURE_FORMATS = ("png", "pdf", "svg")
 
@@ -65,12 +131,14 @@ def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     if fmt not in FIGURE_FORMATS:
         fmt = "png"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".{fmt}")
+    fd, tmp = _temp_for(path)
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi, format=fmt)
-        os.chmod(tmp, _umask_mode())  # mkstemp's 0600 is not what a figure should get
-        os.replace(tmp, path)
+        try:
+            fig.savefig(tmp, dpi=dpi, format=fmt)
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise _named(exc, path) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

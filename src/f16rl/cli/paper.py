@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import nullcontext
+
+from f16rl.errors import ConfigError
 
 
 def add_parser(sub) -> None:
@@ -12,42 +15,205 @@ def add_parser(sub) -> None:
                                    "each layer on the best run below), fly the six altitude validation tasks on "
                                    "the linear and the JSBSim plant, and write a report with Tables 6-9 beside "
                                    "the paper's numbers, figures and the MCAP log of every episode.")
-    p.add_argument("--plant", default="linear", help="training plant (default linear; the only one trainable)")
-    p.add_argument("--seed", type=int, default=0, help="run seed; every stage gets its own named stream")
-    p.add_argument("--runs", type=int, default=None, help="runs per HRL layer (default 5, --quick 2)")
+    p.add_argument("--plant", default=None, help="training plant (default linear; the only one trainable)")
+    p.add_argument("--seed", type=int, default=None, help="run seed (default 0); every stage gets its own named stream")
+    p.add_argument("--runs", type=int, default=None, help="runs per HRL layer, 1 to 100 (default 5, --quick 2)")
     p.add_argument("--quick", action="store_true", help="HRL and HRL+options only, fewer runs, lower caps")
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
-    p.add_argument("--resume", metavar="RUN_ID", help="finish an interrupted run (its settings are reused)")
-    p.add_argument("--config", metavar="FILE", help="a complete learning config TOML, e.g. a copy of src/f16rl/data/learning_default.toml with changed values (default: that file, the paper's Tables 4-5)")
+    p.add_argument("--resume", metavar="RUN_ID",
+                   help="finish an interrupted run: the id of its folder inside --out; the run keeps its own "
+                        "seed, runs, config and plants (--seed/--runs/--config/--quick/--no-jsbsim/--plant may be "
+                        "given only with the run's values); a finished run is reported complete, nothing written")
+    p.add_argument("--config", metavar="FILE",
+                   help="a complete learning config TOML, e.g. a copy of src/f16rl/data/learning_default.toml "
+                        "with changed values (default: that file, the paper's Tables 4-5)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
+    p.add_argument("--seeds", metavar="SPEC",
+                   help="run many seeds, in parallel on Dask, and write one report over them: N (seeds 0..N-1), "
+                        "a list 0,3,7 or a range 0-9; each seed is an ordinary run folder inside the multi-seed "
+                        "run's folder; --resume with the multi-seed run's id finishes the seeds that did not")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --seeds: run the seeds on an existing Dask cluster, tcp://HOST:PORT (started with "
+                        "`dask scheduler` and `dask worker tcp://HOST:PORT --nthreads 1`; the workers must see "
+                        "--out at the same path); default: an embedded local cluster")
+    p.add_argument("--workers", type=int, default=None,
+                   help="the embedded cluster's worker processes (default: one per CPU; with --parallel seeds at "
+                        "most one per seed)")
+    p.add_argument("--parallel", choices=("seeds", "stages"), default=None,
+                   help="what one Dask task is: a whole seed run (seeds, the default with --seeds) or one stage "
+                        "(stages: the runs of one layer, the flat runs and the validation plants side by side, "
+                        "layers bottom-up; each stage logs to its own run.<stage>.mcap); stages also runs one "
+                        "seed (without --seeds) on Dask")
+    p.epilog = ("Ctrl-C (SIGINT, exit status 130) and SIGTERM (exit status 143) stop the run cleanly: finished "
+                "stages and episodes are kept and the message says how to resume; with --seeds every running seed "
+                "stops at its next safe point. Bad input: one line, exit 2.")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from f16rl.errors import ConfigError
-    from f16rl.experiments import paper
+    from f16rl import interrupts
+    from f16rl.errors import os_error_message
+    from f16rl.experiments import paper, seeds
     from f16rl.learning.config import load_config
 
-    if args.resume:
+    if args.runs is not None:
+        paper.check_runs(args.runs, "--runs")  # the settings loader's bound, so resume accepts the run
+    config = load_config(args.config) if args.config else None
+    _check_dask_flags(args)
+    if args.seeds is not None or (args.resume is not None and seeds.is_multi(args.out, args.resume)):
+        return _run_seeds(args, config)
+    stages = args.parallel == "stages"
+    if args.resume is not None:  # "" too: an empty id is refused, not a new run
         r = paper.prepare_run(args.out, resume=args.resume)
+        _check_resume_flags(args, r, config)
+        if paper.is_complete(r):
+            print(f"[paper] run {r.run_id} is complete (all stages done, report written); nothing to resume",
+                  file=sys.stderr)
+            print(r.run_dir / "report.md")
+            return 0
+        new = None
     else:
         settings = paper.load_settings(quick=args.quick)
         if args.runs is not None:
-            if args.runs < 1:
-                raise ConfigError(f"--runs must be >= 1 (got {args.runs})")
             settings = replace(settings, runs_per_layer=args.runs)
-        config = load_config(args.config) if args.config else None
-        r = paper.prepare_run(args.out, seed=args.seed, plant=args.plant, settings=settings, config=config,
-                              no_jsbsim=args.no_jsbsim)
-    print(f"[paper] run {r.run_id} in {r.run_dir}", file=sys.stderr, flush=True)
-    try:
-        paper.execute(r, progress=not args.no_progress)
-    except KeyboardInterrupt:
-        print(f"f16rl paper: interrupted; finished stages are kept in {r.run_dir}/stages and finished episodes "
-              f"in its MCAP log. Resume with: f16rl paper --out {args.out} --resume {r.run_id}", file=sys.stderr)
-        return 130
+        new = dict(seed=0 if args.seed is None else args.seed, plant=args.plant or "linear", settings=settings,
+                   config=config, no_jsbsim=args.no_jsbsim)
+        if not stages:
+            r = paper.prepare_run(args.out, **new)
+        elif new["plant"] != "linear":
+            paper.prepare_run(args.out, plant=new["plant"])  # its one-line error, before any cluster or folder
+    # --parallel stages: the cluster first (an unreachable scheduler: one line, nothing written)
+    with seeds.dask_client(args.scheduler, args.workers, _MANY) if stages else nullcontext() as client:
+        if new is not None and stages:
+            r = paper.prepare_run(args.out, **new)
+        on = f" on {client.f16rl_engine}, one task per stage" if stages else ""
+        print(f"[paper] run {r.run_id} in {r.run_dir}{on} (trim {r.trim_digest})", file=sys.stderr, flush=True)
+        hint = f"Resume with: f16rl paper --out {args.out} --resume {r.run_id}"
+        try:
+            if stages:
+                try:
+                    seeds.execute_stages(r, client, progress=not args.no_progress)
+                except ConfigError as exc:
+                    raise ConfigError(f"{exc}. {hint}") from None
+            else:
+                paper.execute(r, progress=not args.no_progress)
+            interrupts.check()
+        except KeyboardInterrupt as exc:
+            interrupts.clear()  # reported here, once
+            print(f"f16rl paper: interrupted; finished stages are kept in {r.run_dir}/stages and finished episodes "
+                  f"in its MCAP log{'s' if stages else ''}. {hint}", file=sys.stderr)
+            return interrupts.exit_status(exc)
+        except OSError as exc:
+            print(f"f16rl paper: error: {os_error_message(exc, str(r.run_dir))}; finished stages are kept in "
+                  f"{r.run_dir}/stages. {hint}", file=sys.stderr)
+            return 2
     print(r.run_dir / "report.md")
+    return 0
+
+
+#: the embedded cluster of --parallel stages: one worker per CPU (no seed count bounds it)
+_MANY = 1 << 20
+
+
+def _check_dask_flags(args: argparse.Namespace) -> None:
+    """--seeds, --parallel, --scheduler, --workers: one-line errors before anything starts."""
+    from f16rl.experiments import seeds
+
+    if args.seeds is not None:
+        if args.seed is not None:
+            raise ConfigError("--seed and --seeds exclude each other: give the seeds as --seeds (e.g. --seeds 3,5)")
+        seeds.parse_seeds(args.seeds)
+    if args.scheduler is not None:
+        seeds.check_scheduler(args.scheduler)
+        if args.workers is not None:
+            raise ConfigError("--workers sets the embedded cluster's workers; a --scheduler cluster has its own")
+    if args.workers is not None:
+        seeds.local_workers(1, args.workers)
+    multi = args.seeds is not None or (args.resume is not None and seeds.is_multi(args.out, args.resume))
+    if args.parallel == "seeds" and not multi:
+        raise ConfigError("--parallel seeds runs whole seeds as tasks: it needs --seeds (or --resume of a "
+                          "multi-seed run)")
+    if not multi and args.parallel != "stages":
+        for flag, value in (("--scheduler", args.scheduler), ("--workers", args.workers)):
+            if value is not None:
+                raise ConfigError(f"{flag} runs on Dask: it needs --seeds or --parallel stages")
+
+
+def _check_resume_flags(args: argparse.Namespace, r, config) -> None:
+    """A resumed run keeps its own settings: a flag may repeat them, never change them."""
+    s = r.settings
+    differ = []
+    if args.seed is not None and args.seed != r.seed:
+        differ.append(f"--seed {args.seed} (the run's seed is {r.seed})")
+    if args.runs is not None and args.runs != s.runs_per_layer:
+        differ.append(f"--runs {args.runs} (the run has {s.runs_per_layer} runs per layer)")
+    if args.plant is not None and args.plant != r.plant:
+        differ.append(f"--plant {args.plant} (the run trains on {r.plant})")
+    if config is not None and config != r.config:
+        differ.append(f"--config {args.config} (differs from the run's config in run.json)")
+    if args.quick and s.name != "paper-quick":
+        differ.append(f"--quick (the run's settings are {s.name!r})")
+    if args.no_jsbsim and "jsbsim" in s.validation_plants:
+        differ.append("--no-jsbsim (the run validates on jsbsim)")
+    if differ:
+        raise ConfigError(f"--resume {r.run_id} keeps the run's own settings; drop the flags that differ: "
+                          + "; ".join(differ))
+
+
+def _run_seeds(args: argparse.Namespace, config) -> int:
+    """``--seeds``: many seeds of the protocol as Dask tasks, one report over them."""
+    from dataclasses import replace
+
+    from f16rl import interrupts
+    from f16rl.errors import os_error_message
+    from f16rl.experiments import paper, seeds
+
+    split = args.parallel or "seeds"
+    if args.resume is not None:
+        multi = seeds.open_multi(args.out, args.resume)
+        if args.seeds is not None and seeds.parse_seeds(args.seeds) != multi.seeds:
+            own = ", ".join(map(str, multi.seeds))
+            raise ConfigError(f"--resume {multi.run_id} keeps the run's own seeds ({own}); drop --seeds {args.seeds}")
+        _check_resume_flags(args, multi.seed_run(multi.seeds[0]), config)
+        if seeds.is_complete(multi):
+            print(f"[paper] multi-seed run {multi.run_id} is complete (all seeds done, report written); nothing to "
+                  "resume", file=sys.stderr)
+            print(multi.run_dir / "report.md")
+            return 0
+        todo = [s for s in multi.seeds if not paper.is_complete(multi.seed_run(s))]
+        new = None
+    else:
+        todo = list(seeds.parse_seeds(args.seeds))
+        settings = paper.load_settings(quick=args.quick)
+        if args.runs is not None:
+            settings = replace(settings, runs_per_layer=args.runs)
+        if args.plant not in (None, "linear"):
+            paper.prepare_run(args.out, plant=args.plant)  # its one-line error, before any cluster or folder
+        new = dict(plant=args.plant or "linear", settings=settings, config=config, no_jsbsim=args.no_jsbsim)
+    # the cluster first (an unreachable scheduler: one line, nothing written), then the folders
+    n_tasks = max(1, len(todo)) if split == "seeds" else _MANY
+    with seeds.dask_client(args.scheduler, args.workers, n_tasks) as client:
+        if new is not None:
+            multi = seeds.prepare_multi(args.out, tuple(todo), **new)
+        print(f"[paper] multi-seed run {multi.run_id} in {multi.run_dir}: seeds {', '.join(map(str, multi.seeds))} "
+              f"on {client.f16rl_engine} (trim {multi.trim_digest})", file=sys.stderr, flush=True)
+        hint = f"Resume with: f16rl paper --out {args.out} --resume {multi.run_id}"
+        try:
+            seeds.execute_multi(multi, client, split=split, progress=not args.no_progress)
+            interrupts.check()
+        except KeyboardInterrupt as exc:
+            interrupts.clear()
+            print(f"f16rl paper: interrupted; finished seeds and stages are kept in {multi.run_dir}. {hint}",
+                  file=sys.stderr)
+            return interrupts.exit_status(exc)
+        except ConfigError as exc:
+            raise ConfigError(f"{exc}. {hint}") from None
+        except OSError as exc:
+            print(f"f16rl paper: error: {os_error_message(exc, str(multi.run_dir))}; finished seeds are kept. {hint}",
+                  file=sys.stderr)
+            return 2
+    print(multi.run_dir / "report.md")
     return 0

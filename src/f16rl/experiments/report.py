@@ -9,6 +9,10 @@ evaluation. Table 9 follows the paper: HRL samples = sum over layers of the mean
 of the runs of that layer; error = the Table 8 average; sample efficiency =
 (samples_FRL25 / samples) * (error_FRL25 / error), with our FRL25 when it ran, else the
 paper's FRL25 (said in the table).
+
+The CSVs keep machine-readable keys as column names and write counts (samples, steps,
+episodes) as integers whenever they are whole; report.md shows the same tables with readable
+titles (:data:`COLUMN_TITLES`) and counts as ``1,234,567``.
 """
 
 from __future__ import annotations
@@ -24,15 +28,53 @@ import numpy as np
 from f16rl.experiments import figures
 from f16rl.fileio import write_text_atomic
 from f16rl.hierarchy import LAYERS, PAPER_STRATEGIES, Strategy, layer_key, layer_label, strategy_label
+from f16rl.hierarchy import STRATEGIES as STRATEGIES_ALL
 
 #: the paper's strategies (Table 3) by kind: the report compares them with its numbers
 FLAT_STRATEGIES = tuple(s for s in PAPER_STRATEGIES if s.flat)
 LAYER_STRATEGIES = tuple(s for s in PAPER_STRATEGIES if not s.flat)
 STRATEGIES = PAPER_STRATEGIES
+#: the validation row of the classical cascade (experiments.paper_validate.CLASSICAL)
+CLASSICAL = "classical"
+
+
+def extra_strategies(run) -> tuple[Strategy, ...]:
+    """The run's strategies the paper has no numbers for (hybrid HRL), in table order."""
+    return tuple(Strategy(s) for s in STRATEGIES_ALL if s in run.settings.strategies and s not in PAPER_STRATEGIES)
 
 
 def paper_results() -> dict:
     return tomllib.loads(resources.files("f16rl").joinpath("data/paper_results.toml").read_text())
+
+
+#: columns that hold counts (samples, steps, episodes, runs): integers in the CSVs when they
+#: are whole (a mean of counts may not be), ``1,234,567`` in report.md
+COUNT_COLUMNS = frozenset({"runs", "samples", "steps", "episodes", "samples_to_best", "ours_samples",
+                           "ours_samples_to_best", "paper_samples", "ours_samples_mean", "ours_samples_std",
+                           "paper_samples_std"})
+
+#: report.md column titles of the CSV keys (a key not listed is its own title)
+COLUMN_TITLES = {
+    "ours_score": "score (ours)", "ours_samples_to_best": "samples to best (ours)", "ours_samples": "samples (ours)",
+    "paper_score": "score (paper)", "paper_samples": "samples (paper)", "ours_score_mean": "score mean (ours)",
+    "ours_score_std": "score std (ours)", "ours_samples_mean": "samples mean (ours)",
+    "ours_samples_std": "samples std (ours)", "paper_score_std": "score std (paper)",
+    "paper_samples_std": "samples std (paper)", "sample_efficiency": "sample efficiency",
+    "samples_to_best": "samples to best", "wall_time_s": "wall time [s]", "samples_per_s": "samples/s",
+    "best_score": "best score", "task_set": "task set", **{f"test{i}": f"test {i}" for i in range(1, 100)},
+}
+
+#: the task sets of a validation stage (f16rl.tasks.altitude_tasks.TASK_SETS): the tuning set
+#: (the paper's six tests, settings were chosen on it) and the held-out set (never used to choose)
+TASK_SETS = ("tuning", "heldout")
+
+
+def _csv_value(key: str, v):
+    if v is None:
+        return ""
+    if isinstance(v, (float, np.floating)):
+        return int(v) if key in COUNT_COLUMNS and float(v).is_integer() else repr(float(v))
+    return v
 
 
 def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
@@ -40,7 +82,7 @@ def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
     w = csv.writer(buf)
     w.writerow(header)
     for r in rows:
-        w.writerow(["" if v is None else repr(float(v)) if isinstance(v, (float, np.floating)) else v for v in r])
+        w.writerow([_csv_value(k, v) for k, v in zip(header, r)])
     write_text_atomic(path, buf.getvalue())
 
 
@@ -54,15 +96,18 @@ def gap_text(ours: float, paper: float, higher_is_better: bool = True, unit: str
     return f"{'meets' if better else 'misses'} the paper's {paper:g}{unit} by {abs(d):.4g}{unit} ({pct:.1f} %)"
 
 
-def _fmt(v, nd=2) -> str:
-    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+def _fmt(v, nd=2, count=False) -> str:
+    if v is None or (isinstance(v, (float, np.floating)) and not np.isfinite(v)):
         return "-"
-    return f"{v:.{nd}f}" if isinstance(v, float) else str(v)
+    if count and isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        return f"{round(float(v)):,d}"
+    return f"{v:.{nd}f}" if isinstance(v, (float, np.floating)) else str(v)
 
 
 def _md_table(header: list[str], rows: list[list]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_fmt(v) for v in r) + " |" for r in rows]
+    """A markdown table of CSV-keyed columns: readable titles, counts as whole numbers."""
+    lines = ["| " + " | ".join(COLUMN_TITLES.get(k, k) for k in header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_fmt(v, count=k in COUNT_COLUMNS) for k, v in zip(header, r)) + " |" for r in rows]
     return "\n".join(lines)
 
 
@@ -94,28 +139,37 @@ def table7(run, paper) -> tuple[list[str], list[list]]:
     header = ["strategy", "layer", "runs", "ours_score_mean", "ours_score_std", "ours_samples_mean",
               "ours_samples_std", "paper_score", "paper_score_std", "paper_samples", "paper_samples_std"]
     rows = []
-    for s in LAYER_STRATEGIES:
-        p = paper["table7"][Strategy(s).paper_key]
+    for s in LAYER_STRATEGIES + extra_strategies(run):
+        p = paper["table7"].get(Strategy(s).paper_key, {}) if Strategy(s) in PAPER_STRATEGIES else {}
         tot, tot_std = 0.0, 0.0
         have = True
         for layer in reversed(LAYERS):
             st = layer_stats(run, s, layer)
-            pl = p[layer_key(layer)]
+            pl = p.get(layer_key(layer), {})
             if st is None:
                 have = False
             else:
                 tot += st["samples"]
                 tot_std += st["samples_std"]  # the paper's total std is the sum of the layer stds
             rows.append([strategy_label(s), layer_label(layer), st["n"] if st else 0, st and st["score"],
-                         st and st["score_std"], st and st["samples"], st and st["samples_std"], pl["score"],
-                         pl["score_std"], pl["samples"], pl["samples_std"]])
+                         st and st["score_std"], st and st["samples"], st and st["samples_std"], pl.get("score"),
+                         pl.get("score_std"), pl.get("samples"), pl.get("samples_std")])
         rows.append([strategy_label(s), "total", "", None, None, tot if have else None, tot_std if have else None,
-                     None, None, p["total_samples"], p["total_samples_std"]])
+                     None, None, p.get("total_samples"), p.get("total_samples_std")])
     return header, rows
 
 
-def validation_scores(run, plant: str) -> dict[str, dict]:
-    return run.validation.get(plant, {}).get("controllers", {})
+def validation_scores(run, plant: str, task_set: str = "tuning") -> dict[str, dict]:
+    """controller label -> its record (scores, terminations, mean) of ``task_set`` on ``plant``
+    (empty if not flown: a run validated before the held-out set existed has none)."""
+    stage = run.validation.get(plant, {})
+    part = stage if task_set == "tuning" else stage.get(task_set, {})
+    return part.get("controllers", {})
+
+
+def _validated_labels(run) -> list[str]:
+    """The validated controllers' labels in table order (paper strategies, hybrids, classical)."""
+    return [strategy_label(s) for s in STRATEGIES + extra_strategies(run)] + [CLASSICAL]
 
 
 def table8(run, paper) -> tuple[list[str], list[list]]:
@@ -129,6 +183,10 @@ def table8(run, paper) -> tuple[list[str], list[list]]:
         if c is not None:
             rows.append([label, "ours", plant] + [c["scores"].get(str(i)) for i in range(1, 7)] + [c["mean"]])
         rows.append([label, "paper", "Stevens&Lewis linear"] + list(paper["table8"][Strategy(s).paper_key]))
+    for label in [strategy_label(s) for s in extra_strategies(run)] + [CLASSICAL]:
+        c = scores.get(label)
+        if c is not None:
+            rows.append([label, "ours", plant] + [c["scores"].get(str(i)) for i in range(1, 7)] + [c["mean"]])
     return header, rows
 
 
@@ -142,7 +200,7 @@ def table9(run, paper) -> tuple[list[str], list[list], str]:
     plant = run.plant if run.plant in run.validation else next(iter(run.validation), run.plant)
     scores = validation_scores(run, plant)
     ours = {}
-    for s in STRATEGIES:
+    for s in STRATEGIES + extra_strategies(run):
         c = scores.get(strategy_label(s))
         if Strategy(s).flat:
             st = run.best(s, "flat")
@@ -163,7 +221,66 @@ def table9(run, paper) -> tuple[list[str], list[list], str]:
             rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e)])
         p = paper["table9"][Strategy(s).paper_key]
         rows.append([strategy_label(s), "paper", float(p["samples"]), p["error"], p["efficiency"]])
+    for s in extra_strategies(run):
+        if s in ours:
+            n, e = ours[s]
+            rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e)])
+    c = scores.get(CLASSICAL)
+    if c is not None:  # designed, not trained: no samples, no sample efficiency
+        rows.append([CLASSICAL, "ours", 0, c["mean"], None])
     return header, rows, base_note
+
+
+def table8_heldout(run) -> tuple[list[str], list[list]]:
+    """Table 8 on the held-out set: every controller's scores on every validation plant (the
+    paper has no such tasks: ours only)."""
+    plants = list(run.validation)
+    ids = sorted({int(k) for p in plants for c in validation_scores(run, p, "heldout").values() for k in c["scores"]})
+    header = ["strategy", "plant"] + [f"test{i}" for i in ids] + ["average"]
+    rows = []
+    for label in _validated_labels(run):
+        for p in plants:
+            c = validation_scores(run, p, "heldout").get(label)
+            if c is not None:
+                rows.append([label, p] + [c["scores"].get(str(i)) for i in ids] + [c["mean"]])
+    return header, rows
+
+
+def table9_sets(run, paper) -> tuple[list[str], list[list], str]:
+    """Table 9 by task set and plant: samples, average tracking error, sample efficiency
+    against our FRL25 on the same set and plant (tuning set without our FRL25: the paper's,
+    as Table 9; held-out set without our FRL25: none)."""
+    header = ["strategy", "task_set", "plant", "samples", "error", "sample_efficiency"]
+    plants = list(run.validation)
+    samples = {}
+    for s in STRATEGIES + extra_strategies(run):
+        if Strategy(s).flat:
+            st = run.best(s, "flat")
+            samples[strategy_label(s)] = float(st.samples) if st else None
+        else:
+            samples[strategy_label(s)] = hier_samples(run, s)
+    samples[CLASSICAL] = 0
+    p25 = paper["table9"]["FRL25"]
+    rows = []
+    for label in _validated_labels(run):
+        for task_set in TASK_SETS:
+            for p in plants:
+                c = validation_scores(run, p, task_set).get(label)
+                n = samples.get(label)
+                if c is None or n is None:
+                    continue
+                ours25 = validation_scores(run, p, task_set).get("FRL25")
+                if ours25 is not None and samples.get("FRL25") is not None:
+                    base = (samples["FRL25"], ours25["mean"])
+                elif task_set == "tuning":
+                    base = (float(p25["samples"]), p25["error"])
+                else:
+                    base = None
+                eff = (base[0] / n) * (base[1] / c["mean"]) if base is not None and label != CLASSICAL else None
+                rows.append([label, task_set, p, n, c["mean"], eff])
+    note = ("our FRL25 on the same task set and plant" if "frl25" in run.settings.strategies else
+            "the paper's FRL25 on the tuning set (ours not run), none on the held-out set")
+    return header, rows, note
 
 
 # -- evidence on the model differences -------------------------------------------------
@@ -197,8 +314,8 @@ def model_evidence(paper) -> list[str]:
     a_qde = model.A[states.Q, states.DELTA_E]
     lines.append(f"- pitch acceleration per elevator, A[q, delta_e] = {a_qde:.3f} 1/s^2 "
                  f"({'positive' if a_qde > 0 else 'negative'}): JSBSim's F-16 lift falls with positive elevator "
-                 "(dCL/d(de) ~ -0.19 /rad), the opposite sign to the thesis' Stevens & Lewis model, so a learned elevator "
-                 "policy does not carry over between the two models and the per-layer difficulty differs")
+                 "(dCL/d(de) ~ -0.19 /rad), the opposite sign to the thesis' Stevens & Lewis model, so a learned "
+                 "elevator policy does not carry over between the two models and the per-layer difficulty differs")
     return lines
 
 
@@ -215,20 +332,18 @@ def write_report(run) -> Path:
     write_csv(d / "table7.csv", h7, r7)
     write_csv(d / "table8.csv", h8, r8)
     write_csv(d / "table9.csv", h9, r9)
+    h8h, r8h = table8_heldout(run)
+    h9s, r9s, sets_note = table9_sets(run, paper)
+    write_csv(d / "table8_heldout.csv", h8h, r8h)
+    write_csv(d / "table9_sets.csv", h9s, r9s)
     stage_rows = [[s.name, s.strategy, s.task, s.run, s.seed, s.samples, s.steps, s.episodes, s.wall_time_s,
                    s.samples_per_s, s.best_score, s.samples_to_best, s.converged] for s in run.stages.values()]
     stage_header = ["stage", "strategy", "task", "run", "seed", "samples", "steps", "episodes", "wall_time_s",
                     "samples_per_s", "best_score", "samples_to_best", "converged"]
     write_csv(d / "stages.csv", stage_header, stage_rows)
     plants = list(run.validation)
-    vrows = []
-    labels = [strategy_label(s) for s in run.controllers()]
-    for label in labels:
-        for t in sorted({int(k) for p in plants for k in validation_scores(run, p).get(label, {}).get("scores", {})}):
-            vrows.append([label, t] + [validation_scores(run, p).get(label, {}).get("scores", {}).get(str(t))
-                                       for p in plants])
-        vrows.append([label, "average"] + [validation_scores(run, p).get(label, {}).get("mean") for p in plants])
-    write_csv(d / "validation_plants.csv", ["strategy", "test"] + plants, vrows)
+    hv, vrows = validation_plants_table(run)
+    write_csv(d / "validation_plants.csv", hv, vrows)
     figs = _figures(run)
 
     total_samples = sum(s.samples for s in run.stages.values())
@@ -237,7 +352,8 @@ def write_report(run) -> Path:
           f"Seed {run.seed}, training plant {run.plant}, settings `{run.settings.name}` "
           f"({run.settings.runs_per_layer} runs per layer, strategies {', '.join(run.settings.strategies)}), "
           f"validation on {', '.join(plants) or 'no plant'}.",
-          f"Total training samples {total_samples} in {train_time:.1f} s of training "
+          f"Trim file digest {getattr(run, 'trim_digest', '') or 'unknown'} (the linear model the agents trained on).",
+          f"Total training samples {total_samples:,d} in {train_time:.1f} s of training "
           f"({total_samples / train_time / 1e6 if train_time else float('nan'):.2f} M samples/s); "
           f"this invocation's wall time {run.wall_time_s:.1f} s"
           + (f" (resumed: {len(run.resumed_stages)} stages loaded from disk)" if run.resumed_stages else "") + ".",
@@ -249,7 +365,15 @@ def write_report(run) -> Path:
            _md_table(h8, r8),
            "", f"## Table 9: samples, tracking error, sample efficiency (baseline: {base_note})", "",
            _md_table(h9, r9),
-           "", "## Validation scores by plant (same controllers)", "", _md_table(["strategy", "test"] + plants, vrows),
+           "", "## Table 8, held-out tasks: validation tracking scores on every validation plant", "",
+           "The held-out tasks (data/heldout_tasks.toml: other step sizes, ramp rates, sine periods and mixes) "
+           "were fixed before any further tuning and never used to choose a setting; every setting was chosen on "
+           "the tuning set (the paper's six tests above).", "",
+           _md_table(h8h, r8h) if r8h else "(not flown: this run's validation predates the held-out set)",
+           "", f"## Table 9 by task set and plant (sample efficiency baseline: {sets_note})", "",
+           _md_table(h9s, r9s),
+           "", "## Validation scores by plant (same controllers)", "", _md_table(hv, vrows),
+           "", "## The classical cascade and hybrid HRL", ""] + classical_section(run, plants) + [
            "", "## Wall time and samples/s per stage", "", _md_table(
                ["stage", "samples", "steps", "wall_time_s", "M samples/s", "M steps/s", "best_score", "converged"],
                [[s.name, s.samples, s.steps, s.wall_time_s, s.samples_per_s / 1e6,
@@ -259,7 +383,7 @@ def write_report(run) -> Path:
                    None, None, None, "-"] for p in plants]),
            "", "## Why our numbers differ from the paper's", "",
            "The thesis trained on the Stevens & Lewis F-16 linearised at its trim; we train on the linearisation "
-           "of JSBSim's F-16 at h = 15000 ft, V = 500 ft/s (shared/notes/jsbsim-f16.md). Measured on our model:", ""]
+           "of JSBSim's F-16 at h = 15000 ft, V = 500 ft/s (docs/jsbsim-f16.md). Measured on our model:", ""]
     md += model_evidence(paper)
     md += ["- the thesis' episode details (training signal generator, test signals, validation tasks of Fig. 10, "
            "discount, initial Q) are only partly specified: ours are documented in data/learning_default.toml, "
@@ -273,6 +397,33 @@ def write_report(run) -> Path:
     path = d / "report.md"
     write_text_atomic(path, "\n".join(md) + "\n")
     return path
+
+
+def validation_plants_table(run) -> tuple[list[str], list[list]]:
+    """The tuning set's scores per task and their average, one column per validation plant."""
+    plants = list(run.validation)
+    vrows = []
+    labels = [strategy_label(s) for s in run.controllers()] + [CLASSICAL]
+    for label in labels:
+        for t in sorted({int(k) for p in plants for k in validation_scores(run, p).get(label, {}).get("scores", {})}):
+            vrows.append([label, t] + [validation_scores(run, p).get(label, {}).get("scores", {}).get(str(t))
+                                       for p in plants])
+        vrows.append([label, "average"] + [validation_scores(run, p).get(label, {}).get("mean") for p in plants])
+    return ["strategy", "test"] + plants, vrows
+
+
+def classical_section(run, plants: list[str]) -> list[str]:
+    """What a flight-control engineer's cascade (f16rl.classical, designed on the linear model,
+    trained on nothing) scores beside the learned controllers, on every validation plant."""
+    rows = []
+    for s in [s for s in run.controllers() if not Strategy(s).flat] + [CLASSICAL]:
+        label = CLASSICAL if s == CLASSICAL else strategy_label(s)
+        samples = 0 if s == CLASSICAL else hier_samples(run, s)
+        rows.append([label, samples] + [validation_scores(run, p).get(label, {}).get("mean") for p in plants])
+    return ["The classical cascade (`f16rl design`, docs/classical.md) was designed on the linear model alone, "
+            "not on these tasks; hybrid HRL (thesis section 5.4) adds each layer's classical loop to the layer's "
+            "actions and learns when to hand over to it.", "",
+            _md_table(["strategy", "samples"] + plants, rows)]
 
 
 def _targets(run, paper, r8, r9) -> list[str]:
@@ -305,7 +456,7 @@ def _figures(run) -> list[str]:
     d = run.run_dir
     names = []
     for layer, fig in (("q_delta_e", 15), ("gamma_q", 16), ("h_gamma", 17)):
-        by = {s: run.runs(s, layer) for s in LAYER_STRATEGIES}
+        by = {s: run.runs(s, layer) for s in LAYER_STRATEGIES + extra_strategies(run)}
         if any(by.values()):
             n = f"fig{fig}_curves_{layer}.png"
             figures.plot_layer_curves(by, d / n, f"Fig. {fig}: {layer_label(layer)} learning curves")

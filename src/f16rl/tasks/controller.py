@@ -25,6 +25,7 @@ on x_k before the decision at step k.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Sequence
 
 import numpy as np
@@ -105,6 +106,10 @@ class HierarchicalController:
         self.layers = tuple(layers)
         self.layer_names = names
         self.classical = classical
+        # the law reads plain floats (numpy scalars cost ~5x per step in this Python loop)
+        self._cl = None if classical is None else SimpleNamespace(
+            **{k: [float(v) for v in getattr(classical, k)] for k in ("kp", "ki", "kd", "limit", "i_limit")},
+            damping=[int(v) for v in classical.damping], dt_s=float(classical.dt_s))
         if classical is None and any(lay.hybrid for lay in layers):
             raise ConfigError("a hybrid layer needs the classical loops (classical=...)")
         self._levels = [layer(name).level for name in names]
@@ -128,12 +133,12 @@ class HierarchicalController:
 
     def act(self, x: np.ndarray, ref: float) -> float:
         """delta_e_cmd (deg) for state ``x`` and top-layer reference ``ref``."""
-        for i, layer in enumerate(self.layers):
-            err = ref - float(x[layer.observed])
-            s = layer.binning.index(err)
+        for i, lp in enumerate(self.layers):
+            err = ref - float(x[lp.observed])
+            s = lp.binning.index(err)
             self.ref[i], self.err[i], self.err_index[i] = ref, err, s
-            if self._must_decide(i, layer, s, x):
-                self.action_index[i] = layer.policy[s]
+            if self._must_decide(i, lp, s, x):
+                self.action_index[i] = lp.policy[s]
                 self._start_index[i] = s
                 self.option_age[i] = 0
                 self._running[i] = True
@@ -145,10 +150,10 @@ class HierarchicalController:
             if self.classical is not None:
                 from f16rl.learning.plain_loop import classical_command
 
-                u = classical_command(self._levels[i], err, x, self._integ, self.classical)
-                ref = u if a == layer.classical_action else float(layer.action_values[a])
+                u = classical_command(self._levels[i], err, x, self._integ, self._cl)
+                ref = u if a == lp.classical_action else float(lp.action_values[a])
             else:
-                ref = float(layer.action_values[a])
+                ref = float(lp.action_values[a])
             self.value[i] = ref
         return ref
 
