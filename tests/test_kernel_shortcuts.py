@@ -174,10 +174,10 @@ def test_evaluator_flies_again_only_the_signals_that_read_a_changed_state(task, 
 
 
 def test_envelope_on_scalars_is_the_envelope(hand_model):
-    from f16rl.learning.problem import _plant_par
+    from f16rl.learning.problem import plant_par
     from f16rl.plants.base import Limits
 
-    pp = _plant_par(hand_model, Limits())
+    pp = plant_par(hand_model, Limits())
     rng = np.random.default_rng(5)
     seen = set()
     for _ in range(3000):

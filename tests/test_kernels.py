@@ -27,12 +27,12 @@ def test_plant_step_is_rk4_matvec(hand_model):
 
 
 def test_envelope_matches_linear_plant_termination(hand_model):
-    from f16rl.learning.problem import _plant_par
+    from f16rl.learning.problem import plant_par
     from f16rl.plants.linear import termination_of
 
     m = hand_model
     lim = Limits()
-    pp = _plant_par(m, lim)
+    pp = plant_par(m, lim)
     rng = np.random.default_rng(4)
     seen = set()
     for _ in range(3000):

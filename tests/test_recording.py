@@ -475,13 +475,13 @@ def test_compact_episode_writes_what_episode_writes(tmp_path):
 def test_kernel_envelope_agrees_with_the_linear_plants_termination():
     """The training kernels end episodes as LinearPlant does: same reason on states around every limit."""
     from f16rl.learning import kernels as K
-    from f16rl.learning.problem import _plant_par
+    from f16rl.learning.problem import plant_par
     from f16rl.model.trimfile import load_trim
     from f16rl.plants.base import Limits
     from f16rl.plants.linear import termination_of
 
     model, lim = load_trim().linear_model, Limits()
-    pp = _plant_par(model, lim)
+    pp = plant_par(model, lim)
     rng = np.random.default_rng(3)
     x = rng.normal(0.0, 1.0, (20000, 9)) * np.array([50, 5, 30, 10, 20, 30, 40, 1000, 5])
     x[::7, 3] = lim.alpha_max_deg - model.alpha_trim_deg + rng.normal(0, 1e-9, x[::7].shape[0])

@@ -15,11 +15,14 @@ from typing import Sequence
 import numpy as np
 
 from f16rl.hierarchy import FLAT_TASK, LEVELS, layer
+from f16rl.learning import kernels as K
+from f16rl.learning.problem import classical_arrays, plant_par
 from f16rl.learning.scoring import signal_score
 from f16rl.model import states
 from f16rl.plants import Plant, Termination, make_plant
+from f16rl.plants.linear import LinearPlant
 from f16rl.tasks.altitude_tasks import AltitudeTask, load_validation_tasks
-from f16rl.tasks.controller import Controller, Flight, fly
+from f16rl.tasks.controller import Controller, FlatController, Flight, HierarchicalController, fly
 from f16rl.fileio import pyplot, save_figure
 
 #: Eq. 10 domain of the validation score (section VI.B: "percentage of 250 m")
@@ -62,6 +65,124 @@ def task_score(flight: Flight, reference_m: np.ndarray, n_steps: int) -> float:
     return signal_score(float(err.sum()), flown, n_steps, SCORE_DOMAIN_M)
 
 
+# -- validation flights in the compiled kernels -----------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class KernelController:
+    """A controller as the kernels' evaluation flight flies it (kernels.record_flight):
+    the frozen levels' arrays, the flat policy, and for each column of the controller's
+    internals (layer_names order, top first) its level (-1: the flat policy)."""
+
+    kind: int
+    options: bool
+    hybrid: bool
+    levels: K.LevelArrays
+    classical: K.ClassicalArrays
+    flat: K.FlatArrays
+    fl_vals: np.ndarray
+    fl_pol: np.ndarray
+    columns: tuple[int, ...]
+
+
+def _edges_row(dst: np.ndarray, row: int, edges) -> int:
+    edges = np.asarray(edges, dtype=np.float64)
+    if edges.size > K.MAX_BINS:
+        raise ValueError("more bins than the kernels hold")
+    dst[row, : edges.size] = edges
+    return edges.size
+
+
+def kernel_controller(controller) -> KernelController | None:
+    """The kernels' arrays that fly ``controller`` as it flies itself (a hierarchy, hybrid or
+    not, with options on every layer or on none; the flat controller; the classical cascade,
+    as a hybrid hierarchy whose every level holds its loop, one bin, action 0), or None
+    when it is none of these (then it flies in Python)."""
+    from f16rl.classical.controller import ClassicalController
+
+    lv_edges, lv_vals = np.zeros((3, K.MAX_BINS)), np.zeros((3, K.MAX_BINS))
+    lv_nedges, lv_pol = np.zeros(3, dtype=np.int64), np.zeros((3, K.MAX_BINS), dtype=np.int64)
+    lv_bound, lv_tmax = np.full(3, -1.0), np.zeros(3, dtype=np.int64)  # beta_B off, beta_T off
+    fl_edges, fl_nedges, fl_nbins = np.zeros((3, K.MAX_BINS)), np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64)
+    fl_vals, fl_pol = np.zeros(1), np.zeros(1, dtype=np.int64)
+    loops, cl_action = None, [-1, -1, -1]
+    options = hybrid = False
+    try:
+        if isinstance(controller, FlatController):
+            f = controller.flat
+            for i, d in enumerate((f.h_binning, f.q_binning, f.gamma_binning)):
+                fl_nedges[i] = _edges_row(fl_edges, i, d.edges)
+                fl_nbins[i] = d.n_bins
+            kind, columns = 3, (-1,)
+            fl_vals = np.asarray(f.action_values, dtype=np.float64)
+            fl_pol = np.ascontiguousarray(f.policy, dtype=np.int64).reshape(-1)  # C order: the kernels' state
+        elif isinstance(controller, ClassicalController):
+            columns = tuple(lay.level for lay in controller.layers)
+            kind, hybrid, loops = columns[0], True, controller.loops
+            cl_action = [0, 0, 0]  # no edges: one bin, whose action 0 is the loop
+        elif isinstance(controller, HierarchicalController):
+            columns = tuple(layer(lay.name).level for lay in controller.layers)
+            kind = columns[0]
+            opts = {lay.options is not None for lay in controller.layers}
+            if len(opts) != 1:
+                return None
+            options = opts.pop()
+            hybrid, loops = controller.classical is not None, controller.classical
+            for lay, lv in zip(controller.layers, columns):
+                lv_nedges[lv] = _edges_row(lv_edges, lv, lay.binning.edges)
+                lv_vals[lv, : lay.action_values.size] = lay.action_values
+                lv_pol[lv, : lay.policy.size] = lay.policy
+                cl_action[lv] = lay.classical_action
+                if options:
+                    lv_bound[lv], lv_tmax[lv] = lay.options.bound, lay.options.max_steps
+        else:
+            return None
+    except ValueError:
+        return None
+    cl = classical_arrays(loops, [0, 0, 0])._replace(action=np.array(cl_action, dtype=np.int64))
+    return KernelController(kind, options, hybrid, K.LevelArrays(lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound,
+                                                                lv_tmax),
+                            cl, K.FlatArrays(fl_edges, fl_nedges, fl_nbins), fl_vals, fl_pol, columns)
+
+
+def compiled_plant(plant) -> bool:
+    """``plant`` is one the kernels step exactly as they train: the linear plant, no input
+    delay, 100 Hz, level trim (its reset re-trims, so no constant term)."""
+    return (type(plant) is LinearPlant and plant.input_delay_steps == 0 and plant.dt_s == states.DT_S
+            and not (plant.model.meta or {}).get("gamma_trim_deg", 0.0))
+
+
+def fly_compiled(kc: KernelController, plant: LinearPlant, reference: np.ndarray, layer_names) -> Flight:
+    """:func:`f16rl.tasks.controller.fly` of the controller ``kc`` was made from on the
+    linear ``plant`` (reset first), in the compiled evaluation flight: the kernels'
+    arithmetic (the plant stepped as in training; a plain-Python flight on that arithmetic
+    gives the same Flight bit for bit, tests/test_validation_compiled.py). The flight's
+    ``meta`` names the stepper and its RK4 matrices, so its log replays on them."""
+    plant.reset()
+    phi, gam = plant.model.rk4(plant.dt_s)
+    pa = K.PlantArrays(phi, gam, plant_par(plant.model, plant.limits))
+    reference = np.asarray(reference, dtype=np.float64)
+    n = reference.size
+    ref = np.append(reference, reference[-1] if n else 0.0)  # the kernel reads one sample ahead
+    acts = np.zeros((3, n), dtype=np.uint8)
+    rec, rec_i = np.zeros((n + 1, K.N_REC)), np.zeros((max(n, 1), K.N_REC_I), dtype=np.int64)
+    k, term, _ = K.record_flight(pa, kc.levels, kc.classical, kc.flat, kc.kind, kc.options, kc.hybrid, kc.fl_vals,
+                                 kc.fl_pol, ref, acts, rec, rec_i)
+    x, cols = rec[: k + 1, K.REC_X:K.REC_X + 9], kc.columns
+    lv = [0 if c < 0 else c for c in cols]  # the flat policy's record is level 0's
+    value = rec[:k, [K.REC_CMD + c for c in lv]]
+    ref_cols = np.empty((k, len(cols)))
+    ref_cols[:, 0] = reference[:k]
+    ref_cols[:, 1:] = value[:, :-1]  # each layer tracks the command of the one above
+    obs = x[:k][:, [states.H if c < 0 else K.LEVEL_VAR_IN[c] for c in cols]]
+    age = rec_i[:k, [K.REC_AGE + c for c in lv]]
+    u = np.column_stack([rec[:k, K.REC_THRUST], value[:, -1]])
+    return Flight(layer_names=tuple(layer_names), t_s=np.arange(k) * plant.dt_s, reference=reference[:k].copy(),
+                  x=x[:k], x_next=x[1:], u=u, ref=ref_cols, obs=obs, err=ref_cols - obs,
+                  err_index=rec_i[:k, [K.REC_BIN + c for c in lv]], action_index=acts[lv][:, :k].T.astype(np.int64),
+                  action_value=value, option_age=age, decided=age == 1, termination=Termination(int(term)),
+                  plant_name=plant.name, meta={"stepper": "kernel-linear", "phi": phi, "gam": gam})
+
+
 def fly_validation(
     controller: Controller,
     plant_name: str | Plant = "linear",
@@ -70,15 +191,21 @@ def fly_validation(
     controller_name: str = "controller",
     trim=None,
 ) -> ValidationResult:
-    """Fly every task (default: the paper's six) from trim with velocity hold."""
+    """Fly every task (default: the paper's six) from trim with velocity hold; on the linear
+    plant in the compiled kernels (:func:`fly_compiled`), elsewhere by
+    :func:`f16rl.tasks.controller.fly`."""
     tasks = load_validation_tasks() if tasks is None else tuple(tasks)
     plant = plant_name if isinstance(plant_name, Plant) else make_plant(plant_name, trim=trim)
+    kc = kernel_controller(controller) if compiled_plant(plant) else None
     try:
         results = []
         for task in tasks:
             ref = task.reference_m(plant.dt_s)
             n = ref.size - 1
-            flight = fly(controller, plant, ref[:n])
+            if kc is not None:
+                flight = fly_compiled(kc, plant, ref[:n], controller.layer_names)
+            else:
+                flight = fly(controller, plant, ref[:n])
             results.append(TaskResult(task, task_score(flight, ref, n), flight, ref))
     finally:
         if not isinstance(plant_name, Plant) and hasattr(plant, "close"):

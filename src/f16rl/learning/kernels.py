@@ -62,6 +62,11 @@ TAB_E, TAB_ALPHA, TAB_EPS = 0, 1, 2
 LEVEL_VAR_IN = np.array([_Q, _GAMMA, _H], dtype=np.int64)
 LEVEL_VAR_OUT = np.array([_DELTA_E, _Q, _GAMMA], dtype=np.int64)
 MAX_BINS = 256
+#: validation flight record (eval_flight's rec / rec_i): columns of the state x_t, the thrust
+#: command, each level's command (level order; the flat policy's elevator command in the
+#: first); of each level's bin (the flat policy: h error, q, gamma bins) and steps held
+REC_X, REC_THRUST, REC_CMD, N_REC = 0, 9, 10, 13
+REC_BIN, REC_AGE, N_REC_I = 0, 3, 6
 
 # --- the kernels' typed interface: arguments grouped by what they describe ---------------
 # (numba passes NamedTuples of arrays by value and unpacks them at the top of a kernel; the
@@ -946,14 +951,20 @@ def train_batch(plant, levels, classical, flat, spec, tables, traces, limits, ou
 
 @_jit
 def eval_flight(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax, fl_edges, fl_nedges,
-                fl_nbins, fl_vals, fl_pol, cl, cl_action, sorted_bins, ref, n_steps, out_actions, read):
+                fl_nbins, fl_vals, fl_pol, cl, cl_action, sorted_bins, ref, n_steps, out_actions, read, rec, rec_i):
     """One greedy flight of frozen policies on reference ``ref[:n_steps + 1]``: level ``kind``
     on top (its policy is lv_pol[kind]), or the flat policy ``fl_pol`` (kind 3). Returns
     (steps, termination, sum over the steps of |error| after each step); every level's
     action indices go to ``out_actions``, and read[s] is set for every top-level state s
     whose policy entry the flight read. ``opt``, ``cl``: None or not, as in train_episode
     (the branches of a None are compiled away); written by the hot-loop rule, with
-    train_episode's step (pg, the next step summed ahead, bin_near)."""
+    train_episode's step (pg, the next step summed ahead, bin_near).
+
+    ``rec``, ``rec_i``: None (the evaluations: compiled away), or the flight's internals
+    for a validation flight (REC_* columns): rec[t] the state x_t the step saw (row n: the
+    last state), its thrust command and each level's command; rec_i[t] each level's bin and
+    the steps its action has been held (1: chosen at t); the flat policy's three bins in
+    the bin columns."""
     options = opt is not None
     n_x = pg.shape[0] // 11
     vh_gain = pp[PP_VH_GAIN]
@@ -976,7 +987,12 @@ def eval_flight(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_boun
     err_sum = 0.0
     steps = 0
     term = 0
+    if rec is not None:
+        for i in range(9):
+            rec[0, REC_X + i] = x[i]
     for t in range(n_steps):
+        if rec is not None:
+            rec[t, REC_THRUST] = u0
         if kind == 3:
             e = ref[t] - x[_H]
             if sorted_bins:
@@ -992,6 +1008,12 @@ def eval_flight(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_boun
             a = fl_pol[s]
             out_actions[0, t] = a
             cmd = fl_vals[a]
+            if rec is not None:
+                rec[t, REC_CMD] = cmd
+                rec_i[t, REC_BIN] = ih
+                rec_i[t, REC_BIN + 1] = iq
+                rec_i[t, REC_BIN + 2] = ig
+                rec_i[t, REC_AGE] = 1
         else:
             # the levels kind .. 0 (train_episode's cascade, the top level included)
             cmd = ref[t]
@@ -1029,11 +1051,18 @@ def eval_flight(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_boun
                     u, integ[l] = classical_law(e, integ[l], x[int(cl[l, CL_DAMPING])], cl[l, CL_KP], cl[l, CL_KI],
                                                 cl[l, CL_KD], cl[l, CL_LIMIT], cl[l, CL_I_LIMIT], cl[l, CL_DT])
                     cmd = u if al == cl_action[l] else lv_vals[l, al]
+                if rec is not None:
+                    rec[t, REC_CMD + l] = cmd
+                    rec_i[t, REC_BIN + l] = sl
+                    rec_i[t, REC_AGE + l] = hold[l, 3]
         finite = True
         for i in range(n_x):
             xi = part[i] + pg[90 + i] * cmd
             x[i] = xi
             finite &= abs(xi) < np.inf
+        if rec is not None:
+            for i in range(9):
+                rec[t + 1, REC_X + i] = x[i]
         u0 = -vh_gain * x[_V]
         for i in range(n_x):
             acc = 0.0
@@ -1053,28 +1082,28 @@ def eval_flight(kind, opt, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_boun
 
 
 @_jit
-def _fly_one(plant, levels, classical, flat, spec, fl_pol, pg, sorted_bins, ref, n, out_actions, read):
+def _fly_one(plant, levels, classical, flat, kind, options, hybrid, fl_vals, fl_pol, pg, sorted_bins, ref, n,
+             out_actions, read, rec, rec_i):
     """eval_flight for the problem's arrays: four call sites, as in train_batch (a None for
-    the options marker or the loops compiles their branches away)."""
+    the options marker or the loops compiles their branches away; ``opt`` is any array)."""
     pp = plant.par
     lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax = levels
     fl_edges, fl_nedges, fl_nbins = flat
-    kind = spec.kind
-    if spec.hybrid:
-        if spec.options:
-            return eval_flight(kind, spec.hyper, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                               fl_edges, fl_nedges, fl_nbins, spec.act_vals, fl_pol, classical.par, classical.action,
-                               sorted_bins, ref, n, out_actions, read)
+    if hybrid:
+        if options:
+            return eval_flight(kind, pp, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                               fl_edges, fl_nedges, fl_nbins, fl_vals, fl_pol, classical.par, classical.action,
+                               sorted_bins, ref, n, out_actions, read, rec, rec_i)
         return eval_flight(kind, None, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                           fl_edges, fl_nedges, fl_nbins, spec.act_vals, fl_pol, classical.par, classical.action,
-                           sorted_bins, ref, n, out_actions, read)
-    if spec.options:
-        return eval_flight(kind, spec.hyper, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                           fl_edges, fl_nedges, fl_nbins, spec.act_vals, fl_pol, None, classical.action,
-                           sorted_bins, ref, n, out_actions, read)
+                           fl_edges, fl_nedges, fl_nbins, fl_vals, fl_pol, classical.par, classical.action,
+                           sorted_bins, ref, n, out_actions, read, rec, rec_i)
+    if options:
+        return eval_flight(kind, pp, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
+                           fl_edges, fl_nedges, fl_nbins, fl_vals, fl_pol, None, classical.action,
+                           sorted_bins, ref, n, out_actions, read, rec, rec_i)
     return eval_flight(kind, None, pg, pp, lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax,
-                       fl_edges, fl_nedges, fl_nbins, spec.act_vals, fl_pol, None, classical.action,
-                       sorted_bins, ref, n, out_actions, read)
+                       fl_edges, fl_nedges, fl_nbins, fl_vals, fl_pol, None, classical.action,
+                       sorted_bins, ref, n, out_actions, read, rec, rec_i)
 
 
 @_jit
@@ -1092,8 +1121,8 @@ def eval_flights(plant, levels, classical, flat, spec, fl_pol, refs, n_steps, ou
         rd = read[i]
         for s in range(rd.shape[0]):
             rd[s] = False
-        st, tm, er = _fly_one(plant, levels, classical, flat, spec, fl_pol, pg, sorted_bins, refs[i], n,
-                              out_actions[i], rd)
+        st, tm, er = _fly_one(plant, levels, classical, flat, spec.kind, spec.options, spec.hybrid, spec.act_vals,
+                              fl_pol, pg, sorted_bins, refs[i], n, out_actions[i], rd, None, None)
         res_int[i, 0] = st
         res_int[i, 1] = tm
         res_err[i] = er
@@ -1108,8 +1137,22 @@ def eval_episode(plant, levels, classical, flat, spec, fl_pol, ref, out_actions)
     pg = flat_plant(plant)
     sorted_bins = edges_sorted(levels.edges, levels.n_edges) and edges_sorted(flat.edges, flat.n_edges)
     read = np.zeros(max(MAX_BINS, fl_pol.shape[0]), dtype=np.bool_)
-    return _fly_one(plant, levels, classical, flat, spec, fl_pol, pg, sorted_bins, ref, ref.shape[0] - 1,
-                    out_actions, read)
+    return _fly_one(plant, levels, classical, flat, spec.kind, spec.options, spec.hybrid, spec.act_vals, fl_pol, pg,
+                    sorted_bins, ref, ref.shape[0] - 1, out_actions, read, None, None)
+
+
+@_jit
+def record_flight(plant, levels, classical, flat, kind, options, hybrid, fl_vals, fl_pol, ref, out_actions, rec,
+                  rec_i):
+    """A validation flight: eval_flight on reference ``ref`` (n_steps + 1 samples) with
+    its internals written to ``rec`` ((n_steps + 1, N_REC)) and ``rec_i`` ((n_steps,
+    N_REC_I)), see eval_flight. ``kind``, ``options``, ``hybrid``: as LearnerSpec's;
+    ``fl_vals``: the flat policy's action values. Returns (steps, termination, error sum)."""
+    pg = flat_plant(plant)
+    sorted_bins = edges_sorted(levels.edges, levels.n_edges) and edges_sorted(flat.edges, flat.n_edges)
+    read = np.zeros(max(MAX_BINS, fl_pol.shape[0]), dtype=np.bool_)
+    return _fly_one(plant, levels, classical, flat, kind, options, hybrid, fl_vals, fl_pol, pg, sorted_bins, ref,
+                    ref.shape[0] - 1, out_actions, read, rec, rec_i)
 
 
 @_jit

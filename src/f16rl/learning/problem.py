@@ -136,7 +136,7 @@ def _uniforms_np(key: np.uint64, counters: np.ndarray) -> np.ndarray:
     return (z >> np.uint64(11)).astype(np.float64) * 2.0 ** -53
 
 
-def _plant_par(model: LinearModel, limits: Limits) -> np.ndarray:
+def plant_par(model: LinearModel, limits: Limits) -> np.ndarray:
     pp = np.zeros(K.N_PLANT_PAR)
     pp[K.PP_VH_GAIN] = states.VELOCITY_HOLD_GAIN_LBF_PER_MPS
     pp[K.PP_ALPHA_TRIM] = model.alpha_trim_deg
@@ -152,7 +152,7 @@ def _plant_par(model: LinearModel, limits: Limits) -> np.ndarray:
     return pp
 
 
-def _classical_arrays(loops, action_counts: list[int]) -> K.ClassicalArrays:
+def classical_arrays(loops, action_counts: list[int]) -> K.ClassicalArrays:
     """The kernels' view of classical loops ``loops`` (None: no loops, every action a
     plain one); level l's loop is action ``action_counts[l]`` (the one after its values)."""
     par = np.zeros((3, K.N_CL_PAR))
@@ -261,9 +261,9 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
                          float(ref_domain), int(signals.hold_steps(task_cfg.timescale_s)), n_steps)
     counts = [config.discretisation[lay.commanded].bins for lay in LEVELS]
     return Problem(
-        task, strategy, K.PlantArrays(phi, gam, _plant_par(model, limits or Limits())),
+        task, strategy, K.PlantArrays(phi, gam, plant_par(model, limits or Limits())),
         K.LevelArrays(lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax),
-        _classical_arrays(classical if hybrid else None, counts), K.FlatArrays(fl_edges, fl_nedges, fl_nbins),
+        classical_arrays(classical if hybrid else None, counts), K.FlatArrays(fl_edges, fl_nedges, fl_nbins),
         spec, n_states, n_actions, state_d, action_d, task_cfg.timescale_s,
         config.training.trace_capacity,
     )

@@ -412,14 +412,22 @@ def record_flight(recorder: Recorder, flight, *, stage: str, strategy: str, laye
                   action_values, tracked, kind: str = "validation", plant_options: dict | None = None,
                   trim_digest: str = "", score: float | None = None, extra: dict | None = None,
                   model=None, classical: dict | None = None) -> int:
-    """Log a :class:`f16rl.tasks.controller.Flight` (stepper "plant": replay re-drives make_plant).
-    ``classical``: the controller's classical loops (:func:`classical_extra`), when it has any."""
+    """Log a :class:`f16rl.tasks.controller.Flight` (stepper "plant": replay re-drives make_plant;
+    a flight of the compiled kernels, ``flight.meta["stepper"] == "kernel-linear"``, replays
+    on their arithmetic and the RK4 matrices in its meta). ``classical``: the controller's
+    classical loops (:func:`classical_extra`), when it has any."""
     ctx_extra = (("linear_model", linear_model_extra(model)),) if model is not None else ()
     if classical is not None:
         ctx_extra += (("classical", classical),)
+    meta = getattr(flight, "meta", None) or {}
+    stepper = {}
+    if meta.get("stepper") == "kernel-linear":
+        stepper = dict(stepper="kernel-linear", phi=meta["phi"], gam=meta["gam"])
+        plant_options = {"input_delay_steps": 0, **(plant_options or {})}
     ctx = ReplayContext(plant=flight.plant_name, layers=tuple(flight.layer_names), tracked=tuple(tracked),
                         action_values=tuple(tuple(v) for v in action_values), trim_digest=trim_digest,
-                        plant_options=tuple((plant_options or {}).items()), return_rule="none", extra=ctx_extra)
+                        plant_options=tuple((plant_options or {}).items()), return_rule="none", extra=ctx_extra,
+                        **stepper)
     n = flight.n_steps
     acts = np.ascontiguousarray(flight.action_index.T.astype(np.uint8))
     xs = np.vstack([flight.x[:1], flight.x_next]) if n else np.zeros((1, 9))
