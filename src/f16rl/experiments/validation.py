@@ -214,6 +214,10 @@ def fly_validation(
 
 
 # -- figures ---------------------------------------------------------------------------
+# Drawn with fixed margins and legend corners: tight_layout draws the figure once more to
+# measure it, and a legend's "best" place searches every vertex of every line (9000-step
+# flights, six controllers a panel); the two were over half of a figure's time here.
+_LEGEND = dict(fontsize=7, loc="upper left")
 
 def plot_validation_traces(validations: Sequence[ValidationResult], path: str | Path, title: str = "") -> Path:
     """Fig. 18: altitude reference and each controller's response, one panel per task."""
@@ -237,11 +241,11 @@ def plot_validation_traces(validations: Sequence[ValidationResult], path: str | 
         ax.set_xlabel("t [s]")
         ax.set_ylabel("h - h_trim [m]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(**_LEGEND)
     for j in range(len(tasks), nrow * ncol):
         axes[j // ncol][j % ncol].axis("off")
     fig.suptitle(title or f"Validation tasks, {validations[0].plant_name} plant")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.9, wspace=0.25, hspace=0.45)
     out = save_figure(fig, path)
     return out
 
@@ -272,7 +276,7 @@ def plot_internals(result: TaskResult, path: str | Path, title: str = "",
         a0.plot(t, f.ref[:, i], "k--", lw=1.0, label=f"{var}_ref")
         a0.plot(t, f.obs[:, i], lw=1.0, label=var)
         a0.set_ylabel(f"{var} [{unit}]")
-        a0.legend(fontsize=7)
+        a0.legend(**_LEGEND)
         a1.plot(t, f.err[:, i], lw=1.0, label=f"{var}_err")
         a1.set_ylabel(f"{var}_err [{unit}]")
         tw = a1.twinx()
@@ -286,17 +290,17 @@ def plot_internals(result: TaskResult, path: str | Path, title: str = "",
                 ax.fill_between(t, 0, 1, where=on, step="post", color="0.8", alpha=0.6, lw=0,
                                 transform=ax.get_xaxis_transform(), label="classical loop" if ax is a2 else None)
             if on.any():
-                a2.legend(fontsize=7)
+                a2.legend(**_LEGEND)
         a0.set_title(name if i else f"{name}  (score {result.score:.1f})", fontsize=9)
     b0, b1, b2 = axes[n_layers]
     b0.plot(t, f.u[:, states.DELTA_E_CMD], "k--", lw=1.0, label="delta_e_cmd")
     b0.plot(t, f.x[:, states.DELTA_E], lw=1.0, label="delta_e")
     b0.set_ylabel("elevator [deg]")
-    b0.legend(fontsize=7)
+    b0.legend(**_LEGEND)
     b1.plot(t, f.u[:, states.T_CMD], lw=1.0, label="T_cmd")
     b1.plot(t, f.x[:, states.T], lw=1.0, label="T")
     b1.set_ylabel("thrust [lbf]")
-    b1.legend(fontsize=7)
+    b1.legend(**_LEGEND)
     b2.plot(t, f.x[:, states.V], lw=1.0)
     b2.set_ylabel("V [m/s]")
     for row in axes:
@@ -306,6 +310,6 @@ def plot_internals(result: TaskResult, path: str | Path, title: str = "",
         ax.set_xlabel("t [s]")
     fig.suptitle(title or f"Test {result.task.id} internals ({f.plant_name} plant"
                  + (f", {f.termination.name}" if f.termination != Termination.NONE else "") + ")")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.95, bottom=0.06, top=0.93, wspace=0.42, hspace=0.38)
     out = save_figure(fig, path)
     return out
