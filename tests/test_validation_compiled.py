@@ -1,7 +1,8 @@
 """Validation flights on the linear plant in the compiled kernels (experiments.validation.
-fly_compiled) against the plain-Python flight (tasks.controller.fly, the controllers' own
-code) on a linear plant stepped in the kernels' arithmetic: the same Flight bit for bit,
-for every strategy, the hybrid ones and the classical cascade included."""
+fly_compiled) against the plain-Python flights (tasks.controller.fly, the controllers' own
+code; and fly_stepped, the kernels' flight in Python that flies JSBSim) on a linear plant
+stepped in the kernels' arithmetic: the same Flight bit for bit, for every strategy, the
+hybrid ones and the classical cascade included."""
 
 from __future__ import annotations
 
@@ -103,6 +104,7 @@ def test_compiled_validation_flight_is_the_plain_python_flight(strategy):
             ref = _reference(task_id, n)
             fast = V.fly_compiled(kc, plant, ref, ctrl.layer_names)
             _assert_same_flight(fast, fly(ctrl, slow, ref))
+            _assert_same_flight(fast, V.fly_stepped(kc, slow, ref, ctrl.layer_names))  # the JSBSim path
             terminated += fast.termination != 0
             completed += fast.n_steps == n
     assert completed  # flights flown to the end
@@ -110,7 +112,7 @@ def test_compiled_validation_flight_is_the_plain_python_flight(strategy):
         assert terminated  # and flights that left the envelope, compared up to the exit
 
 
-def test_fly_validation_flies_the_linear_plant_compiled_and_other_plants_in_python():
+def test_fly_validation_flies_the_linear_plant_compiled_and_other_plants_stepped():
     ctrl = strategy_controller(default_config(), "hrl_options", _policies(Strategy("hrl_options"),
                                                                            np.random.default_rng(2), 0.0))
     tasks = [t for t in load_validation_tasks() if t.id in (1, 3)]
@@ -126,4 +128,6 @@ def test_fly_validation_flies_the_linear_plant_compiled_and_other_plants_in_pyth
         np.testing.assert_allclose(r.flight.x_next, slow.x_next, rtol=0, atol=1e-6)
     delayed = make_plant("linear", input_delay_steps=1)  # not the kernels' plant: flown in Python
     assert not V.compiled_plant(delayed)
-    assert "stepper" not in V.fly_validation(ctrl, delayed, tasks[:1]).results[0].flight.meta
+    got = V.fly_validation(ctrl, delayed, tasks[:1]).results[0].flight
+    assert "stepper" not in got.meta
+    _assert_same_flight(got, fly(ctrl, delayed, tasks[0].reference_m(0.01)[:-1]))

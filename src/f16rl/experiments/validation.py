@@ -167,20 +167,50 @@ def fly_compiled(kc: KernelController, plant: LinearPlant, reference: np.ndarray
     rec, rec_i = np.zeros((n + 1, K.N_REC)), np.zeros((max(n, 1), K.N_REC_I), dtype=np.int64)
     k, term, _ = K.record_flight(pa, kc.levels, kc.classical, kc.flat, kc.kind, kc.options, kc.hybrid, kc.fl_vals,
                                  kc.fl_pol, ref, acts, rec, rec_i)
-    x, cols = rec[: k + 1, K.REC_X:K.REC_X + 9], kc.columns
+    return _flight(kc, layer_names, plant, reference, k, term, rec[: k + 1, K.REC_X:K.REC_X + 9],
+                   rec[:k, K.REC_THRUST], rec[:k, K.REC_CMD:K.REC_CMD + 3], rec_i[:k, K.REC_BIN:K.REC_BIN + 3],
+                   rec_i[:k, K.REC_AGE:K.REC_AGE + 3], acts, {"stepper": "kernel-linear", "phi": phi, "gam": gam})
+
+
+def fly_stepped(kc: KernelController, plant: Plant, reference: np.ndarray, layer_names) -> Flight:
+    """:func:`fly_compiled` on any plant (JSBSim): the same flight by the plain-Python loop
+    (:func:`f16rl.learning.plain_loop.record_flight`, the kernels' flight on lists) around
+    ``plant``; on a linear plant in the kernels' arithmetic it is fly_compiled's Flight bit
+    for bit (tests/test_validation_compiled.py)."""
+    from f16rl.learning.plain_loop import PlantStepper, record_flight
+
+    reference = np.asarray(reference, dtype=np.float64)
+    n = reference.size
+    ref = reference.tolist() + [float(reference[-1]) if n else 0.0]
+    k, term, xs, u0s, rec, acts = record_flight(kc.kind, kc.options, kc.levels, kc.classical if kc.hybrid else None,
+                                                kc.flat, kc.fl_vals, kc.fl_pol, ref, PlantStepper(plant),
+                                                states.VELOCITY_HOLD_GAIN_LBF_PER_MPS)
+    cmd, bins, ages = np.zeros((k, 3)), np.zeros((k, 3), dtype=np.int64), np.zeros((k, 3), dtype=np.int64)
+    for lv, rows in enumerate(rec):
+        if rows:
+            c, b, a = zip(*rows)
+            cmd[:, lv], bins[:, lv], ages[:, lv] = c, b, a
+    return _flight(kc, layer_names, plant, reference, k, term, np.array(xs, dtype=np.float64).reshape(k + 1, 9),
+                   np.array(u0s, dtype=np.float64), cmd, bins, ages, np.array(acts, dtype=np.int64).reshape(3, -1),
+                   {})
+
+
+def _flight(kc, layer_names, plant, reference, k, term, x, thrust, cmd, bins, ages, acts, meta) -> Flight:
+    """The Flight of k steps from a recorded flight: states x_0..x_k, per step the thrust
+    command, per level (lowest first) its command, bin and steps held, and its actions."""
+    cols = kc.columns
     lv = [0 if c < 0 else c for c in cols]  # the flat policy's record is level 0's
-    value = rec[:k, [K.REC_CMD + c for c in lv]]
+    value = cmd[:, lv]
     ref_cols = np.empty((k, len(cols)))
     ref_cols[:, 0] = reference[:k]
     ref_cols[:, 1:] = value[:, :-1]  # each layer tracks the command of the one above
     obs = x[:k][:, [states.H if c < 0 else K.LEVEL_VAR_IN[c] for c in cols]]
-    age = rec_i[:k, [K.REC_AGE + c for c in lv]]
-    u = np.column_stack([rec[:k, K.REC_THRUST], value[:, -1]])
+    age = ages[:, lv]
+    u = np.column_stack([thrust, value[:, -1]])
     return Flight(layer_names=tuple(layer_names), t_s=np.arange(k) * plant.dt_s, reference=reference[:k].copy(),
-                  x=x[:k], x_next=x[1:], u=u, ref=ref_cols, obs=obs, err=ref_cols - obs,
-                  err_index=rec_i[:k, [K.REC_BIN + c for c in lv]], action_index=acts[lv][:, :k].T.astype(np.int64),
-                  action_value=value, option_age=age, decided=age == 1, termination=Termination(int(term)),
-                  plant_name=plant.name, meta={"stepper": "kernel-linear", "phi": phi, "gam": gam})
+                  x=x[:k], x_next=x[1:], u=u, ref=ref_cols, obs=obs, err=ref_cols - obs, err_index=bins[:, lv],
+                  action_index=acts[lv][:, :k].T.astype(np.int64), action_value=value, option_age=age,
+                  decided=age == 1, termination=Termination(int(term)), plant_name=plant.name, meta=meta)
 
 
 def fly_validation(
@@ -191,19 +221,21 @@ def fly_validation(
     controller_name: str = "controller",
     trim=None,
 ) -> ValidationResult:
-    """Fly every task (default: the paper's six) from trim with velocity hold; on the linear
-    plant in the compiled kernels (:func:`fly_compiled`), elsewhere by
-    :func:`f16rl.tasks.controller.fly`."""
+    """Fly every task (default: the paper's six) from trim with velocity hold: the
+    kernels' flight of the controller, compiled on the linear plant (:func:`fly_compiled`),
+    around any other plant in plain Python (:func:`fly_stepped`); a controller the kernels
+    do not fly by :func:`f16rl.tasks.controller.fly`."""
     tasks = load_validation_tasks() if tasks is None else tuple(tasks)
     plant = plant_name if isinstance(plant_name, Plant) else make_plant(plant_name, trim=trim)
-    kc = kernel_controller(controller) if compiled_plant(plant) else None
+    kc = kernel_controller(controller) if plant.dt_s == states.DT_S else None
+    flown = fly_compiled if compiled_plant(plant) else fly_stepped
     try:
         results = []
         for task in tasks:
             ref = task.reference_m(plant.dt_s)
             n = ref.size - 1
             if kc is not None:
-                flight = fly_compiled(kc, plant, ref[:n], controller.layer_names)
+                flight = flown(kc, plant, ref[:n], controller.layer_names)
             else:
                 flight = fly(controller, plant, ref[:n])
             results.append(TaskResult(task, task_score(flight, ref, n), flight, ref))

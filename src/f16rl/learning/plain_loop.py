@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 
 from f16rl.classical.loops import law
 from f16rl.hierarchy import LEVELS
@@ -66,16 +67,18 @@ def classical_command(lv: int, e: float, x, integ: list[float], cl) -> float:
     return u
 
 
-def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=None, t=0, cl=None, integ=None):
+def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=None, t=0, cl=None, integ=None,
+             rec=None):
     """Frozen greedy layers ``top`` .. 0 (the kernels' cascade): each observes its error to
     the command from above and, with options, holds its action until beta_S (bin changed),
     beta_T (``tmax`` steps) or beta_B (tracked variable within ``bound``); returns the
-    elevator command. ``hold[lv]`` = [active, bin, action, age]; ``acts[lv][t]`` records it.
+    elevator command. ``hold[lv]`` = [active, bin, action, age]; ``acts[lv][t]`` records it,
+    and ``rec[lv]`` (a list per level) gets (command, bin, age) appended.
     Hybrid (``cl``, a ClassicalLists, and the loops' integrators ``integ``): action
     ``cl.action[lv]`` is level lv's classical loop, held by beta_S and beta_T only."""
     for lv in range(top, -1, -1):
         e = cmd - x[_VAR_IN[lv]]
-        ls = _bisect(e, edges[lv])
+        ls = bisect_right(edges[lv], e)  # _bisect's search in C (the same comparisons)
         h = hold[lv]
         decide = True
         c_act = cl.action[lv] if cl is not None else -1
@@ -92,6 +95,8 @@ def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=Non
             cmd = u if h[2] == c_act else vals[lv][h[2]]
         else:
             cmd = vals[lv][h[2]]
+        if rec is not None:
+            rec[lv].append((cmd, ls, h[3]))
     return cmd
 
 
@@ -278,3 +283,44 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
             break
         err_sum += abs(ref[steps] - x[var])
     return steps, term, err_sum
+
+
+def record_flight(kind: int, options: bool, levels: K.LevelArrays, classical: K.ClassicalArrays | None,
+                  flat: K.FlatArrays, fl_vals, fl_pol, ref: list[float], plant: PlantStepper, vh_gain: float):
+    """:func:`f16rl.learning.kernels.record_flight` around a plant (JSBSim): the same greedy
+    flight on ``ref`` (n_steps + 1 samples), its internals as lists: (steps, termination,
+    states x_0.., thrust commands, per level (lowest first) a list of (command, bin, steps
+    held) per step (the flat policy: level 0, its h-error bin), action indices per level).
+    ``classical`` None: no loops (hybrid otherwise)."""
+    edges = [levels.edges[lv, : levels.n_edges[lv]].tolist() for lv in range(3)]
+    vals, pol = levels.values.tolist(), levels.policy.tolist()
+    bound, tmax = levels.bound.tolist(), levels.max_steps.tolist()
+    fl_edges = [flat.edges[i, : flat.n_edges[i]].tolist() for i in range(3)]
+    nq, ng = int(flat.n_bins[1]), int(flat.n_bins[2])
+    fl_vals, fl_pol = list(map(float, fl_vals)), list(map(int, fl_pol))
+    cl = ClassicalLists(classical) if classical is not None else None
+    hold = [[0, 0, 0, 0] for _ in range(3)]
+    integ = [0.0, 0.0, 0.0]
+    rec: list[list] = [[], [], []]
+    acts: list[list[int]] = [[0] * (len(ref) - 1) for _ in range(3)]
+    x = plant.reset()
+    xs, u0s = [x], []
+    h_in, q_in, g_in = fl_edges
+    steps = term = 0
+    for t in range(len(ref) - 1):
+        if kind == 3:
+            ih = bisect_right(h_in, ref[t] - x[0])
+            a = fl_pol[(ih * nq + bisect_right(q_in, x[4])) * ng + bisect_right(g_in, x[5])]
+            acts[0][t] = a
+            cmd = fl_vals[a]
+            rec[0].append((cmd, ih, 1))
+        else:
+            cmd = _cascade(ref[t], kind, x, edges, vals, pol, bound, tmax, hold, options, acts, t, cl, integ, rec)
+        u0 = -vh_gain * x[2]
+        u0s.append(u0)
+        x, term = plant(u0, cmd)
+        xs.append(x)
+        steps = t + 1
+        if term != 0:
+            break
+    return steps, term, xs, u0s, rec, acts
