@@ -235,6 +235,19 @@ class KernelEvaluator(_CachedEvaluation):
         return K.EvalResult(*K.eval_episode(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, ref,
                                             out_actions))
 
+    def record(self, policy: np.ndarray, ref: np.ndarray, out_actions: np.ndarray, rec: np.ndarray,
+               rec_i: np.ndarray) -> K.EvalResult:
+        """:meth:`fly` with the flight's internals written to ``rec`` and ``rec_i``
+        (kernels.record_flight: the states, thrust and every level's command and bin)."""
+        p = self.p
+        fl_pol = self._no_flat
+        if p.kind == 3:
+            fl_pol = policy
+        else:
+            self.levels.policy[p.kind, : p.n_states] = policy
+        return K.EvalResult(*K.record_flight(p.plant, self.levels, p.classical, p.flat, p.kind, p.options, p.hybrid,
+                                             p.act_vals, fl_pol, ref, out_actions, rec, rec_i))
+
     def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
         p = self.p
         # a signal whose last flight read no state where the policy changed flies as last

@@ -375,26 +375,30 @@ class TrainingLog:
 
     def record_evaluations(self, policy: np.ndarray, attachment: str) -> dict[str, int]:
         """The four evaluation signals flown by ``policy`` with the kernel, logged with series."""
+        from f16rl.learning import kernels as K
         from f16rl.learning import signals
         from f16rl.learning.learner import KernelEvaluator
-        from f16rl.recording.replay import CascadeCommands, classical_of, kernel_states
+        from f16rl.recording.replay import classical_of
 
         p = self.problem
         flights = KernelEvaluator(p)
         policy = np.asarray(policy, dtype=np.int64)
         out_eps = {}
         ctx = self.context
-        de_vals = np.asarray(ctx.action_values[-1])
         classical = classical_of(ctx)
-        phi, gam = np.asarray(ctx.phi).reshape(9, 9), np.asarray(ctx.gam).reshape(9, 2)
         for sig, ref in signals.evaluation_set(p.ref_domain, p.timescale_s).items():
             acts = np.zeros((p.n_levels, ref.size - 1), dtype=np.uint8)
-            steps, term, err_sum = flights.fly(policy, ref, acts)
+            rec = np.zeros((ref.size, K.N_REC))
+            rec_i = np.zeros((max(ref.size - 1, 1), K.N_REC_I), dtype=np.int64)
+            # the states, inputs and (hybrid) every layer's command as the flight made them:
+            # the kernels' arithmetic, which a replay repeats (hybrid: through the loops' law)
+            steps, term, err_sum = flights.record(policy, ref, acts, rec, rec_i)
             acts = np.ascontiguousarray(acts[::-1, :steps])
-            # the states again from the actions, as a replay will (hybrid: through the loops' law)
-            de_cmd = (CascadeCommands(ctx, acts, ref, classical) if classical is not None
-                      else de_vals[acts[-1]])
-            xs, us = kernel_states(phi, gam, ctx, np.zeros(9), de_cmd)
+            xs = rec[: steps + 1, K.REC_X:K.REC_X + 9]
+            us = np.column_stack([rec[:steps, K.REC_THRUST], rec[:steps, K.REC_CMD]])
+            used = None
+            if classical is not None:  # per layer (top first) the command it handed down
+                used = rec[:steps, [K.REC_CMD + lv for lv in range(p.kind, -1, -1)]].T
             r = ref[: steps + 1]
             # the kernel's error sum leaves out the step that crossed a limit
             ret = -float(err_sum) if term == 0 else episode_return(rewards(ctx, r, xs))
@@ -402,7 +406,6 @@ class TrainingLog:
                 kind="evaluation", stage=self.stage, strategy=strategy_label(self.strategy),
                 layer=self.task, plant=self.plant, seed=self.seed, samples=0, length=int(steps), return_=ret,
                 termination=termination_name(int(term)), extra={"signal": sig, "policy": attachment})
-            used = de_cmd.values_used if classical is not None else None
             out_eps[sig] = self.rec.episode(info, ReplayRecord(ctx, np.zeros(9), acts, reference=r),
                                             build_series(ctx, xs, us, r, acts, layer_values=used))
         return out_eps
