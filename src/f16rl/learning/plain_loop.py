@@ -6,7 +6,7 @@
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
+from bisect import bisect_right  # the kernels' bin_index: the same comparisons, in C
 
 from f16rl.classical.loops import law
 from f16rl.hierarchy import LEVELS
@@ -35,17 +35,6 @@ def make_agent(p: Problem, tables: K.Tables | None = None):
     if tables is not None:
         agent.set_tables(tables)
     return agent
-
-
-def _bisect(x: float, edges: list[float]) -> int:
-    lo, hi = 0, len(edges)
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if x < edges[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
 
 
 class ClassicalLists:
@@ -78,7 +67,7 @@ def _cascade(cmd, top, x, edges, vals, pol, bound, tmax, hold, options, acts=Non
     ``cl.action[lv]`` is level lv's classical loop, held by beta_S and beta_T only."""
     for lv in range(top, -1, -1):
         e = cmd - x[_VAR_IN[lv]]
-        ls = bisect_right(edges[lv], e)  # _bisect's search in C (the same comparisons)
+        ls = bisect_right(edges[lv], e)
         h = hold[lv]
         decide = True
         c_act = cl.action[lv] if cl is not None else -1
@@ -166,9 +155,10 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
     def observe(ref, x):
         if kind == 3:
             err = ref - x[0]
-            return (_bisect(err, fl_edges[0]) * nq + _bisect(x[4], fl_edges[1])) * ng + _bisect(x[5], fl_edges[2]), err
+            return ((bisect_right(fl_edges[0], err) * nq + bisect_right(fl_edges[1], x[4])) * ng
+                    + bisect_right(fl_edges[2], x[5])), err
         err = ref - x[_VAR_IN[kind]]
-        return _bisect(err, edges[kind]), err
+        return bisect_right(edges[kind], err), err
 
     x = [0.0] * 9 if plant is None else plant.reset()
     s, err = observe(amps[0], x)
@@ -272,8 +262,8 @@ def eval_episode(p: Problem, lv_pol: list[list[int]], fl_pol: list[int], ref: li
     var = 0 if kind == 3 else _VAR_IN[kind]
     for t in range(len(ref) - 1):
         if kind == 3:
-            cmd = fl_vals[fl_pol[(_bisect(ref[t] - x[0], fl_edges[0]) * nq + _bisect(x[4], fl_edges[1])) * ng
-                                 + _bisect(x[5], fl_edges[2])]]
+            cmd = fl_vals[fl_pol[(bisect_right(fl_edges[0], ref[t] - x[0]) * nq + bisect_right(fl_edges[1], x[4]))
+                                 * ng + bisect_right(fl_edges[2], x[5])]]
         else:
             cmd = ref[t]
             cmd = _cascade(cmd, kind, x, edges, vals, lv_pol, bound, tmax, hold, options, cl=cl, integ=integ)
