@@ -30,6 +30,23 @@ the four signals in one call, a signal flown again only if the policy changed in
 read. Earlier (commit 6eb988a -> 2x): the Q(lambda) update written out in the episode loop,
 pow-free Eq. 9 tables, the in-kernel random stream, batches of episodes between evaluations.
 
+Again 2026-12-15 after merging main (main 9ceefae, which already holds part of the above, then
+this branch, one run each, --repeats 3, load average ~12 on the 2 vCPUs: kernel rates swung
+12-21 M between identical runs, so only the evaluation columns say something; M samples/s):
+                  kernel         with eval      learn loop
+  q_delta_e hrl   13.5 / 13.0    7.29 / 8.61    7.56 / 8.48
+  gamma_q   hrl   11.3 / 10.1    2.22 / 3.58    2.72 / 4.16
+  h_gamma   hrl   10.2 /  9.9    1.32 / 2.06    1.30 / 1.96
+  flat frl25      11.1 / 10.2    0.72 / 1.77    1.09 / 1.46
+  flat frl97711   19.0 / 13.1    4.08 / 6.04    2.64 / 4.40
+  q_delta_e opt.   2.73 / 4.66   2.36 / 3.80    2.57 / 4.13
+  h_gamma opt.     0.57 / 0.63   0.40 / 0.49    0.46 / 0.75
+Evaluation still costs more than training above q_delta_e: the four evaluation signals of
+h_gamma fly ~3x the 12000 steps trained between evaluations, at the training step's cost.
+Measured and left: re-flying a signal from the first step that read a changed state (a
+flight's prefix before it is the same) would save 2-16 % of the evaluation steps (first 60
+evaluations of h_gamma, gamma_q, frl25; 10 % late in an frl25 run).
+
 Run: /work/venv/bin/python benchmarks/bench_training.py [--repeats 5] [--no-jsbsim]
 Uses the committed trim's linear model when available, else a stable stand-in.
 """
