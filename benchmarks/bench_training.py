@@ -41,8 +41,9 @@ this branch, one run each, --repeats 3, load average ~12 on the 2 vCPUs: kernel 
   flat frl97711   19.0 / 13.1    4.08 / 6.04    2.64 / 4.40
   q_delta_e opt.   2.73 / 4.66   2.36 / 3.80    2.57 / 4.13
   h_gamma opt.     0.57 / 0.63   0.40 / 0.49    0.46 / 0.75
-Evaluation still costs more than training above q_delta_e: the four evaluation signals of
-h_gamma fly ~3x the 12000 steps trained between evaluations, at the training step's cost.
+Evaluation still costs more than training above q_delta_e, by the protocol: one evaluation
+flies 36 k steps for gamma_q (3x the 12000 trained between evaluations), 67 k for h_gamma and
+71 k for the flat agent (5.6-5.9x), each at about a training step's cost.
 Measured and left: re-flying a signal from the first step that read a changed state (a
 flight's prefix before it is the same) would save 2-16 % of the evaluation steps (first 60
 evaluations of h_gamma, gamma_q, frl25; 10 % late in an frl25 run).
