@@ -190,3 +190,18 @@ def test_envelope_on_scalars_is_the_envelope(hand_model):
         assert code == K._envelope_call(x, pp)
         seen.add(code)
     assert seen == {0, 1, 2, 3, 4, 5}
+
+
+def test_greedy_policy_is_the_masked_numpy_argmax():
+    # the compiled Eq. 3 against its numpy statement: zeros masked, ties, -inf, NaN, empty rows
+    from f16rl.learning.problem import greedy_policy
+
+    rng = np.random.default_rng(4)
+    Q = rng.choice([0.0, -1.0, -2.5, -np.inf, np.nan, -0.0, 3.0], size=(4000, 7), p=[.4, .15, .15, .1, .05, .1, .05])
+    Q[:50] = 0.0
+    Q[50:100] = -1.0
+    Q[100:110, 3] = np.nan
+    want = np.argmax(np.where(Q != 0.0, Q, -np.inf), axis=1)
+    got = greedy_policy(Q)
+    assert got.dtype == np.int64 and np.array_equal(got, want)
+    assert np.array_equal(greedy_policy(Q[:, :1]), np.zeros(4000))

@@ -1156,6 +1156,28 @@ def record_flight(plant, levels, classical, flat, kind, options, hybrid, fl_vals
 
 
 @_jit
+def greedy_masked(Q, out):
+    """out[s] = the greedy action of Eq. 3 (problem.greedy_policy): the first maximum of row
+    s among its non-zero (explored) entries, 0 where there is none; numpy's argmax over the
+    row with its zeros masked to -inf, NaN included (the first NaN wins, as there). One
+    pass, no temporaries: a trainer takes it at every evaluation (15625 x 25 for FRL25)."""
+    n_s, n_a = Q.shape
+    for s in range(n_s):
+        best = -np.inf
+        g = 0
+        for a in range(n_a):
+            v = Q[s, a]
+            if v != 0.0:
+                if v != v:
+                    g = a
+                    break
+                if v > best:
+                    best = v
+                    g = a
+        out[s] = g
+
+
+@_jit
 def replay_linear(phi, gam, vh_gain, velocity_hold, x0, de_cmd):
     """Re-drive the linear plant for logged elevator commands ``de_cmd`` (n,): states
     x_0..x_n and inputs u_0..u_{n-1}, with the training kernels' own :func:`plant_step` and

@@ -294,5 +294,7 @@ def new_traces(p: Problem) -> K.Traces:
 def greedy_policy(Q: np.ndarray) -> np.ndarray:
     """Eq. 3: per state the best action among the non-zero (explored) Q-values; action 0
     where nothing was explored."""
-    masked = np.where(Q != 0.0, Q, -np.inf)
-    return np.argmax(masked, axis=1).astype(np.int64)
+    Q = np.ascontiguousarray(Q, dtype=np.float64)
+    out = np.empty(Q.shape[0], dtype=np.int64)
+    K.greedy_masked(Q, out)  # np.argmax(np.where(Q != 0.0, Q, -np.inf), axis=1), compiled
+    return out
