@@ -125,3 +125,83 @@ def test_unsorted_bin_edges_keep_the_bisection(task, strategy, hand_model, lower
         edges[row, [5, 6]] = edges[row, [6, 5]]
     assert not K.edges_sorted(p.levels.edges, p.levels.n_edges)
     _kernel_vs_reference(p)
+
+
+def test_level_variables_as_literals_match_the_tables():
+    for level in range(3):
+        assert K.level_var_in(level) == K.LEVEL_VAR_IN[level] and K.level_var_out(level) == K.LEVEL_VAR_OUT[level]
+
+
+@pytest.mark.parametrize("task,strategy", [("q_delta_e", "hrl"), ("h_gamma", "hrl_options"), ("flat", "frl25")])
+def test_evaluator_flies_again_only_the_signals_that_read_a_changed_state(task, strategy, monkeypatch, hand_model,
+                                                                          lower_policies):
+    from f16rl.learning import learner as L
+
+    p = build_problem(default_config(), task, strategy, hand_model, lower_policies(task))
+    rng = np.random.default_rng(3)
+    ev = L.KernelEvaluator(p)
+    flown = []
+    real = K.eval_flights
+
+    def spy(*args):
+        flown.append(np.asarray(args[7]) >= 0)
+        return real(*args)
+
+    monkeypatch.setattr(L.K, "eval_flights", spy)
+    pol = rng.integers(0, p.n_actions, p.n_states)
+    ev.evaluate(pol)
+    for _ in range(12):
+        read = ev._read[:, : p.n_states].copy()
+        # change one state no signal read (when there is one) or any state
+        unread = np.flatnonzero(~read.any(axis=0))
+        s = int(rng.choice(unread)) if unread.size and rng.random() < 0.5 else int(rng.integers(p.n_states))
+        new = pol.copy()
+        new[s] = (new[s] + 1) % p.n_actions
+        n_calls = len(flown)
+        got = ev.evaluate(new)
+        calls = flown[n_calls:]
+        # a signal is flown again exactly when its last flight read the changed state
+        if read[:, s].any():
+            assert len(calls) == 1 and np.array_equal(calls[0], read[:, s])
+        else:
+            assert not calls
+        fresh = L.KernelEvaluator(p)
+        assert got == fresh.evaluate(new)  # the scores and terminations of a fresh evaluator
+        for i, (a, b) in enumerate(zip(ev.outs, fresh.outs)):
+            n = fresh._res_int[i, 0]
+            assert ev._res_int[i, 0] == n and np.array_equal(a[:, :n], b[:, :n])  # and its action indices
+        pol = new
+
+
+def test_envelope_on_scalars_is_the_envelope(hand_model):
+    from f16rl.learning.problem import plant_par
+    from f16rl.plants.base import Limits
+
+    pp = plant_par(hand_model, Limits())
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(3000):
+        x = rng.normal(size=9) * np.array([3000, 5, 100, 30, 10, 10, 60, 1, 1])
+        if rng.random() < 0.02:
+            x[rng.integers(9)] = rng.choice([np.nan, np.inf, -np.inf])
+        code = K.envelope_code(bool(np.all(np.abs(x) < np.inf)), pp[K.PP_H_TRIM] + x[0], pp[K.PP_ALPHA_TRIM] + x[3],
+                               pp[K.PP_V_TRIM] + x[2], x[6], x[5], pp[K.PP_H_MIN], pp[K.PP_ALPHA_MIN],
+                               pp[K.PP_ALPHA_MAX], pp[K.PP_NZ_MIN], pp[K.PP_NZ_MAX], pp[K.PP_V_MIN], pp[K.PP_V_MAX])
+        assert code == K._envelope_call(x, pp)
+        seen.add(code)
+    assert seen == {0, 1, 2, 3, 4, 5}
+
+
+def test_greedy_policy_is_the_masked_numpy_argmax():
+    # the compiled Eq. 3 against its numpy statement: zeros masked, ties, -inf, NaN, empty rows
+    from f16rl.learning.problem import greedy_policy
+
+    rng = np.random.default_rng(4)
+    Q = rng.choice([0.0, -1.0, -2.5, -np.inf, np.nan, -0.0, 3.0], size=(4000, 7), p=[.4, .15, .15, .1, .05, .1, .05])
+    Q[:50] = 0.0
+    Q[50:100] = -1.0
+    Q[100:110, 3] = np.nan
+    want = np.argmax(np.where(Q != 0.0, Q, -np.inf), axis=1)
+    got = greedy_policy(Q)
+    assert got.dtype == np.int64 and np.array_equal(got, want)
+    assert np.array_equal(greedy_policy(Q[:, :1]), np.zeros(4000))

@@ -178,14 +178,47 @@ class _CachedEvaluation:
         raise NotImplementedError
 
 
+#: the evaluation signals per (domain, time-scale), built once per process (read-only)
+_EVALUATION_REFS: dict[tuple[float, float], tuple[np.ndarray, ...]] = {}
+
+
+def _evaluation_refs(domain: float, timescale_s: float) -> tuple[np.ndarray, ...]:
+    key = (float(domain), float(timescale_s))
+    refs = _EVALUATION_REFS.get(key)
+    if refs is None:
+        refs = tuple(signals.evaluation_set(domain, timescale_s).values())
+        for r in refs:
+            r.setflags(write=False)
+        _EVALUATION_REFS[key] = refs
+    return refs
+
+
 class KernelEvaluator(_CachedEvaluation):
     """Greedy flights in the compiled kernel on the problem's linear model; the signals
-    and buffers are built once per learner."""
+    and buffers are built once per learner, the four signals flown in one kernel call.
+
+    A signal is flown again only if the policy changed in a state its last flight read: a
+    flight is deterministic and reads the policy only at the top level's decisions, so a
+    policy that agrees with the one last flown on every state that flight read flies it
+    the same way (same Eq. 10 score, termination and action indices). Near convergence
+    the greedy policy changes in a few states, often ones a signal never visits."""
 
     def __init__(self, problem: Problem) -> None:
         self.p = problem
-        self.refs = list(signals.evaluation_set(problem.ref_domain, problem.timescale_s).values())
-        self.outs = [np.zeros((problem.n_levels, r.size - 1), dtype=np.uint8) for r in self.refs]
+        self.refs = list(_evaluation_refs(problem.ref_domain, problem.timescale_s))
+        n, width = len(self.refs), max(r.size for r in self.refs)
+        self._refs = np.zeros((n, width))
+        for i, r in enumerate(self.refs):
+            self._refs[i, : r.size] = r
+        self._n_steps = np.array([r.size - 1 for r in self.refs], dtype=np.int64)
+        self._outs = np.zeros((n, problem.n_levels, width - 1), dtype=np.uint8)
+        self.outs = [self._outs[i, :, : r.size - 1] for i, r in enumerate(self.refs)]
+        # read[i, s]: the last flight of signal i read the policy of state s; flown[i]: the
+        # policy it flew (its read row all True until it flew)
+        self._read = np.ones((n, max(K.MAX_BINS, problem.n_states)), dtype=np.bool_)
+        self._flown = np.full((n, problem.n_states), -1, dtype=np.int64)
+        self._res_int = np.zeros((n, 2), dtype=np.int64)
+        self._res_err = np.zeros(n)
         # the learning level's row is overwritten with the policy under evaluation
         self.levels = problem.levels._replace(policy=problem.levels.policy.copy())
         self._no_flat = np.zeros(1, dtype=np.int64)
@@ -202,12 +235,37 @@ class KernelEvaluator(_CachedEvaluation):
         return K.EvalResult(*K.eval_episode(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, ref,
                                             out_actions))
 
+    def record(self, policy: np.ndarray, ref: np.ndarray, out_actions: np.ndarray, rec: np.ndarray,
+               rec_i: np.ndarray) -> K.EvalResult:
+        """:meth:`fly` with the flight's internals written to ``rec`` and ``rec_i``
+        (kernels.record_flight: the states, thrust and every level's command and bin)."""
+        p = self.p
+        fl_pol = self._no_flat
+        if p.kind == 3:
+            fl_pol = policy
+        else:
+            self.levels.policy[p.kind, : p.n_states] = policy
+        return K.EvalResult(*K.record_flight(p.plant, self.levels, p.classical, p.flat, p.kind, p.options, p.hybrid,
+                                             p.act_vals, fl_pol, ref, out_actions, rec, rec_i))
+
     def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        p = self.p
+        # a signal whose last flight read no state where the policy changed flies as last
+        # time: its results stand
+        fly = (self._read[:, : p.n_states] & (self._flown != policy)).any(axis=1)
+        if fly.any():
+            fl_pol = self._no_flat
+            if p.kind == 3:
+                fl_pol = policy
+            else:
+                self.levels.policy[p.kind, : p.n_states] = policy
+            K.eval_flights(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, self._refs,
+                           np.where(fly, self._n_steps, -1), self._outs, self._read, self._res_int, self._res_err)
+            self._flown[fly] = policy
         out, terms = [], []
-        for ref, buf in zip(self.refs, self.outs):
-            r = self.fly(policy, ref, buf)
-            out.append(signal_score(r.abs_error_sum, r.steps, ref.size - 1, self.p.ref_domain))
-            terms.append(int(r.termination))
+        for i, ref in enumerate(self.refs):
+            out.append(signal_score(float(self._res_err[i]), int(self._res_int[i, 0]), ref.size - 1, p.ref_domain))
+            terms.append(int(self._res_int[i, 1]))
         return tuple(out), tuple(terms)
 
 
