@@ -23,8 +23,8 @@ def add_parser(sub) -> None:
                    help="one run per learner and a fifth of the episodes (a smoke test, not the thesis's numbers)")
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
     p.add_argument("--config", metavar="FILE",
-                   help="a complete pendulum config TOML, e.g. a copy of the packaged f16rl/data/pendulum.toml with changed "
-                        "values (default: that file)")
+                   help="a complete pendulum config TOML, e.g. a copy of the packaged f16rl/data/pendulum.toml "
+                        "with changed values (default: that file)")
     p.add_argument("--no-log", action="store_true", help="no MCAP log of the episodes (report, CSVs, figures only)")
     p.add_argument("--no-figures", action="store_true", help="no figures")
     p.add_argument("--no-progress", action="store_true", help="no per-run progress lines")
