@@ -235,6 +235,37 @@ def test_termination_penalty_kernel_matches_reference_on_both_paths(task, strate
     assert qs["remaining"].min() < qs["none"].min()
 
 
+@pytest.mark.parametrize("task,strategy", [("flat", "frl97711"), ("h_gamma", "hrl")])
+def test_termination_penalty_makes_no_flight_worse_than_a_crash(task, strategy, hand_model, lower_policies):
+    """The penalty values a crash at -max_err for every step not flown. A step flown further
+    off than max_err must not cost more, or crashing still pays wherever the aircraft is
+    beyond the domain (where 99 % of FRL97711's crashes happen): with the penalty every
+    reward is bounded at -max_err and no Q-value falls below -max_err / (1 - discount), the
+    value of the maximum error for ever; without it (the control) both are exceeded."""
+    from dataclasses import replace
+
+    def tiny_h(penalty):
+        cfg = _with_penalty(penalty)
+        # a 1 m altitude domain: the training flights leave it within seconds
+        flat = {k: {**v, "h": replace(v["h"], domain=1.0)} for k, v in cfg.flat.items()}
+        disc = {**cfg.discretisation, "h": replace(cfg.discretisation["h"], domain=1.0)}
+        return replace(cfg, flat=flat, discretisation=disc)
+
+    worst = {}
+    for penalty in ("remaining", "none"):
+        p = build_problem(tiny_h(penalty), task, strategy, hand_model, lower_policies(task))
+        assert p.ref_domain == 1.0
+        learner = Learner(p, 5)
+        below = []
+        for _ in range(3):
+            res, _ = learner.run_batch(0, 0, NEVER, NEVER, max_episodes=1)
+            below.append(res.last_return < -p.ref_domain * res.last_steps)
+        floor = -p.ref_domain / (1.0 - p.hyper[K.HY_DISCOUNT])
+        worst[penalty] = (any(below), learner.tables().Q.min() < floor * (1.0 + 1e-12))
+    assert worst["none"] == (True, True), "the control must fly beyond the domain"
+    assert worst["remaining"] == (False, False)
+
+
 def test_termination_penalty_is_validated():
     from f16rl.learning.config import config_from_dict
     import tomllib

@@ -48,7 +48,9 @@ OPTION_BOUND_MAX = 100.0
 OPTION_MAX_STEPS = 60_000
 #: training.termination_penalty: what an envelope exit bootstraps in the learner's update
 #: ("remaining": the discounted return of the rest of the episode at the maximum error, as
-#: Eq. 10 scores the steps not flown; "none": 0, the plain terminal update)
+#: Eq. 10 scores the steps not flown, and every step's reward bounded at that maximum error,
+#: so that no flight beyond the domain is worse than a crash; "none": 0, the plain terminal
+#: update, rewards unbounded)
 TERMINATION_PENALTIES: tuple[str, ...] = ("remaining", "none")
 
 

@@ -603,7 +603,10 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
         fa0 = 0.5 ** (1.0 * lam_a)
         fe0 = 0.5 ** ((1.0 / n_a) * lam_e)
     # leaving the envelope must not look like a reward: all rewards are < 0 and a terminal
-    # state otherwise bootstraps 0, so the learner would prefer crashing to flying on
+    # state otherwise bootstraps 0, so the learner would prefer crashing to flying on. With
+    # the penalty a step's reward is also bounded at -max_err: the crash value counts the
+    # steps not flown at -max_err, and an error beyond the domain (99 % of FRL97711's crashes
+    # happen there, docs/results.md) would otherwise still make the crash the better choice
     penalty = hy[HY_TERM_PENALTY] != 0.0
     vh_gain = pp[PP_VH_GAIN]
     h_trim = pp[PP_H_TRIM]
@@ -748,6 +751,8 @@ def train_episode(kind, opt, phiT, gamT, pp, lv_edges, lv_nedges, lv_vals, lv_po
         else:
             s2 = bin_row(err, lv_edges, kind, n_le)
         r = -abs(err)
+        if penalty and r < -max_err:
+            r = -max_err  # the penalty's crash value counts -max_err a step: no reward may be worse
         term = envelope_code(finite, h_trim + x[_H], alpha_trim + x[_ALPHA], v_trim + x[_V], x[_GAMMA_DOT],
                              x[_GAMMA], h_min, alpha_min, alpha_max, nz_min, nz_max, v_min, v_max)
         terminal = term != 0

@@ -206,6 +206,8 @@ def run_episode(p: Problem, agent, inp: EpisodeInputs, plant: PlantStepper | Non
         steps = t + 1
         s2, err = observe(amps[steps // hold_n], x)
         r = -abs(err)
+        if penalty and r < -hy[K.HY_MAX_ERR]:
+            r = -hy[K.HY_MAX_ERR]  # the kernels' bound: no reward worse than the crash value's step
         terminal = term != 0
         if terminal and not abs(err) < math.inf:
             r = -hy[K.HY_MAX_ERR]
