@@ -113,6 +113,91 @@ def test_continuation_starts_from_the_trained_policy_and_never_gets_worse(traine
     np.testing.assert_array_equal(again["q_delta_e"].learner.q, layers["q_delta_e"].learner.q)
 
 
+def test_safe_rule_never_lets_the_flying_controller_get_worse(trained):
+    """A layer policy that is good for its own layer can still wreck the controller; the safe
+    rule keeps it off. Constructed: a q - delta_e table that holds full elevator everywhere."""
+    from f16rl.experiments.online import controller_evaluation
+
+    aircraft = Aircraft(Condition(dynamics=Dynamics(elevator_effectiveness=0.3)), trained.config, "hrl")
+    wreck = np.zeros_like(trained.policy["q_delta_e"])  # action 0: the elevator's lower end, held
+    flying = controller_evaluation(trained.config, "hrl", trained.policy, aircraft)
+    wrecked = controller_evaluation(trained.config, "hrl", {**trained.policy, "q_delta_e": wreck}, aircraft)
+    assert wrecked[0] < flying[0]  # the constructed candidate is worse for the whole controller
+
+    safe = OnlineLearner(trained.config, "hrl", make_layers(trained, ("q_delta_e",), 1, "t"), 24_000)
+    assert safe.offer("q_delta_e", wreck, aircraft) is False
+    np.testing.assert_array_equal(safe.layers["q_delta_e"].policy, trained.policy["q_delta_e"])
+    g = safe.gates[-1]
+    assert (g.deployed, g.incumbent_score, g.candidate_score) == (False, flying[0], wrecked[0])
+    assert safe.flying_evaluation(aircraft) == flying
+    # without the rule the same offer flies (the behaviour before it)
+    unsafe = OnlineLearner(trained.config, "hrl", make_layers(trained, ("q_delta_e",), 1, "t"), 24_000, safe=False)
+    assert unsafe.offer("q_delta_e", wreck, aircraft) is True
+    np.testing.assert_array_equal(unsafe.layers["q_delta_e"].policy, wreck)
+    # a better candidate is taken: from the wreck back to the trained table
+    safe.layers["q_delta_e"].policy = wreck.copy()
+    assert safe.offer("q_delta_e", trained.policy["q_delta_e"], aircraft) is True
+    assert safe.flying_evaluation(aircraft) == flying
+
+    # online learning with every layer: each decision compares with what flies, and what flies
+    # on the altitude signals never gets worse from one decision to the next
+    learner = OnlineLearner(trained.config, "hrl", make_layers(trained, trained.tasks, 2, "t", restart=(0.5, 0.5)),
+                            12_000)
+    start = learner.flying_evaluation(aircraft)
+    learner.run(aircraft, 72_000)
+    scores = [start[0]]
+    for g in learner.gates:
+        assert g.incumbent_score == scores[-1]
+        assert g.deployed == ((g.candidate_completed, g.candidate_score) >= (g.incumbent_completed, g.incumbent_score))
+        scores.append(g.candidate_score if g.deployed else g.incumbent_score)
+    assert scores == sorted(scores)
+    assert learner.flying_evaluation(aircraft)[0] == scores[-1] >= start[0]
+    assert learner.exploration and all(c.episodes > 0 for c in learner.exploration.values())
+
+
+def test_scenario_cost_is_read_from_its_measurement(tmp_path, capsys):
+    from f16rl.classical import ClassicalController
+    from f16rl.experiments import adapt_calibration as C
+
+    path = _write(tmp_path, '[[scenario]]\nname = "weak"\ndescription = "weak elevator"\n'
+                            'changes = [{ change = "elevator_effectiveness", factor = 0.2 }]\n')
+    scenarios = load_scenarios(path)
+    doc = C.measure_costs(scenarios, None)  # the classical cascade only: fast
+    # the measurement is the cascade's own six-task scores before and after
+    from f16rl.learning.config import default_config
+
+    scores = []
+    for cond in (Condition(), scenarios["weak"].apply(Condition())):
+        a = Aircraft(cond, default_config(), "hrl")
+        scores.append(a.validate(ClassicalController()).mean_score)
+    assert doc["scenarios"]["weak"]["scores"]["classical"] == scores
+    measured = C.cost_pct(*scores)
+    assert measured < -10.0  # an elevator at 0.2 costs the cascade
+    costs = tmp_path / "costs.json"
+    C.write_costs(costs, doc)
+    assert main(["adapt", "--list", "--scenarios", str(path), "--costs", str(costs)]) == 0
+    assert f"classical {measured:+.0f} %" in capsys.readouterr().out
+    # a different number in the file is what is listed: read, not computed or typed in
+    doc["scenarios"]["weak"]["cost_pct"]["classical"] = -77.0
+    C.write_costs(costs, doc)
+    assert main(["adapt", "--list", "--scenarios", str(path), "--costs", str(costs)]) == 0
+    assert "classical -77 %" in capsys.readouterr().out
+    # a changed definition is not the one measured
+    path.write_text(path.read_text().replace("0.2", "0.25"))
+    assert main(["adapt", "--list", "--scenarios", str(path), "--costs", str(costs)]) == 0
+    assert "not calibrated" in capsys.readouterr().out
+
+
+def test_shipped_scenarios_are_calibrated_and_the_strong_ones_cost_every_controller():
+    from f16rl.experiments import adapt_calibration as C
+
+    doc = C.load_costs()
+    for name in ("elevator-0.2", "trim-25000ft-450fps"):
+        cost = C.scenario_cost(get_scenario(name), doc)
+        assert cost is not None, f"{name}: run f16rl adapt --calibrate (module docstring)"
+        assert set(cost) == {"classical", "hrl", "hrl_options"} and max(cost.values()) <= -10.0, (name, cost)
+
+
 def test_change_at_step_hits_mid_flight():
     from f16rl.plants import make_plant
     from f16rl.plants.change import ChangeAtStep

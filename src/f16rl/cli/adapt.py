@@ -13,7 +13,14 @@ def add_parser(sub) -> None:
                                    "validation tasks before and right after a dynamics change (scenario), keep "
                                    "learning online on the changed plant and report the recovery, beside a fresh "
                                    "agent. Writes <out>/<run-id>/report.md, summary.json, figures and run.mcap.")
-    p.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    p.add_argument("--list", action="store_true",
+                   help="list the scenarios with their measured cost (--costs) and exit")
+    p.add_argument("--calibrate", action="store_true",
+                   help="measure what every scenario costs the classical cascade and the --from run's hrl and "
+                        "hrl_options controllers on the six tuning tasks (no learning); writes the JSON file --out "
+                        "(default scenario_costs.json) that --list --costs reads")
+    p.add_argument("--costs", metavar="FILE",
+                   help="calibration file --list reads (default: the shipped data/scenario_costs.json)")
     p.add_argument("--from", dest="from_run", metavar="RUN", help="paper run folder (e.g. logs/paper_s0_...)")
     p.add_argument("--scenario", metavar="NAME", help="scenario name (see --list)")
     p.add_argument("--scenarios", metavar="FILE", help="scenarios TOML (default: the shipped data/scenarios.toml)")
@@ -30,8 +37,13 @@ def add_parser(sub) -> None:
                    help="learning rate the adapting agent's Eq. 9 table restarts at (default 0.05)")
     p.add_argument("--eps-restart", type=float, default=0.02,
                    help="exploration rate the adapting agent's Eq. 9 table restarts at (default 0.02)")
+    p.add_argument("--unsafe", action="store_true",
+                   help="deploy every layer's best policy on its own evaluation signals (the rule before the safe "
+                        "one: a new layer policy flies only if the whole controller flies the altitude evaluation "
+                        "signals at least as well); for comparison")
     p.add_argument("--seed", type=int, default=0, help="seed of the online learning streams")
-    p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
+    p.add_argument("--out", default=None,
+                   help="folder of run folders (default logs); with --calibrate the JSON file to write")
     p.set_defaults(func=run)
 
 
@@ -39,13 +51,29 @@ def run(args: argparse.Namespace) -> int:
     from f16rl.errors import ConfigError
     from f16rl.experiments import adapt
     from f16rl.experiments.controllers import load_controller, parse_layers
+    from f16rl.experiments import adapt_calibration as C
     from f16rl.experiments.adapt_scenarios import Condition, get_scenario, load_scenarios
 
     if args.list:
         scenarios = load_scenarios(args.scenarios)
+        costs = C.load_costs(args.costs)
         width = max(map(len, scenarios), default=0)
         for s in scenarios.values():
-            print(f"{s.name:<{width}}  {s.description}")
+            print(f"{s.name:<{width}}  {s.description}; {C.cost_text(s, costs)}")
+        return 0
+    if args.calibrate:
+        if not args.from_run:
+            raise ConfigError("--calibrate needs --from RUN (a paper run with hrl and hrl_options controllers)")
+        scenarios = load_scenarios(args.scenarios)
+        for s in scenarios.values():
+            s.apply(Condition(plant=args.plant))  # e.g. to-jsbsim from jsbsim: refuse before any work
+        for c in C.CALIBRATION_CONTROLLERS:
+            load_controller(Path(args.from_run), c)
+        out = Path(args.out or "scenario_costs.json")
+        if out.is_dir() or not out.parent.resolve().is_dir():
+            raise ConfigError(f"--out {out}: give a JSON file in an existing folder")
+        doc = C.measure_costs(scenarios, Path(args.from_run), args.plant, stream=sys.stderr)
+        print(C.write_costs(out, doc))
         return 0
     if not args.from_run or not args.scenario:
         raise ConfigError("give --from RUN and --scenario NAME (or --list)")
@@ -59,12 +87,13 @@ def run(args: argparse.Namespace) -> int:
                                    layers=parse_layers(args.layers, args.controller), max_samples=cap,
                                    fresh_max_samples=args.fresh_max_samples, round_samples=args.round_samples,
                                    seed=args.seed, alpha_restart=args.alpha_restart,
-                                   eps_restart=args.eps_restart)
+                                   eps_restart=args.eps_restart, safe=not args.unsafe)
     scenario.apply(Condition(plant=args.plant))  # e.g. to-jsbsim from jsbsim: refuse before any work
     from f16rl.recording import new_run_dir
 
     # only named here: run_adaptation creates it once everything is validated
-    _, out_dir = new_run_dir(f"adapt-{scenario.name}-{args.controller}-{args.plant}", args.seed, Path(args.out),
+    _, out_dir = new_run_dir(f"adapt-{scenario.name}-{args.controller}-{args.plant}", args.seed,
+                             Path(args.out or "logs"),
                              create=False)
     print(f"[adapt] run {out_dir.name}: {scenario.name} on {args.controller} from {args.from_run}",
           file=sys.stderr, flush=True)

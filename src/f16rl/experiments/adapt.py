@@ -23,7 +23,7 @@ uses the config's own schedules (training from scratch, as in the paper).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from f16rl.errors import ConfigError
@@ -49,6 +49,7 @@ class AdaptSettings:
     alpha_restart: float = 0.05  # Eq. 9 tables of the adapting agent restart here (module docstring)
     eps_restart: float = 0.02
     trace_task: int = 6  # validation task of the time-trace figure
+    safe: bool = True  # the safe rule of experiments.online (False: every layer deploys its own best)
 
     def __post_init__(self) -> None:
         for name in ("max_samples", "round_samples"):
@@ -134,7 +135,7 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
 
         learner = OnlineLearner(cfg, strat, make_layers(trained, learn, settings.seed, "adapt",
                                                             restart=(settings.alpha_restart, settings.eps_restart)),
-                                settings.round_samples, rec, "adapt")
+                                settings.round_samples, rec, "adapt", safe=settings.safe)
         pre = _Curve(learner, before, 0, f"{strat} before the change", log_val, stream)
         pre.add()
         if scenario.at_samples:
@@ -148,14 +149,19 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
         curve = _Curve(learner, after, change_samples, f"{strat} after the change", log_val, stream)
         v_after0 = curve.add()
         target = recovery_target(v_before.mean_score)
+        n_gates = len(learner.gates)
+        flying_after0 = learner.flying_evaluation(after) if settings.safe else None
         learner.run(after, settings.max_samples, on_turn=lambda t: curve.add(t) and False)
         v_final = curve.last_validation
+        flying_final = learner.flying_evaluation(after) if settings.safe else None
+        gates = tuple(asdict(g) for g in learner.gates[n_gates:])
+        exploration = {t: c.as_dict() for t, c in learner.exploration.items()}
         rec.event("adaptation_done", {"samples": learner.samples - change_samples, "score": v_final.mean_score})
 
         fresh_points: list[CurvePoint] = []
         if settings.fresh_cap > 0:
             fresh = OnlineLearner(cfg, strat, make_layers(trained, learn, settings.seed, "fresh", fresh=True),
-                                  settings.round_samples, rec, "fresh")
+                                  settings.round_samples, rec, "fresh", safe=settings.safe)
             fc = _Curve(fresh, after, 0, f"fresh {strat}", log_val, stream)
             fc.add()
             if fc.points[-1].score < target:
@@ -189,7 +195,10 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
         summary = summarise(scenario, settings, trained, before_cond, after_cond, v_before, v_after0,
                             curve.points, fresh_points, learner.samples - change_samples, change_samples,
                             time.perf_counter() - t0)
-        summary = replace(summary, classical_before=cl_scores[0], classical_after=cl_scores[1])
+        summary = replace(summary, classical_before=cl_scores[0], classical_after=cl_scores[1], gates=gates,
+                          exploration=exploration,
+                          flying_signals_right_after=None if flying_after0 is None else flying_after0[0],
+                          flying_signals_final=None if flying_final is None else flying_final[0])
         figs = R.figures(out_dir, summary, curve.points, fresh_points, v_before, v_after0, v_final, mid,
                          settings.trace_task)
         summary = replace(summary, figures=tuple(figs))

@@ -147,6 +147,22 @@ def report_text(s: AdaptSummary) -> str:
     if s.classical_before is not None:
         lines.append(f"- the classical cascade (f16rl.classical, fixed, no learning): {s.classical_before:.2f} before, "
                      f"{s.classical_after:.2f} after the change")
+    lines.append(f"- lowest point of the recovery curve: {s.score_worst:.2f} (right after the change "
+                 f"{s.score_right_after:.2f})")
+    if s.safe:
+        deployed = sum(1 for g in s.gates if g["deployed"])
+        lines.append(f"- online rule: safe (a layer's new policy flies only if the whole controller flies the "
+                     f"altitude evaluation signals at least as well); {deployed} of {len(s.gates)} candidates "
+                     f"deployed; the flying controller on those signals: {s.flying_signals_right_after:.2f} "
+                     f"right after the change, {s.flying_signals_final:.2f} at the end")
+    else:
+        lines.append("- online rule: unsafe (every layer deploys the best policy on its own evaluation signals)")
+    if s.exploration:
+        lines += ["", "## Exploration cost (the learning flights, not the flying controller)", "",
+                  "| layer | training episodes | left the envelope | mean error (% of the layer's domain) |",
+                  "|---|---:|---:|---:|"]
+        for task, c in s.exploration.items():
+            lines.append(f"| {task} | {c['episodes']:,} | {c['exits']:,} | {c['mean_error_pct']:.1f} |")
     lines += ["", "## Per task", "", "| task | before | right after |", "|---|---:|---:|"]
     for i, (b, a) in enumerate(zip(s.score_before_tasks, s.score_right_after_tasks), 1):
         lines.append(f"| {i} | {b:.2f} | {a:.2f} |")

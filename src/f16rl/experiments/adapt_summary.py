@@ -8,7 +8,7 @@ score lost at the change that is back.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +84,22 @@ class AdaptSummary:
     #: the classical cascade's six-task score before / after the change (no learning)
     classical_before: float | None = None
     classical_after: float | None = None
+    #: the safe rule's decisions after the change (experiments.online.Gate as dicts; () without it)
+    gates: tuple = ()
+    #: the learning flights after the change, per layer (ExplorationCost.as_dict())
+    exploration: dict = field(default_factory=dict)
+    #: the flying controller on the top layer's evaluation signals right after the change / at the end
+    flying_signals_right_after: float | None = None
+    flying_signals_final: float | None = None
+
+    @property
+    def score_worst(self) -> float:
+        """The lowest point of the recovery curve."""
+        return min(p.score for p in self.curve)
+
+    @property
+    def safe(self) -> bool:
+        return bool(self.settings.get("safe", False))
 
     def to_json(self) -> dict:
         """summary.json's content (curve points as objects)."""
@@ -91,6 +107,8 @@ class AdaptSummary:
         d["curve"] = [_point_json(p) for p in self.curve]
         d["fresh_curve"] = [_point_json(p) for p in self.fresh_curve]
         d["figures"] = list(self.figures)
+        d["gates"] = list(self.gates)
+        d["score_worst"] = self.score_worst
         return json.loads(json.dumps(d, default=_jsonable))
 
     def write(self, path: Path) -> None:

@@ -6,8 +6,24 @@ policies; online, the learning layers take turns (round robin, bottom-up) for
 ``round_samples`` samples each. A turn is a short learning run of that layer's learner on
 the current aircraft: the layer's deployed policy is scored first (its four evaluation
 signals, as in training) and is the incumbent; then evaluations every
-``eval_every_samples``; at the end of the turn the layer deploys the best evaluated policy
-(the deployed one included, so a turn never makes the layer worse by its own evaluation).
+``eval_every_samples``; at the end of the turn the layer's best evaluated policy (the
+deployed one included) is its candidate.
+
+The safe rule (``safe=True``, the default): a layer's own signals do not say what its new
+policy does to the whole controller (a q - delta_e table that tracks its q signals better
+can still make the altitude loop above it diverge: measured, -54 -> -2880 on the six tasks,
+issue 13). So a candidate is deployed only if the whole controller with it flies the top
+layer's four evaluation signals (the altitude doublet, 3211, ramp and sine; the six
+validation tasks of the recovery curve are never used to decide) at least as well as the
+flying controller on the current aircraft: first the one that flies all four inside the
+envelope, then the higher Eq. 10 score (:func:`f16rl.learning.learner.better_evaluation`,
+ties kept by the candidate). The flying controller's score on those signals therefore never
+falls during online learning on one aircraft (``gates`` records every decision).
+
+Exploration cost: the learning flights themselves (the layers' training episodes on the
+changed aircraft, flown with exploration) are counted per layer in ``exploration``: episodes,
+envelope exits and their mean tracking error in % of the layer's domain, separately from the
+flying controller's scores.
 """
 
 from __future__ import annotations
@@ -20,7 +36,7 @@ import numpy as np
 from f16rl.experiments.aircraft import Aircraft
 from f16rl.experiments.controllers import TrainedController
 from f16rl.learning.config import LearningConfig
-from f16rl.learning.learner import BestPolicy, Learner, higher_score
+from f16rl.learning.learner import BestPolicy, Learner, better_evaluation, evaluator, higher_score
 from f16rl.learning.problem import greedy_policy
 
 
@@ -45,6 +61,54 @@ class OnlineLayer:
         return self.learner
 
 
+@dataclass(frozen=True)
+class Gate:
+    """One safe-rule decision: the flying controller's and the candidate's score on the top
+    layer's evaluation signals (Eq. 10 %, mean of four) and whether each flew all four."""
+
+    samples: int  # online samples when it was taken
+    layer: str
+    incumbent_score: float
+    incumbent_completed: bool
+    candidate_score: float
+    candidate_completed: bool
+    deployed: bool
+
+
+@dataclass
+class ExplorationCost:
+    """A layer's learning flights (training episodes with exploration) on one aircraft."""
+
+    episodes: int = 0
+    exits: int = 0  # episodes that left the envelope
+    steps: int = 0
+    error_sum: float = 0.0  # sum of |tracking error| over the steps flown, unit of the layer's variable
+    domain: float = 1.0  # the layer's domain half-width (the Eq. 10 normaliser)
+
+    @property
+    def mean_error_pct(self) -> float:
+        """Mean |error| per step flown in % of the domain (Eq. 10's scale, sign flipped)."""
+        return 100.0 * self.error_sum / max(self.steps, 1) / self.domain
+
+    def as_dict(self) -> dict:
+        return {"episodes": self.episodes, "exits": self.exits, "steps": self.steps,
+                "mean_error_pct": self.mean_error_pct}
+
+
+def controller_evaluation(config: LearningConfig, strategy: str, policies: dict[str, np.ndarray],
+                          aircraft: Aircraft) -> tuple[float, bool]:
+    """(Eq. 10 score, flew all four inside the envelope) of the whole controller ``policies``
+    on the top layer's four evaluation signals, flown on ``aircraft`` (kernels on the linear
+    model, the plant itself on JSBSim)."""
+    from f16rl.hierarchy import Strategy
+
+    tasks = Strategy(strategy).tasks
+    top = tasks[-1]
+    p = aircraft.problem(top, {t: policies[t] for t in tasks[:-1]})
+    sc, terms = evaluator(p, aircraft.learning_plant).evaluate(policies[top])
+    return float(np.mean(sc)), not any(terms)
+
+
 @dataclass
 class OnlineLearner:
     """Round-robin online learning of a controller's layers (module docstring)."""
@@ -58,9 +122,57 @@ class OnlineLearner:
     samples: int = 0
     turns: int = 0
     evaluations: list = field(default_factory=list)  # (total samples, task, EvaluationPoint)
+    safe: bool = True  # deploy a candidate only if the whole controller is not worse (module docstring)
+    gates: list = field(default_factory=list)  # Gate per candidate that differed from the flying policy
+    exploration: dict = field(default_factory=dict)  # task -> ExplorationCost (of the current aircraft)
+    _flying: tuple | None = None  # (aircraft, policies key, (score, completed)) of the flying controller
+    _on: object = None  # the aircraft of the last run (exploration is counted per aircraft)
 
     def policies(self) -> dict[str, np.ndarray]:
         return {t: lay.policy.copy() for t, lay in self.layers.items()}
+
+    def flying_evaluation(self, aircraft: Aircraft) -> tuple[float, bool]:
+        """The flying controller on the top layer's evaluation signals here (cached)."""
+        pols = self.policies()
+        key = tuple(pols[t].tobytes() for t in sorted(pols))
+        if self._flying is None or self._flying[0] is not aircraft or self._flying[1] != key:
+            self._flying = (aircraft, key, controller_evaluation(self.config, self.strategy, pols, aircraft))
+        return self._flying[2]
+
+    def offer(self, task: str, candidate: np.ndarray, aircraft: Aircraft) -> bool:
+        """Deploy ``candidate`` as layer ``task``'s policy if the safe rule allows it (always
+        without it); True if it flies now."""
+        layer = self.layers[task]
+        candidate = np.asarray(candidate, dtype=np.int64)
+        if np.array_equal(candidate, layer.policy):
+            return True
+        if not self.safe:
+            layer.policy = candidate.copy()
+            return True
+        inc_score, inc_done = self.flying_evaluation(aircraft)
+        pols = self.policies()
+        pols[task] = candidate
+        c_score, c_done = controller_evaluation(self.config, self.strategy, pols, aircraft)
+        # at least as good: the candidate wins ties (better_evaluation is strict on the score)
+        deploy = not better_evaluation(inc_done, inc_score, c_done, c_score)
+        self.gates.append(Gate(self.samples, task, inc_score, inc_done, c_score, c_done, deploy))
+        if deploy:
+            layer.policy = candidate.copy()
+            self._flying = (aircraft, tuple(pols[t].tobytes() for t in sorted(pols)), (c_score, c_done))
+        return deploy
+
+    def _count(self, task: str, domain: float, log_on_episodes):
+        cost = self.exploration.setdefault(task, ExplorationCost(domain=domain))
+
+        def on_episodes(batch):
+            n = len(batch)
+            cost.episodes += n
+            cost.exits += int(np.count_nonzero(batch.termination[:n]))
+            cost.steps += int(batch.steps[:n].sum())
+            cost.error_sum += float(-batch.returns[:n].sum())
+            if log_on_episodes is not None:
+                log_on_episodes(batch)
+        return on_episodes
 
     def controller(self):
         from f16rl.tasks.layers import strategy_controller
@@ -77,13 +189,13 @@ class OnlineLearner:
         log = turn_log(self.recorder, self.config, self.strategy, layer, aircraft, lower, stage)
         sc, terms = learner.evaluate(layer.policy)
         incumbent = BestPolicy(float(np.mean(sc)), layer.policy.copy(), None, 0, not any(terms))
+        count = self._count(layer.task, learner.problem.ref_domain, log.on_episodes if log is not None else None)
         run = learner.learn(budget, self.config.training.eval_every_samples, rule=higher_score, incumbent=incumbent,
-                            previous_policy=layer.policy, sample_offset=self.samples,
-                            on_episodes=log.on_episodes if log is not None else None,
+                            previous_policy=layer.policy, sample_offset=self.samples, on_episodes=count,
                             on_evaluation=log.on_evaluation if log is not None else None)
         self.evaluations.extend((pt.samples, layer.task, pt) for pt in run.curve)
         self.samples += run.samples
-        layer.policy = run.best.policy
+        self.offer(layer.task, run.best.policy, aircraft)
         self.turns += 1
 
     def run(self, aircraft: Aircraft, budget: int, on_turn: Callable[[str], bool] | None = None) -> None:
@@ -91,6 +203,9 @@ class OnlineLearner:
         learning = [lay for lay in self.layers.values() if lay.learn]
         if not learning or budget <= 0:
             return
+        if self._on is not aircraft:  # the cost is counted per aircraft
+            self.exploration = {}
+            self._on = aircraft
         end = self.samples + budget
         k = 0
         while self.samples < end:
