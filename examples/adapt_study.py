@@ -7,10 +7,11 @@ for every combination, one table of mean +- std (docs/results.md, "Adaptation th
 Every study is an ordinary adapt run folder under --out (report.md, summary.json, run.mcap).
 Per scenario and controller the table gives, over the seeds of the online learning streams:
 the six-task score before / right after the change / at the end, the lowest point of the
-recovery curve, the samples to get back within 5 % of the pre-change score (mean +- std over the
-seeds that did, and how many did), the share of the lost score regained at the end, the
-exploration cost (the learning flights: envelope exits and their mean error in % of the layer's
-domain) and what the fixed classical cascade loses. No fresh agent (``--fresh-max-samples 0``).
+recovery curve (the safe rule takes the six tasks into its decision, so the held-out tasks'
+before / right after / final, never used by it, are beside them), the samples to get back
+within 5 % of the pre-change score (mean +- std over the seeds that did, and how many did),
+the share of the lost score regained at the end, the exploration cost (the learning flights:
+envelope exits) and what the fixed classical cascade loses. No fresh agent.
 """
 
 from __future__ import annotations
@@ -75,7 +76,9 @@ def main(argv=None) -> int:
                 rows.append({"scenario": sc.name, "controller": name, "seed": seed, "before": s.score_before,
                              "right_after": s.score_right_after, "final": s.score_final, "worst": s.score_worst,
                              "samples_to_recover": s.samples_to_recover,
-                             "regained": s.recovered_fraction_final, "exploration_episodes": episodes,
+                             "regained": s.recovered_fraction_final, "heldout_before": s.heldout_before,
+                             "heldout_right_after": s.heldout_right_after, "heldout_final": s.heldout_final,
+                             "heldout_regained": s.heldout_recovered_fraction, "exploration_episodes": episodes,
                              "exploration_exits": exits, "exploration_error_pct": err,
                              "deployed": sum(1 for g in s.gates if g["deployed"]), "candidates": len(s.gates),
                              "classical_before": s.classical_before, "classical_after": s.classical_after,
@@ -86,8 +89,9 @@ def main(argv=None) -> int:
                       f"exits {exits}/{episodes}; {s.wall_time_s:.0f} s", file=sys.stderr, flush=True)
     (out / "study.json").write_text(json.dumps(rows, indent=1))
     print("| scenario | controller | before | right after | final | lowest | samples to recover (recovered) "
-          "| regained | exploration exits | classical before -> after |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| regained | held-out: before, right after, final | held-out regained | exploration exits "
+          "| classical before -> after |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for sc in scenarios:
         for name in trained:
             r = [x for x in rows if x["scenario"] == sc.name and x["controller"] == name]
@@ -96,7 +100,9 @@ def main(argv=None) -> int:
             rec_txt = (_ms([v / 1e3 for v in rec if v is not None]) + " k") if n_rec else "-"
             print(f"| {sc.name} | {name} | {_ms([x['before'] for x in r])} | {_ms([x['right_after'] for x in r])} "
                   f"| {_ms([x['final'] for x in r])} | {_ms([x['worst'] for x in r])} | {rec_txt} ({n_rec}/{len(r)}) "
-                  f"| {_ms([100 * x['regained'] for x in r])} % | "
+                  f"| {_ms([100 * x['regained'] for x in r])} % | {_ms([x['heldout_before'] for x in r])}, "
+                  f"{_ms([x['heldout_right_after'] for x in r])}, {_ms([x['heldout_final'] for x in r])} "
+                  f"| {_ms([100 * x['heldout_regained'] for x in r])} % | "
                   f"{sum(x['exploration_exits'] for x in r)}/{sum(x['exploration_episodes'] for x in r)} "
                   f"| {r[0]['classical_before']:.2f} -> {r[0]['classical_after']:.2f} |")
     return 0

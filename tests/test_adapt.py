@@ -122,13 +122,17 @@ def test_safe_rule_never_lets_the_flying_controller_get_worse(trained):
     wreck = np.zeros_like(trained.policy["q_delta_e"])  # action 0: the elevator's lower end, held
     flying = controller_evaluation(trained.config, "hrl", trained.policy, aircraft)
     wrecked = controller_evaluation(trained.config, "hrl", {**trained.policy, "q_delta_e": wreck}, aircraft)
-    assert wrecked[0] < flying[0]  # the constructed candidate is worse for the whole controller
+    # the constructed candidate is worse for the whole controller on the altitude signals
+    assert wrecked[0][0] < flying[0][0]
+    # the tasks half of the evaluation is the six-task validation score of the controller
+    v = aircraft.validate(trained.controller())
+    assert flying[1] == (pytest.approx(v.mean_score, abs=1e-9), all(r.termination == 0 for r in v.results))
 
     safe = OnlineLearner(trained.config, "hrl", make_layers(trained, ("q_delta_e",), 1, "t"), 24_000)
     assert safe.offer("q_delta_e", wreck, aircraft) is False
     np.testing.assert_array_equal(safe.layers["q_delta_e"].policy, trained.policy["q_delta_e"])
     g = safe.gates[-1]
-    assert (g.deployed, g.incumbent_score, g.candidate_score) == (False, flying[0], wrecked[0])
+    assert (g.deployed, g.incumbent_score, g.candidate_score) == (False, flying[0][0], wrecked[0][0])
     assert safe.flying_evaluation(aircraft) == flying
     # without the rule the same offer flies (the behaviour before it)
     unsafe = OnlineLearner(trained.config, "hrl", make_layers(trained, ("q_delta_e",), 1, "t"), 24_000, safe=False)
@@ -145,13 +149,18 @@ def test_safe_rule_never_lets_the_flying_controller_get_worse(trained):
                             12_000)
     start = learner.flying_evaluation(aircraft)
     learner.run(aircraft, 72_000)
-    scores = [start[0]]
+    flown = [start]
     for g in learner.gates:
-        assert g.incumbent_score == scores[-1]
-        assert g.deployed == ((g.candidate_completed, g.candidate_score) >= (g.incumbent_completed, g.incumbent_score))
-        scores.append(g.candidate_score if g.deployed else g.incumbent_score)
-    assert scores == sorted(scores)
-    assert learner.flying_evaluation(aircraft)[0] == scores[-1] >= start[0]
+        inc = ((g.incumbent_score, g.incumbent_completed), (g.incumbent_tasks, g.incumbent_tasks_completed))
+        cand = ((g.candidate_score, g.candidate_completed), (g.candidate_tasks, g.candidate_tasks_completed))
+        assert inc == flown[-1]
+        assert g.deployed == all((c[1], c[0]) >= (i[1], i[0]) for c, i in zip(cand, inc))
+        flown.append(cand if g.deployed else inc)
+    assert len(learner.gates) >= 2, "the test needs decisions to check"
+    for part in (0, 1):  # signals, tasks: never worse from one decision to the next
+        seq = [(f[part][1], f[part][0]) for f in flown]
+        assert seq == sorted(seq)
+    assert learner.flying_evaluation(aircraft) == flown[-1]
     assert learner.exploration and all(c.episodes > 0 for c in learner.exploration.values())
 
 

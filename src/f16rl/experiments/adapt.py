@@ -73,9 +73,10 @@ class AdaptSettings:
         return self.max_samples if self.fresh_max_samples is None else self.fresh_max_samples
 
 
-def _point(samples: int, v, layer: str) -> CurvePoint:
+def _point(samples: int, v, layer: str, heldout=None) -> CurvePoint:
     return CurvePoint(int(samples), float(v.mean_score), tuple(float(r.score) for r in v.results), layer,
-                      tuple(r.termination.name for r in v.results))
+                      tuple(r.termination.name for r in v.results),
+                      None if heldout is None else float(heldout.mean_score))
 
 
 class _Curve:
@@ -89,17 +90,20 @@ class _Curve:
         self.last_validation = None
 
     def add(self, layer: str = ""):
+        from f16rl.tasks.altitude_tasks import load_heldout_tasks
+
         pols = self.learner.policies()
         key = tuple(pols[t].tobytes() for t in sorted(pols))
         if self._last is not None and self._last[0] == key:
-            v = self._last[1]
+            v, vh = self._last[1]
         else:
             ctrl = self.learner.controller()
             v = self.aircraft.validate(ctrl, self.label)
             self.log(v, ctrl, f"{self.learner.stage}/validation/{len(self.points):03d}", self.aircraft)
-            self._last = (key, v)
+            vh = self.aircraft.validate(ctrl, self.label, load_heldout_tasks())
+            self._last = (key, (v, vh))
         self.last_validation = v
-        pt = _point(self.learner.samples - self.base, v, layer)
+        pt = _point(self.learner.samples - self.base, v, layer, vh)
         self.points.append(pt)
         if self.stream is not None:
             print(f"[adapt] {self.label}: {pt.samples} samples ({layer or 'start'}), validation {pt.score:.2f}",
@@ -197,8 +201,11 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
                             time.perf_counter() - t0)
         summary = replace(summary, classical_before=cl_scores[0], classical_after=cl_scores[1], gates=gates,
                           exploration=exploration,
-                          flying_signals_right_after=None if flying_after0 is None else flying_after0[0],
-                          flying_signals_final=None if flying_final is None else flying_final[0])
+                          flying_signals_right_after=None if flying_after0 is None else flying_after0[0][0],
+                          flying_signals_final=None if flying_final is None else flying_final[0][0],
+                          heldout_before=pre.points[-1].heldout_score,
+                          heldout_right_after=curve.points[0].heldout_score,
+                          heldout_final=curve.points[-1].heldout_score)
         figs = R.figures(out_dir, summary, curve.points, fresh_points, v_before, v_after0, v_final, mid,
                          settings.trace_task)
         summary = replace(summary, figures=tuple(figs))

@@ -149,11 +149,16 @@ def report_text(s: AdaptSummary) -> str:
                      f"{s.classical_after:.2f} after the change")
     lines.append(f"- lowest point of the recovery curve: {s.score_worst:.2f} (right after the change "
                  f"{s.score_right_after:.2f})")
+    if s.heldout_before is not None:
+        lines.append(f"- held-out tasks (never used by the online rule): {s.heldout_before:.2f} before, "
+                     f"{s.heldout_right_after:.2f} right after, {s.heldout_final:.2f} at the end "
+                     f"({100 * s.heldout_recovered_fraction:.0f} % of the loss regained)")
     if s.safe:
         deployed = sum(1 for g in s.gates if g["deployed"])
         lines.append(f"- online rule: safe (a layer's new policy flies only if the whole controller flies the "
-                     f"altitude evaluation signals at least as well); {deployed} of {len(s.gates)} candidates "
-                     f"deployed; the flying controller on those signals: {s.flying_signals_right_after:.2f} "
+                     f"altitude evaluation signals and the six tasks at least as well, so the curve above never "
+                     f"falls; the held-out line is the honest one); {deployed} of {len(s.gates)} candidates "
+                     f"deployed; the flying controller on the altitude signals: {s.flying_signals_right_after:.2f} "
                      f"right after the change, {s.flying_signals_final:.2f} at the end")
     else:
         lines.append("- online rule: unsafe (every layer deploys the best policy on its own evaluation signals)")
@@ -166,8 +171,9 @@ def report_text(s: AdaptSummary) -> str:
     lines += ["", "## Per task", "", "| task | before | right after |", "|---|---:|---:|"]
     for i, (b, a) in enumerate(zip(s.score_before_tasks, s.score_right_after_tasks), 1):
         lines.append(f"| {i} | {b:.2f} | {a:.2f} |")
-    lines += ["", "## Recovery curve", "", "| samples | layer turn | score |", "|---:|---|---:|"]
-    lines += [f"| {p.samples:,} | {p.layer or '-'} | {p.score:.2f} |" for p in s.curve]
+    lines += ["", "## Recovery curve", "", "| samples | layer turn | score | held-out tasks |", "|---:|---|---:|---:|"]
+    lines += [f"| {p.samples:,} | {p.layer or '-'} | {p.score:.2f} | "
+              + ("-" if p.heldout_score is None else f"{p.heldout_score:.2f}") + " |" for p in s.curve]
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in s.figures]
     lines += ["", f"Wall time {s.wall_time_s:.1f} s. Every episode, evaluation and the change event are in "
               "`run.mcap` (`f16rl logs` reads it); `summary.json` holds these numbers.", ""]

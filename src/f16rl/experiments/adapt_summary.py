@@ -24,6 +24,7 @@ class CurvePoint:
     task_scores: tuple[float, ...]
     layer: str  # the layer whose turn just ended ("" for the first point)
     terminations: tuple[str, ...] = ()
+    heldout_score: float | None = None  # mean over the held-out tasks (never used by the safe rule)
 
 
 def samples_to_reach(curve: list[CurvePoint], target: float) -> int | None:
@@ -91,6 +92,16 @@ class AdaptSummary:
     #: the flying controller on the top layer's evaluation signals right after the change / at the end
     flying_signals_right_after: float | None = None
     flying_signals_final: float | None = None
+    #: the held-out tasks (data/heldout_tasks.toml): before, right after, at the end
+    heldout_before: float | None = None
+    heldout_right_after: float | None = None
+    heldout_final: float | None = None
+
+    @property
+    def heldout_recovered_fraction(self) -> float | None:
+        if self.heldout_before is None or self.heldout_right_after is None or self.heldout_final is None:
+            return None
+        return recovered_fraction(self.heldout_final, self.heldout_before, self.heldout_right_after)
 
     @property
     def score_worst(self) -> float:
@@ -109,6 +120,7 @@ class AdaptSummary:
         d["figures"] = list(self.figures)
         d["gates"] = list(self.gates)
         d["score_worst"] = self.score_worst
+        d["heldout_recovered_fraction"] = self.heldout_recovered_fraction
         return json.loads(json.dumps(d, default=_jsonable))
 
     def write(self, path: Path) -> None:

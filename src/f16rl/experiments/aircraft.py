@@ -45,10 +45,11 @@ class Aircraft:
     def problem(self, task: str, lower: dict[str, np.ndarray]) -> Problem:
         return build_problem(self.config, task, self.strategy, self.model, lower)
 
-    def validate(self, controller, name: str = "controller"):
+    def validate(self, controller, name: str = "controller", tasks=None):
+        """The six validation tasks (the tuning set), or ``tasks`` (e.g. load_heldout_tasks())."""
         from f16rl.experiments.validation import fly_validation
 
-        return fly_validation(controller, self.plant, controller_name=name)
+        return fly_validation(controller, self.plant, tasks, controller_name=name)
 
     def close(self) -> None:
         if hasattr(self.plant, "close"):

@@ -12,13 +12,17 @@ deployed one included) is its candidate.
 The safe rule (``safe=True``, the default): a layer's own signals do not say what its new
 policy does to the whole controller (a q - delta_e table that tracks its q signals better
 can still make the altitude loop above it diverge: measured, -54 -> -2880 on the six tasks,
-issue 13). So a candidate is deployed only if the whole controller with it flies the top
-layer's four evaluation signals (the altitude doublet, 3211, ramp and sine; the six
-validation tasks of the recovery curve are never used to decide) at least as well as the
-flying controller on the current aircraft: first the one that flies all four inside the
-envelope, then the higher Eq. 10 score (:func:`f16rl.learning.learner.better_evaluation`,
-ties kept by the candidate). The flying controller's score on those signals therefore never
-falls during online learning on one aircraft (``gates`` records every decision).
+issue 13). So a candidate is deployed only if the whole controller with it is at least as
+good as the flying controller on the current aircraft on two tests: the top layer's four
+evaluation signals (the altitude doublet, 3211, ramp and sine) and the six validation tasks
+(the tuning set). On each, the one that flies all of it inside the envelope wins, then the
+higher Eq. 10 mean (:func:`f16rl.learning.learner.better_evaluation`; ties go to the
+candidate). The signals alone were not enough: they stay inside the 250 m domain with a slow
+ramp, and a candidate better on them flew the six tasks 13 points worse (elevator 0.2, HRL,
+seed 1, docs/results.md). With both, what flies never gets worse on either during online
+learning on one aircraft (``gates`` records every decision); because the six tasks take part
+in the decision, the held-out tasks (never used by it) are what an honest recovery is read
+from (experiments.adapt flies both).
 
 Exploration cost: the learning flights themselves (the layers' training episodes on the
 changed aircraft, flown with exploration) are counted per layer in ``exploration``: episodes,
@@ -63,16 +67,21 @@ class OnlineLayer:
 
 @dataclass(frozen=True)
 class Gate:
-    """One safe-rule decision: the flying controller's and the candidate's score on the top
-    layer's evaluation signals (Eq. 10 %, mean of four) and whether each flew all four."""
+    """One safe-rule decision: the flying controller's and the candidate's Eq. 10 means (and
+    whether each flew all of it inside the envelope) on the top layer's evaluation signals
+    and on the six validation tasks."""
 
     samples: int  # online samples when it was taken
     layer: str
-    incumbent_score: float
+    incumbent_score: float  # evaluation signals
     incumbent_completed: bool
     candidate_score: float
     candidate_completed: bool
     deployed: bool
+    incumbent_tasks: float = float("nan")  # six validation tasks
+    incumbent_tasks_completed: bool = False
+    candidate_tasks: float = float("nan")
+    candidate_tasks_completed: bool = False
 
 
 @dataclass
@@ -96,17 +105,43 @@ class ExplorationCost:
 
 
 def controller_evaluation(config: LearningConfig, strategy: str, policies: dict[str, np.ndarray],
-                          aircraft: Aircraft) -> tuple[float, bool]:
-    """(Eq. 10 score, flew all four inside the envelope) of the whole controller ``policies``
-    on the top layer's four evaluation signals, flown on ``aircraft`` (kernels on the linear
-    model, the plant itself on JSBSim)."""
+                          aircraft: Aircraft) -> tuple[tuple[float, bool], tuple[float, bool]]:
+    """The whole controller ``policies`` flown on ``aircraft``: ((Eq. 10 mean, all flown inside
+    the envelope) on the top layer's four evaluation signals, (the same) on the six validation
+    tasks). On the linear plant both in the compiled evaluation kernel (which flies the tasks
+    bit for bit as :func:`f16rl.experiments.validation.fly_validation`); on JSBSim the signals
+    by the plain loop on the plant and the tasks by fly_validation."""
+    from f16rl.experiments.validation import SCORE_DOMAIN_M
     from f16rl.hierarchy import Strategy
+    from f16rl.learning.learner import KernelEvaluator
+    from f16rl.learning.scoring import signal_score
+    from f16rl.model.states import DT_S
+    from f16rl.tasks.altitude_tasks import load_validation_tasks
 
     tasks = Strategy(strategy).tasks
     top = tasks[-1]
     p = aircraft.problem(top, {t: policies[t] for t in tasks[:-1]})
-    sc, terms = evaluator(p, aircraft.learning_plant).evaluate(policies[top])
-    return float(np.mean(sc)), not any(terms)
+    ev = evaluator(p, aircraft.learning_plant)
+    sc, terms = ev.evaluate(policies[top])
+    signals = (float(np.mean(sc)), not any(terms))
+    if isinstance(ev, KernelEvaluator):
+        scores, done = [], True
+        for task in load_validation_tasks():
+            ref = task.reference_m(DT_S)
+            r = ev.fly(np.asarray(policies[top], dtype=np.int64), ref,
+                       np.zeros((p.n_levels, ref.size - 1), dtype=np.uint8))
+            scores.append(signal_score(r.abs_error_sum, r.steps, ref.size - 1, SCORE_DOMAIN_M))
+            done = done and r.termination == 0
+        return signals, (float(np.mean(scores)), done)
+    from f16rl.tasks.layers import strategy_controller
+
+    v = aircraft.validate(strategy_controller(config, strategy, policies), strategy)
+    return signals, (float(v.mean_score), all(r.termination == 0 for r in v.results))
+
+
+def not_worse(candidate: tuple[float, bool], incumbent: tuple[float, bool]) -> bool:
+    """(score, completed) at least as good: completing first, then the score (ties: True)."""
+    return not better_evaluation(incumbent[1], incumbent[0], candidate[1], candidate[0])
 
 
 @dataclass
@@ -131,8 +166,8 @@ class OnlineLearner:
     def policies(self) -> dict[str, np.ndarray]:
         return {t: lay.policy.copy() for t, lay in self.layers.items()}
 
-    def flying_evaluation(self, aircraft: Aircraft) -> tuple[float, bool]:
-        """The flying controller on the top layer's evaluation signals here (cached)."""
+    def flying_evaluation(self, aircraft: Aircraft) -> tuple[tuple[float, bool], tuple[float, bool]]:
+        """The flying controller's :func:`controller_evaluation` here (cached)."""
         pols = self.policies()
         key = tuple(pols[t].tobytes() for t in sorted(pols))
         if self._flying is None or self._flying[0] is not aircraft or self._flying[1] != key:
@@ -149,16 +184,15 @@ class OnlineLearner:
         if not self.safe:
             layer.policy = candidate.copy()
             return True
-        inc_score, inc_done = self.flying_evaluation(aircraft)
+        inc_sig, inc_tasks = self.flying_evaluation(aircraft)
         pols = self.policies()
         pols[task] = candidate
-        c_score, c_done = controller_evaluation(self.config, self.strategy, pols, aircraft)
-        # at least as good: the candidate wins ties (better_evaluation is strict on the score)
-        deploy = not better_evaluation(inc_done, inc_score, c_done, c_score)
-        self.gates.append(Gate(self.samples, task, inc_score, inc_done, c_score, c_done, deploy))
+        cand_sig, cand_tasks = controller_evaluation(self.config, self.strategy, pols, aircraft)
+        deploy = not_worse(cand_sig, inc_sig) and not_worse(cand_tasks, inc_tasks)
+        self.gates.append(Gate(self.samples, task, *inc_sig, *cand_sig, deploy, *inc_tasks, *cand_tasks))
         if deploy:
             layer.policy = candidate.copy()
-            self._flying = (aircraft, tuple(pols[t].tobytes() for t in sorted(pols)), (c_score, c_done))
+            self._flying = (aircraft, tuple(pols[t].tobytes() for t in sorted(pols)), (cand_sig, cand_tasks))
         return deploy
 
     def _count(self, task: str, domain: float, log_on_episodes):
