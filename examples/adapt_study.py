@@ -33,14 +33,15 @@ STRONG = ("elevator-0.2", "trim-25000ft-450fps", "trim-30000ft-700fps")
 
 def parse_args(argv):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--from", dest="from_run", required=True, help="paper run folder")
+    ap.add_argument("--from", dest="from_run", help="paper run folder")
+    ap.add_argument("--table", metavar="STUDY_JSON", help="only print the table of a finished study's study.json")
     ap.add_argument("--scenarios", default=",".join(STRONG), help=f"comma list (default {','.join(STRONG)})")
     ap.add_argument("--controllers", default="hrl,hrl_options", help="comma list (default hrl,hrl_options)")
     ap.add_argument("--seeds", default="0,1,2", help="online learning seeds, comma list (default 0,1,2)")
     ap.add_argument("--plant", default="linear")
     ap.add_argument("--max-samples", type=int, default=480_000, help="online samples after the change")
     ap.add_argument("--unsafe", action="store_true", help="the rule before the safe one (for comparison)")
-    ap.add_argument("--out", required=True, help="folder for the adapt run folders and study.json")
+    ap.add_argument("--out", help="folder for the adapt run folders and study.json")
     return ap.parse_args(argv)
 
 
@@ -51,12 +52,41 @@ def _ms(values) -> str:
     return f"{np.mean(v):.2f} +- {np.std(v, ddof=1):.2f}" if len(v) > 1 else f"{v[0]:.2f}"
 
 
+def print_table(rows: list[dict]) -> None:
+    """The markdown table of the study's rows (also: ``--table study.json``). The held-out
+    regained share is shown only where the change cost the held-out tasks at least 1 point
+    (a share of a smaller loss is noise)."""
+    print("| scenario | controller | before | right after | final | lowest | samples to recover (recovered) "
+          "| regained | held-out: before, right after, final | held-out regained | exploration exits "
+          "| classical before -> after |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    keys = list(dict.fromkeys((x["scenario"], x["controller"]) for x in rows))
+    for scen, name in keys:
+        r = [x for x in rows if x["scenario"] == scen and x["controller"] == name]
+        rec = [x["samples_to_recover"] for x in r]
+        n_rec = sum(v is not None for v in rec)
+        rec_txt = (_ms([v / 1e3 for v in rec if v is not None]) + " k") if n_rec else "-"
+        lost = np.mean([x["heldout_before"] - x["heldout_right_after"] for x in r])
+        h_reg = f"{_ms([100 * x['heldout_regained'] for x in r])} %" if lost >= 1.0 else "n/a (lost < 1)"
+        print(f"| {scen} | {name} | {_ms([x['before'] for x in r])} | {_ms([x['right_after'] for x in r])} "
+              f"| {_ms([x['final'] for x in r])} | {_ms([x['worst'] for x in r])} | {rec_txt} ({n_rec}/{len(r)}) "
+              f"| {_ms([100 * x['regained'] for x in r])} % | {_ms([x['heldout_before'] for x in r])}, "
+              f"{_ms([x['heldout_right_after'] for x in r])}, {_ms([x['heldout_final'] for x in r])} | {h_reg} | "
+              f"{sum(x['exploration_exits'] for x in r)}/{sum(x['exploration_episodes'] for x in r)} "
+              f"| {r[0]['classical_before']:.2f} -> {r[0]['classical_after']:.2f} |")
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
+    if args.table:
+        print_table(json.loads(Path(args.table).read_text()))
+        return 0
     try:
         seeds = [int(s) for s in args.seeds.split(",")]
         scenarios = [get_scenario(s) for s in args.scenarios.split(",")]
         trained = {c: load_controller(args.from_run, c) for c in args.controllers.split(",")}
+        if not args.from_run or not args.out:
+            raise ValueError("give --from RUN and --out DIR (or --table STUDY_JSON)")
     except (ValueError, F16rlError) as exc:
         print(f"adapt_study: {exc}", file=sys.stderr)
         return 2
@@ -88,23 +118,7 @@ def main(argv=None) -> int:
                       f"{s.samples_to_recover}; regained {100 * s.recovered_fraction_final:.0f} %; exploration "
                       f"exits {exits}/{episodes}; {s.wall_time_s:.0f} s", file=sys.stderr, flush=True)
     (out / "study.json").write_text(json.dumps(rows, indent=1))
-    print("| scenario | controller | before | right after | final | lowest | samples to recover (recovered) "
-          "| regained | held-out: before, right after, final | held-out regained | exploration exits "
-          "| classical before -> after |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for sc in scenarios:
-        for name in trained:
-            r = [x for x in rows if x["scenario"] == sc.name and x["controller"] == name]
-            rec = [x["samples_to_recover"] for x in r]
-            n_rec = sum(v is not None for v in rec)
-            rec_txt = (_ms([v / 1e3 for v in rec if v is not None]) + " k") if n_rec else "-"
-            print(f"| {sc.name} | {name} | {_ms([x['before'] for x in r])} | {_ms([x['right_after'] for x in r])} "
-                  f"| {_ms([x['final'] for x in r])} | {_ms([x['worst'] for x in r])} | {rec_txt} ({n_rec}/{len(r)}) "
-                  f"| {_ms([100 * x['regained'] for x in r])} % | {_ms([x['heldout_before'] for x in r])}, "
-                  f"{_ms([x['heldout_right_after'] for x in r])}, {_ms([x['heldout_final'] for x in r])} "
-                  f"| {_ms([100 * x['heldout_regained'] for x in r])} % | "
-                  f"{sum(x['exploration_exits'] for x in r)}/{sum(x['exploration_episodes'] for x in r)} "
-                  f"| {r[0]['classical_before']:.2f} -> {r[0]['classical_after']:.2f} |")
+    print_table(rows)
     return 0
 
 
