@@ -64,9 +64,14 @@ def run(args: argparse.Namespace) -> int:
     if args.calibrate:
         if not args.from_run:
             raise ConfigError("--calibrate needs --from RUN (a paper run with hrl and hrl_options controllers)")
-        scenarios = load_scenarios(args.scenarios)
-        for s in scenarios.values():
-            s.apply(Condition(plant=args.plant))  # e.g. to-jsbsim from jsbsim: refuse before any work
+        scenarios = {}
+        for name, s in load_scenarios(args.scenarios).items():
+            try:
+                s.apply(Condition(plant=args.plant))  # e.g. to-jsbsim from jsbsim: not a change there
+            except ConfigError as exc:
+                print(f"[calibrate] {name}: skipped ({exc})", file=sys.stderr)
+                continue
+            scenarios[name] = s
         for c in C.CALIBRATION_CONTROLLERS:
             load_controller(Path(args.from_run), c)
         out = Path(args.out or "scenario_costs.json")
