@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Callable, NamedTuple
 
+import numba as nb
 import numpy as np
 
 from f16rl.aircraft import properties as P
@@ -46,6 +48,65 @@ _empty = np.empty
 _pack_state = struct.Struct(f"{S.N_STATES}d").pack_into
 #: below this altitude above the terrain the gear contacts are read as well (ft)
 _GEAR_CHECK_AGL_FT = 50.0
+
+
+#: the order of :meth:`JSBSimPlant.compiled_io`'s getters (as :meth:`JSBSimPlant.step` reads them)
+READS = ("h_ft", "theta_rad", "vt_fps", "alpha_rad", "q_rad_s", "u_fps", "w_fps", "udot_fps2", "wdot_fps2", "nz_g",
+         "elevator_deg")
+#: the fields of :attr:`JSBSimPlant.stepping_constants`
+CONST_FIELDS = ("h0", "th0", "v0", "al0", "gam0", "t0", "de0", "idle", "gain", "keep", "per_deg",
+                "a_lo", "a_hi", "n_lo", "n_hi", "v_lo", "v_hi", "h_lo")
+N_CONST = len(CONST_FIELDS)
+
+
+class CompiledIO(NamedTuple):
+    run: Callable[[], bool]
+    set_throttle: Callable[[float], None]
+    set_elevator: Callable[[float], None]
+    reads: tuple  # getters, READS order
+    check: Callable  # (h_ft, vt_fps, alpha_rad, nz, x_sum) -> Termination
+
+
+#: CPython's float ** is libm's pow, and the compiled arithmetic must call the same function:
+#: LLVM turns a call it knows as pow(x, 0.5) into sqrt(x), which rounds differently (measured:
+#: 151 of 200 000 random ratios); glibc's powf64 is the same pow under a name LLVM does not know
+_libm_pow = nb.types.ExternalFunction("powf64", nb.types.float64(nb.types.float64, nb.types.float64))
+
+
+@nb.njit(cache=True, inline="always")
+def jsbsim_inputs(c, lag_prev, u0, de_cmd):
+    """:meth:`JSBSimPlant.step`'s input arithmetic, compiled (same operations, same order):
+    from the stepping constants ``c``, the thrust lag before the step and the inputs,
+    (lag after the step, fcs/throttle-cmd-norm, fcs/elevator-cmd-norm, inputs finite)."""
+    t_cmd = c[5] + u0
+    ok = -1e300 < t_cmd + de_cmd < 1e300
+    lag = t_cmd + (lag_prev - t_cmd) * c[9]
+    ratio = (lag - c[7]) / c[8]
+    pos = _libm_pow(ratio, 0.5) if ratio > 0.0 else 0.0
+    thr = 0.5 * pos if pos < 1.0 else 0.5
+    return lag, thr, de_cmd * c[10], ok
+
+
+@nb.njit(cache=True, inline="always")
+def jsbsim_state(c, x, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, with_alpha_dot):
+    """:meth:`JSBSimPlant.step`'s state arithmetic, compiled: the deviation state into
+    ``x`` (9), and whether the step passes the plant's quick envelope test (False: the
+    plant's ``_check`` decides). ``with_alpha_dot`` False: u, w, udot, wdot were not read,
+    gamma_dot (x[6]) is left 0 (a caller that needs no gamma_dot saves four reads)."""
+    ad = 0.0
+    if with_alpha_dot:
+        ad = (uu * wdot - ww * udot) / (uu * uu + ww * ww)
+    x[0] = (h - c[0]) * 0.3048
+    x[1] = (th - c[1]) * 57.29577951308232
+    x[2] = (vt - c[2]) * 0.3048
+    x[3] = (al - c[3]) * 57.29577951308232
+    x[4] = q * 57.29577951308232
+    x[5] = (th - al - c[4]) * 57.29577951308232
+    x[6] = (q - ad) * 57.29577951308232 if with_alpha_dot else 0.0
+    x[7] = lag - c[5]
+    x[8] = de - c[6]
+    return (c[11] <= al <= c[12] and c[13] <= nz <= c[14] and c[15] <= vt <= c[16] and h > c[17]
+            and -1e12 < th + q + ad + de < 1e12)
 
 
 class JSBSimPlant(Plant):
@@ -239,6 +300,32 @@ class JSBSimPlant(Plant):
     def engine_thrust_lbf(self) -> float:
         """JSBSim's engine thrust now (absolute, lbf)."""
         return self._n_thrust.get_double_value()
+
+    # --- the compiled controllers' interface (f16rl.learning.stepped) ---------------------
+    def compiled_io(self) -> CompiledIO:
+        """What a loop needs to step this plant around a compiled controller without going
+        through :meth:`step`: the bound run(), the two input setters, the property getters in
+        :data:`READS` order and the termination check. The arithmetic between them (inputs
+        to throttle/elevator, reads to the deviation state) is :func:`jsbsim_inputs` and
+        :func:`jsbsim_state` with :attr:`stepping_constants` (valid after a reset)."""
+        return CompiledIO(self._run, self._set_throttle, self._set_elevator, self._reads, self._check)
+
+    @property
+    def stepping_constants(self) -> tuple[float, ...]:
+        """Trim values, thrust map, lag factor, elevator scale and limits in JSBSim units,
+        :data:`CONST_FIELDS` order (the same tuple :meth:`step` unpacks)."""
+        return self._const
+
+    def adopt(self, x: tuple[float, ...], thrust_lag_lbf: float, termination: int) -> None:
+        """Take over the state a compiled loop left the aircraft in (so :attr:`state`,
+        :meth:`velocity_hold_thrust_lbf` and :attr:`termination` say what :meth:`step` would
+        have left; the next step writes both inputs again)."""
+        self._xt = tuple(float(v) for v in x)
+        self._thrust_lag = float(thrust_lag_lbf)
+        self._throttle_for_lag = math.nan
+        self._de_cmd = math.nan
+        self._termination = Termination(int(termination))
+        self._alive = self._termination == Termination.NONE
 
     @property
     def condition(self) -> TrimCondition:
