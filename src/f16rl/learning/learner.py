@@ -212,11 +212,20 @@ class KernelEvaluator(_CachedEvaluation):
 
 
 class PlantEvaluator(_CachedEvaluation):
-    """Greedy flights on a plant (JSBSim) by the plain-Python loop."""
+    """Greedy flights on a plant (JSBSim): compiled one step at a time
+    (:mod:`f16rl.learning.stepped`) when the plant allows it and ``compiled``, else by the
+    plain-Python loop (same flights, bit for bit)."""
 
-    def __init__(self, p: Problem, stepper: PlantStepper) -> None:
+    def __init__(self, p: Problem, stepper: PlantStepper, compiled: bool = True) -> None:
         self.p, self.stepper = p, stepper
-        self.refs = [r.tolist() for r in signals.evaluation_set(p.ref_domain, p.timescale_s).values()]
+        refs = list(signals.evaluation_set(p.ref_domain, p.timescale_s).values())
+        self.refs = [r.tolist() for r in refs]
+        self._arrays = refs
+        self._fast = None
+        if compiled and _steppable(stepper.plant):
+            from f16rl.learning import stepped
+
+            self._fast = stepped.SteppedAgent(p, max_ref_steps=max(r.size for r in refs))
 
     def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
         p = self.p
@@ -228,19 +237,29 @@ class PlantEvaluator(_CachedEvaluation):
             lv_pol[p.kind, : p.n_states] = policy
         lv = lv_pol.tolist()
         out, terms = [], []
-        for ref in self.refs:
-            steps, term, err = eval_episode(p, lv, fl_pol, ref, self.stepper)
+        for ref, ref_arr in zip(self.refs, self._arrays):
+            if self._fast is not None:
+                steps, term, err = self._fast.eval_episode(self.stepper.plant, lv_pol, np.asarray(policy), ref_arr)
+            else:
+                steps, term, err = eval_episode(p, lv, fl_pol, ref, self.stepper)
             out.append(signal_score(err, steps, len(ref) - 1, p.ref_domain))
             terms.append(int(term))
         return tuple(out), tuple(terms)
 
 
-def evaluator(problem: Problem, plant=None) -> _CachedEvaluation:
+def _steppable(plant) -> bool:
+    """Whether the compiled agent can step ``plant`` (learning.stepped; imported only then:
+    it loads JSBSim)."""
+    return hasattr(plant, "compiled_io") and hasattr(plant, "stepping_constants")
+
+
+def evaluator(problem: Problem, plant=None, compiled: bool = True) -> _CachedEvaluation:
     """The evaluator of ``problem``: compiled on its linear model, or flown on ``plant``
-    (a :class:`~f16rl.plants.base.Plant` or a PlantStepper around one)."""
+    (a :class:`~f16rl.plants.base.Plant` or a PlantStepper around one; ``compiled`` False:
+    by the plain-Python loop)."""
     if plant is None:
         return KernelEvaluator(problem)
-    return PlantEvaluator(problem, plant if isinstance(plant, PlantStepper) else PlantStepper(plant))
+    return PlantEvaluator(problem, plant if isinstance(plant, PlantStepper) else PlantStepper(plant), compiled)
 
 
 def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray) -> tuple[float, float, float, float]:
@@ -254,13 +273,16 @@ def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray) -> tuple[float
 
 class Learner:
     """One tabular learner (module docstring). ``plant`` None: the compiled kernels on the
-    problem's linear model; a :class:`~f16rl.plants.base.Plant`: the plain-Python loop
-    around it. ``q0`` / ``restart`` = (alpha, epsilon): start from these Q-values and Eq. 9
-    schedule values instead of empty tables at the config's alpha0 / epsilon0."""
+    problem's linear model; a :class:`~f16rl.plants.base.Plant`: the agent compiled one step
+    at a time around it (:mod:`f16rl.learning.stepped`, JSBSim), or with ``plain`` (or a
+    plant it cannot step) the plain-Python loop - the same episodes bit for bit. ``q0`` /
+    ``restart`` = (alpha, epsilon): start from these Q-values and Eq. 9 schedule values
+    instead of empty tables at the config's alpha0 / epsilon0."""
 
     def __init__(self, problem: Problem, seed: int, *, plant=None, q0: np.ndarray | None = None,
-                 restart: tuple[float, float] | None = None) -> None:
+                 restart: tuple[float, float] | None = None, plain: bool = False) -> None:
         self.seed = int(seed)
+        self.plain = bool(plain)
         self.key = run_key(self.seed)
         self.episodes = 0  # the stream's episode counter
         self._tables = new_tables(problem, q0, restart)
@@ -282,9 +304,13 @@ class Learner:
             self._tables, self._agent = tables, None
             self._traces = new_traces(problem)
             self._buffers: dict[int, K.EpisodeBuffers] = {}
+        elif not self.plain and _steppable(self.stepper.plant):
+            from f16rl.learning import stepped
+
+            self._agent = stepped.SteppedAgent(problem, tables)
         else:
             self._agent = make_agent(problem, tables)
-        self._evaluator = evaluator(problem, self.stepper)
+        self._evaluator = evaluator(problem, self.stepper, compiled=not self.plain)
 
     def _problem_shape(self) -> tuple[int, int]:
         return self._tables.Q.shape if self._agent is None else (len(self._agent.Q), self._agent.n_actions)
@@ -351,7 +377,12 @@ class Learner:
         else:
             inp = p.episode_inputs(self.seed, self.episodes)
             st: dict = {}
-            n, term, ns, acts = run_episode(p, self._agent, inp, plant=self.stepper, stats=st)
+            if hasattr(self._agent, "train_episode"):  # a stepped.SteppedAgent
+                from f16rl.learning import stepped
+
+                n, term, ns, acts = stepped.run_episode(p, self._agent, inp, self.stepper.plant, stats=st)
+            else:
+                n, term, ns, acts = run_episode(p, self._agent, inp, plant=self.stepper, stats=st)
             ndec = ns if not p.options else max(ns, 1)
             res = K.BatchResult(1, ns, n, st["explorations"], ndec, td0 + st["td_abs"], n, term, ns,
                                 st["episode_return"])

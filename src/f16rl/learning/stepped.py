@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
+from numba.extending import intrinsic
 
 from f16rl.errors import PlantError
 from f16rl.learning import kernels as K
@@ -49,7 +50,7 @@ F_HY = F_PC + N_CONST  # hyper-parameters, kernels.HY_* layout
 F_HEAD = F_HY + K.N_HYPER
 # --- the int workspace's header ---------------------------------------------------------
 (I_KIND, I_OPTIONS, I_HYBRID, I_NSTEPS, I_HOLD, I_T, I_D, I_A, I_S, I_S0, I_K, I_NTR, I_NEXPL, I_SAMPLES,
- I_STEPS, I_TERM, I_CACT, I_NA, I_NS, I_KEY, I_GD, I_NTAB, I_CAP, I_EVAL, I_NLEVELS) = range(25)
+ I_STEPS, I_TERM, I_CACT, I_NA, I_NS, I_KEY, I_GD, I_NTAB, I_CAP, I_NF, I_NI) = range(25)
 # offsets of the regions (float ones, then int ones)
 (O_Q, O_V, O_VS, O_A, O_E, O_TE, O_TABA, O_TABE, O_ACT, O_LVE, O_LVV, O_LVB, O_FLE, O_AMPS, O_CL, O_REF,
  O_N, O_GUESS, O_TPOS, O_TS, O_TA, O_TK, O_LVNE, O_LVPOL, O_LVTMAX, O_FLNE, O_FLNB, O_HOLD, O_CLACT, O_ACTS,
@@ -190,8 +191,67 @@ def _train_command(fw, iw, x):
     return _inputs(fw, iw, cmd, x)
 
 
+@intrinsic
+def _f64_ptr(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.float64)))
+    return nb.types.CPointer(nb.types.float64)(nb.types.int64), codegen
+
+
+@intrinsic
+def _i64_ptr(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.int64)))
+    return nb.types.CPointer(nb.types.int64)(nb.types.int64), codegen
+
+
 @_jit
-def train_begin(fw, iw):
+def _workspaces(fp, ip):
+    """The two workspaces from their addresses, as arrays without a reference count (an
+    array argument from Python costs a meminfo allocation per call; these cost nothing)."""
+    head = nb.carray(_i64_ptr(ip), I_HEAD)
+    return nb.carray(_f64_ptr(fp), head[I_NF]), nb.carray(_i64_ptr(ip), head[I_NI])
+
+
+@_jit
+def train_begin(fp, ip):
+    fw, iw = _workspaces(fp, ip)
+    return _train_begin(fw, iw)
+
+
+@_jit
+def train_step7(fp, ip, h, th, vt, al, q, nz, de, term_in):
+    """train_step without u, w, udot, wdot (no gamma_dot needed)."""
+    fw, iw = _workspaces(fp, ip)
+    return _train_step(fw, iw, h, th, vt, al, q, 0.0, 0.0, 0.0, 0.0, nz, de, term_in)
+
+
+@_jit
+def train_step11(fp, ip, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
+    fw, iw = _workspaces(fp, ip)
+    return _train_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in)
+
+
+@_jit
+def eval_begin(fp, ip):
+    fw, iw = _workspaces(fp, ip)
+    return _eval_begin(fw, iw)
+
+
+@_jit
+def eval_step7(fp, ip, h, th, vt, al, q, nz, de, term_in):
+    fw, iw = _workspaces(fp, ip)
+    return _eval_step(fw, iw, h, th, vt, al, q, 0.0, 0.0, 0.0, 0.0, nz, de, term_in)
+
+
+@_jit
+def eval_step11(fp, ip, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
+    fw, iw = _workspaces(fp, ip)
+    return _eval_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in)
+
+
+@_jit
+def _train_begin(fw, iw):
     """Start a training episode (the plant just reset to trim, its stepping constants in
     fw, the episode's key in iw[I_KEY]): amplitudes, first observation and decision, the
     first step's inputs. Returns (throttle norm, elevator norm, status)."""
@@ -231,7 +291,7 @@ def train_begin(fw, iw):
 
 
 @_jit
-def train_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
+def _train_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
     """After the plant's run(): the reads (READS order) to the state, the agent's step
     (observe, reward, update, next decision), the next step's inputs. ``term_in`` -1: the
     plant's quick envelope test decides (ST_CHECK with the state's sum when it fails: call
@@ -451,7 +511,7 @@ def train_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
 
 
 @_jit
-def eval_begin(fw, iw):
+def _eval_begin(fw, iw):
     """Start a greedy flight of reference fw[O_REF:] (length iw[I_NSTEPS] + 1): the
     policies in iw[O_LVPOL] (levels) and iw[O_FLPOL] (flat). Returns the first inputs."""
     x = fw[F_X:F_X + 9]
@@ -483,7 +543,7 @@ def _eval_command(fw, iw, x):
 
 
 @_jit
-def eval_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
+def _eval_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
     """plain_loop.eval_episode's step after run() (arguments and return as train_step)."""
     x = fw[F_X:F_X + 9]
     ok = jsbsim_state(fw[F_PC:F_PC + N_CONST], x, fw[F_LAG], h, th, vt, al, q, uu, ww, udot, wdot, nz, de,
@@ -572,7 +632,9 @@ class SteppedAgent:
         iw[I_NSTEPS], iw[I_HOLD], iw[I_NA], iw[I_NS] = p.n_steps, p.hold_steps, n_a, n_s
         iw[I_CACT] = int(p.classical.action[p.kind]) if p.hybrid and p.kind != 3 else -1
         iw[I_GD] = int(p.hybrid)  # only a classical loop's damping (gamma_dot) reads alpha_dot
-        iw[I_NTAB], iw[I_CAP], iw[I_NLEVELS] = n_tab, cap, p.n_levels
+        iw[I_NTAB], iw[I_CAP], iw[I_NF], iw[I_NI] = n_tab, cap, fw.size, iw.size
+        # the compiled entries take the workspaces' addresses (the arrays live as long as self)
+        self._ptrs = (fw.ctypes.data, iw.ctypes.data)
         if tables is None:
             from f16rl.learning.problem import new_tables
 
@@ -593,13 +655,15 @@ class SteppedAgent:
                         self._E.copy())
 
     # -- episodes ------------------------------------------------------------------------
-    def _drive(self, plant, begin, step) -> None:
+    def _drive(self, plant, entries: _Entries) -> None:
         fw, iw = self.fw, self.iw
+        fp, ip = self._ptrs
         fw[F_PC:F_PC + N_CONST] = plant.stepping_constants
         io = plant.compiled_io()
         run, set_t, set_e, check = io.run, io.set_throttle, io.set_elevator, io.check
         r_h, r_th, r_vt, r_al, r_q, r_u, r_w, r_ud, r_wd, r_nz, r_de = io.reads
-        thr, el, st = begin(fw, iw)
+        begin, step7, step11 = entries.get()
+        thr, el, st = begin(fp, ip)
         if iw[I_GD]:
             while st == ST_GO:
                 set_t(thr)
@@ -607,20 +671,20 @@ class SteppedAgent:
                 run()
                 h, th, vt, al, q = r_h(), r_th(), r_vt(), r_al(), r_q()
                 uu, ww, ud, wd, nz, de = r_u(), r_w(), r_ud(), r_wd(), r_nz(), r_de()
-                thr, el, st = step(fw, iw, h, th, vt, al, q, uu, ww, ud, wd, nz, de, -1)
+                thr, el, st = step11(fp, ip, h, th, vt, al, q, uu, ww, ud, wd, nz, de, -1)
                 if st == ST_CHECK:
                     term = int(check(h, vt, al, nz, thr))
-                    thr, el, st = step(fw, iw, h, th, vt, al, q, uu, ww, ud, wd, nz, de, term)
+                    thr, el, st = step11(fp, ip, h, th, vt, al, q, uu, ww, ud, wd, nz, de, term)
         else:  # no gamma_dot: four reads fewer
             while st == ST_GO:
                 set_t(thr)
                 set_e(el)
                 run()
                 h, th, vt, al, q, nz, de = r_h(), r_th(), r_vt(), r_al(), r_q(), r_nz(), r_de()
-                thr, el, st = step(fw, iw, h, th, vt, al, q, 0.0, 0.0, 0.0, 0.0, nz, de, -1)
+                thr, el, st = step7(fp, ip, h, th, vt, al, q, nz, de, -1)
                 if st == ST_CHECK:
                     term = int(check(h, vt, al, nz, thr))
-                    thr, el, st = step(fw, iw, h, th, vt, al, q, 0.0, 0.0, 0.0, 0.0, nz, de, term)
+                    thr, el, st = step7(fp, ip, h, th, vt, al, q, nz, de, term)
         if st == ST_BAD:
             raise PlantError(f"non-finite action {(thr, el)!r}")
         plant.adopt(fw[F_X:F_X + 9].tolist(), fw[F_LAG], iw[I_TERM])
@@ -631,7 +695,7 @@ class SteppedAgent:
         plain_loop.run_episode returns them."""
         plant.reset()
         self.iw[I_KEY] = np.array([key], dtype=np.uint64).view(np.int64)[0]
-        self._drive(plant, _TRAIN[0], _TRAIN[1])
+        self._drive(plant, _TRAIN)
         fw, iw = self.fw, self.iw
         n = int(iw[I_STEPS])
         acts = self._acts[: self.p.n_levels * self.n_steps].reshape(self.p.n_levels, self.n_steps)[:, :n]
@@ -652,7 +716,7 @@ class SteppedAgent:
         n_train = int(iw[I_NSTEPS])
         iw[I_NSTEPS] = n
         try:
-            self._drive(plant, _EVAL[0], _EVAL[1])
+            self._drive(plant, _EVAL)
         finally:
             iw[I_NSTEPS] = n_train
             self._lv_pol[:] = self.p.levels.policy
@@ -660,23 +724,22 @@ class SteppedAgent:
 
 
 class _Entries:
-    """A (begin, step) pair's compiled entry points, compiled on first use and called
-    directly (no dispatcher type resolution per call)."""
+    """A (begin, step7, step11) triple's compiled entry points, compiled (or loaded from the
+    cache) on first use and called directly (no dispatcher type resolution per call)."""
 
-    def __init__(self, begin, step) -> None:
-        self._fns = (begin, step)
-        self._pair = None
+    def __init__(self, begin, step7, step11) -> None:
+        self._fns = (begin, step7, step11)
+        self._entries = None
 
-    def __getitem__(self, i):
-        if self._pair is None:
+    def get(self):
+        if self._entries is None:
             _guard_cache()
-            begin, step = self._fns
-            sig_b = (nb.float64[::1], nb.int64[::1])
-            sig_s = sig_b + (nb.float64,) * 11 + (nb.int64,)
-            begin.compile(sig_b)
-            step.compile(sig_s)
-            self._pair = (begin.overloads[sig_b].entry_point, step.overloads[sig_s].entry_point)
-        return self._pair[i]
+            i64 = nb.types.int64
+            sigs = ((i64, i64), (i64, i64) + (nb.float64,) * 7 + (i64,), (i64, i64) + (nb.float64,) * 11 + (i64,))
+            for fn, sig in zip(self._fns, sigs):
+                fn.compile(sig)
+            self._entries = tuple(fn.overloads[sig].entry_point for fn, sig in zip(self._fns, sigs))
+        return self._entries
 
 
 _GUARDED = []
@@ -694,7 +757,7 @@ def _guard_cache() -> None:
     for mod in (K, plant_module):
         digest.update(inspect.getsource(mod).encode())
     try:
-        cache_dir = Path(train_step._cache._cache_path)
+        cache_dir = Path(train_step7._cache._cache_path)
         stamp = cache_dir / f"{__name__.rsplit('.', 1)[-1]}.helpers.sha256"
         if stamp.exists() and stamp.read_text() == digest.hexdigest():
             return
@@ -706,8 +769,8 @@ def _guard_cache() -> None:
         pass
 
 
-_TRAIN = _Entries(train_begin, train_step)
-_EVAL = _Entries(eval_begin, eval_step)
+_TRAIN = _Entries(train_begin, train_step7, train_step11)
+_EVAL = _Entries(eval_begin, eval_step7, eval_step11)
 
 
 def run_episode(p: Problem, agent: SteppedAgent, inp: EpisodeInputs, plant, stats: dict | None = None):
@@ -721,8 +784,3 @@ def run_episode(p: Problem, agent: SteppedAgent, inp: EpisodeInputs, plant, stat
     if stats is not None:
         stats.update(st)
     return n, term, ns, acts
-
-
-def supports(plant) -> bool:
-    """Whether ``plant`` can be stepped around the compiled agent."""
-    return hasattr(plant, "compiled_io") and hasattr(plant, "stepping_constants")

@@ -316,11 +316,16 @@ class JSBSimPlant(Plant):
         :data:`CONST_FIELDS` order (the same tuple :meth:`step` unpacks)."""
         return self._const
 
-    def adopt(self, x: tuple[float, ...], thrust_lag_lbf: float, termination: int) -> None:
+    def adopt(self, x, thrust_lag_lbf: float, termination: int) -> None:
         """Take over the state a compiled loop left the aircraft in (so :attr:`state`,
         :meth:`velocity_hold_thrust_lbf` and :attr:`termination` say what :meth:`step` would
-        have left; the next step writes both inputs again)."""
-        self._xt = tuple(float(v) for v in x)
+        have left; the next step writes both inputs again). gamma_dot (x[6]) is computed
+        here from the properties, as :meth:`step` does: a loop may not have read them."""
+        x = [float(v) for v in x]
+        _, _, _, _, r_q, r_u, r_w, r_udot, r_wdot, _, _ = self._reads
+        uu, ww, udot, wdot = r_u(), r_w(), r_udot(), r_wdot()
+        x[6] = (r_q() - (uu * wdot - ww * udot) / (uu * uu + ww * ww)) * 57.29577951308232
+        self._xt = tuple(x)
         self._thrust_lag = float(thrust_lag_lbf)
         self._throttle_for_lag = math.nan
         self._de_cmd = math.nan
