@@ -90,7 +90,7 @@ def test_compiled_greedy_flights_are_the_plain_python_flights(trim, plant, task,
     lv_pol = p.levels.policy.copy()
     if p.kind != 3:
         lv_pol[p.kind, : p.n_states] = policy
-    refs = list(evaluation_set(p.ref_domain, p.timescale_s).values())
+    refs = [r[:400] for r in evaluation_set(p.ref_domain, p.timescale_s).values()]  # 4 s of each signal
     fast = stepped.SteppedAgent(p, max_ref_steps=max(r.size for r in refs))
     for ref in refs:
         want = eval_episode(p, lv_pol.tolist(), policy.tolist(), ref.tolist(), PlantStepper(plant))

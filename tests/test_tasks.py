@@ -149,3 +149,60 @@ def test_an_action_outside_the_space_is_refused():
     for bad in (-1, env.action_space.n):
         with pytest.raises(ValueError, match="not in Discrete"):
             env.step(bad)
+
+
+@pytest.mark.parametrize("env_id", ["f16rl/GammaQ-v0", "f16rl/FlatAltitude-Box-v0"])
+def test_action_repeat_is_the_same_action_held_for_that_many_frames(env_id, hand_plant):
+    n = 5
+    one = gym.make(env_id, plant=hand_plant()).unwrapped
+    rep = gym.make(env_id, plant=hand_plant(), action_repeat=n).unwrapped
+    check_env(rep, skip_render_check=True)
+    one.reset(seed=4)
+    rep.reset(seed=4)
+    rep.action_space.seed(4)
+    for _ in range(30):
+        a = rep.action_space.sample()
+        rewards = []
+        for _k in range(n):
+            obs1, r1, term1, _, info1 = one.step(a)
+            rewards.append(r1)
+            if term1:
+                break
+        obs, r, term, trunc, info = rep.step(a)
+        np.testing.assert_array_equal(np.asarray(obs), np.asarray(obs1))
+        np.testing.assert_array_equal(info["state"], info1["state"])
+        total = rewards[0]
+        for x in rewards[1:]:  # the frames' rewards summed in order
+            total += x
+        assert r == total and term == term1 and not trunc
+        assert rep._k == one._k
+        if term:
+            break
+
+
+def test_action_repeat_truncates_when_the_episode_is_flown_and_is_checked(hand_plant):
+    env = gym.make("f16rl/QDeltaE-v0", plant=hand_plant(), action_repeat=7)
+    env.reset(seed=0)
+    mid = env.action_space.n // 2
+    steps = 0
+    while True:
+        _, _, term, trunc, _ = env.step(mid)
+        steps += 1
+        if term or trunc:
+            break
+    assert trunc and not term and steps == -(-2000 // 7)  # 20 s of frames, the last step partly flown
+    for bad in (0, -2, 1.5, "3"):
+        with pytest.raises(ConfigError, match="action_repeat"):
+            gym.make("f16rl/QDeltaE-v0", plant=hand_plant(), action_repeat=bad)
+
+
+def test_numpy_integer_actions_fly_as_python_ints(hand_plant):
+    a = rollout_actions(hand_plant(), [3, 20, 7])
+    b = rollout_actions(hand_plant(), [np.int64(3), np.int32(20), np.array(7)])
+    assert a == b
+
+
+def rollout_actions(plant, actions):
+    env = gym.make("f16rl/QDeltaE-v0", plant=plant)
+    env.reset(seed=2)
+    return [env.step(a)[:2] for a in actions]

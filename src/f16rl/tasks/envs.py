@@ -10,6 +10,18 @@ every reset. Episodes end with ``terminated`` when the aircraft leaves its envel
 action is applied, the plant steps, and observation and reward come from the state
 after the step against the next reference sample.
 
+``action_repeat=n`` (every env, default 1): one env step holds the action for n plant
+frames (the lower layers still act every frame); the reward is the sum of the frames'
+rewards, the observation and ``info`` those after the last frame, an envelope exit ends the
+step at once. With n > 1 the env truncates by itself when the episode's frames (20 / 40 /
+60 s) are flown (the registry's time limit counts decisions and would come later).
+
+Speed: a step does only what its result needs (the action checked by type and range
+before the general ``contains``, the velocity hold on a float, termination names from a
+table); benchmarks/bench_jsbsim_env.py compares it with JSBSim's raw ``run()``. A reset
+re-trims the JSBSim aircraft (JSBSim offers no way to restore a state bit for bit, and an
+IC-restored "trim" departs from the trimmed flight: see docs/jsbsim-f16.md).
+
 The Box variants (:class:`LayerBoxEnv`, :class:`FlatAltitudeBoxEnv`) share everything with
 their discrete twins but the spaces: same plant, reference, reward, termination, ``info``
 and seeding (the same seed draws the same reference in both). Their action is the command
@@ -40,7 +52,7 @@ from f16rl.errors import ConfigError
 from f16rl.learning import signals
 from f16rl.learning.config import LearningConfig, default_config
 from f16rl.model import states
-from f16rl.plants import Plant, Termination, make_plant, velocity_hold_thrust_lbf
+from f16rl.plants import Plant, Termination, make_plant
 from f16rl.hierarchy import TOP_DOWN, layer as hierarchy_layer
 from f16rl.tasks.layers import elevator_sign, hierarchy
 
@@ -56,6 +68,10 @@ _PER_DT = 1.0 / states.DT_S
 _empty = np.empty
 _float32 = np.float32
 _isfinite = math.isfinite
+_TERM_NAMES = tuple(t.name for t in Termination)
+_VH_GAIN = states.VELOCITY_HOLD_GAIN_LBF_PER_MPS
+_V = states.V
+_INT_TYPES = (int, np.int64, np.int32, np.intp)
 _pack4 = struct.Struct("4f").pack_into
 _pack6 = struct.Struct("6f").pack_into
 
@@ -115,9 +131,12 @@ def _clipped(values) -> list[float]:
 class _PlantEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / states.DT_S))}
 
-    def _init_common(self, task: str, plant, trim, plant_kwargs, config, render_mode) -> None:
+    def _init_common(self, task: str, plant, trim, plant_kwargs, config, render_mode, action_repeat=1) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"unknown render_mode {render_mode!r}; allowed: None, rgb_array")
+        if type(action_repeat) is not int or action_repeat < 1:
+            raise ConfigError(f"action_repeat must be an integer >= 1 (got {action_repeat!r})")
+        self.action_repeat = action_repeat
         self.render_mode = render_mode
         self.config: LearningConfig = config or default_config()
         self.task = task
@@ -151,10 +170,40 @@ class _PlantEnv(gym.Env):
             self._record(self._reference(0), np.nan)
 
     def _step_plant(self, de_cmd: float) -> Termination:
-        u = np.array([velocity_hold_thrust_lbf(self._x), de_cmd])
-        self._x = self.plant.step(u)
+        # the velocity hold of plants.base.velocity_hold_thrust_lbf, on the float (a tuple
+        # action: both plants copy or read it at once)
+        self._x = self.plant.step((-_VH_GAIN * float(self._x[_V]), de_cmd))
         self._k += 1
         return self.plant.termination
+
+    def _action_index(self, action) -> int:
+        """The Discrete action as an int; ValueError outside the space (ints and numpy
+        integers checked by range, anything else by the space's ``contains``)."""
+        if type(action) in _INT_TYPES and 0 <= action < self._n_actions:
+            return int(action)
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        return int(action)
+
+    def _frames(self, value: float, lower) -> tuple[Termination, float, float, float]:
+        """Hold command ``value`` for action_repeat frames (lower layers act each frame):
+        (termination, summed reward, reference, error) after the last frame flown."""
+        reward = 0.0
+        for i in range(self.action_repeat):
+            term = self._step_plant(value if lower is None else lower.act(self._x, value))
+            ref = self._reference(self._k)
+            err = ref - float(self._x[self._tracked])
+            if self._trace is not None:
+                self._record(ref, value)
+            r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
+            reward = r if i == 0 else reward + r
+            if term != 0:
+                break
+        return term, reward, ref, err
+
+    def _truncated(self) -> bool:
+        """With action_repeat > 1 the env ends the episode itself when its frames are flown."""
+        return self.action_repeat > 1 and self._k >= self.episode_steps
 
     # --- rendering -------------------------------------------------------------------------
     #: (tracked state label, command label), set by the subclasses
@@ -269,19 +318,24 @@ class LayerEnv(_PlantEnv):
     termination name, the 9-state deviation. Keyword arguments: ``plant`` ("linear",
     "jsbsim" or a Plant), ``trim``, ``plant_kwargs``, ``config`` (LearningConfig),
     ``lower_policies``, ``lower_options`` (lower layers hold actions as options, with the
-    hrl_options terminations of the config), ``render_mode`` (None or "rgb_array").
+    hrl_options terminations of the config), ``render_mode`` (None or "rgb_array"),
+    ``action_repeat`` (plant frames per step, module docstring).
     """
 
     def __init__(self, layer: str, plant: str | Plant = "linear", *, trim=None, plant_kwargs=None,
                  config: LearningConfig | None = None, lower_policies: dict | None = None,
-                 lower_options: bool = False, render_mode: str | None = None) -> None:
+                 lower_options: bool = False, render_mode: str | None = None, action_repeat: int = 1) -> None:
         lay = hierarchy_layer(layer)  # ConfigError for an unknown layer
-        self._init_common(layer, plant, trim, plant_kwargs, config, render_mode)
+        self._init_common(layer, plant, trim, plant_kwargs, config, render_mode, action_repeat)
         self.state_disc = self.config.discretisation[lay.observed].discretiser()
         self.action_disc = self.config.discretisation[lay.commanded].discretiser()
         self.observed, self.commanded = lay.observed_index, lay.commanded_index
+        self._tracked = self.observed
         self.observation_space = spaces.Discrete(self.state_disc.n_bins)
         self.action_space = spaces.Discrete(self.action_disc.n_bins)
+        self._n_actions = self.action_disc.n_bins
+        self._values = [float(v) for v in self.action_disc.values]
+        self._obs_index = self.state_disc.index
         self._plot_index = lay.observed_index
         self._plot_labels = (f"{lay.observed} ({lay.observed_unit})", f"{lay.command_name} ({lay.commanded_unit})")
         below = TOP_DOWN.index(layer) + 1
@@ -295,9 +349,12 @@ class LayerEnv(_PlantEnv):
     def _obs_info(self, term: Termination) -> tuple[int, dict]:
         ref = self._reference(self._k)
         err = ref - float(self._x[self.observed])
-        info = {"error": err, "reference": ref, "commanded": float(self._x[self.commanded]),
-                "termination": term.name, "state": self._x.copy()}
-        return int(self.state_disc.index(err)), info
+        return self._obs_index(err), self._info(err, ref, term)
+
+    def _info(self, err: float, ref: float, term: int) -> dict:
+        x = self._x
+        return {"error": err, "reference": ref, "commanded": float(x[self.commanded]),
+                "termination": _TERM_NAMES[term], "state": x.copy()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -308,17 +365,8 @@ class LayerEnv(_PlantEnv):
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not in {self.action_space}")
-        value = float(self.action_disc.values[int(action)])
-        de_cmd = value if self.lower is None else self.lower.act(self._x, value)
-        term = self._step_plant(de_cmd)
-        obs, info = self._obs_info(term)
-        if self._trace is not None:
-            self._record(info["reference"], value)
-        err = info["error"]
-        reward = -abs(err) if np.isfinite(err) else NON_FINITE_REWARD
-        return obs, reward, term != Termination.NONE, False, info
+        term, reward, ref, err = self._frames(self._values[self._action_index(action)], self.lower)
+        return self._obs_index(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
 
 class FlatAltitudeEnv(_PlantEnv):
@@ -341,8 +389,9 @@ class FlatAltitudeEnv(_PlantEnv):
     _plot_labels = ("h (m)", "delta_e_cmd (deg)")
 
     def __init__(self, plant: str | Plant = "linear", *, table: str = "frl25", trim=None, plant_kwargs=None,
-                 config: LearningConfig | None = None, render_mode: str | None = None) -> None:
-        self._init_common("flat", plant, trim, plant_kwargs, config, render_mode)
+                 config: LearningConfig | None = None, render_mode: str | None = None,
+                 action_repeat: int = 1) -> None:
+        self._init_common("flat", plant, trim, plant_kwargs, config, render_mode, action_repeat)
         if table not in self.config.flat:
             raise ConfigError(f"unknown flat table {table!r}; allowed: {', '.join(self.config.flat)}")
         self.table = table
@@ -352,16 +401,24 @@ class FlatAltitudeEnv(_PlantEnv):
         self.observation_space = spaces.MultiDiscrete(
             [self.h_disc.n_bins, self.q_disc.n_bins, self.gamma_disc.n_bins])
         self.action_space = spaces.Discrete(self.action_disc.n_bins)
+        self._n_actions = self.action_disc.n_bins
+        self._values = [float(v) for v in self.action_disc.values]
+        self._tracked = states.H
 
     def _obs_info(self, term: Termination):
         ref = self._reference(self._k)
+        err = ref - float(self._x[states.H])
+        return self._obs(err), self._info(err, ref, term)
+
+    def _obs(self, err: float) -> np.ndarray:
         x = self._x
-        err = ref - float(x[states.H])
-        obs = np.array([self.h_disc.index(err), self.q_disc.index(float(x[states.Q])),
-                        self.gamma_disc.index(float(x[states.GAMMA]))], dtype=np.int64)
-        info = {"error": err, "reference": ref, "commanded": float(x[states.DELTA_E]),
-                "termination": term.name, "state": x.copy()}
-        return obs, info
+        return np.array([self.h_disc.index(err), self.q_disc.index(float(x[states.Q])),
+                         self.gamma_disc.index(float(x[states.GAMMA]))], dtype=np.int64)
+
+    def _info(self, err: float, ref: float, term: int) -> dict:
+        x = self._x
+        return {"error": err, "reference": ref, "commanded": float(x[states.DELTA_E]),
+                "termination": _TERM_NAMES[term], "state": x.copy()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -370,16 +427,8 @@ class FlatAltitudeEnv(_PlantEnv):
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not in {self.action_space}")
-        value = float(self.action_disc.values[int(action)])
-        term = self._step_plant(value)
-        obs, info = self._obs_info(term)
-        if self._trace is not None:
-            self._record(info["reference"], value)
-        err = info["error"]
-        reward = -abs(err) if np.isfinite(err) else NON_FINITE_REWARD
-        return obs, reward, term != Termination.NONE, False, info
+        term, reward, ref, err = self._frames(self._values[self._action_index(action)], None)
+        return self._obs(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
 
 def _box_action(action, low: float, high: float, space) -> float:
@@ -466,21 +515,25 @@ class LayerBoxEnv(LayerEnv):
 
     def step(self, action):
         value = _box_action(action, self.action_low, self.action_high, self.action_space)
-        de_cmd = value if self.lower is None else self.lower.act(self._x, value)
-        term = self._step_plant(de_cmd)
-        x = self._x
-        y = float(x[self.observed])
-        ref = self._reference(self._k)
-        err = ref - y
-        rate = (y - self._y_prev) * _PER_DT
+        lower = self.lower
+        y = y_prev = self._y_prev
+        reward = 0.0
+        for i in range(self.action_repeat):  # frames (module docstring); the rate is the last frame's
+            y_prev = y
+            term = self._step_plant(value if lower is None else lower.act(self._x, value))
+            y = float(self._x[self.observed])
+            ref = self._reference(self._k)
+            err = ref - y
+            if self._trace is not None:
+                self._record(ref, value)
+            r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
+            reward = r if i == 0 else reward + r
+            if term != 0:
+                break
+        rate = (y - y_prev) * _PER_DT
         self._y_prev = y
         obs = self._box_obs(err, ref, y, rate)
-        info = {"error": err, "reference": ref, "commanded": float(x[self.commanded]),
-                "termination": term.name, "state": x.copy()}
-        if self._trace is not None:
-            self._record(ref, value)
-        reward = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
-        return obs, reward, term != Termination.NONE, False, info
+        return obs, reward, term != 0, self._truncated(), self._info(err, ref, term)
 
 
 class FlatAltitudeBoxEnv(FlatAltitudeEnv):
@@ -547,17 +600,22 @@ class FlatAltitudeBoxEnv(FlatAltitudeEnv):
 
     def step(self, action):
         value = _box_action(action, self.action_low, self.action_high, self.action_space)
-        term = self._step_plant(value)
-        x = self._x
-        h = float(x[states.H])
-        ref = self._reference(self._k)
-        err = ref - h
-        rate = (h - self._h_prev) * _PER_DT
+        h = h_prev = self._h_prev
+        reward = 0.0
+        for i in range(self.action_repeat):  # frames (module docstring); the rate is the last frame's
+            h_prev = h
+            term = self._step_plant(value)
+            h = float(self._x[states.H])
+            ref = self._reference(self._k)
+            err = ref - h
+            if self._trace is not None:
+                self._record(ref, value)
+            r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
+            reward = r if i == 0 else reward + r
+            if term != 0:
+                break
+        rate = (h - h_prev) * _PER_DT
         self._h_prev = h
+        x = self._x
         obs = self._box_obs(err, ref, h, rate, float(x[states.Q]), float(x[states.GAMMA]))
-        info = {"error": err, "reference": ref, "commanded": float(x[states.DELTA_E]),
-                "termination": term.name, "state": x.copy()}
-        if self._trace is not None:
-            self._record(ref, value)
-        reward = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
-        return obs, reward, term != Termination.NONE, False, info
+        return obs, reward, term != 0, self._truncated(), self._info(err, ref, term)
