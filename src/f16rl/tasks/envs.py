@@ -38,6 +38,7 @@ bit for bit as the original. Envs on the linear plant pickle whole, mid-episode 
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 import struct
@@ -69,6 +70,7 @@ _empty = np.empty
 _float32 = np.float32
 _isfinite = math.isfinite
 _TERM_NAMES = tuple(t.name for t in Termination)
+_bisect_right = bisect.bisect_right  # Discretiser.index's search
 _VH_GAIN = states.VELOCITY_HOLD_GAIN_LBF_PER_MPS
 _V = states.V
 _INT_TYPES = (int, np.int64, np.int32, np.intp)
@@ -146,6 +148,7 @@ class _PlantEnv(gym.Env):
         self.episode_steps = int(round(t.episode_s / states.DT_S))
         self._hold = signals.hold_steps(t.timescale_s)
         self._ref = np.zeros(self.episode_steps + 1)
+        self._ref_list = self._ref.tolist()
         self._k = 0
         self._x = np.zeros(states.N_STATES)
         # rendering: (reference, tracked state, command) per step, only with a render mode
@@ -155,10 +158,27 @@ class _PlantEnv(gym.Env):
     def _new_reference(self, domain: float) -> None:
         amps = signals.training_amplitudes(self.np_random, domain, self.episode_steps, self._hold)
         self._ref = signals.training_reference(amps, self.episode_steps, self._hold)
+        self._ref_list = self._ref.tolist()  # the step's fast path reads floats
 
     def _reference(self, k: int) -> float:
         # beyond the episode (an unwrapped env stepped past its time limit) the last value holds
         return float(self._ref[min(k, self._ref.size - 1)])
+
+    def _fast_step(self, action, observed: int, commanded: int):
+        """One frame without lower layers or rendering, everything of the general path
+        inlined: (state, reference, error, termination, reward) after the step."""
+        if type(action) in _INT_TYPES and 0 <= action < self._n_actions:
+            value = self._values[action]
+        else:
+            value = self._values[self._action_index(action)]
+        plant = self.plant
+        self._x = x = plant.step((-_VH_GAIN * self._x.item(_V), value))
+        self._k = k = self._k + 1
+        term = plant.termination
+        refs = self._ref_list
+        ref = refs[k] if k < len(refs) else refs[-1]
+        err = ref - x.item(observed)
+        return x, ref, err, term, (-abs(err) if _isfinite(err) else NON_FINITE_REWARD)
 
     def _reset_plant(self) -> None:
         if type(self.plant) is _AwaitingReset:
@@ -345,6 +365,8 @@ class LayerEnv(_PlantEnv):
                                    pitch_sign=elevator_sign(self.plant))
         elif lower_policies:
             raise ConfigError("q_delta_e is the lowest layer: it takes no lower_policies")
+        self._edges = self.state_disc._edge_list
+        self._simple = self.lower is None and self.render_mode is None and self.action_repeat == 1
 
     def _obs_info(self, term: Termination) -> tuple[int, dict]:
         ref = self._reference(self._k)
@@ -365,6 +387,11 @@ class LayerEnv(_PlantEnv):
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
+        if self._simple:  # one frame, no lower layer, no rendering: the common case, inlined
+            x, ref, err, term, reward = self._fast_step(action, self.observed, self.commanded)
+            return (_bisect_right(self._edges, err), reward, term != 0, False,
+                    {"error": err, "reference": ref, "commanded": x.item(self.commanded),
+                     "termination": _TERM_NAMES[term], "state": x.copy()})
         term, reward, ref, err = self._frames(self._values[self._action_index(action)], self.lower)
         return self._obs_index(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
@@ -404,6 +431,9 @@ class FlatAltitudeEnv(_PlantEnv):
         self._n_actions = self.action_disc.n_bins
         self._values = [float(v) for v in self.action_disc.values]
         self._tracked = states.H
+        self._edges_h, self._edges_q, self._edges_g = (
+            d._edge_list for d in (self.h_disc, self.q_disc, self.gamma_disc))
+        self._simple = self.render_mode is None and self.action_repeat == 1
 
     def _obs_info(self, term: Termination):
         ref = self._reference(self._k)
@@ -427,6 +457,13 @@ class FlatAltitudeEnv(_PlantEnv):
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
+        if self._simple:
+            x, ref, err, term, reward = self._fast_step(action, states.H, states.DELTA_E)
+            obs = np.array([_bisect_right(self._edges_h, err), _bisect_right(self._edges_q, x.item(states.Q)),
+                            _bisect_right(self._edges_g, x.item(states.GAMMA))], dtype=np.int64)
+            return (obs, reward, term != 0, False,
+                    {"error": err, "reference": ref, "commanded": x.item(states.DELTA_E),
+                     "termination": _TERM_NAMES[term], "state": x.copy()})
         term, reward, ref, err = self._frames(self._values[self._action_index(action)], None)
         return self._obs(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
