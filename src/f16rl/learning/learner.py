@@ -222,7 +222,7 @@ class PlantEvaluator(_CachedEvaluation):
         self.refs = [r.tolist() for r in refs]
         self._arrays = refs
         self._fast = None
-        if compiled and _steppable(stepper.plant):
+        if compiled and _steppable(getattr(stepper, "plant", None)):
             from f16rl.learning import stepped
 
             self._fast = stepped.SteppedAgent(p, max_ref_steps=max(r.size for r in refs))
@@ -304,7 +304,7 @@ class Learner:
             self._tables, self._agent = tables, None
             self._traces = new_traces(problem)
             self._buffers: dict[int, K.EpisodeBuffers] = {}
-        elif not self.plain and _steppable(self.stepper.plant):
+        elif not self.plain and _steppable(getattr(self.stepper, "plant", None)):
             from f16rl.learning import stepped
 
             self._agent = stepped.SteppedAgent(problem, tables)
