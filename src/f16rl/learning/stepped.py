@@ -63,26 +63,61 @@ _MB = K.MAX_BINS
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
 
 
+@intrinsic
+def _f64_ptr(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.float64)))
+    return nb.types.CPointer(nb.types.float64)(addr), codegen
+
+
+@intrinsic
+def _i64_ptr(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.int64)))
+    return nb.types.CPointer(nb.types.int64)(addr), codegen
+
+
+# Views of the workspaces as arrays made from an address: a slice (with its bounds
+# normalised) and a reshape cost ~15 ns each, and a step takes about twenty of them
+# (measured: the views were 200 of a step's 470 ns on top of the call)
+@_jit
+def _fv(fw, off, n):
+    """fw[off:off+n] as an array made from its address."""
+    return nb.carray(_f64_ptr(fw.ctypes.data + np.uint64(8 * off)), n)
+
+
+@_jit
+def _fv2(fw, off, rows, cols):
+    """fw[off:off+rows*cols] as a (rows, cols) array made from its address."""
+    return nb.carray(_f64_ptr(fw.ctypes.data + np.uint64(8 * off)), (rows, cols))
+
+
+@_jit
+def _iv(iw, off, n):
+    """iw[off:off+n] as an array made from its address."""
+    return nb.carray(_i64_ptr(iw.ctypes.data + np.uint64(8 * off)), n)
+
+
 @_jit
 def _views(fw, iw):
     n_s = iw[I_NS]
     n_a = iw[I_NA]
     cap = iw[I_CAP]
     n_tab = iw[I_NTAB]
-    Q = fw[iw[O_Q]:iw[O_Q] + n_s * n_a].reshape((n_s, n_a))
-    V = fw[iw[O_V]:iw[O_V] + n_s * n_a]
-    Vs = fw[iw[O_VS]:iw[O_VS] + n_s]
-    A = fw[iw[O_A]:iw[O_A] + n_s * n_a]
-    E = fw[iw[O_E]:iw[O_E] + n_s]
-    te = fw[iw[O_TE]:iw[O_TE] + cap]
-    tab_a = fw[iw[O_TABA]:iw[O_TABA] + n_tab]
-    tab_e = fw[iw[O_TABE]:iw[O_TABE] + n_tab]
-    N = iw[iw[O_N]:iw[O_N] + n_s * n_a]
-    guess = iw[iw[O_GUESS]:iw[O_GUESS] + n_s]
-    tpos = iw[iw[O_TPOS]:iw[O_TPOS] + n_s]
-    ts = iw[iw[O_TS]:iw[O_TS] + cap]
-    ta = iw[iw[O_TA]:iw[O_TA] + cap]
-    tk = iw[iw[O_TK]:iw[O_TK] + cap]
+    Q = _fv2(fw, iw[O_Q], n_s, n_a)
+    V = _fv(fw, iw[O_V], n_s * n_a)
+    Vs = _fv(fw, iw[O_VS], n_s)
+    A = _fv(fw, iw[O_A], n_s * n_a)
+    E = _fv(fw, iw[O_E], n_s)
+    te = _fv(fw, iw[O_TE], cap)
+    tab_a = _fv(fw, iw[O_TABA], n_tab)
+    tab_e = _fv(fw, iw[O_TABE], n_tab)
+    N = _iv(iw, iw[O_N], n_s * n_a)
+    guess = _iv(iw, iw[O_GUESS], n_s)
+    tpos = _iv(iw, iw[O_TPOS], n_s)
+    ts = _iv(iw, iw[O_TS], cap)
+    ta = _iv(iw, iw[O_TA], cap)
+    tk = _iv(iw, iw[O_TK], cap)
     return Q, V, Vs, A, E, te, tab_a, tab_e, N, guess, tpos, ts, ta, tk
 
 
@@ -91,14 +126,14 @@ def _observe(fw, iw, ref, x):
     """plain_loop's observe: (learner state, tracking error) for reference ``ref``."""
     kind = iw[I_KIND]
     if kind == 3:
-        fle = fw[iw[O_FLE]:iw[O_FLE] + 3 * _MB].reshape((3, _MB))
+        fle = _fv2(fw, iw[O_FLE], 3, _MB)
         o = iw[O_FLNE]
         nb_ = iw[O_FLNB]
         err = ref - x[0]
         s = ((K.bin_row(err, fle, 0, iw[o]) * iw[nb_ + 1] + K.bin_row(x[4], fle, 1, iw[o + 1])) * iw[nb_ + 2]
              + K.bin_row(x[5], fle, 2, iw[o + 2]))
         return s, err
-    lve = fw[iw[O_LVE]:iw[O_LVE] + 3 * _MB].reshape((3, _MB))
+    lve = _fv2(fw, iw[O_LVE], 3, _MB)
     err = ref - x[K.level_var_in(kind)]
     return K.bin_row(err, lve, kind, iw[iw[O_LVNE] + kind]), err
 
@@ -116,7 +151,7 @@ def _select(fw, iw, Q, E, guess, s):
 @_jit
 def _classical(fw, iw, lv, e, x):
     """Level lv's classical loop on error e (plain_loop.classical_command); integrator advances."""
-    cl = fw[iw[O_CL]:iw[O_CL] + 3 * K.N_CL_PAR].reshape((3, K.N_CL_PAR))
+    cl = _fv2(fw, iw[O_CL], 3, K.N_CL_PAR)
     u, i_new = K.classical_law(e, fw[F_INTEG + lv], x[int(cl[lv, K.CL_DAMPING])], cl[lv, K.CL_KP],
                                cl[lv, K.CL_KI], cl[lv, K.CL_KD], cl[lv, K.CL_LIMIT], cl[lv, K.CL_I_LIMIT],
                                cl[lv, K.CL_DT])
@@ -130,7 +165,7 @@ def _cascade(fw, iw, cmd, top, x, t, pol_off):
     options held as there); the elevator command. Policies from iw[pol_off:] (3 x MAX_BINS)."""
     options = iw[I_OPTIONS] != 0
     hybrid = iw[I_HYBRID] != 0
-    lve = fw[iw[O_LVE]:iw[O_LVE] + 3 * _MB].reshape((3, _MB))
+    lve = _fv2(fw, iw[O_LVE], 3, _MB)
     o_lvv = iw[O_LVV]
     o_hold = iw[O_HOLD]
     n_steps = iw[I_NSTEPS]
@@ -166,7 +201,7 @@ def _inputs(fw, iw, cmd, x):
     """Velocity hold and the plant's input arithmetic for elevator command ``cmd``:
     (throttle norm, elevator norm, status)."""
     u0 = -fw[F_VH] * x[2]
-    lag, thr, el, ok = jsbsim_inputs(fw[F_PC:F_PC + N_CONST], fw[F_LAG], u0, cmd)
+    lag, thr, el, ok = jsbsim_inputs(_fv(fw, F_PC, N_CONST), fw[F_LAG], u0, cmd)
     if not ok:
         return u0, cmd, ST_BAD
     fw[F_LAG] = lag
@@ -189,20 +224,6 @@ def _train_command(fw, iw, x):
     if kind != 3:
         cmd = _cascade(fw, iw, cmd, kind - 1, x, t, iw[O_LVPOL])
     return _inputs(fw, iw, cmd, x)
-
-
-@intrinsic
-def _f64_ptr(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.float64)))
-    return nb.types.CPointer(nb.types.float64)(nb.types.int64), codegen
-
-
-@intrinsic
-def _i64_ptr(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.int64)))
-    return nb.types.CPointer(nb.types.int64)(nb.types.int64), codegen
 
 
 @_jit
@@ -261,7 +282,7 @@ def _train_begin(fw, iw):
     hold_n = iw[I_HOLD]
     for j in range(iw[I_NSTEPS] // hold_n + 1):
         fw[o + j] = fw[F_REF_DOMAIN] * (2.0 * K.uniform(key, K.AMP_COUNTER + j) - 1.0)
-    x = fw[F_X:F_X + 9]
+    x = _fv(fw, F_X, 9)
     for i in range(9):
         x[i] = 0.0
     for i in range(3):
@@ -296,8 +317,8 @@ def _train_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
     (observe, reward, update, next decision), the next step's inputs. ``term_in`` -1: the
     plant's quick envelope test decides (ST_CHECK with the state's sum when it fails: call
     again with the plant's termination). Returns (throttle norm, elevator norm, status)."""
-    x = fw[F_X:F_X + 9]
-    ok = jsbsim_state(fw[F_PC:F_PC + N_CONST], x, fw[F_LAG], h, th, vt, al, q, uu, ww, udot, wdot, nz, de,
+    x = _fv(fw, F_X, 9)
+    ok = jsbsim_state(_fv(fw, F_PC, N_CONST), x, fw[F_LAG], h, th, vt, al, q, uu, ww, udot, wdot, nz, de,
                       iw[I_GD] != 0)
     if term_in < 0 and not ok:
         xs = 0.0
@@ -328,7 +349,7 @@ def _train_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
         a2, expl = _select(fw, iw, Q, E, guess, s2)
         # --- Watkins Q(lambda), replacing traces (kernels.train_episode's update, written out) ---
         s = iw[I_S]
-        Qf = Q.reshape(Q.size)
+        Qf = _fv(fw, iw[O_Q], Q.size)
         q2 = s2 * n_a
         a_star = K.argmax_guess(Q, s2, n_a, guess)
         if Qf[q2 + a2] == Qf[q2 + a_star]:
@@ -470,7 +491,7 @@ def _train_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
             elif penalty:
                 target = target + disc_tau * K.crash_value(max_err, discount, n_steps - steps)
             qi = s0 * n_a + a
-            Qf = Q.reshape(Q.size)
+            Qf = _fv(fw, iw[O_Q], Q.size)
             delta = target - Qf[qi]
             av = A[qi]
             alpha = av
@@ -514,7 +535,7 @@ def _train_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
 def _eval_begin(fw, iw):
     """Start a greedy flight of reference fw[O_REF:] (length iw[I_NSTEPS] + 1): the
     policies in iw[O_LVPOL] (levels) and iw[O_FLPOL] (flat). Returns the first inputs."""
-    x = fw[F_X:F_X + 9]
+    x = _fv(fw, F_X, 9)
     for i in range(9):
         x[i] = 0.0
     for i in range(3):
@@ -545,8 +566,8 @@ def _eval_command(fw, iw, x):
 @_jit
 def _eval_step(fw, iw, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, term_in):
     """plain_loop.eval_episode's step after run() (arguments and return as train_step)."""
-    x = fw[F_X:F_X + 9]
-    ok = jsbsim_state(fw[F_PC:F_PC + N_CONST], x, fw[F_LAG], h, th, vt, al, q, uu, ww, udot, wdot, nz, de,
+    x = _fv(fw, F_X, 9)
+    ok = jsbsim_state(_fv(fw, F_PC, N_CONST), x, fw[F_LAG], h, th, vt, al, q, uu, ww, udot, wdot, nz, de,
                       iw[I_GD] != 0)
     if term_in < 0 and not ok:
         xs = 0.0
