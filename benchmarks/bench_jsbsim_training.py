@@ -2,8 +2,10 @@
 
 For every layer (q_delta_e, gamma_q, h_gamma; flat frl25 / frl97711; HRL+options), in
 interleaved repeats: a block of raw ``fdm.run()`` on the plant's own FGFDMExec, one training
-episode with the compiled agent (:mod:`f16rl.learning.stepped`) and one with the
-plain-Python reference (:mod:`f16rl.learning.plain_loop`); medians. Rates are plant steps
+episode with the compiled agent (:mod:`f16rl.learning.stepped`), a raw block, one episode
+with the plain-Python reference (:mod:`f16rl.learning.plain_loop`), a raw block. Each ratio
+is taken within its repeat against the mean of the raw blocks beside it (the host's speed
+drifts), and the medians are printed (rates: medians too). Rates are plant steps
 per CPU second (``time.process_time``: the host is shared). An options "sample" is one
 completed option, so the ratio to raw is taken on plant steps for every strategy.
 
@@ -56,12 +58,19 @@ def main() -> int:
         fast, ref = stepped.SteppedAgent(p), make_agent(p)
         stepped.run_episode(p, fast, p.episode_inputs(0, 0), plant)  # compile / load the cache
         raw, comp, comp_loop, plain, samples = [], [], [], [], []
-        for rep in range(args.repeats):
+        r_comp, r_loop, r_plain = [], [], []
+
+        def raw_rate() -> float:
             plant.reset()
             t0 = time.process_time()
             for _ in range(args.raw_steps):
                 fdm.run()
-            raw.append(args.raw_steps / (time.process_time() - t0))
+            return args.raw_steps / (time.process_time() - t0)
+
+        for rep in range(args.repeats):
+            # raw blocks right before and after each training episode: the ratios are taken per
+            # repeat against their mean (the host's speed drifts within a repeat), then medians
+            raw0 = raw_rate()
             inp = p.episode_inputs(1, rep)
             t0 = time.process_time()
             plant.reset()
@@ -69,15 +78,23 @@ def main() -> int:
             t0 = time.process_time()
             n, _, ns, _ = stepped.run_episode(p, fast, inp, plant)  # resets again inside
             dt = time.process_time() - t0
+            raw1 = raw_rate()
+            t0 = time.process_time()
+            n_p, _, _, _ = run_episode(p, ref, inp, plant=stepper)
+            dt_p = time.process_time() - t0
+            raw2 = raw_rate()
+            raw.append(raw1)
             comp.append(n / dt)
             comp_loop.append(n / max(dt - t_reset, 1e-9))
             samples.append(ns / dt)
-            t0 = time.process_time()
-            n, _, _, _ = run_episode(p, ref, inp, plant=stepper)
-            plain.append(n / (time.process_time() - t0))
-        r, c, cl, pl, sm = (statistics.median(v) for v in (raw, comp, comp_loop, plain, samples))
-        print(f"{task:10s} {strat:12s} {r:10,.0f} {c:10,.0f} {100 * c / r:5.1f}% {100 * cl / r:9.1f}%"
-              f" {pl:10,.0f} {100 * pl / r:5.1f}% {sm:10,.0f}")
+            plain.append(n_p / dt_p)
+            r_comp.append(comp[-1] / (0.5 * (raw0 + raw1)))
+            r_loop.append(comp_loop[-1] / (0.5 * (raw0 + raw1)))
+            r_plain.append(plain[-1] / (0.5 * (raw1 + raw2)))
+        r, c, pl, sm = (statistics.median(v) for v in (raw, comp, plain, samples))
+        rc, rl, rp = (100 * statistics.median(v) for v in (r_comp, r_loop, r_plain))
+        print(f"{task:10s} {strat:12s} {r:10,.0f} {c:10,.0f} {rc:5.1f}% {rl:9.1f}%"
+              f" {pl:10,.0f} {rp:5.1f}% {sm:10,.0f}")
     return 0
 
 
