@@ -192,9 +192,15 @@ class _PlantEnv(gym.Env):
     def _step_plant(self, de_cmd: float) -> Termination:
         # the velocity hold of plants.base.velocity_hold_thrust_lbf, on the float (a tuple
         # action: both plants copy or read it at once)
-        self._x = self.plant.step((-_VH_GAIN * float(self._x[_V]), de_cmd))
+        self._x = self.plant.step((-_VH_GAIN * self._x.item(_V), de_cmd))
         self._k += 1
         return self.plant.termination
+
+    def _ref_now(self) -> float:
+        """_reference(self._k) from the float list."""
+        refs = self._ref_list
+        k = self._k
+        return refs[k] if k < len(refs) else refs[-1]
 
     def _action_index(self, action) -> int:
         """The Discrete action as an int; ValueError outside the space (ints and numpy
@@ -211,8 +217,8 @@ class _PlantEnv(gym.Env):
         reward = 0.0
         for i in range(self.action_repeat):
             term = self._step_plant(value if lower is None else lower.act(self._x, value))
-            ref = self._reference(self._k)
-            err = ref - float(self._x[self._tracked])
+            ref = self._ref_now()
+            err = ref - self._x.item(self._tracked)
             if self._trace is not None:
                 self._record(ref, value)
             r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
@@ -558,8 +564,8 @@ class LayerBoxEnv(LayerEnv):
         for i in range(self.action_repeat):  # frames (module docstring); the rate is the last frame's
             y_prev = y
             term = self._step_plant(value if lower is None else lower.act(self._x, value))
-            y = float(self._x[self.observed])
-            ref = self._reference(self._k)
+            y = self._x.item(self.observed)
+            ref = self._ref_now()
             err = ref - y
             if self._trace is not None:
                 self._record(ref, value)
@@ -642,8 +648,8 @@ class FlatAltitudeBoxEnv(FlatAltitudeEnv):
         for i in range(self.action_repeat):  # frames (module docstring); the rate is the last frame's
             h_prev = h
             term = self._step_plant(value)
-            h = float(self._x[states.H])
-            ref = self._reference(self._k)
+            h = self._x.item(states.H)
+            ref = self._ref_now()
             err = ref - h
             if self._trace is not None:
                 self._record(ref, value)
