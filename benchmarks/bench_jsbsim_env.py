@@ -3,7 +3,8 @@
 Interleaved repeats of: raw ``fdm.run()`` on the env's own FGFDMExec; ``env.step`` of the
 unwrapped env and of ``gymnasium.make``'s (TimeLimit, OrderEnforcing, PassiveEnvChecker);
 the same with ``action_repeat=12`` (the frames per decision jsbgym and gymnasium-jsbsim run);
-``env.reset``. Medians; rates per CPU second (the host is shared). Frames/s is plant
+``env.reset``; a raw block beside each, every ratio taken within its repeat against the raw
+blocks around it. Medians; rates per CPU second (the host is shared). Frames/s is plant
 steps per second (for action_repeat 12, twelve per env step); the ratio is to raw run().
 Actions are drawn before the timed loops (making them is the caller's cost).
 
@@ -67,25 +68,40 @@ def main() -> int:
             actions = [np.array([0.02 * hi if (k // 100) % 2 else -0.02 * hi], dtype=np.float32)
                        for k in range(args.steps)]
         raw, unw, mk, r12, resets = [], [], [], [], []
-        for _ in range(args.repeats):
+        ratios: dict[str, list[float]] = {"unw": [], "mk": [], "r12": []}
+
+        def raw_rate() -> float:
             env.reset(seed=1)
             t0 = time.process_time()
             for _k in range(args.steps):
                 fdm.run()
-            raw.append(args.steps / (time.process_time() - t0))
+            return args.steps / (time.process_time() - t0)
+
+        for _ in range(args.repeats):
+            # a raw block beside every measurement; ratios per repeat against the mean of the
+            # two raw blocks around it (the host's speed drifts), then medians
+            r0 = raw_rate()
             env.reset(seed=1)
             unw.append(_steps(env, actions))
+            r1 = raw_rate()
             made.reset(seed=1)
             mk.append(_steps(made, actions))
+            r2 = raw_rate()
             rep12.reset(seed=1)
             r12.append(12 * _steps(rep12, actions[: args.steps // 12]))
+            r3 = raw_rate()
+            raw.append(r1)
+            ratios["unw"].append(unw[-1] / (0.5 * (r0 + r1)))
+            ratios["mk"].append(mk[-1] / (0.5 * (r1 + r2)))
+            ratios["r12"].append(r12[-1] / (0.5 * (r2 + r3)))
             t0 = time.process_time()
             for _k in range(5):
                 env.reset()
             resets.append(5 / (time.process_time() - t0))
         r, u, m, q, rs = (statistics.median(v) for v in (raw, unw, mk, r12, resets))
-        print(f"{env_id:24s} {r:10,.0f} {u:10,.0f} {100 * u / r:5.1f}% {m:10,.0f} {100 * m / r:5.1f}%"
-              f" {q:10,.0f} {100 * q / r:5.1f}% {rs:9,.0f}")
+        pu, pm, pq = (100 * statistics.median(ratios[k]) for k in ("unw", "mk", "r12"))
+        print(f"{env_id:24s} {r:10,.0f} {u:10,.0f} {pu:5.1f}% {m:10,.0f} {pm:5.1f}%"
+              f" {q:10,.0f} {pq:5.1f}% {rs:9,.0f}")
     return 0
 
 
