@@ -213,13 +213,25 @@ class _PlantEnv(gym.Env):
 
     def _frames(self, value: float, lower) -> tuple[Termination, float, float, float]:
         """Hold command ``value`` for action_repeat frames (lower layers act each frame):
-        (termination, summed reward, reference, error) after the last frame flown."""
+        (termination, summed reward, reference, error) after the last frame flown
+        (:meth:`_step_plant` and :meth:`_ref_now` written out: this loop runs per frame)."""
+        plant = self.plant
+        step = plant.step
+        refs = self._ref_list
+        n_ref = len(refs)
+        tracked = self._tracked
+        trace = self._trace
+        x = self._x
+        k = self._k
         reward = 0.0
         for i in range(self.action_repeat):
-            term = self._step_plant(value if lower is None else lower.act(self._x, value))
-            ref = self._ref_now()
-            err = ref - self._x.item(self._tracked)
-            if self._trace is not None:
+            cmd = value if lower is None else lower.act(x, value)
+            self._x = x = step((-_VH_GAIN * x.item(_V), cmd))
+            self._k = k = k + 1
+            term = plant.termination
+            ref = refs[k] if k < n_ref else refs[-1]
+            err = ref - x.item(tracked)
+            if trace is not None:
                 self._record(ref, value)
             r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
             reward = r if i == 0 else reward + r
