@@ -67,6 +67,7 @@ FRAME_SIZE_PX = (512, 384)
 _FRAME_DPI = 80
 _PER_DT = 1.0 / states.DT_S
 _empty = np.empty
+_ndarray = np.ndarray
 _float32 = np.float32
 _isfinite = math.isfinite
 _TERM_NAMES = tuple(t.name for t in Termination)
@@ -211,9 +212,10 @@ class _PlantEnv(gym.Env):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         return int(action)
 
-    def _frames(self, value: float, lower) -> tuple[Termination, float, float, float]:
+    def _frames(self, value: float, lower, y_prev: float = 0.0):
         """Hold command ``value`` for action_repeat frames (lower layers act each frame):
-        (termination, summed reward, reference, error) after the last frame flown
+        (termination, summed reward, reference, error, tracked value, tracked value before
+        the last frame (``y_prev`` if that was the first)) after the last frame flown
         (:meth:`_step_plant` and :meth:`_ref_now` written out: this loop runs per frame)."""
         plant = self.plant
         step = plant.step
@@ -224,20 +226,23 @@ class _PlantEnv(gym.Env):
         x = self._x
         k = self._k
         reward = 0.0
+        y = y_prev
         for i in range(self.action_repeat):
+            y_prev = y
             cmd = value if lower is None else lower.act(x, value)
             self._x = x = step((-_VH_GAIN * x.item(_V), cmd))
             self._k = k = k + 1
             term = plant.termination
             ref = refs[k] if k < n_ref else refs[-1]
-            err = ref - x.item(tracked)
+            y = x.item(tracked)
+            err = ref - y
             if trace is not None:
                 self._record(ref, value)
             r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
             reward = r if i == 0 else reward + r
             if term != 0:
                 break
-        return term, reward, ref, err
+        return term, reward, ref, err, y, y_prev
 
     def _truncated(self) -> bool:
         """With action_repeat > 1 the env ends the episode itself when its frames are flown."""
@@ -410,7 +415,7 @@ class LayerEnv(_PlantEnv):
             return (_bisect_right(self._edges, err), reward, term != 0, False,
                     {"error": err, "reference": ref, "commanded": x.item(self.commanded),
                      "termination": _TERM_NAMES[term], "state": x.copy()})
-        term, reward, ref, err = self._frames(self._values[self._action_index(action)], self.lower)
+        term, reward, ref, err, _, _ = self._frames(self._values[self._action_index(action)], self.lower)
         return self._obs_index(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
 
@@ -482,12 +487,16 @@ class FlatAltitudeEnv(_PlantEnv):
             return (obs, reward, term != 0, False,
                     {"error": err, "reference": ref, "commanded": x.item(states.DELTA_E),
                      "termination": _TERM_NAMES[term], "state": x.copy()})
-        term, reward, ref, err = self._frames(self._values[self._action_index(action)], None)
+        term, reward, ref, err, _, _ = self._frames(self._values[self._action_index(action)], None)
         return self._obs(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
 
 def _box_action(action, low: float, high: float, space) -> float:
     """The one command of a Box action, clipped into [low, high]; ValueError if it is not one number."""
+    if type(action) is _ndarray and action.shape == (1,) and action.dtype.kind == "f":
+        a = action.item()  # the usual action: float(action[0]) without iterating the array
+        if low <= a <= high:
+            return a
     try:
         (a,) = action
         a = float(a)
@@ -570,22 +579,8 @@ class LayerBoxEnv(LayerEnv):
 
     def step(self, action):
         value = _box_action(action, self.action_low, self.action_high, self.action_space)
-        lower = self.lower
-        y = y_prev = self._y_prev
-        reward = 0.0
-        for i in range(self.action_repeat):  # frames (module docstring); the rate is the last frame's
-            y_prev = y
-            term = self._step_plant(value if lower is None else lower.act(self._x, value))
-            y = self._x.item(self.observed)
-            ref = self._ref_now()
-            err = ref - y
-            if self._trace is not None:
-                self._record(ref, value)
-            r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
-            reward = r if i == 0 else reward + r
-            if term != 0:
-                break
-        rate = (y - y_prev) * _PER_DT
+        term, reward, ref, err, y, y_prev = self._frames(value, self.lower, self._y_prev)
+        rate = (y - y_prev) * _PER_DT  # the last frame's
         self._y_prev = y
         obs = self._box_obs(err, ref, y, rate)
         return obs, reward, term != 0, self._truncated(), self._info(err, ref, term)
@@ -655,22 +650,9 @@ class FlatAltitudeBoxEnv(FlatAltitudeEnv):
 
     def step(self, action):
         value = _box_action(action, self.action_low, self.action_high, self.action_space)
-        h = h_prev = self._h_prev
-        reward = 0.0
-        for i in range(self.action_repeat):  # frames (module docstring); the rate is the last frame's
-            h_prev = h
-            term = self._step_plant(value)
-            h = self._x.item(states.H)
-            ref = self._ref_now()
-            err = ref - h
-            if self._trace is not None:
-                self._record(ref, value)
-            r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
-            reward = r if i == 0 else reward + r
-            if term != 0:
-                break
-        rate = (h - h_prev) * _PER_DT
+        term, reward, ref, err, h, h_prev = self._frames(value, None, self._h_prev)
+        rate = (h - h_prev) * _PER_DT  # the last frame's
         self._h_prev = h
         x = self._x
-        obs = self._box_obs(err, ref, h, rate, float(x[states.Q]), float(x[states.GAMMA]))
+        obs = self._box_obs(err, ref, h, rate, x.item(states.Q), x.item(states.GAMMA))
         return obs, reward, term != 0, self._truncated(), self._info(err, ref, term)
