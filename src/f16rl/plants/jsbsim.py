@@ -23,11 +23,11 @@ JSBSim never stops by itself: the plant checks the limits every step.
 from __future__ import annotations
 
 import math
-import struct
 from typing import Callable, NamedTuple
 
 import numba as nb
 import numpy as np
+from numba.extending import intrinsic
 
 from f16rl.aircraft import properties as P
 from f16rl.aircraft.session import ELEVATOR_FULL_SCALE_DEG, ENGINE_LAG_S, Session
@@ -38,14 +38,9 @@ from f16rl.plants.base import Dynamics, Limits, Plant, Termination
 
 _RAD2DEG = 180.0 / math.pi
 if S.FT_TO_M != 0.3048 or _RAD2DEG != 57.29577951308232 or S.N_STATES != 9:  # literals in step()
-    raise ImportError("f16rl.plants.jsbsim: the unit literals in JSBSimPlant.step are stale")
+    raise ImportError("f16rl.plants.jsbsim: the unit literals in jsbsim_state are stale")
 _HOLD_GAIN = S.VELOCITY_HOLD_GAIN_LBF_PER_MPS
 _ndarray = np.ndarray
-_empty = np.empty
-#: the returned state is packed into a fresh np.empty: measured ~0.2 us/step cheaper after
-#: run() than np.array(tuple) or a copy of a buffer (numpy's array-from-sequence path is
-#: long and its code is cold after JSBSim's frame)
-_pack_state = struct.Struct(f"{S.N_STATES}d").pack_into
 #: below this altitude above the terrain the gear contacts are read as well (ft)
 _GEAR_CHECK_AGL_FT = 50.0
 
@@ -109,6 +104,28 @@ def jsbsim_state(c, x, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, with_a
             and -1e12 < th + q + ad + de < 1e12)
 
 
+@intrinsic
+def f64_ptr(typingctx, addr):
+    """A float64 pointer from an integer address (for arrays made with nb.carray from an
+    array's ``ctypes.data``: no reference count, no meminfo per call)."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.float64)))
+    return nb.types.CPointer(nb.types.float64)(addr), codegen
+
+
+@nb.njit(cache=True)
+def _state_into(addr, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de):
+    """:func:`jsbsim_state` into the plant's buffer at ``addr`` (9 states, then the
+    stepping constants): :meth:`JSBSimPlant.step` after run(), one compiled call instead of
+    the arithmetic, a tuple and an array pack in Python."""
+    buf = nb.carray(f64_ptr(addr), 9)
+    c = nb.carray(f64_ptr(addr + 72), N_CONST)
+    return jsbsim_state(c, buf, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, True)
+
+
+_STATE_INTO_SIG = (nb.types.int64,) + (nb.types.float64,) * 12
+
+
 class JSBSimPlant(Plant):
     """JSBSim's F-16 with the direct elevator, reset to a trim, stepped at 100 Hz."""
 
@@ -142,6 +159,14 @@ class JSBSimPlant(Plant):
             lim.v_min_mps / S.FT_TO_M, lim.v_max_mps / S.FT_TO_M, self._gear_check_ft,
         )
         self._bind_nodes()
+        # the state (9) and the stepping constants, one buffer the compiled state arithmetic
+        # writes into by address
+        self._buf = np.zeros(9 + N_CONST)
+        self._xbuf = self._buf[:9]
+        self._xcopy = self._xbuf.copy
+        self._addr = self._buf.ctypes.data
+        _state_into.compile(_STATE_INTO_SIG)
+        self._state_into = _state_into.overloads[_STATE_INTO_SIG].entry_point
         self.reset()
 
     # --- set-up ------------------------------------------------------------------------
@@ -187,12 +212,13 @@ class JSBSimPlant(Plant):
         self._throttle_for_lag = math.nan
         self._de_cmd = math.nan
         self._termination = Termination.NONE
-        self._xt = (0.0,) * S.N_STATES
+        self._xbuf[:] = 0.0
         self._const = (
             point.h_ft, point.theta_rad, point.V_fps, point.alpha_rad, point.theta_rad - point.alpha_rad,
             point.thrust_lbf, point.elevator_deg, point.thrust_map_idle_lbf, point.thrust_map_gain_lbf,
             self._lag_keep, 1.0 / ELEVATOR_FULL_SCALE_DEG,
         ) + self._fast_limits
+        self._buf[9:] = self._const
         self._alive = True
         return np.zeros(S.N_STATES)
 
@@ -223,30 +249,13 @@ class JSBSimPlant(Plant):
         self._run()
         r_h, r_th, r_vt, r_al, r_q, r_u, r_w, r_udot, r_wdot, r_nz, r_de = self._reads
         h, th, vt, al, q = r_h(), r_th(), r_vt(), r_al(), r_q()
-        uu, ww, udot, wdot = r_u(), r_w(), r_udot(), r_wdot()
-        nz, de = r_nz(), r_de()
-        alpha_dot = (uu * wdot - ww * udot) / (uu * uu + ww * ww)
-        # 0.3048 = S.FT_TO_M, 57.29577951308232 = 180/pi (checked at import)
-        x0 = (h - h0) * 0.3048
-        x1 = (th - th0) * 57.29577951308232
-        x2 = (vt - v0) * 0.3048
-        x3 = (al - al0) * 57.29577951308232
-        x4 = q * 57.29577951308232
-        x5 = (th - al - gam0) * 57.29577951308232
-        x6 = (q - alpha_dot) * 57.29577951308232
-        x7 = lag - t0
-        x8 = de - de0
-        # the plant's own copy (state, velocity hold) and a fresh array for the caller, who
-        # may keep or modify it
-        self._xt = (x0, x1, x2, x3, x4, x5, x6, x7, x8)
-        x = _empty(9)
-        _pack_state(x, 0, x0, x1, x2, x3, x4, x5, x6, x7, x8)
-        # NaN fails every comparison, so these also catch a non-finite state
-        if not (
-            a_lo <= al <= a_hi and n_lo <= nz <= n_hi and v_lo <= vt <= v_hi and h > h_lo
-            and -1e12 < th + q + alpha_dot + de < 1e12
-        ) and self._alive:
-            self._termination = self._check(h, vt, al, nz, sum(self._xt))
+        nz = r_nz()
+        # the state into the plant's own buffer (state, velocity hold); the caller gets a fresh
+        # copy it may keep or modify. False: outside the quick envelope test (or non-finite)
+        ok = self._state_into(self._addr, lag, h, th, vt, al, q, r_u(), r_w(), r_udot(), r_wdot(), nz, r_de())
+        x = self._xcopy()
+        if not ok and self._alive:
+            self._termination = self._check(h, vt, al, nz, sum(x.tolist()))
             self._alive = self._termination == Termination.NONE
         return x
 
@@ -276,7 +285,7 @@ class JSBSimPlant(Plant):
 
     @property
     def state(self) -> np.ndarray:
-        return np.array(self._xt)
+        return self._xcopy()
 
     @property
     def termination(self) -> Termination:
@@ -289,7 +298,7 @@ class JSBSimPlant(Plant):
     # --- extras ----------------------------------------------------------------------------
     def velocity_hold_thrust_lbf(self) -> float:
         # same law as plants.base.velocity_hold_thrust_lbf, without building a state array
-        return -_HOLD_GAIN * self._xt[S.V]
+        return -_HOLD_GAIN * self._xbuf.item(S.V)
 
     @property
     def time_s(self) -> float:
@@ -325,7 +334,7 @@ class JSBSimPlant(Plant):
         _, _, _, _, r_q, r_u, r_w, r_udot, r_wdot, _, _ = self._reads
         uu, ww, udot, wdot = r_u(), r_w(), r_udot(), r_wdot()
         x[6] = (r_q() - (uu * wdot - ww * udot) / (uu * uu + ww * ww)) * 57.29577951308232
-        self._xt = tuple(x)
+        self._xbuf[:] = x
         self._thrust_lag = float(thrust_lag_lbf)
         self._throttle_for_lag = math.nan
         self._de_cmd = math.nan
