@@ -206,3 +206,19 @@ def rollout_actions(plant, actions):
     env = gym.make("f16rl/QDeltaE-v0", plant=plant)
     env.reset(seed=2)
     return [env.step(a)[:2] for a in actions]
+
+
+def test_a_caller_changing_info_state_does_not_change_the_jsbsim_flight():
+    # the JSBSim fast path hands out the plant's fresh state array without copying it again
+    def fly(mutate):
+        env = gym.make("f16rl/QDeltaE-v0", plant="jsbsim")
+        env.reset(seed=3)
+        out = []
+        for k in range(150):
+            obs, r, term, trunc, info = env.step(12 + (k // 30) % 3 - 1)
+            out.append((obs, r, info["state"].tolist()))
+            if mutate:
+                info["state"][:] = 1e6
+        return out
+
+    assert fly(True) == fly(False)

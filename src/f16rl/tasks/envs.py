@@ -150,6 +150,7 @@ class _PlantEnv(gym.Env):
         self._hold = signals.hold_steps(t.timescale_s)
         self._ref = np.zeros(self.episode_steps + 1)
         self._ref_list = self._ref.tolist()
+        self._own_state = False  # set at reset (see _reset_plant)
         self._k = 0
         self._x = np.zeros(states.N_STATES)
         # rendering: (reference, tracked state, command) per step, only with a render mode
@@ -173,7 +174,10 @@ class _PlantEnv(gym.Env):
         else:
             value = self._values[self._action_index(action)]
         plant = self.plant
-        self._x = x = plant.step((-_VH_GAIN * self._x.item(_V), value))
+        if self._own_state:  # the JSBSim plant holds the speed from its own copy of the state
+            self._x = x = plant.step((plant.velocity_hold_thrust_lbf(), value))
+        else:
+            self._x = x = plant.step((-_VH_GAIN * self._x.item(_V), value))
         self._k = k = self._k + 1
         term = plant.termination
         refs = self._ref_list
@@ -181,9 +185,15 @@ class _PlantEnv(gym.Env):
         err = ref - x.item(observed)
         return x, ref, err, term, (-abs(err) if _isfinite(err) else NON_FINITE_REWARD)
 
+
+
     def _reset_plant(self) -> None:
         if type(self.plant) is _AwaitingReset:
             self.plant = self.plant.plant
+        # a JSBSim plant returns a fresh state array and holds the speed from its own copy: the
+        # fast path then hands the array out in ``info`` uncopied (nothing in the env reads it
+        # again: the next step's velocity hold comes from the plant)
+        self._own_state = JSBSimPlantRecipe.of(self.plant) is not None
         self._x = self.plant.reset()
         self._k = 0
         if self.render_mode is not None:
@@ -414,7 +424,7 @@ class LayerEnv(_PlantEnv):
             x, ref, err, term, reward = self._fast_step(action, self.observed, self.commanded)
             return (_bisect_right(self._edges, err), reward, term != 0, False,
                     {"error": err, "reference": ref, "commanded": x.item(self.commanded),
-                     "termination": _TERM_NAMES[term], "state": x.copy()})
+                     "termination": _TERM_NAMES[term], "state": x if self._own_state else x.copy()})
         term, reward, ref, err, _, _ = self._frames(self._values[self._action_index(action)], self.lower)
         return self._obs_index(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
@@ -486,7 +496,7 @@ class FlatAltitudeEnv(_PlantEnv):
                             _bisect_right(self._edges_g, x.item(states.GAMMA))], dtype=np.int64)
             return (obs, reward, term != 0, False,
                     {"error": err, "reference": ref, "commanded": x.item(states.DELTA_E),
-                     "termination": _TERM_NAMES[term], "state": x.copy()})
+                     "termination": _TERM_NAMES[term], "state": x if self._own_state else x.copy()})
         term, reward, ref, err, _, _ = self._frames(self._values[self._action_index(action)], None)
         return self._obs(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
