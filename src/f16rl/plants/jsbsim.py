@@ -123,14 +123,7 @@ def _state_into(addr, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de):
     return jsbsim_state(c, buf, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, True)
 
 
-@nb.njit(cache=True)
-def _inputs_from(addr, lag_prev, u0, de_cmd):
-    """:func:`jsbsim_inputs` with the stepping constants of the plant's buffer at ``addr``."""
-    return jsbsim_inputs(nb.carray(f64_ptr(addr + 72), N_CONST), lag_prev, u0, de_cmd)
-
-
 _STATE_INTO_SIG = (nb.types.int64,) + (nb.types.float64,) * 12
-_INPUTS_SIG = (nb.types.int64,) + (nb.types.float64,) * 3
 
 
 class JSBSimPlant(Plant):
@@ -174,8 +167,6 @@ class JSBSimPlant(Plant):
         self._addr = self._buf.ctypes.data
         _state_into.compile(_STATE_INTO_SIG)
         self._state_into = _state_into.overloads[_STATE_INTO_SIG].entry_point
-        _inputs_from.compile(_INPUTS_SIG)
-        self._inputs_from = _inputs_from.overloads[_INPUTS_SIG].entry_point
         self.reset()
 
     # --- set-up ------------------------------------------------------------------------
@@ -217,6 +208,9 @@ class JSBSimPlant(Plant):
         self._thrust_lag = point.thrust_lbf
         self._n_elevator.set_double_value(0.0)
         self._n_throttle.set_double_value(point.throttle_cmd_norm)
+        # NaN differs from every value: the first step writes throttle and elevator again
+        self._throttle_for_lag = math.nan
+        self._de_cmd = math.nan
         self._termination = Termination.NONE
         self._xbuf[:] = 0.0
         self._const = (
@@ -230,17 +224,30 @@ class JSBSimPlant(Plant):
 
     def step(self, u) -> np.ndarray:
         # hot path (target >= 80 % of JSBSim's raw run() rate; benchmarks/bench_jsbsim_plant.py):
-        # cached property nodes, the arithmetic before and after run() in one compiled call each
-        # (jsbsim_inputs, jsbsim_state: the ones the stepped agent runs), the constants and the
-        # state in one buffer they take by address
+        # before run() plain floats, trim values in one tuple, writes skipped when they would
+        # write the same value (measured 1.5-4 points of raw faster than calling the compiled
+        # jsbsim_inputs, which the stepped agent runs: tests/test_stepped.py keeps the two
+        # bit-identical); after run() the compiled jsbsim_state into the plant's buffer
+        (h0, th0, v0, al0, gam0, t0, de0, idle, gain, keep, per_deg,
+         a_lo, a_hi, n_lo, n_hi, v_lo, v_hi, h_lo) = self._const
         if type(u) is _ndarray:
             u = u.tolist()  # the callers' usual action: cheaper than two numpy scalars
-        lag, thr, el, ok = self._inputs_from(self._addr, self._thrust_lag, float(u[0]), float(u[1]))
-        if not ok:
+        t_cmd = t0 + float(u[0])
+        de_cmd = float(u[1])
+        if not -1e300 < t_cmd + de_cmd < 1e300:  # NaN fails the comparison too
             raise PlantError(f"non-finite action {u!r}")
+        # exact first-order lag of the set-point held over the step
+        lag = t_cmd + (self._thrust_lag - t_cmd) * keep
         self._thrust_lag = lag
-        self._set_throttle(thr)
-        self._set_elevator(el)
+        if lag != self._throttle_for_lag:  # the same lag maps to the same throttle
+            self._throttle_for_lag = lag
+            ratio = (lag - idle) / gain  # inverse static map, idle..military power
+            pos = ratio**0.5 if ratio > 0.0 else 0.0
+            self._set_throttle(0.5 * pos if pos < 1.0 else 0.5)
+        # equal non-zero floats have equal bits; a zero is always written (it keeps its sign)
+        if de_cmd != self._de_cmd or de_cmd == 0.0:
+            self._de_cmd = de_cmd
+            self._set_elevator(de_cmd * per_deg)
         self._run()
         r_h, r_th, r_vt, r_al, r_q, r_u, r_w, r_udot, r_wdot, r_nz, r_de = self._reads
         h, th, vt, al, q = r_h(), r_th(), r_vt(), r_al(), r_q()
@@ -323,7 +330,7 @@ class JSBSimPlant(Plant):
     def adopt(self, x, thrust_lag_lbf: float, termination: int) -> None:
         """Take over the state a compiled loop left the aircraft in (so :attr:`state`,
         :meth:`velocity_hold_thrust_lbf` and :attr:`termination` say what :meth:`step` would
-        have left). gamma_dot (x[6]) is computed
+        have left; the next step writes both inputs again). gamma_dot (x[6]) is computed
         here from the properties, as :meth:`step` does: a loop may not have read them."""
         x = [float(v) for v in x]
         _, _, _, _, r_q, r_u, r_w, r_udot, r_wdot, _, _ = self._reads
@@ -331,6 +338,8 @@ class JSBSimPlant(Plant):
         x[6] = (r_q() - (uu * wdot - ww * udot) / (uu * uu + ww * ww)) * 57.29577951308232
         self._xbuf[:] = x
         self._thrust_lag = float(thrust_lag_lbf)
+        self._throttle_for_lag = math.nan
+        self._de_cmd = math.nan
         self._termination = Termination(int(termination))
         self._alive = self._termination == Termination.NONE
 
