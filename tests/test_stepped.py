@@ -141,3 +141,25 @@ def test_jsbsim_training_is_deterministic_across_processes(trim, plant):
     here = hashlib.sha256(t.Q.tobytes() + t.A.tobytes() + t.E.tobytes()).hexdigest()
     out = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == here
+
+
+def test_the_plant_state_is_the_deviation_of_the_jsbsim_properties(plant):
+    """JSBSimPlant.step's compiled state arithmetic (jsbsim_state, shared with the stepped
+    agent) against the paper's definitions computed here from JSBSim's own properties."""
+    from f16rl.aircraft import properties as P
+
+    fdm = plant.session.fdm
+    plant.reset()
+    tp = plant.trim_point
+    r2d = 180.0 / np.pi
+    for k in range(300):
+        x = plant.step((0.0, 2.0 * np.sin(k / 20.0)))
+        u, w, udot, wdot = (fdm[n] for n in (P.U_FPS, P.W_FPS, P.UDOT_FPS2, P.WDOT_FPS2))
+        alpha_dot = (u * wdot - w * udot) / (u * u + w * w)
+        th, al, q = fdm[P.THETA_RAD], fdm[P.ALPHA_RAD], fdm[P.Q_RAD_SEC]
+        want = [(fdm[P.H_SL_FT] - tp.h_ft) * 0.3048, (th - tp.theta_rad) * r2d, (fdm[P.VT_FPS] - tp.V_fps) * 0.3048,
+                (al - tp.alpha_rad) * r2d, q * r2d, (th - al - (tp.theta_rad - tp.alpha_rad)) * r2d,
+                (q - alpha_dot) * r2d, x[7], fdm[P.ELEVATOR_POS_DEG] - tp.elevator_deg]
+        np.testing.assert_array_equal(x, want)
+        np.testing.assert_array_equal(plant.state, x)
+    assert abs(x[4]) > 0.1  # the elevator moved the aircraft
