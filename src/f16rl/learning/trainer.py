@@ -81,9 +81,10 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
           evaluation_tables: bool = False) -> TrainResult:
     """Train ``task`` (q_delta_e, gamma_q, h_gamma, flat) with ``strategy`` (hrl, hrl_options;
     frl25, frl97711 for flat). ``model`` defaults to the committed trim's linear model.
-    ``plant`` "linear" runs compiled kernels; "jsbsim" steps the plain-Python agent (same
-    random stream, update and evaluation semantics) around the JSBSim F-16 at the committed
-    trim, evaluations flown on JSBSim too.
+    ``plant`` "linear" runs compiled kernels; "jsbsim" steps the agent compiled one step at
+    a time (:mod:`f16rl.learning.stepped`; bit for bit the plain-Python loop: same random
+    stream, update and evaluation semantics) around the JSBSim F-16 at the committed trim,
+    evaluations flown on JSBSim too.
 
     Callbacks: ``on_episodes(EpisodeBatch)`` with the episodes of each kernel call in bulk;
     ``on_episode(TrainingEpisode)`` after every episode (fed from the same batches);
