@@ -40,6 +40,7 @@ from f16rl.errors import PlantError
 from f16rl.learning import kernels as K
 from f16rl.learning.problem import EpisodeInputs, Problem
 from f16rl.plants.jsbsim import N_CONST, jsbsim_inputs, jsbsim_state
+from f16rl.plants.jsbsim import f64_ptr as _f64_ptr
 
 # --- the float workspace's header ------------------------------------------------------
 F_RET, F_TD, F_OPT_RET, F_DISC_K, F_ERR, F_LAG, F_VH, F_REF_DOMAIN, F_ERR_SUM = 0, 1, 2, 3, 4, 5, 6, 7, 8
@@ -64,14 +65,8 @@ _jit = nb.njit(cache=True, fastmath=False, nogil=True)
 
 
 @intrinsic
-def _f64_ptr(typingctx, addr):
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.float64)))
-    return nb.types.CPointer(nb.types.float64)(addr), codegen
-
-
-@intrinsic
 def _i64_ptr(typingctx, addr):
+    """An int64 pointer from an integer address (the plant's f64_ptr for the int workspace)."""
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.int64)))
     return nb.types.CPointer(nb.types.int64)(addr), codegen
