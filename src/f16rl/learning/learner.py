@@ -222,7 +222,7 @@ class PlantEvaluator(_CachedEvaluation):
         self.refs = [r.tolist() for r in refs]
         self._arrays = refs
         self._fast = None
-        if compiled and _steppable(getattr(stepper, "plant", None)):
+        if compiled and _steppable(stepper):
             from f16rl.learning import stepped
 
             self._fast = stepped.SteppedAgent(p, max_ref_steps=max(r.size for r in refs))
@@ -247,10 +247,12 @@ class PlantEvaluator(_CachedEvaluation):
         return tuple(out), tuple(terms)
 
 
-def _steppable(plant) -> bool:
-    """Whether the compiled agent can step ``plant`` (learning.stepped; imported only then:
-    it loads JSBSim)."""
-    return hasattr(plant, "compiled_io") and hasattr(plant, "stepping_constants")
+def _steppable(stepper: PlantStepper) -> bool:
+    """Whether the compiled agent (learning.stepped; imported only then: it loads JSBSim) can
+    step the plant of ``stepper`` in its place: a plain PlantStepper (a subclass may change
+    the stepping) around a plant with a compiled interface (JSBSim)."""
+    plant = getattr(stepper, "plant", None)
+    return type(stepper) is PlantStepper and hasattr(plant, "compiled_io") and hasattr(plant, "stepping_constants")
 
 
 def evaluator(problem: Problem, plant=None, compiled: bool = True) -> _CachedEvaluation:
@@ -304,7 +306,7 @@ class Learner:
             self._tables, self._agent = tables, None
             self._traces = new_traces(problem)
             self._buffers: dict[int, K.EpisodeBuffers] = {}
-        elif not self.plain and _steppable(getattr(self.stepper, "plant", None)):
+        elif not self.plain and _steppable(self.stepper):
             from f16rl.learning import stepped
 
             self._agent = stepped.SteppedAgent(problem, tables)
