@@ -23,9 +23,11 @@ JSBSim never stops by itself: the plant checks the limits every step.
 from __future__ import annotations
 
 import math
-import struct
+from typing import Callable, NamedTuple
 
+import numba as nb
 import numpy as np
+from numba.extending import intrinsic
 
 from f16rl.aircraft import properties as P
 from f16rl.aircraft.session import ELEVATOR_FULL_SCALE_DEG, ENGINE_LAG_S, Session
@@ -36,16 +38,92 @@ from f16rl.plants.base import Dynamics, Limits, Plant, Termination
 
 _RAD2DEG = 180.0 / math.pi
 if S.FT_TO_M != 0.3048 or _RAD2DEG != 57.29577951308232 or S.N_STATES != 9:  # literals in step()
-    raise ImportError("f16rl.plants.jsbsim: the unit literals in JSBSimPlant.step are stale")
+    raise ImportError("f16rl.plants.jsbsim: the unit literals in jsbsim_state are stale")
 _HOLD_GAIN = S.VELOCITY_HOLD_GAIN_LBF_PER_MPS
 _ndarray = np.ndarray
-_empty = np.empty
-#: the returned state is packed into a fresh np.empty: measured ~0.2 us/step cheaper after
-#: run() than np.array(tuple) or a copy of a buffer (numpy's array-from-sequence path is
-#: long and its code is cold after JSBSim's frame)
-_pack_state = struct.Struct(f"{S.N_STATES}d").pack_into
 #: below this altitude above the terrain the gear contacts are read as well (ft)
 _GEAR_CHECK_AGL_FT = 50.0
+
+
+#: the order of :meth:`JSBSimPlant.compiled_io`'s getters (as :meth:`JSBSimPlant.step` reads them)
+READS = ("h_ft", "theta_rad", "vt_fps", "alpha_rad", "q_rad_s", "u_fps", "w_fps", "udot_fps2", "wdot_fps2", "nz_g",
+         "elevator_deg")
+#: the fields of :attr:`JSBSimPlant.stepping_constants`
+CONST_FIELDS = ("h0", "th0", "v0", "al0", "gam0", "t0", "de0", "idle", "gain", "keep", "per_deg",
+                "a_lo", "a_hi", "n_lo", "n_hi", "v_lo", "v_hi", "h_lo")
+N_CONST = len(CONST_FIELDS)
+
+
+class CompiledIO(NamedTuple):
+    run: Callable[[], bool]
+    set_throttle: Callable[[float], None]
+    set_elevator: Callable[[float], None]
+    reads: tuple  # getters, READS order
+    check: Callable  # (h_ft, vt_fps, alpha_rad, nz, x_sum) -> Termination
+
+
+#: CPython's float ** is libm's pow, and the compiled arithmetic must call the same function:
+#: LLVM turns a call it knows as pow(x, 0.5) into sqrt(x), which rounds differently (measured:
+#: 151 of 200 000 random ratios); glibc's powf64 is the same pow under a name LLVM does not know
+_libm_pow = nb.types.ExternalFunction("powf64", nb.types.float64(nb.types.float64, nb.types.float64))
+
+
+@nb.njit(cache=True, inline="always")
+def jsbsim_inputs(c, lag_prev, u0, de_cmd):
+    """:meth:`JSBSimPlant.step`'s input arithmetic, compiled (same operations, same order):
+    from the stepping constants ``c``, the thrust lag before the step and the inputs,
+    (lag after the step, fcs/throttle-cmd-norm, fcs/elevator-cmd-norm, inputs finite)."""
+    t_cmd = c[5] + u0
+    ok = -1e300 < t_cmd + de_cmd < 1e300
+    lag = t_cmd + (lag_prev - t_cmd) * c[9]
+    ratio = (lag - c[7]) / c[8]
+    pos = _libm_pow(ratio, 0.5) if ratio > 0.0 else 0.0
+    thr = 0.5 * pos if pos < 1.0 else 0.5
+    return lag, thr, de_cmd * c[10], ok
+
+
+@nb.njit(cache=True, inline="always")
+def jsbsim_state(c, x, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, with_alpha_dot):
+    """:meth:`JSBSimPlant.step`'s state arithmetic, compiled: the deviation state into
+    ``x`` (9), and whether the step passes the plant's quick envelope test (False: the
+    plant's ``_check`` decides). ``with_alpha_dot`` False: u, w, udot, wdot were not read,
+    gamma_dot (x[6]) is left 0 (a caller that needs no gamma_dot saves four reads)."""
+    ad = 0.0
+    if with_alpha_dot:
+        ad = (uu * wdot - ww * udot) / (uu * uu + ww * ww)
+    x[0] = (h - c[0]) * 0.3048
+    x[1] = (th - c[1]) * 57.29577951308232
+    x[2] = (vt - c[2]) * 0.3048
+    x[3] = (al - c[3]) * 57.29577951308232
+    x[4] = q * 57.29577951308232
+    x[5] = (th - al - c[4]) * 57.29577951308232
+    x[6] = (q - ad) * 57.29577951308232 if with_alpha_dot else 0.0
+    x[7] = lag - c[5]
+    x[8] = de - c[6]
+    return (c[11] <= al <= c[12] and c[13] <= nz <= c[14] and c[15] <= vt <= c[16] and h > c[17]
+            and -1e12 < th + q + ad + de < 1e12)
+
+
+@intrinsic
+def f64_ptr(typingctx, addr):
+    """A float64 pointer from an integer address (for arrays made with nb.carray from an
+    array's ``ctypes.data``: no reference count, no meminfo per call)."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(nb.types.CPointer(nb.types.float64)))
+    return nb.types.CPointer(nb.types.float64)(addr), codegen
+
+
+@nb.njit(cache=True)
+def _state_into(addr, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de):
+    """:func:`jsbsim_state` into the plant's buffer at ``addr`` (9 states, then the
+    stepping constants): :meth:`JSBSimPlant.step` after run(), one compiled call instead of
+    the arithmetic, a tuple and an array pack in Python."""
+    buf = nb.carray(f64_ptr(addr), 9)
+    c = nb.carray(f64_ptr(addr + 72), N_CONST)
+    return jsbsim_state(c, buf, lag, h, th, vt, al, q, uu, ww, udot, wdot, nz, de, True)
+
+
+_STATE_INTO_SIG = (nb.types.int64,) + (nb.types.float64,) * 12
 
 
 class JSBSimPlant(Plant):
@@ -81,6 +159,14 @@ class JSBSimPlant(Plant):
             lim.v_min_mps / S.FT_TO_M, lim.v_max_mps / S.FT_TO_M, self._gear_check_ft,
         )
         self._bind_nodes()
+        # the state (9) and the stepping constants, one buffer the compiled state arithmetic
+        # writes into by address
+        self._buf = np.zeros(9 + N_CONST)
+        self._xbuf = self._buf[:9]
+        self._xcopy = self._xbuf.copy
+        self._addr = self._buf.ctypes.data
+        _state_into.compile(_STATE_INTO_SIG)
+        self._state_into = _state_into.overloads[_STATE_INTO_SIG].entry_point
         self.reset()
 
     # --- set-up ------------------------------------------------------------------------
@@ -126,19 +212,22 @@ class JSBSimPlant(Plant):
         self._throttle_for_lag = math.nan
         self._de_cmd = math.nan
         self._termination = Termination.NONE
-        self._xt = (0.0,) * S.N_STATES
+        self._xbuf[:] = 0.0
         self._const = (
             point.h_ft, point.theta_rad, point.V_fps, point.alpha_rad, point.theta_rad - point.alpha_rad,
             point.thrust_lbf, point.elevator_deg, point.thrust_map_idle_lbf, point.thrust_map_gain_lbf,
             self._lag_keep, 1.0 / ELEVATOR_FULL_SCALE_DEG,
         ) + self._fast_limits
+        self._buf[9:] = self._const
         self._alive = True
         return np.zeros(S.N_STATES)
 
     def step(self, u) -> np.ndarray:
         # hot path (target >= 80 % of JSBSim's raw run() rate; benchmarks/bench_jsbsim_plant.py):
-        # plain floats, cached property nodes, trim values and limits in JSBSim units in one
-        # tuple, unit factors as literals, writes skipped when they would write the same value
+        # before run() plain floats, trim values in one tuple, writes skipped when they would
+        # write the same value (measured 1.5-4 points of raw faster than calling the compiled
+        # jsbsim_inputs, which the stepped agent runs: tests/test_stepped.py keeps the two
+        # bit-identical); after run() the compiled jsbsim_state into the plant's buffer
         (h0, th0, v0, al0, gam0, t0, de0, idle, gain, keep, per_deg,
          a_lo, a_hi, n_lo, n_hi, v_lo, v_hi, h_lo) = self._const
         if type(u) is _ndarray:
@@ -162,30 +251,13 @@ class JSBSimPlant(Plant):
         self._run()
         r_h, r_th, r_vt, r_al, r_q, r_u, r_w, r_udot, r_wdot, r_nz, r_de = self._reads
         h, th, vt, al, q = r_h(), r_th(), r_vt(), r_al(), r_q()
-        uu, ww, udot, wdot = r_u(), r_w(), r_udot(), r_wdot()
-        nz, de = r_nz(), r_de()
-        alpha_dot = (uu * wdot - ww * udot) / (uu * uu + ww * ww)
-        # 0.3048 = S.FT_TO_M, 57.29577951308232 = 180/pi (checked at import)
-        x0 = (h - h0) * 0.3048
-        x1 = (th - th0) * 57.29577951308232
-        x2 = (vt - v0) * 0.3048
-        x3 = (al - al0) * 57.29577951308232
-        x4 = q * 57.29577951308232
-        x5 = (th - al - gam0) * 57.29577951308232
-        x6 = (q - alpha_dot) * 57.29577951308232
-        x7 = lag - t0
-        x8 = de - de0
-        # the plant's own copy (state, velocity hold) and a fresh array for the caller, who
-        # may keep or modify it
-        self._xt = (x0, x1, x2, x3, x4, x5, x6, x7, x8)
-        x = _empty(9)
-        _pack_state(x, 0, x0, x1, x2, x3, x4, x5, x6, x7, x8)
-        # NaN fails every comparison, so these also catch a non-finite state
-        if not (
-            a_lo <= al <= a_hi and n_lo <= nz <= n_hi and v_lo <= vt <= v_hi and h > h_lo
-            and -1e12 < th + q + alpha_dot + de < 1e12
-        ) and self._alive:
-            self._termination = self._check(h, vt, al, nz, sum(self._xt))
+        nz = r_nz()
+        # the state into the plant's own buffer (state, velocity hold); the caller gets a fresh
+        # copy it may keep or modify. False: outside the quick envelope test (or non-finite)
+        ok = self._state_into(self._addr, lag, h, th, vt, al, q, r_u(), r_w(), r_udot(), r_wdot(), nz, r_de())
+        x = self._xcopy()
+        if not ok and self._alive:
+            self._termination = self._check(h, vt, al, nz, sum(x.tolist()))
             self._alive = self._termination == Termination.NONE
         return x
 
@@ -215,7 +287,7 @@ class JSBSimPlant(Plant):
 
     @property
     def state(self) -> np.ndarray:
-        return np.array(self._xt)
+        return self._xcopy()
 
     @property
     def termination(self) -> Termination:
@@ -228,7 +300,7 @@ class JSBSimPlant(Plant):
     # --- extras ----------------------------------------------------------------------------
     def velocity_hold_thrust_lbf(self) -> float:
         # same law as plants.base.velocity_hold_thrust_lbf, without building a state array
-        return -_HOLD_GAIN * self._xt[S.V]
+        return -_HOLD_GAIN * self._xbuf.item(S.V)
 
     @property
     def time_s(self) -> float:
@@ -239,6 +311,37 @@ class JSBSimPlant(Plant):
     def engine_thrust_lbf(self) -> float:
         """JSBSim's engine thrust now (absolute, lbf)."""
         return self._n_thrust.get_double_value()
+
+    # --- the compiled controllers' interface (f16rl.learning.stepped) ---------------------
+    def compiled_io(self) -> CompiledIO:
+        """What a loop needs to step this plant around a compiled controller without going
+        through :meth:`step`: the bound run(), the two input setters, the property getters in
+        :data:`READS` order and the termination check. The arithmetic between them (inputs
+        to throttle/elevator, reads to the deviation state) is :func:`jsbsim_inputs` and
+        :func:`jsbsim_state` with :attr:`stepping_constants` (valid after a reset)."""
+        return CompiledIO(self._run, self._set_throttle, self._set_elevator, self._reads, self._check)
+
+    @property
+    def stepping_constants(self) -> tuple[float, ...]:
+        """Trim values, thrust map, lag factor, elevator scale and limits in JSBSim units,
+        :data:`CONST_FIELDS` order (the same tuple :meth:`step` unpacks)."""
+        return self._const
+
+    def adopt(self, x, thrust_lag_lbf: float, termination: int) -> None:
+        """Take over the state a compiled loop left the aircraft in (so :attr:`state`,
+        :meth:`velocity_hold_thrust_lbf` and :attr:`termination` say what :meth:`step` would
+        have left; the next step writes both inputs again). gamma_dot (x[6]) is computed
+        here from the properties, as :meth:`step` does: a loop may not have read them."""
+        x = [float(v) for v in x]
+        _, _, _, _, r_q, r_u, r_w, r_udot, r_wdot, _, _ = self._reads
+        uu, ww, udot, wdot = r_u(), r_w(), r_udot(), r_wdot()
+        x[6] = (r_q() - (uu * wdot - ww * udot) / (uu * uu + ww * ww)) * 57.29577951308232
+        self._xbuf[:] = x
+        self._thrust_lag = float(thrust_lag_lbf)
+        self._throttle_for_lag = math.nan
+        self._de_cmd = math.nan
+        self._termination = Termination(int(termination))
+        self._alive = self._termination == Termination.NONE
 
     @property
     def condition(self) -> TrimCondition:

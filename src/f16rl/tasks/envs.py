@@ -10,6 +10,18 @@ every reset. Episodes end with ``terminated`` when the aircraft leaves its envel
 action is applied, the plant steps, and observation and reward come from the state
 after the step against the next reference sample.
 
+``action_repeat=n`` (every env, default 1): one env step holds the action for n plant
+frames (the lower layers still act every frame); the reward is the sum of the frames'
+rewards, the observation and ``info`` those after the last frame, an envelope exit ends the
+step at once. With n > 1 the env truncates by itself when the episode's frames (20 / 40 /
+60 s) are flown (the registry's time limit counts decisions and would come later).
+
+Speed: a step does only what its result needs (the action checked by type and range
+before the general ``contains``, the velocity hold on a float, termination names from a
+table); benchmarks/bench_jsbsim_env.py compares it with JSBSim's raw ``run()``. A reset
+re-trims the JSBSim aircraft (JSBSim offers no way to restore a state bit for bit, and an
+IC-restored "trim" departs from the trimmed flight: see docs/jsbsim-f16.md).
+
 The Box variants (:class:`LayerBoxEnv`, :class:`FlatAltitudeBoxEnv`) share everything with
 their discrete twins but the spaces: same plant, reference, reward, termination, ``info``
 and seeding (the same seed draws the same reference in both). Their action is the command
@@ -26,6 +38,7 @@ bit for bit as the original. Envs on the linear plant pickle whole, mid-episode 
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 import struct
@@ -40,7 +53,7 @@ from f16rl.errors import ConfigError
 from f16rl.learning import signals
 from f16rl.learning.config import LearningConfig, default_config
 from f16rl.model import states
-from f16rl.plants import Plant, Termination, make_plant, velocity_hold_thrust_lbf
+from f16rl.plants import Plant, Termination, make_plant
 from f16rl.hierarchy import TOP_DOWN, layer as hierarchy_layer
 from f16rl.tasks.layers import elevator_sign, hierarchy
 
@@ -54,8 +67,14 @@ FRAME_SIZE_PX = (512, 384)
 _FRAME_DPI = 80
 _PER_DT = 1.0 / states.DT_S
 _empty = np.empty
+_ndarray = np.ndarray
 _float32 = np.float32
 _isfinite = math.isfinite
+_TERM_NAMES = tuple(t.name for t in Termination)
+_bisect_right = bisect.bisect_right  # Discretiser.index's search
+_VH_GAIN = states.VELOCITY_HOLD_GAIN_LBF_PER_MPS
+_V = states.V
+_INT_TYPES = (int, np.int64, np.int32, np.intp)
 _pack4 = struct.Struct("4f").pack_into
 _pack6 = struct.Struct("6f").pack_into
 
@@ -115,9 +134,12 @@ def _clipped(values) -> list[float]:
 class _PlantEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / states.DT_S))}
 
-    def _init_common(self, task: str, plant, trim, plant_kwargs, config, render_mode) -> None:
+    def _init_common(self, task: str, plant, trim, plant_kwargs, config, render_mode, action_repeat=1) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"unknown render_mode {render_mode!r}; allowed: None, rgb_array")
+        if type(action_repeat) is not int or action_repeat < 1:
+            raise ConfigError(f"action_repeat must be an integer >= 1 (got {action_repeat!r})")
+        self.action_repeat = action_repeat
         self.render_mode = render_mode
         self.config: LearningConfig = config or default_config()
         self.task = task
@@ -127,6 +149,8 @@ class _PlantEnv(gym.Env):
         self.episode_steps = int(round(t.episode_s / states.DT_S))
         self._hold = signals.hold_steps(t.timescale_s)
         self._ref = np.zeros(self.episode_steps + 1)
+        self._ref_list = self._ref.tolist()
+        self._own_state = False  # set at reset (see _reset_plant)
         self._k = 0
         self._x = np.zeros(states.N_STATES)
         # rendering: (reference, tracked state, command) per step, only with a render mode
@@ -136,14 +160,40 @@ class _PlantEnv(gym.Env):
     def _new_reference(self, domain: float) -> None:
         amps = signals.training_amplitudes(self.np_random, domain, self.episode_steps, self._hold)
         self._ref = signals.training_reference(amps, self.episode_steps, self._hold)
+        self._ref_list = self._ref.tolist()  # the step's fast path reads floats
 
     def _reference(self, k: int) -> float:
         # beyond the episode (an unwrapped env stepped past its time limit) the last value holds
         return float(self._ref[min(k, self._ref.size - 1)])
 
+    def _fast_step(self, action, observed: int, commanded: int):
+        """One frame without lower layers or rendering, everything of the general path
+        inlined: (state, reference, error, termination, reward) after the step."""
+        if type(action) in _INT_TYPES and 0 <= action < self._n_actions:
+            value = self._values[action]
+        else:
+            value = self._values[self._action_index(action)]
+        plant = self.plant
+        if self._own_state:  # the JSBSim plant holds the speed from its own copy of the state
+            self._x = x = plant.step((plant.velocity_hold_thrust_lbf(), value))
+        else:
+            self._x = x = plant.step((-_VH_GAIN * self._x.item(_V), value))
+        self._k = k = self._k + 1
+        term = plant.termination
+        refs = self._ref_list
+        ref = refs[k] if k < len(refs) else refs[-1]
+        err = ref - x.item(observed)
+        return x, ref, err, term, (-abs(err) if _isfinite(err) else NON_FINITE_REWARD)
+
+
+
     def _reset_plant(self) -> None:
         if type(self.plant) is _AwaitingReset:
             self.plant = self.plant.plant
+        # a JSBSim plant returns a fresh state array and holds the speed from its own copy: the
+        # fast path then hands the array out in ``info`` uncopied (nothing in the env reads it
+        # again: the next step's velocity hold comes from the plant)
+        self._own_state = JSBSimPlantRecipe.of(self.plant) is not None
         self._x = self.plant.reset()
         self._k = 0
         if self.render_mode is not None:
@@ -151,10 +201,62 @@ class _PlantEnv(gym.Env):
             self._record(self._reference(0), np.nan)
 
     def _step_plant(self, de_cmd: float) -> Termination:
-        u = np.array([velocity_hold_thrust_lbf(self._x), de_cmd])
-        self._x = self.plant.step(u)
+        # the velocity hold of plants.base.velocity_hold_thrust_lbf, on the float (a tuple
+        # action: both plants copy or read it at once)
+        self._x = self.plant.step((-_VH_GAIN * self._x.item(_V), de_cmd))
         self._k += 1
         return self.plant.termination
+
+    def _ref_now(self) -> float:
+        """_reference(self._k) from the float list."""
+        refs = self._ref_list
+        k = self._k
+        return refs[k] if k < len(refs) else refs[-1]
+
+    def _action_index(self, action) -> int:
+        """The Discrete action as an int; ValueError outside the space (ints and numpy
+        integers checked by range, anything else by the space's ``contains``)."""
+        if type(action) in _INT_TYPES and 0 <= action < self._n_actions:
+            return int(action)
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        return int(action)
+
+    def _frames(self, value: float, lower, y_prev: float = 0.0):
+        """Hold command ``value`` for action_repeat frames (lower layers act each frame):
+        (termination, summed reward, reference, error, tracked value, tracked value before
+        the last frame (``y_prev`` if that was the first)) after the last frame flown
+        (:meth:`_step_plant` and :meth:`_ref_now` written out: this loop runs per frame)."""
+        plant = self.plant
+        step = plant.step
+        refs = self._ref_list
+        n_ref = len(refs)
+        tracked = self._tracked
+        trace = self._trace
+        x = self._x
+        k = self._k
+        reward = 0.0
+        y = y_prev
+        for i in range(self.action_repeat):
+            y_prev = y
+            cmd = value if lower is None else lower.act(x, value)
+            self._x = x = step((-_VH_GAIN * x.item(_V), cmd))
+            self._k = k = k + 1
+            term = plant.termination
+            ref = refs[k] if k < n_ref else refs[-1]
+            y = x.item(tracked)
+            err = ref - y
+            if trace is not None:
+                self._record(ref, value)
+            r = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
+            reward = r if i == 0 else reward + r
+            if term != 0:
+                break
+        return term, reward, ref, err, y, y_prev
+
+    def _truncated(self) -> bool:
+        """With action_repeat > 1 the env ends the episode itself when its frames are flown."""
+        return self.action_repeat > 1 and self._k >= self.episode_steps
 
     # --- rendering -------------------------------------------------------------------------
     #: (tracked state label, command label), set by the subclasses
@@ -269,19 +371,24 @@ class LayerEnv(_PlantEnv):
     termination name, the 9-state deviation. Keyword arguments: ``plant`` ("linear",
     "jsbsim" or a Plant), ``trim``, ``plant_kwargs``, ``config`` (LearningConfig),
     ``lower_policies``, ``lower_options`` (lower layers hold actions as options, with the
-    hrl_options terminations of the config), ``render_mode`` (None or "rgb_array").
+    hrl_options terminations of the config), ``render_mode`` (None or "rgb_array"),
+    ``action_repeat`` (plant frames per step, module docstring).
     """
 
     def __init__(self, layer: str, plant: str | Plant = "linear", *, trim=None, plant_kwargs=None,
                  config: LearningConfig | None = None, lower_policies: dict | None = None,
-                 lower_options: bool = False, render_mode: str | None = None) -> None:
+                 lower_options: bool = False, render_mode: str | None = None, action_repeat: int = 1) -> None:
         lay = hierarchy_layer(layer)  # ConfigError for an unknown layer
-        self._init_common(layer, plant, trim, plant_kwargs, config, render_mode)
+        self._init_common(layer, plant, trim, plant_kwargs, config, render_mode, action_repeat)
         self.state_disc = self.config.discretisation[lay.observed].discretiser()
         self.action_disc = self.config.discretisation[lay.commanded].discretiser()
         self.observed, self.commanded = lay.observed_index, lay.commanded_index
+        self._tracked = self.observed
         self.observation_space = spaces.Discrete(self.state_disc.n_bins)
         self.action_space = spaces.Discrete(self.action_disc.n_bins)
+        self._n_actions = self.action_disc.n_bins
+        self._values = [float(v) for v in self.action_disc.values]
+        self._obs_index = self.state_disc.index
         self._plot_index = lay.observed_index
         self._plot_labels = (f"{lay.observed} ({lay.observed_unit})", f"{lay.command_name} ({lay.commanded_unit})")
         below = TOP_DOWN.index(layer) + 1
@@ -291,13 +398,18 @@ class LayerEnv(_PlantEnv):
                                    pitch_sign=elevator_sign(self.plant))
         elif lower_policies:
             raise ConfigError("q_delta_e is the lowest layer: it takes no lower_policies")
+        self._edges = self.state_disc._edge_list
+        self._simple = self.lower is None and self.render_mode is None and self.action_repeat == 1
 
     def _obs_info(self, term: Termination) -> tuple[int, dict]:
         ref = self._reference(self._k)
         err = ref - float(self._x[self.observed])
-        info = {"error": err, "reference": ref, "commanded": float(self._x[self.commanded]),
-                "termination": term.name, "state": self._x.copy()}
-        return int(self.state_disc.index(err)), info
+        return self._obs_index(err), self._info(err, ref, term)
+
+    def _info(self, err: float, ref: float, term: int) -> dict:
+        x = self._x
+        return {"error": err, "reference": ref, "commanded": float(x[self.commanded]),
+                "termination": _TERM_NAMES[term], "state": x.copy()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -308,17 +420,13 @@ class LayerEnv(_PlantEnv):
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not in {self.action_space}")
-        value = float(self.action_disc.values[int(action)])
-        de_cmd = value if self.lower is None else self.lower.act(self._x, value)
-        term = self._step_plant(de_cmd)
-        obs, info = self._obs_info(term)
-        if self._trace is not None:
-            self._record(info["reference"], value)
-        err = info["error"]
-        reward = -abs(err) if np.isfinite(err) else NON_FINITE_REWARD
-        return obs, reward, term != Termination.NONE, False, info
+        if self._simple:  # one frame, no lower layer, no rendering: the common case, inlined
+            x, ref, err, term, reward = self._fast_step(action, self.observed, self.commanded)
+            return (_bisect_right(self._edges, err), reward, term != 0, False,
+                    {"error": err, "reference": ref, "commanded": x.item(self.commanded),
+                     "termination": _TERM_NAMES[term], "state": x if self._own_state else x.copy()})
+        term, reward, ref, err, _, _ = self._frames(self._values[self._action_index(action)], self.lower)
+        return self._obs_index(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
 
 class FlatAltitudeEnv(_PlantEnv):
@@ -341,8 +449,9 @@ class FlatAltitudeEnv(_PlantEnv):
     _plot_labels = ("h (m)", "delta_e_cmd (deg)")
 
     def __init__(self, plant: str | Plant = "linear", *, table: str = "frl25", trim=None, plant_kwargs=None,
-                 config: LearningConfig | None = None, render_mode: str | None = None) -> None:
-        self._init_common("flat", plant, trim, plant_kwargs, config, render_mode)
+                 config: LearningConfig | None = None, render_mode: str | None = None,
+                 action_repeat: int = 1) -> None:
+        self._init_common("flat", plant, trim, plant_kwargs, config, render_mode, action_repeat)
         if table not in self.config.flat:
             raise ConfigError(f"unknown flat table {table!r}; allowed: {', '.join(self.config.flat)}")
         self.table = table
@@ -352,16 +461,27 @@ class FlatAltitudeEnv(_PlantEnv):
         self.observation_space = spaces.MultiDiscrete(
             [self.h_disc.n_bins, self.q_disc.n_bins, self.gamma_disc.n_bins])
         self.action_space = spaces.Discrete(self.action_disc.n_bins)
+        self._n_actions = self.action_disc.n_bins
+        self._values = [float(v) for v in self.action_disc.values]
+        self._tracked = states.H
+        self._edges_h, self._edges_q, self._edges_g = (
+            d._edge_list for d in (self.h_disc, self.q_disc, self.gamma_disc))
+        self._simple = self.render_mode is None and self.action_repeat == 1
 
     def _obs_info(self, term: Termination):
         ref = self._reference(self._k)
+        err = ref - float(self._x[states.H])
+        return self._obs(err), self._info(err, ref, term)
+
+    def _obs(self, err: float) -> np.ndarray:
         x = self._x
-        err = ref - float(x[states.H])
-        obs = np.array([self.h_disc.index(err), self.q_disc.index(float(x[states.Q])),
-                        self.gamma_disc.index(float(x[states.GAMMA]))], dtype=np.int64)
-        info = {"error": err, "reference": ref, "commanded": float(x[states.DELTA_E]),
-                "termination": term.name, "state": x.copy()}
-        return obs, info
+        return np.array([self.h_disc.index(err), self.q_disc.index(float(x[states.Q])),
+                         self.gamma_disc.index(float(x[states.GAMMA]))], dtype=np.int64)
+
+    def _info(self, err: float, ref: float, term: int) -> dict:
+        x = self._x
+        return {"error": err, "reference": ref, "commanded": float(x[states.DELTA_E]),
+                "termination": _TERM_NAMES[term], "state": x.copy()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -370,20 +490,23 @@ class FlatAltitudeEnv(_PlantEnv):
         return self._obs_info(Termination.NONE)
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not in {self.action_space}")
-        value = float(self.action_disc.values[int(action)])
-        term = self._step_plant(value)
-        obs, info = self._obs_info(term)
-        if self._trace is not None:
-            self._record(info["reference"], value)
-        err = info["error"]
-        reward = -abs(err) if np.isfinite(err) else NON_FINITE_REWARD
-        return obs, reward, term != Termination.NONE, False, info
+        if self._simple:
+            x, ref, err, term, reward = self._fast_step(action, states.H, states.DELTA_E)
+            obs = np.array([_bisect_right(self._edges_h, err), _bisect_right(self._edges_q, x.item(states.Q)),
+                            _bisect_right(self._edges_g, x.item(states.GAMMA))], dtype=np.int64)
+            return (obs, reward, term != 0, False,
+                    {"error": err, "reference": ref, "commanded": x.item(states.DELTA_E),
+                     "termination": _TERM_NAMES[term], "state": x if self._own_state else x.copy()})
+        term, reward, ref, err, _, _ = self._frames(self._values[self._action_index(action)], None)
+        return self._obs(err), reward, term != 0, self._truncated(), self._info(err, ref, term)
 
 
 def _box_action(action, low: float, high: float, space) -> float:
     """The one command of a Box action, clipped into [low, high]; ValueError if it is not one number."""
+    if type(action) is _ndarray and action.shape == (1,) and action.dtype.kind == "f":
+        a = action.item()  # the usual action: float(action[0]) without iterating the array
+        if low <= a <= high:
+            return a
     try:
         (a,) = action
         a = float(a)
@@ -466,21 +589,11 @@ class LayerBoxEnv(LayerEnv):
 
     def step(self, action):
         value = _box_action(action, self.action_low, self.action_high, self.action_space)
-        de_cmd = value if self.lower is None else self.lower.act(self._x, value)
-        term = self._step_plant(de_cmd)
-        x = self._x
-        y = float(x[self.observed])
-        ref = self._reference(self._k)
-        err = ref - y
-        rate = (y - self._y_prev) * _PER_DT
+        term, reward, ref, err, y, y_prev = self._frames(value, self.lower, self._y_prev)
+        rate = (y - y_prev) * _PER_DT  # the last frame's
         self._y_prev = y
         obs = self._box_obs(err, ref, y, rate)
-        info = {"error": err, "reference": ref, "commanded": float(x[self.commanded]),
-                "termination": term.name, "state": x.copy()}
-        if self._trace is not None:
-            self._record(ref, value)
-        reward = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
-        return obs, reward, term != Termination.NONE, False, info
+        return obs, reward, term != 0, self._truncated(), self._info(err, ref, term)
 
 
 class FlatAltitudeBoxEnv(FlatAltitudeEnv):
@@ -547,17 +660,9 @@ class FlatAltitudeBoxEnv(FlatAltitudeEnv):
 
     def step(self, action):
         value = _box_action(action, self.action_low, self.action_high, self.action_space)
-        term = self._step_plant(value)
-        x = self._x
-        h = float(x[states.H])
-        ref = self._reference(self._k)
-        err = ref - h
-        rate = (h - self._h_prev) * _PER_DT
+        term, reward, ref, err, h, h_prev = self._frames(value, None, self._h_prev)
+        rate = (h - h_prev) * _PER_DT  # the last frame's
         self._h_prev = h
-        obs = self._box_obs(err, ref, h, rate, float(x[states.Q]), float(x[states.GAMMA]))
-        info = {"error": err, "reference": ref, "commanded": float(x[states.DELTA_E]),
-                "termination": term.name, "state": x.copy()}
-        if self._trace is not None:
-            self._record(ref, value)
-        reward = -abs(err) if _isfinite(err) else NON_FINITE_REWARD
-        return obs, reward, term != Termination.NONE, False, info
+        x = self._x
+        obs = self._box_obs(err, ref, h, rate, x.item(states.Q), x.item(states.GAMMA))
+        return obs, reward, term != 0, self._truncated(), self._info(err, ref, term)
