@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from f16rl.cli.output import add_json_flag, emit_json
 from f16rl.errors import ConfigError
 
 #: the learned controllers flown by default when the run has them (the paper's two HRL strategies)
@@ -69,7 +70,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="logs", metavar="DIR", help="folder of run folders (default logs)")
     p.add_argument("--no-log", action="store_true", help="no MCAP log of the flights")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (the summary lines stay)")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    add_json_flag(p, "the summary (summary.json's content) and the output folder")
     p.set_defaults(func=run)
 
 
@@ -245,8 +246,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"[validate] grid {res.grid_wall_time_s:.1f} s, sweep {res.sweep_wall_time_s:.1f} s, "
           f"{res.steps} plant steps; report {out_dir / R.REPORT_FILE}", file=sys.stderr, flush=True)
     if args.json:
-        json.dump({**doc, "out_dir": str(out_dir)}, sys.stdout, indent=1)
-        sys.stdout.write("\n")
+        emit_json(args, {**doc, "out_dir": str(out_dir)})
     else:
         print(out_dir / R.REPORT_FILE)
     return 0

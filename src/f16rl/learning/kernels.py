@@ -482,6 +482,39 @@ def argmax_guess(Q, s, n_a, guess):
 
 
 @_jit
+def smdp_update(Q, V, Vs, N, A, E, tab, s, o, ret, disc_tau, s2, terminal, hy, v_term, guess):
+    """Eq. 5: Q(s,o) += alpha [R + gamma^tau max Q(s',.) - Q(s,o)], no traces (e = 1); a
+    terminal s' bootstraps ``v_term`` when the termination penalty is on, else nothing.
+    The update as one called function, for loops outside the F-16 training episode (the
+    pendulum study's episodes, f16rl.pendulum.kernels); ``train_episode`` writes the same
+    statements out (the rule above). The pendulum's golden answers (tests/golden/pendulum.json,
+    computed when train_episode still called this function) hold the two to the same bits."""
+    target = ret
+    if not terminal:
+        target = ret + disc_tau * Q[s2, argmax_guess(Q, s2, Q.shape[1], guess)]
+    elif hy[HY_TERM_PENALTY] != 0.0:
+        target = ret + disc_tau * v_term
+    delta = target - Q[s, o]
+    av = A[s, o]
+    alpha = av
+    if alpha < hy[HY_ALPHA_MIN]:
+        alpha = hy[HY_ALPHA_MIN]
+    Q[s, o] += alpha * delta
+    V[s, o] += 1.0
+    Vs[s] += 1.0
+    N[s, o] += 1
+    av *= tab[TAB_ALPHA, 0]
+    if av < 1e-300:
+        av = 0.0
+    A[s, o] = av
+    ev = E[s] * tab[TAB_EPS, 0]
+    if ev < 1e-300:
+        ev = 0.0
+    E[s] = ev
+    return delta
+
+
+@_jit
 def flat_plant(plant):
     """The plant arrays as the step kernels read them: Phi's columns, then Gam's, one flat
     array (pg[9j + i] = Phi[i, j], pg[81 + 9k + i] = Gam[i, k])."""
