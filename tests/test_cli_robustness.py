@@ -373,7 +373,7 @@ def test_run_records_the_trim_digest(done_run):
     digest = file_digest(default_trim_path())
     assert json.loads((done_run.run_dir / "run.json").read_text())["trim_digest"] == digest
     assert open_log(done_run.run_dir / "run.mcap").run["trim_digest"] == digest
-    head = (done_run.run_dir / "report.md").read_text().splitlines()[:6]
+    head = (done_run.run_dir / "report.md").read_text().splitlines()[:8]  # after the protocol lines
     assert any(digest in line for line in head)
 
 

@@ -85,7 +85,10 @@ def test_box_variant_flies_as_its_discrete_twin(box_id):
 def test_box_observation_is_the_scaled_error_reference_state_and_rate():
     env = gym.make("f16rl/GammaQ-Box-v0", plant="linear")
     u = env.unwrapped
-    np.testing.assert_allclose(u.observation_scale, [20.0, 20.0, 20.0, 20.0 / 9.41])
+    from f16rl.learning.config import default_config
+
+    timescale_s = default_config().timescale_s("gamma_q")  # this aircraft's, by the thesis' rule
+    np.testing.assert_allclose(u.observation_scale, [20.0, 20.0, 20.0, 20.0 / timescale_s])
     obs, info = env.reset(seed=2)
     gamma_prev = 0.0
     for _ in range(120):

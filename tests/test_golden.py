@@ -6,7 +6,9 @@ refactor of shared code). These tests can: they pin, as SHA-256 digests of the f
 bytes, what the public API produced when the digests were made:
 
 - ``train/<task>/<strategy>``: one short seeded run per strategy through
-  :func:`f16rl.learning.trainer.train` on the linear (compiled) path, default config and
+  :func:`f16rl.learning.trainer.train` on the linear (compiled) path, default config with
+  the thesis' time-scales (``tasks.timescales = "thesis"``: the numerics are pinned apart
+  from the protocol's choice of time-scales, which the default config makes "aircraft") and
   default trim: final and best Q-table, final and best greedy policy, evaluation scores;
 - ``plant/linear``: the linear plant object (:func:`f16rl.plants.make_plant`) stepped with
   a fixed command sequence: the state trajectory;
@@ -82,12 +84,21 @@ def versions() -> dict:
     return {"python": sys.version.split()[0], "numpy": np.__version__, "numba": numba.__version__}
 
 
+def thesis_config():
+    """The default learning config with the thesis' Table 5 time-scales: what the digests pin."""
+    import dataclasses
+
+    from f16rl.learning.config import default_config
+
+    return dataclasses.replace(default_config(), timescales="thesis")
+
+
 def _train_case(name: str) -> dict:
     from f16rl.learning.trainer import train
 
     task, strategy, seed, cap, lower = TRAIN_CASES[name]
     lower = None if lower is None else {k: np.asarray(v, dtype=np.int64) for k, v in lower.items()}
-    r = train(task, strategy, seed=seed, max_samples=cap, lower_policies=lower)
+    r = train(task, strategy, thesis_config(), seed=seed, max_samples=cap, lower_policies=lower)
     scores = np.array([p.score for p in r.curve], dtype=np.float64)
     return {
         "digests": {"final_q": digest(r.final_q), "best_q": digest(r.best_q), "final_policy": digest(r.final_policy),
@@ -124,13 +135,12 @@ def _replayed() -> dict:
     evaluation episode."""
     import tempfile
 
-    from f16rl.learning.config import default_config
     from f16rl.learning.trainer import train
     from f16rl.model.trimfile import load_trim
     from f16rl.recording import Recorder, open_log, replay_episode
     from f16rl.recording.adapters import TrainingLog
 
-    cfg, model = default_config(), load_trim().linear_model
+    cfg, model = thesis_config(), load_trim().linear_model
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "golden.mcap"

@@ -108,8 +108,8 @@ def test_report_csvs_hold_the_computed_numbers(tiny_run):
     assert float(t9["HRL"]["samples"]) == pytest.approx(n, rel=1e-12)
     assert float(t9["HRL"]["sample_efficiency"]) == pytest.approx(p25["samples"] / n * p25["error"] / e)
     md = (d / "report.md").read_text()
-    gap = abs(e - paper_results()["table9"]["HRL"]["error"])
-    assert f"by {gap:.4g}" in md  # the gap is computed, not written by hand
+    # the thesis' claims table carries the computed numbers (no "target met / missed")
+    assert f"HRL {n / 1e6:.2f} M, {e:.1f}" in md and "meets the paper" not in md and "misses the paper" not in md
     assert "A[q, delta_e]" in md
     # counts are whole numbers in the CSVs and in report.md, the markdown titles are not CSV keys
     assert t9["HRL"]["samples"] == str(int(n)) and int(t7[("HRL", "q - delta_e")]["paper_samples"]) > 0

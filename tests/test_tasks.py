@@ -57,9 +57,14 @@ def test_episode_truncates_at_the_time_limit_and_reference_is_the_training_signa
             break
     assert (n, term, trunc) == (2000, False, True)
     refs = np.array(refs)
-    # steps held for twice the 1.05 s time-scale, amplitudes inside the +/-10 deg/s domain
+    # steps held for twice the config's time-scale (this aircraft's 1.5/omega_n of the short
+    # period, 1.58 s), amplitudes inside the +/-10 deg/s domain
+    from f16rl.learning.config import default_config
+
+    timescale_s = default_config().timescale_s("q_delta_e")
+    assert env.unwrapped.timescale_s == timescale_s
     changes = np.flatnonzero(np.diff(refs)) + 1
-    assert np.all(np.diff(changes) == 210) and np.abs(refs).max() <= 10.0
+    assert np.all(np.diff(changes) == round(2 * timescale_s / 0.01)) and np.abs(refs).max() <= 10.0
 
 
 def test_envelope_exit_terminates_with_reason(hand_plant):

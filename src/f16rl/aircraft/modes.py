@@ -1,4 +1,5 @@
-"""Eigenmodes of the 9-state model in the layout of the thesis' Table 2, paper values beside ours."""
+"""Eigenmodes of the 9-state model in the layout of the thesis' Table 2, paper values beside ours,
+and the learning tasks' time-scales the thesis derives from them (Part I section IV.A)."""
 
 from __future__ import annotations
 
@@ -70,3 +71,30 @@ def format_table2(rows: list[dict]) -> str:
         lines.append("real eigenvalues (altitude, engine lag, actuator, gamma/gamma_dot kinematics): "
                      + ", ".join(real))
     return "\n".join(lines)
+
+
+#: the thesis' rule for a controller's time-scale: the inverse natural frequency of the mode it
+#: acts on, with 50 % margin "to be sure that also higher magnitudes can be tracked" (Sec. IV.A)
+TIMESCALE_MARGIN = 1.5
+#: the time-scales the thesis derived from its own aircraft (Table 2 with the rule above, rounded
+#: to 0.01 s as Table 5 prints them): q-delta_e on the short period, h-gamma on the phugoid,
+#: gamma-q their average; the flat agent tracks altitude as h-gamma does (Table 5: 17.77 s)
+THESIS_TIMESCALES_S = {"q_delta_e": 1.05, "gamma_q": 9.41, "h_gamma": 17.77, "flat": 17.77}
+
+
+def rule_timescales(model: LinearModel) -> dict[str, float]:
+    """Each learning task's time-scale (s) from ``model``'s own modes by the thesis' rule
+    1.5 / omega_n: q_delta_e on the short period, h_gamma (and the flat altitude task) on the
+    phugoid, gamma_q the average of the two; rounded to 0.01 s as the thesis' Table 5 (on the
+    thesis' Table 2 this gives exactly its 1.05 / 9.41 / 17.77 s). ValueError if the model
+    has not exactly two oscillatory modes (no short period and phugoid to derive them from)."""
+    rows = [r for r in eigenmodes(model) if r["mode"] in ("short period", "phugoid")]
+    if len(rows) != 2:
+        n = sum(1 for r in eigenmodes(model) if r["mode"] != "real")
+        raise ValueError(f"the model has {n} oscillatory modes, not a short period and a phugoid: the thesis' "
+                         "time-scale rule 1.5/omega_n needs both")
+    wn = {r["mode"]: r["frequency_rad_s"] for r in rows}
+    fast = TIMESCALE_MARGIN / wn["short period"]
+    slow = TIMESCALE_MARGIN / wn["phugoid"]
+    return {"q_delta_e": round(fast, 2), "gamma_q": round((fast + slow) / 2.0, 2), "h_gamma": round(slow, 2),
+            "flat": round(slow, 2)}

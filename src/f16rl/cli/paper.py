@@ -18,7 +18,9 @@ def add_parser(sub) -> None:
     p.add_argument("--plant", default=None, help="training plant (default linear; the only one trainable)")
     p.add_argument("--seed", type=int, default=None, help="run seed (default 0); every stage gets its own named stream")
     p.add_argument("--runs", type=int, default=None, help="runs per HRL layer, 1 to 100 (default 5, --quick 2)")
-    p.add_argument("--quick", action="store_true", help="HRL and HRL+options only, fewer runs, lower caps")
+    p.add_argument("--quick", action="store_true",
+                   help="HRL and HRL+options and their hybrids only, 2 runs per layer, runs capped at 1.5 M samples "
+                        "(explicit caps, said in the report)")
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
     p.add_argument("--resume", metavar="RUN_ID",
                    help="finish an interrupted run: the id of its folder inside --out; the run keeps its own "
@@ -27,6 +29,15 @@ def add_parser(sub) -> None:
     p.add_argument("--config", metavar="FILE",
                    help="a complete learning config TOML, e.g. a copy of src/f16rl/data/learning_default.toml "
                         "with changed values (default: that file, the paper's Tables 4-5)")
+    p.add_argument("--timescales", choices=("aircraft", "thesis"), default=None,
+                   help="the tasks' time-scales (training step hold, evaluation signal length): aircraft = the "
+                        "thesis' rule 1.5/omega_n on this aircraft's modes (the config's default, 1.58 / 10.36 / "
+                        "19.14 s), thesis = the thesis' Table 5 numbers (1.05 / 9.41 / 17.77 s); overrides the "
+                        "config's tasks.timescales")
+    p.add_argument("--settings", metavar="FILE",
+                   help="a paper settings TOML instead of the thesis protocol (src/f16rl/data/paper_full.toml): "
+                        "strategies, runs, plants, and explicit [max_samples] caps that end runs early, e.g. "
+                        "src/f16rl/data/paper_capped.toml (the report then says so in its first lines)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
     p.add_argument("--seeds", metavar="SPEC",
@@ -62,13 +73,18 @@ def run(args: argparse.Namespace) -> int:
     if args.runs is not None:
         paper.check_runs(args.runs, "--runs")  # the settings loader's bound, so resume accepts the run
     config = load_config(args.config) if args.config else None
+    if args.timescales is not None:
+        config = replace(config or load_config(None), timescales=args.timescales)
+    if args.settings is not None and args.quick:
+        raise ConfigError("--quick and --settings exclude each other: --quick is the settings file paper_quick.toml")
+    custom = paper.load_settings_file(args.settings) if args.settings is not None else None
     _check_dask_flags(args)
     if args.seeds is not None or (args.resume is not None and seeds.is_multi(args.out, args.resume)):
-        return _run_seeds(args, config)
+        return _run_seeds(args, config, custom)
     stages = args.parallel == "stages"
     if args.resume is not None:  # "" too: an empty id is refused, not a new run
         r = paper.prepare_run(args.out, resume=args.resume)
-        _check_resume_flags(args, r, config)
+        _check_resume_flags(args, r, config, custom)
         if paper.is_complete(r):
             print(f"[paper] run {r.run_id} is complete (all stages done, report written); nothing to resume",
                   file=sys.stderr)
@@ -76,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             return 0
         new = None
     else:
-        settings = paper.load_settings(quick=args.quick)
+        settings = custom or paper.load_settings(quick=args.quick)
         if args.runs is not None:
             settings = replace(settings, runs_per_layer=args.runs)
         new = dict(seed=0 if args.seed is None else args.seed, plant=args.plant or "linear", settings=settings,
@@ -142,8 +158,10 @@ def _check_dask_flags(args: argparse.Namespace) -> None:
                 raise ConfigError(f"{flag} runs on Dask: it needs --seeds or --parallel stages")
 
 
-def _check_resume_flags(args: argparse.Namespace, r, config) -> None:
+def _check_resume_flags(args: argparse.Namespace, r, config, custom=None) -> None:
     """A resumed run keeps its own settings: a flag may repeat them, never change them."""
+    from dataclasses import replace
+
     s = r.settings
     differ = []
     if args.seed is not None and args.seed != r.seed:
@@ -153,7 +171,11 @@ def _check_resume_flags(args: argparse.Namespace, r, config) -> None:
     if args.plant is not None and args.plant != r.plant:
         differ.append(f"--plant {args.plant} (the run trains on {r.plant})")
     if config is not None and config != r.config:
-        differ.append(f"--config {args.config} (differs from the run's config in run.json)")
+        given = " ".join(f for f in (f"--config {args.config}" if args.config else "",
+                                     f"--timescales {args.timescales}" if args.timescales else "") if f)
+        differ.append(f"{given} (differs from the run's config in run.json)")
+    if custom is not None and replace(custom, runs_per_layer=s.runs_per_layer) != s:
+        differ.append(f"--settings {args.settings} (differs from the run's settings in run.json)")
     if args.quick and s.name != "paper-quick":
         differ.append(f"--quick (the run's settings are {s.name!r})")
     if args.no_jsbsim and "jsbsim" in s.validation_plants:
@@ -163,7 +185,7 @@ def _check_resume_flags(args: argparse.Namespace, r, config) -> None:
                           + "; ".join(differ))
 
 
-def _run_seeds(args: argparse.Namespace, config) -> int:
+def _run_seeds(args: argparse.Namespace, config, custom=None) -> int:
     """``--seeds``: many seeds of the protocol as Dask tasks, one report over them."""
     from dataclasses import replace
 
@@ -177,7 +199,7 @@ def _run_seeds(args: argparse.Namespace, config) -> int:
         if args.seeds is not None and seeds.parse_seeds(args.seeds) != multi.seeds:
             own = ", ".join(map(str, multi.seeds))
             raise ConfigError(f"--resume {multi.run_id} keeps the run's own seeds ({own}); drop --seeds {args.seeds}")
-        _check_resume_flags(args, multi.seed_run(multi.seeds[0]), config)
+        _check_resume_flags(args, multi.seed_run(multi.seeds[0]), config, custom)
         if seeds.is_complete(multi):
             print(f"[paper] multi-seed run {multi.run_id} is complete (all seeds done, report written); nothing to "
                   "resume", file=sys.stderr)
@@ -187,7 +209,7 @@ def _run_seeds(args: argparse.Namespace, config) -> int:
         new = None
     else:
         todo = list(seeds.parse_seeds(args.seeds))
-        settings = paper.load_settings(quick=args.quick)
+        settings = custom or paper.load_settings(quick=args.quick)
         if args.runs is not None:
             settings = replace(settings, runs_per_layer=args.runs)
         if args.plant not in (None, "linear"):

@@ -188,9 +188,24 @@ def _cell(st: SeedStats, count: bool) -> str:
     return f"{f(st.mean)} +/- {f(st.std)} [{f(st.ci_low)}, {f(st.ci_high)}]"
 
 
+#: text columns (a run's status): shown as their distinct values with the number of seeds each
+TEXT_COLUMNS = frozenset({"status"})
+
+
+def _text_cell(values: list) -> str:
+    counts: dict[str, int] = {}
+    for v in values:
+        if isinstance(v, str) and v:
+            counts[v] = counts.get(v, 0) + 1
+    if len(counts) == 1:
+        return next(iter(counts))
+    return "; ".join(f"{v} ({n} seed{'s' if n != 1 else ''})" for v, n in counts.items()) or "-"
+
+
 def md_rows(table: SeedTable) -> tuple[list[str], list[list]]:
     """The report.md view: one row per key; every value cell ``mean +/- std [ci]`` over seeds,
-    the paper's rows and paper_* columns (the same in every seed) as their value."""
+    the paper's rows and paper_* columns (the same in every seed) as their value, a text
+    column (status) as its values with their seed counts."""
     header = list(table.header)
     out = []
     for key, by_seed, paper_row in table.rows:
@@ -206,6 +221,8 @@ def md_rows(table: SeedTable) -> tuple[list[str], list[list]]:
                 row.append(key[table.keys.index(c)])
             elif c.startswith("paper_"):
                 row.append(first[i])
+            elif c in TEXT_COLUMNS:
+                row.append(_text_cell([r[i] for r in by_seed.values()]))
             else:
                 row.append(_cell(st[c], c in R.COUNT_COLUMNS))
         out.append(row)
@@ -252,9 +269,9 @@ def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0
     for name, table in tables.items():
         R.write_csv(d / f"{name}.csv", *csv_rows(table))
     stage_header = ["seed", "stage", "strategy", "task", "run", "stage_seed", "samples", "steps", "episodes",
-                    "wall_time_s", "best_score", "samples_to_best", "converged"]
+                    "wall_time_s", "best_score", "samples_to_best", "converged", "status"]
     stage_rows = [[s, st.name, st.strategy, st.task, st.run, st.seed, st.samples, st.steps, st.episodes,
-                   st.wall_time_s, st.best_score, st.samples_to_best, st.converged]
+                   st.wall_time_s, st.best_score, st.samples_to_best, st.converged, r.status(st)]
                   for s, r in runs.items() for st in r.stages.values()]
     R.write_csv(d / "stages.csv", stage_header, stage_rows)
     seeds = list(runs)
@@ -271,8 +288,10 @@ def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0
                 [[s, r.run_id, row[2], row[3]] for (s, r), row in zip(runs.items(), seed_rows)])
     n = len(seeds)
     t = t_quantile(CONFIDENCE, n - 1) if n > 1 else float("nan")
-    md = [f"# f16rl paper over {n} seed{'s' if n != 1 else ''}: run {multi.run_id}", "",
-          f"Seeds {', '.join(map(str, seeds))} (n = {n}), training plant {first.plant}, settings "
+    every_stage = [st for r in runs.values() for st in r.stages.values()]
+    md = [f"# f16rl paper over {n} seed{'s' if n != 1 else ''}: run {multi.run_id}", ""]
+    md += R.protocol_lines(settings, first.config, every_stage) + [""]
+    md += [f"Seeds {', '.join(map(str, seeds))} (n = {n}), training plant {first.plant}, settings "
           f"`{settings.name}` ({settings.runs_per_layer} runs per layer, strategies {', '.join(settings.strategies)}), "
           f"validation on {', '.join(plants) or 'no plant'}, tuning and held-out task sets.",
           f"Trim file digest {first.trim_digest or 'unknown'}.",
@@ -284,7 +303,8 @@ def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0
           + "; a cell with the same value in every seed shows it alone. The paper's rows and columns are its "
           "published numbers. The CSVs beside this report hold one "
           "row per seed (stat `value`) and the rows n, mean, std, ci95_low, ci95_high of every table row.", "",
-          "## Seeds", "", _md(seed_header, seed_rows)]
+          "## Seeds", "", _md(seed_header, seed_rows),
+          "", "## The thesis' conclusions checked", ""] + R.claims_section(per_seed, n)
     for name, table in tables.items():
         h, rows = md_rows(table)
         md += ["", f"## {TITLES[name]}", "", _md(h, rows) if rows else "(no rows)"]

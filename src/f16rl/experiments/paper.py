@@ -34,25 +34,91 @@ import numpy as np
 
 from f16rl import interrupts
 from f16rl.errors import ConfigError
-from f16rl.hierarchy import FLAT_STRATEGIES, LAYER_STRATEGIES, LAYERS, PAPER_STRATEGIES, STRATEGIES, Strategy
+from f16rl.hierarchy import FLAT_STRATEGIES, LAYER_STRATEGIES, LAYERS, PAPER_STRATEGIES, STRATEGIES, Strategy, layer_key
 from f16rl.learning.config import LearningConfig, check_plant, config_from_dict, load_config
 from f16rl.learning.qtable_io import load_qtable, save_qtable
 from f16rl.fileio import write_json_atomic
 
 
 
+def paper_results() -> dict:
+    """The thesis' published numbers (data/paper_results.toml)."""
+    return tomllib.loads(resources.files("f16rl").joinpath("data/paper_results.toml").read_text())
+
+
+def thesis_samples(strategy: str, task: str) -> int:
+    """The samples the thesis spent on one run of ``strategy`` on ``task``: Table 6 for the
+    flat runs, Table 7's layer mean for the hierarchical ones (a hybrid strategy: its HRL
+    counterpart's)."""
+    paper = paper_results()
+    st = Strategy(strategy).agent_strategy
+    if st.flat:
+        return int(paper["table6"][st.paper_key]["samples"])
+    return int(paper["table7"][st.paper_key][layer_key(task)]["samples"])
+
+
+#: how a run's sample limit was set (RunStop.kind)
+STOP_KINDS = ("budget", "thesis_stop", "cap", "config")
+
+
+@dataclass(frozen=True)
+class RunStop:
+    """Where a training run stops if the 98 % rule (Eq. 11) has not stopped it first."""
+
+    samples: int
+    kind: str  # STOP_KINDS: "budget" the protocol's safety budget; "thesis_stop" the count the thesis
+    #            stopped the same run at (FRL25, Table 6); "cap" an explicit setting that ends runs
+    #            early; "config" the learning config's training.max_samples (runs made before the protocol)
+
+    def status(self, converged: bool) -> str:
+        """A finished run's status: converged by the 98 % rule, or which limit ended it (then its
+        numbers are not a result of the method)."""
+        if converged:
+            return "converged"
+        m = f"{self.samples / 1e6:.4g} M"
+        return {"budget": f"not converged (safety budget {m})", "thesis_stop": f"not converged (thesis stop {m})",
+                "cap": f"capped at {m} (explicit setting)", "config": f"not converged (config cap {m})"}[self.kind]
+
+    @property
+    def reason(self) -> str:
+        """The status of a run it stopped, without the count (for several runs with different counts)."""
+        return {"budget": "not converged (safety budget)", "thesis_stop": "not converged (thesis stop)",
+                "cap": "capped (explicit setting)", "config": "not converged (config cap)"}[self.kind]
+
+
 @dataclass(frozen=True)
 class PaperSettings:
     runs_per_layer: int
     strategies: tuple[str, ...]
-    max_samples: dict[str, int]  # strategy -> cap per run (0 = config's training.max_samples)
+    max_samples: dict[str, int]  # strategy -> explicit cap per run, ends runs early (0 / absent = none)
     validation_plants: tuple[str, ...]
     validation_tasks: tuple[int, ...] = ()  # tuning-set task ids (data/validation_tasks.toml); empty = all
     name: str = "paper"
     heldout_tasks: tuple[int, ...] = ()  # held-out task ids (data/heldout_tasks.toml); empty = all
+    #: the thesis protocol: a run stops by the 98 % rule; its safety budget is this factor times the
+    #: thesis' samples of the same run (thesis_samples). 0: no budget, the config's
+    #: training.max_samples (settings made before the protocol, so their runs resume unchanged)
+    budget_factor: float = 0.0
+    #: strategies stopped where the thesis stopped them, unconverged (Table 6: FRL25 at 119.9 M)
+    thesis_stop: tuple[str, ...] = ()
 
-    def cap(self, strategy: str, config: LearningConfig) -> int:
-        return int(self.max_samples.get(strategy, 0) or config.training.max_samples)
+    def stop(self, strategy: str, task: str, config: LearningConfig) -> RunStop:
+        """Where a run of ``strategy`` on ``task`` stops at the latest (RunStop)."""
+        cap = int(self.max_samples.get(strategy, 0))
+        if cap:
+            return RunStop(cap, "cap")
+        if strategy in self.thesis_stop:
+            return RunStop(thesis_samples(strategy, task), "thesis_stop")
+        if self.budget_factor > 0:
+            return RunStop(int(round(self.budget_factor * thesis_samples(strategy, task))), "budget")
+        return RunStop(int(config.training.max_samples), "config")
+
+    def cap(self, strategy: str, config: LearningConfig, task: str | None = None) -> int:
+        return self.stop(strategy, task or Strategy(strategy).tasks[0], config).samples
+
+    def capped(self) -> dict[str, int]:
+        """The run strategies with an explicit cap that ends their runs early (strategy -> cap)."""
+        return {s: int(self.max_samples[s]) for s in self.strategies if self.max_samples.get(s, 0)}
 
 
 #: runs per HRL layer, for a new run (--runs, the settings files) and a resumed one alike
@@ -60,6 +126,8 @@ RUNS_PER_LAYER_RANGE = (1, 100)
 #: a strategy's sample cap per run: the full FRL25 run takes 1.2e8; above 1e10 a run would
 #: take days here and the samples counters approach their integer range
 MAX_SAMPLES_CAP = 10_000_000_000
+#: the safety budget's factor: 100 x the thesis' largest run (FRL25) is already 1.2e10 samples
+BUDGET_FACTOR_MAX = 100.0
 
 
 def check_runs(runs, where: str = "runs_per_layer") -> int:
@@ -85,7 +153,7 @@ def settings_from_dict(raw, name: str = "paper") -> PaperSettings:
     if not isinstance(raw, dict):
         raise ConfigError(f"paper settings must be a table (got {type(raw).__name__})")
     allowed = ("runs_per_layer", "strategies", "max_samples", "validation_plants", "validation_tasks", "name",
-               "heldout_tasks")
+               "heldout_tasks", "budget_factor", "thesis_stop")
     for k in raw:
         if k not in allowed:
             raise ConfigError(f"unknown paper setting {k!r}; allowed: {', '.join(allowed)}")
@@ -113,7 +181,15 @@ def settings_from_dict(raw, name: str = "paper") -> PaperSettings:
     label = raw.get("name", name)
     if not isinstance(label, str) or not 1 <= len(label) <= 64:
         raise ConfigError(f"paper setting name must be a name of 1 to 64 characters (got {label!r})")
-    return PaperSettings(runs, strategies, caps, plants, tasks, label, heldout)
+    factor = raw.get("budget_factor", 0.0)
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not 0 <= factor <= BUDGET_FACTOR_MAX:
+        raise ConfigError(f"paper setting budget_factor must be a number in [0, {BUDGET_FACTOR_MAX}] (got {factor!r})")
+    stops = _str_list(raw, "thesis_stop", ())
+    for s in stops:
+        if s not in PAPER_STRATEGIES:
+            raise ConfigError(f"thesis_stop: {s!r} has no thesis sample count; allowed: "
+                              f"{', '.join(PAPER_STRATEGIES)}")
+    return PaperSettings(runs, strategies, caps, plants, tasks, label, heldout, float(factor), stops)
 
 
 def _task_ids(raw: dict, key: str, task_set: str) -> tuple[int, ...]:
@@ -130,6 +206,15 @@ def _task_ids(raw: dict, key: str, task_set: str) -> tuple[int, ...]:
                 what = "validation task" if task_set == "tuning" else f"{task_set} task"
                 raise ConfigError(f"{what} {t} does not exist; allowed: {', '.join(map(str, known))}")
     return tuple(tasks)
+
+
+def load_settings_file(path) -> PaperSettings:
+    """A paper settings TOML (``f16rl paper --settings``), validated; its ``name`` defaults to
+    the file's stem."""
+    from f16rl.learning.config import read_toml
+
+    return settings_from_dict(read_toml(path, "paper settings"), re.sub(r"[^A-Za-z0-9._-]", "-", Path(path).stem)[:64]
+                              or "paper")
 
 
 def load_settings(quick: bool = False) -> PaperSettings:
@@ -301,6 +386,13 @@ class PaperRun:
     def best(self, strategy: str, task: str) -> StageResult | None:
         runs = self.runs(strategy, task)
         return max(runs, key=selection_key) if runs else None
+
+    def stop(self, stage: StageResult) -> RunStop:
+        return self.settings.stop(stage.strategy, stage.task, self.config)
+
+    def status(self, stage: StageResult) -> str:
+        """The stage's status: "converged", or the limit that ended it (RunStop.status)."""
+        return self.stop(stage).status(stage.converged)
 
     def controllers(self) -> list[str]:
         return [s for s in self.settings.strategies
@@ -605,7 +697,8 @@ def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec
 
     seed = stage_seed(run.seed, name)
     lower = lower_policies(run, strategy, task)
-    cap = run.settings.cap(strategy, run.config)
+    stop = run.settings.stop(strategy, task, run.config)
+    cap = stop.samples
     # every episode written and flushed as soon as the trainer hands it over (in bulk, per
     # kernel call), with the greedy policy and Q-table of every evaluation point
     log = TrainingLog(rec, task=task, strategy=strategy, config=run.config, seed=seed, model=model,
@@ -638,7 +731,7 @@ def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec
         if log is not None:
             log.finish(result)
             rec.event("stage_done", {"stage": name, "samples": st.samples, "best_score": st.best_score})
-    prog.done(f"{name}: {st.samples} samples ({st.steps} steps) in {st.wall_time_s:.1f} s, "
-              f"{st.samples_per_s / 1e6:.2f} M samples/s; best {st.best_score:.2f} at {st.samples_to_best}"
-              f"{', converged' if st.converged else ''}")
+    prog.done(f"{name}: {st.samples} samples ({st.steps} plant steps) in {st.wall_time_s:.1f} s, "
+              f"{st.samples_per_s / 1e6:.2f} M samples/s; best {st.best_score:.2f} at {st.samples_to_best}; "
+              f"{stop.status(st.converged).upper() if not st.converged else 'converged'}")
     return st

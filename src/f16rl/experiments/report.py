@@ -3,9 +3,13 @@
 Every number is computed from the run's persisted stages and the paper's published values
 (``data/paper_results.toml``); the gaps are computed, never written by hand.
 
-Sample counts: a run's *samples* are all agent updates until it stopped (convergence or
-cap), as the paper's Table 7 counts them; *samples to best* is the count at its best
-evaluation. Table 9 follows the paper: HRL samples = sum over layers of the mean samples
+Sample counts: a run's *samples* are all agent updates until it stopped, as the paper's
+Table 7 counts them (one 10 ms step for Q(lambda), one completed option for HRL+options:
+agent decisions); its *plant steps* the 10 ms training steps flown (evaluation flights not
+counted); *samples to best* the count at its best evaluation. A run stops by the 98 % rule
+(Eq. 11) or at its limit (paper.RunStop: the safety budget, the thesis' own stop, an explicit
+cap); its *status* says which, and a run stopped by a limit is "not converged".
+Table 9 follows the paper: HRL samples = sum over layers of the mean samples
 of the runs of that layer; error = the Table 8 average; sample efficiency =
 (samples_FRL25 / samples) * (error_FRL25 / error), with our FRL25 when it ran, else the
 paper's FRL25 (said in the table).
@@ -19,13 +23,12 @@ from __future__ import annotations
 
 import csv
 import io
-import tomllib
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from f16rl.experiments import figures
+from f16rl.experiments.paper import paper_results  # noqa: F401 (the report's source of the thesis' numbers)
 from f16rl.fileio import write_text_atomic
 from f16rl.hierarchy import LAYERS, PAPER_STRATEGIES, Strategy, layer_key, layer_label, strategy_label
 from f16rl.hierarchy import STRATEGIES as STRATEGIES_ALL
@@ -43,15 +46,13 @@ def extra_strategies(run) -> tuple[Strategy, ...]:
     return tuple(Strategy(s) for s in STRATEGIES_ALL if s in run.settings.strategies and s not in PAPER_STRATEGIES)
 
 
-def paper_results() -> dict:
-    return tomllib.loads(resources.files("f16rl").joinpath("data/paper_results.toml").read_text())
 
 
 #: columns that hold counts (samples, steps, episodes, runs): integers in the CSVs when they
 #: are whole (a mean of counts may not be), ``1,234,567`` in report.md
 COUNT_COLUMNS = frozenset({"runs", "samples", "steps", "episodes", "samples_to_best", "ours_samples",
                            "ours_samples_to_best", "paper_samples", "ours_samples_mean", "ours_samples_std",
-                           "paper_samples_std"})
+                           "paper_samples_std", "ours_steps", "ours_steps_mean", "ours_samples_to_best_mean"})
 
 #: report.md column titles of the CSV keys (a key not listed is its own title)
 COLUMN_TITLES = {
@@ -61,7 +62,9 @@ COLUMN_TITLES = {
     "ours_samples_std": "samples std (ours)", "paper_score_std": "score std (paper)",
     "paper_samples_std": "samples std (paper)", "sample_efficiency": "sample efficiency",
     "samples_to_best": "samples to best", "wall_time_s": "wall time [s]", "samples_per_s": "samples/s",
-    "best_score": "best score", "task_set": "task set", **{f"test{i}": f"test {i}" for i in range(1, 100)},
+    "best_score": "best score", "task_set": "task set", "steps": "plant steps", "ours_steps": "plant steps (ours)",
+    "ours_steps_mean": "plant steps mean (ours)", "ours_samples_to_best_mean": "samples to best mean (ours)",
+    "converged": "runs converged", **{f"test{i}": f"test {i}" for i in range(1, 100)},
 }
 
 #: the task sets of a validation stage (f16rl.tasks.altitude_tasks.TASK_SETS): the tuning set
@@ -86,16 +89,6 @@ def write_csv(path: Path, header: list[str], rows: list[list]) -> None:
     write_text_atomic(path, buf.getvalue())
 
 
-def gap_text(ours: float, paper: float, higher_is_better: bool = True, unit: str = "") -> str:
-    """'better/worse by X (Y %)' of ``ours`` against ``paper``."""
-    if ours is None or not np.isfinite(ours):
-        return "not available"
-    d = ours - paper
-    better = d >= 0 if higher_is_better else d <= 0
-    pct = abs(d) / abs(paper) * 100 if paper else float("inf")
-    return f"{'meets' if better else 'misses'} the paper's {paper:g}{unit} by {abs(d):.4g}{unit} ({pct:.1f} %)"
-
-
 def _fmt(v, nd=2, count=False) -> str:
     if v is None or (isinstance(v, (float, np.floating)) and not np.isfinite(v)):
         return "-"
@@ -114,14 +107,27 @@ def _md_table(header: list[str], rows: list[list]) -> str:
 # -- tables ----------------------------------------------------------------------------
 
 def table6(run, paper) -> tuple[list[str], list[list]]:
-    header = ["controller", "ours_score", "ours_samples_to_best", "ours_samples", "paper_score", "paper_samples"]
+    header = ["controller", "ours_score", "ours_samples_to_best", "ours_samples", "paper_score", "paper_samples",
+              "ours_steps", "status"]
     rows = []
     for s in FLAT_STRATEGIES:
         st = run.best(s, "flat")
         p = paper["table6"][Strategy(s).paper_key]
         rows.append([strategy_label(s), st.best_score if st else None, st.samples_to_best if st else None,
-                     st.samples if st else None, p["score"], p["samples"]])
+                     st.samples if st else None, p["score"], p["samples"], st.steps if st else None,
+                     run.status(st) if st else "not run"])
     return header, rows
+
+
+def runs_status(run, stages) -> str:
+    """One status for several runs: "converged" if all were, else how many were stopped and by what."""
+    stages = list(stages)
+    bad = [st for st in stages if not st.converged]
+    if not bad:
+        return "converged" if stages else "not run"
+    texts = {run.status(st) for st in bad}
+    what = texts.pop() if len(texts) == 1 else "; ".join(sorted({run.stop(st).reason for st in bad}))
+    return f"{len(bad)} of {len(stages)} runs {what}"
 
 
 def layer_stats(run, strategy: str, layer: str) -> dict | None:
@@ -132,16 +138,19 @@ def layer_stats(run, strategy: str, layer: str) -> dict | None:
     sa = np.array([r.samples for r in runs], float)
     return {"n": len(runs), "score": float(sc.mean()), "score_std": float(sc.std(ddof=1)) if len(runs) > 1 else 0.0,
             "samples": float(sa.mean()), "samples_std": float(sa.std(ddof=1)) if len(runs) > 1 else 0.0,
-            "best": max(r.best_score for r in runs)}
+            "best": max(r.best_score for r in runs), "steps": float(np.mean([r.steps for r in runs])),
+            "samples_to_best": float(np.mean([r.samples_to_best for r in runs])),
+            "converged": sum(bool(r.converged) for r in runs), "status": runs_status(run, runs)}
 
 
 def table7(run, paper) -> tuple[list[str], list[list]]:
     header = ["strategy", "layer", "runs", "ours_score_mean", "ours_score_std", "ours_samples_mean",
-              "ours_samples_std", "paper_score", "paper_score_std", "paper_samples", "paper_samples_std"]
+              "ours_samples_std", "paper_score", "paper_score_std", "paper_samples", "paper_samples_std",
+              "ours_steps_mean", "ours_samples_to_best_mean", "converged", "status"]
     rows = []
     for s in LAYER_STRATEGIES + extra_strategies(run):
         p = paper["table7"].get(Strategy(s).paper_key, {}) if Strategy(s) in PAPER_STRATEGIES else {}
-        tot, tot_std = 0.0, 0.0
+        tot, tot_std, tot_steps, tot_best, tot_conv = 0.0, 0.0, 0.0, 0.0, 0
         have = True
         for layer in reversed(LAYERS):
             st = layer_stats(run, s, layer)
@@ -151,11 +160,18 @@ def table7(run, paper) -> tuple[list[str], list[list]]:
             else:
                 tot += st["samples"]
                 tot_std += st["samples_std"]  # the paper's total std is the sum of the layer stds
+                tot_steps += st["steps"]
+                tot_best += st["samples_to_best"]
+                tot_conv += st["converged"]
             rows.append([strategy_label(s), layer_label(layer), st["n"] if st else 0, st and st["score"],
                          st and st["score_std"], st and st["samples"], st and st["samples_std"], pl.get("score"),
-                         pl.get("score_std"), pl.get("samples"), pl.get("samples_std")])
+                         pl.get("score_std"), pl.get("samples"), pl.get("samples_std"), st and st["steps"],
+                         st and st["samples_to_best"], st and st["converged"], st["status"] if st else "not run"])
+        every = [r for layer in LAYERS for r in run.runs(s, layer)]
         rows.append([strategy_label(s), "total", "", None, None, tot if have else None, tot_std if have else None,
-                     None, None, p.get("total_samples"), p.get("total_samples_std")])
+                     None, None, p.get("total_samples"), p.get("total_samples_std"), tot_steps if have else None,
+                     tot_best if have else None, tot_conv if have else None,
+                     runs_status(run, every) if have else "not run"])
     return header, rows
 
 
@@ -190,25 +206,39 @@ def table8(run, paper) -> tuple[list[str], list[list]]:
     return header, rows
 
 
-def hier_samples(run, s: str) -> float | None:
+def hier_samples(run, s: str, what: str = "samples") -> float | None:
+    """A hierarchical strategy's count (``samples``, ``steps`` or ``samples_to_best``) as
+    Table 9 adds it: the sum over layers of the mean over the layer's runs."""
     stats = [layer_stats(run, s, layer) for layer in LAYERS]
-    return None if any(x is None for x in stats) else float(sum(x["samples"] for x in stats))
+    return None if any(x is None for x in stats) else float(sum(x[what] for x in stats))
+
+
+def strategy_counts(run, s: str) -> tuple[float | None, float | None, float | None, str]:
+    """(samples, plant steps, samples to best, status) of strategy ``s`` as Table 9 counts them."""
+    if Strategy(s).flat:
+        st = run.best(s, "flat")
+        if st is None:
+            return None, None, None, "not run"
+        return float(st.samples), float(st.steps), float(st.samples_to_best), run.status(st)
+    every = [r for layer in LAYERS for r in run.runs(s, layer)]
+    return (hier_samples(run, s), hier_samples(run, s, "steps"), hier_samples(run, s, "samples_to_best"),
+            runs_status(run, every))
+
+
+#: the thesis' status of its Table 9 rows (Table 6: FRL25 stopped at 119.9 M, unconverged)
+_PAPER_STATUS = {"FRL25": "not converged (thesis stop 119.9 M)"}
 
 
 def table9(run, paper) -> tuple[list[str], list[list], str]:
-    header = ["strategy", "source", "samples", "error", "sample_efficiency"]
+    header = ["strategy", "source", "samples", "error", "sample_efficiency", "steps", "samples_to_best", "status"]
     plant = run.plant if run.plant in run.validation else next(iter(run.validation), run.plant)
     scores = validation_scores(run, plant)
     ours = {}
     for s in STRATEGIES + extra_strategies(run):
         c = scores.get(strategy_label(s))
-        if Strategy(s).flat:
-            st = run.best(s, "flat")
-            samples = float(st.samples) if st else None
-        else:
-            samples = hier_samples(run, s)
+        samples, steps, to_best, status = strategy_counts(run, s)
         if samples is not None and c is not None:
-            ours[s] = (samples, c["mean"])
+            ours[s] = (samples, c["mean"], steps, to_best, status)
     if "frl25" in ours:
         base, base_note = ours["frl25"], "our FRL25"
     else:
@@ -217,17 +247,19 @@ def table9(run, paper) -> tuple[list[str], list[list], str]:
     rows = []
     for s in STRATEGIES:
         if s in ours:
-            n, e = ours[s]
-            rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e)])
-        p = paper["table9"][Strategy(s).paper_key]
-        rows.append([strategy_label(s), "paper", float(p["samples"]), p["error"], p["efficiency"]])
+            n, e, steps, to_best, status = ours[s]
+            rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e), steps, to_best, status])
+        key = Strategy(s).paper_key
+        p = paper["table9"][key]
+        rows.append([strategy_label(s), "paper", float(p["samples"]), p["error"], p["efficiency"], None, None,
+                     _PAPER_STATUS.get(key, "converged")])
     for s in extra_strategies(run):
         if s in ours:
-            n, e = ours[s]
-            rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e)])
+            n, e, steps, to_best, status = ours[s]
+            rows.append([strategy_label(s), "ours", n, e, (base[0] / n) * (base[1] / e), steps, to_best, status])
     c = scores.get(CLASSICAL)
     if c is not None:  # designed, not trained: no samples, no sample efficiency
-        rows.append([CLASSICAL, "ours", 0, c["mean"], None])
+        rows.append([CLASSICAL, "ours", 0, c["mean"], None, 0, 0, "designed"])
     return header, rows, base_note
 
 
@@ -250,16 +282,16 @@ def table9_sets(run, paper) -> tuple[list[str], list[list], str]:
     """Table 9 by task set and plant: samples, average tracking error, sample efficiency
     against our FRL25 on the same set and plant (tuning set without our FRL25: the paper's,
     as Table 9; held-out set without our FRL25: none)."""
-    header = ["strategy", "task_set", "plant", "samples", "error", "sample_efficiency"]
+    header = ["strategy", "task_set", "plant", "samples", "error", "sample_efficiency", "steps", "samples_to_best",
+              "status"]
     plants = list(run.validation)
-    samples = {}
+    samples, counts = {}, {}
     for s in STRATEGIES + extra_strategies(run):
-        if Strategy(s).flat:
-            st = run.best(s, "flat")
-            samples[strategy_label(s)] = float(st.samples) if st else None
-        else:
-            samples[strategy_label(s)] = hier_samples(run, s)
+        n, steps, to_best, status = strategy_counts(run, s)
+        samples[strategy_label(s)] = n
+        counts[strategy_label(s)] = (steps, to_best, status)
     samples[CLASSICAL] = 0
+    counts[CLASSICAL] = (0, 0, "designed")
     p25 = paper["table9"]["FRL25"]
     rows = []
     for label in _validated_labels(run):
@@ -277,10 +309,77 @@ def table9_sets(run, paper) -> tuple[list[str], list[list], str]:
                 else:
                     base = None
                 eff = (base[0] / n) * (base[1] / c["mean"]) if base is not None and label != CLASSICAL else None
-                rows.append([label, task_set, p, n, c["mean"], eff])
+                rows.append([label, task_set, p, n, c["mean"], eff, *counts[label]])
     note = ("our FRL25 on the same task set and plant" if "frl25" in run.settings.strategies else
             "the paper's FRL25 on the tuning set (ours not run), none on the held-out set")
     return header, rows, note
+
+
+# -- the protocol the numbers come from ----------------------------------------------------
+
+def protocol_lines(settings, config, stages=()) -> list[str]:
+    """The report's first lines: whether runs stopped by the thesis' 98 % rule (and how many
+    converged) or by caps that end them early; the time-scales beside the thesis'."""
+    stages = list(stages)
+    conv = sum(bool(st.converged) for st in stages)
+    capped = settings.capped()
+    if capped:
+        caps = ", ".join(f"{s} {n / 1e6:.4g} M" for s, n in capped.items())
+        out = [f"**Capped run, not the thesis protocol**: these settings (`{settings.name}`) end runs early at fixed "
+               f"sample counts ({caps} samples per run), so those strategies' sample counts measure the caps, not the "
+               "98 % rule of Eq. 11."]
+    elif settings.budget_factor <= 0:
+        out = [f"**Not the thesis protocol**: runs stop by the 98 % rule or at the learning config's "
+               f"training.max_samples ({config.training.max_samples / 1e6:.4g} M samples), whichever comes first."]
+    else:
+        stop = ", ".join(f"{s} at the thesis' {settings.stop(s, 'flat', config).samples / 1e6:.4g} M"
+                         for s in settings.thesis_stop if s in settings.strategies)
+        out = [f"Thesis protocol: every run stops by the 98 % rule of Eq. 11; a run that does not converge stops at a "
+               f"safety budget of {settings.budget_factor:g} x the thesis' samples of the same run"
+               + (f" ({stop}, as the thesis stopped it)" if stop else "")
+               + " and is labelled \"not converged\": its numbers are where it was stopped, not a result of the "
+               "method."]
+    if stages:
+        out[-1] += f" Runs converged: {conv} of {len(stages)}."
+    out.append(timescale_line(config))
+    return out
+
+
+def timescale_line(config) -> str:
+    """The time-scales used (and where from) beside the thesis' Table 5 values."""
+    from f16rl.aircraft.modes import THESIS_TIMESCALES_S
+    from f16rl.learning.config import derived_timescales
+
+    order = ("q_delta_e", "gamma_q", "h_gamma", "flat")
+    used = config.timescales_s()
+
+    def fmt(d):
+        return " / ".join(f"{d[t]:.2f}" for t in order)
+
+    if config.timescales == "aircraft":
+        src = "setting `aircraft`: the thesis' rule 1.5/omega_n on this aircraft's short period and phugoid"
+        other = f"the thesis' (its aircraft, Table 5) {fmt(THESIS_TIMESCALES_S)} s"
+    else:
+        src = "setting `thesis`: the config's Table 5 numbers"
+        try:
+            other = f"this aircraft's by the thesis' rule would be {fmt(derived_timescales())} s"
+        except Exception as exc:  # noqa: BLE001 - the report is still written without the trim
+            other = f"this aircraft's not derivable ({exc})"
+    return (f"Time-scales q - delta_e / gamma - q / h - gamma / flat ({src}): {fmt(used)} s; {other}. They set the "
+            "training signals' hold (2 x) and the evaluation signals' length (10 x).")
+
+
+def claims_section(per_seed: dict, n_seeds: int) -> list[str]:
+    """The thesis' conclusions checked (f16rl.experiments.claims) as a report section."""
+    from f16rl.experiments.claims import claims_table
+
+    h, rows = claims_table(per_seed)
+    basis = (f"the per-seed differences over {n_seeds} seeds: reproduced when their 95 % confidence interval lies "
+             "on the claim's side of zero" if n_seeds > 1 else
+             "one seed: no confidence interval, so no claim is decidable; the seed's own numbers are shown")
+    return ["The thesis' conclusions (sections VI-VII) against ours, tested on " + basis + " (f16rl.experiments."
+            "claims). Samples are the thesis' count (agent decisions); tracking errors are Table 8 averages (Eq. 10).",
+            "", _md_table(h, rows)]
 
 
 # -- evidence on the model differences -------------------------------------------------
@@ -337,9 +436,10 @@ def write_report(run) -> Path:
     write_csv(d / "table8_heldout.csv", h8h, r8h)
     write_csv(d / "table9_sets.csv", h9s, r9s)
     stage_rows = [[s.name, s.strategy, s.task, s.run, s.seed, s.samples, s.steps, s.episodes, s.wall_time_s,
-                   s.samples_per_s, s.best_score, s.samples_to_best, s.converged] for s in run.stages.values()]
+                   s.samples_per_s, s.best_score, s.samples_to_best, s.converged, run.status(s)]
+                  for s in run.stages.values()]
     stage_header = ["stage", "strategy", "task", "run", "seed", "samples", "steps", "episodes", "wall_time_s",
-                    "samples_per_s", "best_score", "samples_to_best", "converged"]
+                    "samples_per_s", "best_score", "samples_to_best", "converged", "status"]
     write_csv(d / "stages.csv", stage_header, stage_rows)
     plants = list(run.validation)
     hv, vrows = validation_plants_table(run)
@@ -348,7 +448,8 @@ def write_report(run) -> Path:
 
     total_samples = sum(s.samples for s in run.stages.values())
     train_time = sum(s.wall_time_s for s in run.stages.values())
-    md = [f"# f16rl paper: run {run.run_id}", "",
+    md = [f"# f16rl paper: run {run.run_id}", ""] + protocol_lines(run.settings, run.config, run.stages.values()) + [
+          "",
           f"Seed {run.seed}, training plant {run.plant}, settings `{run.settings.name}` "
           f"({run.settings.runs_per_layer} runs per layer, strategies {', '.join(run.settings.strategies)}), "
           f"validation on {', '.join(plants) or 'no plant'}.",
@@ -357,8 +458,10 @@ def write_report(run) -> Path:
           f"({total_samples / train_time / 1e6 if train_time else float('nan'):.2f} M samples/s); "
           f"this invocation's wall time {run.wall_time_s:.1f} s"
           + (f" (resumed: {len(run.resumed_stages)} stages loaded from disk)" if run.resumed_stages else "") + ".",
-          "", "## Results against the paper's targets", ""]
-    md += _targets(run, paper, r8, r9)
+          "", "## The thesis' conclusions checked", ""]
+    from f16rl.experiments.multiseed_report import seed_tables
+
+    md += claims_section({run.seed: seed_tables(run)}, 1)
     md += ["", "## Table 6: FRL, policy evaluation score and samples", "", _md_table(h6, r6),
            "", "## Table 7: HRL and HRL+options per layer (mean and std over runs)", "", _md_table(h7, r7),
            "", f"## Table 8: validation tracking scores (Eq. 10, % of 250 m) on the {run.plant} plant", "",
@@ -375,11 +478,12 @@ def write_report(run) -> Path:
            "", "## Validation scores by plant (same controllers)", "", _md_table(hv, vrows),
            "", "## The classical cascade and hybrid HRL", ""] + classical_section(run, plants) + [
            "", "## Wall time and samples/s per stage", "", _md_table(
-               ["stage", "samples", "steps", "wall_time_s", "M samples/s", "M steps/s", "best_score", "converged"],
-               [[s.name, s.samples, s.steps, s.wall_time_s, s.samples_per_s / 1e6,
-                 s.steps / s.wall_time_s / 1e6 if s.wall_time_s else None, s.best_score, str(s.converged)]
+               ["stage", "samples", "steps", "samples_to_best", "wall_time_s", "M samples/s", "M steps/s",
+                "best_score", "status"],
+               [[s.name, s.samples, s.steps, s.samples_to_best, s.wall_time_s, s.samples_per_s / 1e6,
+                 s.steps / s.wall_time_s / 1e6 if s.wall_time_s else None, s.best_score, run.status(s)]
                 for s in run.stages.values()]
-               + [[f"validation/{p}", "-", run.validation[p].get("steps"), run.validation[p].get("wall_time_s"),
+               + [[f"validation/{p}", "-", run.validation[p].get("steps"), None, run.validation[p].get("wall_time_s"),
                    None, None, None, "-"] for p in plants]),
            "", "## Why our numbers differ from the paper's", "",
            "The thesis trained on the Stevens & Lewis F-16 linearised at its trim; we train on the linearisation "
@@ -424,32 +528,6 @@ def classical_section(run, plants: list[str]) -> list[str]:
             "not on these tasks; hybrid HRL (thesis section 5.4) adds each layer's classical loop to the layer's "
             "actions and learns when to hand over to it.", "",
             _md_table(["strategy", "samples"] + plants, rows)]
-
-
-def _targets(run, paper, r8, r9) -> list[str]:
-    out = []
-    ours9 = {r[0]: r for r in r9 if r[1] == "ours"}
-    for s, label in ((s, s.label) for s in LAYER_STRATEGIES):
-        p = paper["table9"][Strategy(s).paper_key]
-        r = ours9.get(label)
-        if r is None:
-            out.append(f"- {label}: not run or not validated")
-            continue
-        out.append(f"- {label}: average tracking error {r[3]:.2f}, {gap_text(r[3], p['error'])}; samples "
-                   f"{r[2] / 1e6:.3f} M, {gap_text(r[2] / 1e6, p['samples'] / 1e6, higher_is_better=False, unit=' M')}")
-    if "frl25" in run.settings.strategies:
-        st = run.best("frl25", "flat")
-        c = validation_scores(run, run.plant).get("FRL25")
-        if st is not None:
-            terms = sorted(set(c["terminations"].values())) if c else ["not validated"]
-            found = c is not None and terms == ["NONE"]
-            out.append(f"- FRL25 {'found' if found else 'did not find'} a policy that flies every validation task "
-                       f"without leaving the envelope (terminations: {', '.join(terms)}); best evaluation score "
-                       f"{st.best_score:.2f} after {st.samples_to_best} samples, "
-                       f"{gap_text(st.best_score, paper['table6']['FRL25']['score'])}")
-    else:
-        out.append("- FRL25: not run in these settings (the paper's FRL25 is the Table 9 baseline)")
-    return out
 
 
 def _figures(run) -> list[str]:

@@ -9,6 +9,7 @@ and the allowed values.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import tomllib
 from dataclasses import asdict, dataclass
@@ -50,6 +51,15 @@ OPTION_MAX_STEPS = 60_000
 #: ("remaining": the discounted return of the rest of the episode at the maximum error, as
 #: Eq. 10 scores the steps not flown; "none": 0, the plain terminal update)
 TERMINATION_PENALTIES: tuple[str, ...] = ("remaining", "none")
+#: tasks.timescales: where each task's time-scale (training step hold, evaluation signal length)
+#: comes from. "aircraft": the thesis' rule 1.5/omega_n (Sec. IV.A) on the modes of this aircraft,
+#: the committed trim's linear model (f16rl.aircraft.modes.rule_timescales), whatever model a
+#: problem is then built on (a controller keeps its signals when an adaptation study changes the
+#: aircraft under it; the tests' hand-built models fly the same signals); "thesis": the numbers of
+#: the tasks.<task>.timescale_s entries (the packaged config holds the thesis' Table 5 values,
+#: derived from its own aircraft). A config without the key (run.json of runs made before it)
+#: is "thesis": those runs resume as they were made.
+TIMESCALE_SETTINGS: tuple[str, ...] = ("aircraft", "thesis")
 
 
 @dataclass(frozen=True)
@@ -101,6 +111,17 @@ class LearningConfig:
     tasks: dict[str, TaskConfig]
     agents: dict[str, dict[str, AgentConfig]]  # strategy -> task -> agent
     plant: str = "linear"
+    timescales: str = "thesis"  # one of TIMESCALE_SETTINGS
+
+    def timescale_s(self, task: str) -> float:
+        """The time-scale (s) of ``task`` by the ``timescales`` setting (TIMESCALE_SETTINGS)."""
+        if self.timescales == "thesis":
+            return self.tasks[task].timescale_s
+        return derived_timescales()[task]
+
+    def timescales_s(self) -> dict[str, float]:
+        """Every task's time-scale (s) (see :meth:`timescale_s`)."""
+        return {t: self.timescale_s(t) for t in self.tasks}
 
     def agent(self, strategy: str, task: str) -> AgentConfig:
         """The agent settings ``strategy`` learns ``task`` with (a hybrid strategy: its HRL
@@ -121,7 +142,42 @@ class LearningConfig:
                 a["alpha"] = [a.pop("alpha0"), a.pop("alpha_min")]
                 a["epsilon"] = [a.pop("eps0"), a.pop("eps_min")]
         d["run"] = {"plant": d.pop("plant")}
+        d["tasks"]["timescales"] = d.pop("timescales")
         return d
+
+
+def derived_timescales(model=None) -> dict[str, float]:
+    """The tasks' time-scales by the thesis' rule on ``model``'s modes (None: the committed
+    trim's linear model, read once per trim file version); ConfigError if the model has no
+    short period and phugoid or a time-scale falls outside TIMESCALE_S."""
+    if model is None:
+        from f16rl.model.trimfile import default_trim_path
+
+        st = default_trim_path().stat()
+        return dict(_committed_timescales(st.st_mtime_ns, st.st_size))
+    return _derive(model)
+
+
+@functools.lru_cache(maxsize=4)
+def _committed_timescales(mtime_ns: int, size: int) -> tuple[tuple[str, float], ...]:
+    from f16rl.model.trimfile import load_trim
+
+    return tuple(_derive(load_trim().linear_model).items())
+
+
+def _derive(model) -> dict[str, float]:
+    from f16rl.aircraft.modes import rule_timescales
+
+    try:
+        out = rule_timescales(model)
+    except ValueError as exc:
+        raise ConfigError(f"tasks.timescales = 'aircraft': {exc}; set tasks.timescales = 'thesis'") from None
+    lo, hi = TIMESCALE_S
+    for t, v in out.items():
+        if not lo <= v <= hi:
+            raise ConfigError(f"tasks.timescales = 'aircraft': the {t} time-scale 1.5/omega_n = {v} s of this "
+                              f"model is outside [{lo}, {hi}] s; set tasks.timescales = 'thesis'")
+    return out
 
 
 def check_task_strategy(task: str, strategy: str) -> None:
@@ -258,7 +314,10 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
             raise ConfigError(f"flat.{s}: Q-table of {n_flat_states * tab['delta_e'].bins} entries is too large")
 
     tasks_raw = _table(raw["tasks"], "tasks")
-    _keys(tasks_raw, "tasks", TASKS, TASKS)
+    _keys(tasks_raw, "tasks", TASKS + ("timescales",), TASKS)
+    timescales = tasks_raw.pop("timescales", "thesis")
+    if not isinstance(timescales, str) or timescales not in TIMESCALE_SETTINGS:
+        raise ConfigError(f"tasks.timescales = {timescales!r} is unknown; allowed: {', '.join(TIMESCALE_SETTINGS)}")
     tasks = {}
     for t, tab in tasks_raw.items():
         tab = _table(tab, f"tasks.{t}")
@@ -280,7 +339,7 @@ def config_from_dict(raw: dict[str, Any]) -> LearningConfig:
     plant = run.get("plant", "linear")
     if not isinstance(plant, str) or plant not in PLANTS:
         raise ConfigError(f"run.plant = {plant!r} is unknown; allowed: {', '.join(PLANTS)}")
-    return LearningConfig(training, disc, flat, tasks, agents, plant)
+    return LearningConfig(training, disc, flat, tasks, agents, plant, timescales)
 
 
 #: a config file is a few kB; anything past this is not one (and /dev/zero never ends)

@@ -256,15 +256,16 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
                                    hy[K.HY_DISCOUNT] * hy[K.HY_TRACE_LAMBDA], config.training.trace_cut),
                    dtype=np.float64)
     task_cfg = config.tasks[task]
+    timescale_s = config.timescale_s(task)  # the thesis' rule on this aircraft's modes, or Table 5's
     n_steps = int(round(task_cfg.episode_s / states.DT_S))
     spec = K.LearnerSpec(kind, options, hybrid, np.array(action_d.values, dtype=np.float64), hy, tab,
-                         float(ref_domain), int(signals.hold_steps(task_cfg.timescale_s)), n_steps)
+                         float(ref_domain), int(signals.hold_steps(timescale_s)), n_steps)
     counts = [config.discretisation[lay.commanded].bins for lay in LEVELS]
     return Problem(
         task, strategy, K.PlantArrays(phi, gam, _plant_par(model, limits or Limits())),
         K.LevelArrays(lv_edges, lv_nedges, lv_vals, lv_pol, lv_bound, lv_tmax),
         _classical_arrays(classical if hybrid else None, counts), K.FlatArrays(fl_edges, fl_nedges, fl_nbins),
-        spec, n_states, n_actions, state_d, action_d, task_cfg.timescale_s,
+        spec, n_states, n_actions, state_d, action_d, timescale_s,
         config.training.trace_capacity,
     )
 

@@ -123,9 +123,9 @@ class _PlantEnv(gym.Env):
         self.task = task
         self.plant = _plant(plant, trim, plant_kwargs)
         t = self.config.tasks[task]
-        self.timescale_s = t.timescale_s
+        self.timescale_s = self.config.timescale_s(task)
         self.episode_steps = int(round(t.episode_s / states.DT_S))
-        self._hold = signals.hold_steps(t.timescale_s)
+        self._hold = signals.hold_steps(self.timescale_s)
         self._ref = np.zeros(self.episode_steps + 1)
         self._k = 0
         self._x = np.zeros(states.N_STATES)

@@ -1,0 +1,268 @@
+"""The thesis protocol (issue 10 items 1, 2, 5): time-scales from the aircraft's own modes,
+runs stopped by the 98 % rule with a safety budget (and labelled when they hit it), and the
+thesis' conclusions checked against known inputs."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from f16rl.aircraft.modes import THESIS_TIMESCALES_S, rule_timescales
+from f16rl.errors import ConfigError
+from f16rl.learning import signals
+from f16rl.learning.config import default_config
+from f16rl.model.linear import LinearModel
+
+
+def _oscillatory_wn(model: LinearModel) -> tuple[float, float]:
+    lam = np.linalg.eigvals(model.A)
+    osc = sorted((abs(x) for x in lam if x.imag > 1e-9), reverse=True)
+    assert len(osc) == 2
+    return osc[0], osc[1]
+
+
+def _modal_model(modes: list[complex], reals: list[float]) -> LinearModel:
+    """A 9-state model whose A has exactly these eigenvalues (2x2 rotation blocks, real diagonal)."""
+    A = np.zeros((9, 9))
+    i = 0
+    for lam in modes:
+        A[i:i + 2, i:i + 2] = [[lam.real, lam.imag], [-lam.imag, lam.real]]
+        i += 2
+    for r in reals:
+        A[i, i] = r
+        i += 1
+    return LinearModel(A=A, B=np.zeros((9, 2)), h_trim_m=4572.0, V_trim_mps=152.4, alpha_trim_deg=4.0,
+                       thrust_trim_lbf=2000.0, elevator_trim_deg=-1.0, description="modal test model")
+
+
+def test_timescales_of_a_known_model_are_one_and_a_half_over_omega_n(hand_model):
+    wn_sp, wn_ph = _oscillatory_wn(hand_model)
+    got = rule_timescales(hand_model)
+    fast, slow = 1.5 / wn_sp, 1.5 / wn_ph
+    assert got == {"q_delta_e": round(fast, 2), "gamma_q": round((fast + slow) / 2, 2), "h_gamma": round(slow, 2),
+                   "flat": round(slow, 2)}
+    assert got["q_delta_e"] < got["gamma_q"] < got["h_gamma"]
+
+
+def test_the_thesis_table2_gives_the_thesis_timescales():
+    # Table 2 of the thesis: short period -0.7621 +/- 1.2051i, phugoid -0.0039 +/- 0.0843i
+    model = _modal_model([complex(-0.7621, 1.2051), complex(-0.0039, 0.0843)], [-1, -2, -3, -20.2, 0.0])
+    assert rule_timescales(model) == THESIS_TIMESCALES_S
+
+
+def test_the_config_setting_drives_the_signals(hand_model):
+    from f16rl.learning.config import derived_timescales
+    from f16rl.learning.problem import build_problem
+    from f16rl.model.trimfile import load_trim
+
+    aircraft = default_config()
+    assert aircraft.timescales == "aircraft"
+    thesis = dataclasses.replace(aircraft, timescales="thesis")
+    # "aircraft": this aircraft's (the committed trim's) modes, whatever model the problem is built on
+    ours = rule_timescales(load_trim().linear_model)
+    assert aircraft.timescales_s() == ours == derived_timescales()
+    for task in ("q_delta_e", "flat"):
+        strategy = "hrl" if task != "flat" else "frl97711"
+        lower = {}
+        pa = build_problem(aircraft, task, strategy, hand_model, lower)
+        pt = build_problem(thesis, task, strategy, hand_model, lower)
+        assert pa.timescale_s == ours[task] and pt.timescale_s == THESIS_TIMESCALES_S[task]
+        assert pa.hold_steps == signals.hold_steps(ours[task]) != pt.hold_steps
+    # a model without a short period and phugoid: one line, naming the way out
+    flat_modes = _modal_model([], [-1, -2, -3, -4, -5, -6, -7, -8, -9])
+    with pytest.raises(ConfigError, match="timescales = 'thesis'"):
+        derived_timescales(flat_modes)
+    with pytest.raises(ConfigError, match="outside"):  # the hand model's slow phugoid: 109 s
+        derived_timescales(hand_model)
+
+
+def test_a_config_without_the_setting_keeps_the_thesis_timescales():
+    d = default_config().to_dict()
+    del d["tasks"]["timescales"]  # run.json of a run made before the setting existed
+    from f16rl.learning.config import config_from_dict
+
+    c = config_from_dict(d)
+    assert c.timescales == "thesis" and c.timescales_s() == THESIS_TIMESCALES_S
+    d["tasks"]["timescales"] = "model"
+    with pytest.raises(ConfigError, match="allowed: aircraft, thesis"):
+        config_from_dict(d)
+
+
+# -- item 1: the stop rule and the "not converged" label ------------------------------------
+
+def test_the_protocol_stops_are_the_budget_the_thesis_stop_or_an_explicit_cap():
+    from f16rl.experiments import paper
+
+    cfg = default_config()
+    full = paper.load_settings()
+    assert full.capped() == {} and full.budget_factor == 5 and full.thesis_stop == ("frl25",)
+    t7 = paper.paper_results()["table7"]
+    for strategy, key in (("hrl", "HRL"), ("hybrid", "HRL"), ("hrl_options", "HRL_options")):
+        for layer, lk in (("q_delta_e", "q_de"), ("gamma_q", "gamma_q"), ("h_gamma", "h_gamma")):
+            stop = full.stop(strategy, layer, cfg)
+            assert (stop.kind, stop.samples) == ("budget", 5 * t7[key][lk]["samples"])
+    frl25 = full.stop("frl25", "flat", cfg)
+    assert (frl25.kind, frl25.samples) == ("thesis_stop", 119_900_000)
+    assert frl25.status(False) == "not converged (thesis stop 119.9 M)" and frl25.status(True) == "converged"
+    assert full.stop("frl97711", "flat", cfg).samples == 5 * 6_965_348
+    quick = paper.load_settings(quick=True)
+    assert quick.capped() == {s: 1_500_000 for s in quick.strategies}
+    assert quick.stop("hrl", "gamma_q", cfg).status(False) == "capped at 1.5 M (explicit setting)"
+    # settings made before the protocol (a resumed run's run.json): the config's cap, as they ran
+    legacy = paper.settings_from_dict({"strategies": ["hrl"], "max_samples": {"hrl": 0}})
+    assert legacy.stop("hrl", "q_delta_e", cfg) == paper.RunStop(cfg.training.max_samples, "config")
+    with pytest.raises(ConfigError, match="budget_factor"):
+        paper.settings_from_dict({"budget_factor": -1})
+    with pytest.raises(ConfigError, match="thesis_stop"):
+        paper.settings_from_dict({"thesis_stop": ["hybrid"]})
+
+
+@pytest.fixture(scope="module")
+def unconverged_run(tmp_path_factory):
+    """A protocol run whose safety budget (0.002 x the thesis' samples: below the three
+    evaluations the 98 % rule needs) stops every run unconverged."""
+    import io
+
+    from f16rl.experiments import paper
+
+    settings = paper.PaperSettings(runs_per_layer=2, strategies=("frl97711", "hrl"), max_samples={},
+                                   validation_plants=("linear",), validation_tasks=(3,), name="paper-budget",
+                                   heldout_tasks=(7,), budget_factor=0.002)
+    run = paper.prepare_run(tmp_path_factory.mktemp("budget"), seed=3, settings=settings)
+    stream = io.StringIO()
+    paper.execute(run, progress=False, record=False, stream=stream)
+    return run, stream.getvalue()
+
+
+def test_a_run_stopped_by_the_budget_is_labelled_not_converged(unconverged_run):
+    import csv
+
+    run, log = unconverged_run
+    budget = 0.002 * 6_965_348
+    st = run.best("frl97711", "flat")
+    assert not st.converged and st.samples >= round(budget)
+    label = f"not converged (safety budget {round(budget) / 1e6:.4g} M)"
+    assert run.status(st) == label
+    # the stage summary line says so
+    assert f"frl97711: {st.samples} samples" in log and label.upper() in log
+    # Table 6: status beside both counts
+    t6 = list(csv.DictReader(open(run.run_dir / "table6.csv")))
+    row = next(r for r in t6 if r["controller"] == "FRL97711")
+    assert row["status"] == label and int(row["ours_steps"]) == st.steps and int(row["ours_samples"]) == st.samples
+    # Table 7: every layer row counts its converged runs and names the stop
+    t7 = [r for r in csv.DictReader(open(run.run_dir / "table7.csv")) if r["strategy"] == "HRL"]
+    assert {r["converged"] for r in t7} == {"0"}
+    assert all(r["status"].startswith("2 of 2 runs not converged (safety budget") for r in t7 if r["layer"] != "total")
+    assert t7[-1]["layer"] == "total" and t7[-1]["status"] == "6 of 6 runs not converged (safety budget)"
+    steps = sum(np.mean([s.steps for s in run.runs("hrl", lay)]) for lay in ("q_delta_e", "gamma_q", "h_gamma"))
+    assert float(t7[-1]["ours_steps_mean"]) == pytest.approx(steps)
+    # Table 9: both counts, samples to best, status; the report's first lines: the protocol
+    t9 = {r["strategy"]: r for r in csv.DictReader(open(run.run_dir / "table9.csv")) if r["source"] == "ours"}
+    assert t9["HRL"]["status"].startswith("6 of 6 runs not converged") and float(t9["HRL"]["steps"]) == steps
+    assert int(t9["FRL97711"]["samples_to_best"]) == st.samples_to_best
+    head = (run.run_dir / "report.md").read_text().splitlines()[:4]
+    assert head[2].startswith("Thesis protocol") and "Runs converged: 0 of 7." in head[2]
+    assert head[3].startswith("Time-scales") and "1.58 / 10.36 / 19.14" in head[3]
+    stages = list(csv.DictReader(open(run.run_dir / "stages.csv")))
+    assert {r["status"] for r in stages} == {label} | {f"not converged (safety budget {n / 1e6:.4g} M)" for n in
+                                                        (round(0.002 * 2_390_000), round(0.002 * 4_290_000),
+                                                         round(0.002 * 3_670_000))}
+
+
+def test_a_capped_run_says_so_in_its_first_lines(tiny_paper_run):
+    first = (tiny_paper_run.run_dir / "report.md").read_text().splitlines()[2]
+    assert first.startswith("**Capped run, not the thesis protocol**") and "frl97711 0.024 M" in first
+
+
+def test_the_multiseed_status_cell_counts_the_seeds():
+    from f16rl.experiments.multiseed_report import _text_cell
+
+    assert _text_cell(["converged"] * 3) == "converged"
+    assert (_text_cell(["converged", "not converged (x)", "converged"])
+            == "converged (2 seeds); not converged (x) (1 seed)")
+
+
+# -- item 5: the thesis' claims from known inputs ------------------------------------------
+
+_T9 = ["strategy", "task_set", "plant", "samples", "error", "sample_efficiency", "steps", "samples_to_best", "status"]
+_T7 = ["strategy", "layer", "runs", "ours_score_mean", "ours_score_std", "ours_samples_mean"]
+
+
+def _per_seed(t9: dict, t7: dict, seeds) -> dict:
+    """seed -> tables from {(label, set, plant): (samples per seed, errors per seed)} and
+    {(label, layer label): (scores per seed, samples per seed)}."""
+    out = {}
+    for i, seed in enumerate(seeds):
+        rows9 = [[lab, ts, pl, n[i], e[i], None, None, None, "converged"] for (lab, ts, pl), (n, e) in t9.items()]
+        rows7 = [[lab, lay, 5, sc[i], 0.0, n[i]] for (lab, lay), (sc, n) in t7.items()]
+        out[seed] = {"table9_sets": (_T9, rows9), "table7": (_T7, rows7)}
+    return out
+
+
+def _known():
+    M = 1e6
+    t9 = {("HRL", "tuning", "linear"): ([10 * M, 11 * M, 12 * M], [-30.0, -28.0, -32.0]),
+          ("FRL25", "tuning", "linear"): ([119.9 * M] * 3, [-100.0, -110.0, -105.0]),
+          ("FRL97711", "tuning", "linear"): ([35 * M] * 3, [-200.0, -220.0, -210.0]),
+          ("HRL+options", "tuning", "linear"): ([2.3 * M, 2.4 * M, 2.5 * M], [-20.0, -21.0, -19.0])}
+    lay = {"q_delta_e": "q - delta_e", "gamma_q": "gamma - q", "h_gamma": "h - gamma"}
+    t7 = {("HRL", lay["q_delta_e"]): ([-7.0, -6.0, -8.0], [2 * M, 2.2 * M, 2.4 * M]),
+          ("HRL+options", lay["q_delta_e"]): ([-7.5, -5.5, -8.0], [1 * M, 1.1 * M, 1.2 * M]),
+          ("HRL", lay["gamma_q"]): ([-9.0, -10.0, -11.0], [4 * M, 4.4 * M, 4.2 * M]),
+          ("HRL+options", lay["gamma_q"]): ([-12.0, -13.0, -14.0], [0.4 * M, 0.5 * M, 0.45 * M]),
+          ("HRL", lay["h_gamma"]): ([-24.0, -25.0, -23.0], [3.6 * M, 3.8 * M, 3.7 * M]),
+          ("HRL+options", lay["h_gamma"]): ([-20.0, -22.0, -21.0], [3.9 * M, 4.1 * M, 4.0 * M])}
+    return t9, t7
+
+
+def test_claims_from_known_inputs():
+    from scipy import stats
+
+    from f16rl.experiments.claims import NO_DIFFERENCE, OPPOSITE, REPRODUCED, check_claims
+
+    t9, t7 = _known()
+    claims = check_claims(_per_seed(t9, t7, (0, 1, 2)))
+    by = {(c.claim, c.where): c for c in claims}
+    where = "tuning set, linear"
+    c1 = by[("HRL needs fewer samples than FRL (FRL25) for a better tracking error", where)]
+    assert c1.verdict == REPRODUCED  # 108-110 M fewer samples; 70-78 points better
+    # the numbers beside it: mean and Student-t 95 % interval of HRL's error over the three seeds
+    e = np.array([-30.0, -28.0, -32.0])
+    half = stats.t.ppf(0.975, 2) * e.std(ddof=1) / np.sqrt(3)
+    assert f"-30.0 [{-30 - half:.1f}, {-30 + half:.1f}]" in c1.ours and "HRL 11.00 M" in c1.ours
+    c3 = by[("HRL+options does not improve tracking over HRL", where)]
+    assert c3.verdict.startswith("not reproduced (options track better")  # options 10 points better in each seed
+    rank = by[("ranking by tracking error: HRL, FRL97711, HRL+options, FRL25", where)]
+    assert rank.verdict == "not reproduced (another order)"
+    assert rank.ours.index("HRL+options") < rank.ours.index("HRL ") < rank.ours.index("FRL25") < rank.ours.index(
+        "FRL97711")
+    assert by[("HRL+options needs fewer samples than HRL", "all layers (Table 9)")].verdict == REPRODUCED
+    # Table 7: options fewer samples in q-delta_e and gamma-q, more in h-gamma (the opposite)
+    fewer = {c.where: c.verdict for c in claims if c.claim == "Table 7: HRL+options needs fewer samples than HRL"}
+    assert fewer == {"q - delta_e": REPRODUCED, "gamma - q": REPRODUCED, "h - gamma": OPPOSITE}
+    assert by[("Table 7: HRL and HRL+options score roughly equal", "q - delta_e")].verdict == REPRODUCED
+    assert by[("Table 7: HRL scores better than HRL+options", "gamma - q")].verdict == REPRODUCED  # 3 points each
+    assert by[("Table 7: HRL scores better than HRL+options", "h - gamma")].verdict == OPPOSITE
+    assert by[("Table 7: options save the most samples in the gamma - q layer",
+               "options / HRL samples per layer")].verdict == REPRODUCED
+    # a difference whose interval contains 0: no difference shown
+    t9[("HRL+options", "tuning", "linear")] = ([2.3e6] * 3, [-26.0, -36.0, -31.0])  # HRL - options: -4, 8, -1
+    t9[("FRL97711", "tuning", "linear")] = ([35e6] * 3, [-20.0, -40.0, -31.5])  # mean -30.5: between them
+    c = {(x.claim, x.where): x for x in check_claims(_per_seed(t9, t7, (0, 1, 2)))}
+    no_gain = c[("HRL+options does not improve tracking over HRL", where)]
+    assert no_gain.verdict.startswith(REPRODUCED + " (no improvement")
+    assert c[("ranking by tracking error: HRL, FRL97711, HRL+options, FRL25", where)].verdict.startswith(
+        "not reproduced (same order, not separated")
+    assert NO_DIFFERENCE.startswith("not reproduced")
+
+
+def test_one_seed_decides_no_claim_and_shows_its_numbers():
+    from f16rl.experiments.claims import ONE_SEED, check_claims
+
+    t9, t7 = _known()
+    claims = check_claims(_per_seed(t9, t7, (4,)))
+    assert claims and all(c.verdict.startswith(ONE_SEED) for c in claims)
+    c1 = next(c for c in claims if c.claim.startswith("HRL needs fewer samples"))
+    assert "HRL 10.00 M, -30.0" in c1.ours and c1.verdict == f"{ONE_SEED} (the seed agrees)"
