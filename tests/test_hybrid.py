@@ -134,7 +134,8 @@ def test_a_hybrid_agent_learns_to_hand_over_where_the_classical_loop_is_better(m
 
     from f16rl.learning.learner import KernelEvaluator
 
-    cfg = default_config()
+    # the thresholds below were measured with the thesis' time-scales (1.05 s for this layer): pinned
+    cfg = replace(default_config(), timescales="thesis")
     one_bin = replace(cfg.discretisation["delta_e"], bins=1)
     cfg = replace(cfg, discretisation=dict(cfg.discretisation, delta_e=one_bin))
     loops = SimpleNamespace(kp=[-1.0, 0.8, 0.04], ki=[0.0] * 3, kd=[0.0] * 3, damping=[states.Q, 6, 5],

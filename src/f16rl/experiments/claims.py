@@ -126,8 +126,12 @@ def _verdict(diffs: Values, no_difference: bool = False) -> str:
 
 
 def _both(v1: str, v2: str) -> str:
+    """One verdict of a claim with two parts (samples ``v1``, tracking ``v2``)."""
     if v1 == v2:
         return v1
+    if v1.startswith(ONE_SEED) and v2.startswith(ONE_SEED):
+        part = len(ONE_SEED) + len(" (the seed ")
+        return f"{ONE_SEED} (samples: the seed {v1[part:-1]}; tracking: the seed {v2[part:-1]})"
     if v1 == REPRODUCED:
         return f"{v2} (samples part reproduced)"
     if v2 == REPRODUCED:
