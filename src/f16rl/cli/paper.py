@@ -12,9 +12,13 @@ from f16rl.errors import ConfigError
 def add_parser(sub) -> None:
     p = sub.add_parser("paper", help="run the paper's experiment and write logs/<run-id>/report.md",
                        description="Train FRL25, FRL97711, HRL and HRL+options (five runs per layer, bottom-up, "
-                                   "each layer on the best run below), fly the six altitude validation tasks on "
-                                   "the linear and the JSBSim plant, and write a report with Tables 6-9 beside "
-                                   "the paper's numbers, figures and the MCAP log of every episode.")
+                                   "each layer on the best run below) by the thesis protocol (every run stops by "
+                                   "the 98 % rule of Eq. 11; one that has not converged by its safety budget, 5x "
+                                   "the thesis' samples of the run, or FRL25 at the thesis' 119.9 M stop, is "
+                                   "reported 'not converged'), fly the validation tasks (tuning and held-out) on "
+                                   "the linear and the JSBSim plant, and write a report with the thesis' claims "
+                                   "checked, Tables 6-9 beside the paper's numbers, figures and the MCAP log of "
+                                   "every episode.")
     p.add_argument("--plant", default=None, help="training plant (default linear; the only one trainable)")
     p.add_argument("--seed", type=int, default=None, help="run seed (default 0); every stage gets its own named stream")
     p.add_argument("--runs", type=int, default=None, help="runs per HRL layer, 1 to 100 (default 5, --quick 2)")
