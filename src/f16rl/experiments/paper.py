@@ -110,11 +110,9 @@ class PaperSettings:
         if strategy in self.thesis_stop:
             return RunStop(thesis_samples(strategy, task), "thesis_stop")
         if self.budget_factor > 0:
-            return RunStop(int(round(self.budget_factor * thesis_samples(strategy, task))), "budget")
+            # at least one sample: a tiny factor still makes a run (that cannot converge), not an error
+            return RunStop(max(1, int(round(self.budget_factor * thesis_samples(strategy, task)))), "budget")
         return RunStop(int(config.training.max_samples), "config")
-
-    def cap(self, strategy: str, config: LearningConfig, task: str | None = None) -> int:
-        return self.stop(strategy, task or Strategy(strategy).tasks[0], config).samples
 
     def capped(self) -> dict[str, int]:
         """The run strategies with an explicit cap that ends their runs early (strategy -> cap)."""
