@@ -148,7 +148,7 @@ def test_safe_rule_never_lets_the_flying_controller_get_worse(trained):
     learner = OnlineLearner(trained.config, "hrl", make_layers(trained, trained.tasks, 2, "t", restart=(0.5, 0.5)),
                             12_000)
     start = learner.flying_evaluation(aircraft)
-    learner.run(aircraft, 72_000)
+    learner.run(aircraft, 144_000)
     flown = [start]
     for g in learner.gates:
         inc = ((g.incumbent_score, g.incumbent_completed), (g.incumbent_tasks, g.incumbent_tasks_completed))

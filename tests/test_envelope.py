@@ -161,7 +161,10 @@ def test_validate_command_writes_the_tables_figures_and_a_replayable_log(tiny_ru
     assert [(u["altitude_ft"], u["speed_fps"]) for u in doc["untrimmable"]] == [(15000.0, 200.0)]
     grid = [r for r in doc["rows"] if r["kind"] == "grid" and r["trimmed"]]
     assert [r["controller"] for r in grid] == ["hrl"]
-    assert all(r["steps_jsbsim"] == r["steps_linear"] == 9000 for r in grid)
+    for r in grid:  # task 3 is 90 s (9000 steps) unless the flight left the envelope, at its exit time
+        for plant in ("jsbsim", "linear"):
+            exits = r[f"exits_{plant}"]
+            assert r[f"steps_{plant}"] == (round(exits[0]["t_s"] * 100) if exits else 9000), (plant, r)
     for name in ("report.md", "envelope.csv", "summary.json", "heatmap_hrl.png", "run.mcap",
                  "trims/f16_h15000ft_v500fps.json"):
         assert (run_dir / name).is_file(), name

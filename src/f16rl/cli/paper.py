@@ -43,9 +43,10 @@ def add_parser(sub) -> None:
                         "19.14 s), thesis = the thesis' Table 5 numbers (1.05 / 9.41 / 17.77 s); overrides the "
                         "config's tasks.timescales")
     p.add_argument("--settings", metavar="FILE",
-                   help="a paper settings TOML instead of the thesis protocol (src/f16rl/data/paper_full.toml): "
-                        "strategies, runs, plants, and explicit [max_samples] caps that end runs early, e.g. "
-                        "src/f16rl/data/paper_capped.toml (the report then says so in its first lines)")
+                   help="a paper settings TOML instead of the thesis protocol (the packaged "
+                        "f16rl/data/paper_full.toml): strategies, runs, plants, and explicit [max_samples] caps "
+                        "that end runs early, e.g. a copy of the packaged f16rl/data/paper_capped.toml (the report "
+                        "then says so in its first lines)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
     p.add_argument("--seeds", metavar="SPEC",
