@@ -127,7 +127,18 @@ def options_log(tmp_path_factory) -> Path:
     return path
 
 
-LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log", "options_log"]
+@pytest.fixture(scope="module")
+def validate_log(tiny_paper_run, tmp_path_factory) -> Path:
+    """`f16rl validate` on the tiny run: one trim point, one task, no sweep (JSBSim and linear flights)."""
+    out = tmp_path_factory.mktemp("validate")
+    assert main(["validate", "--from", str(tiny_paper_run.run_dir), "--controllers", "hrl,classical",
+                 "--altitudes-ft", "15000", "--speeds-fps", "500", "--scales", "none", "--tasks", "3",
+                 "--out", str(out), "--no-progress"]) == 0
+    (path,) = out.glob("*/run.mcap")
+    return path
+
+
+LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log", "options_log", "validate_log"]
 
 
 @pytest.fixture(params=LOGS)
