@@ -227,26 +227,26 @@ class KernelEvaluator(_CachedEvaluation):
         """One greedy flight of ``policy`` (the learning level's, over the frozen lower
         levels) on reference ``ref``; every level's action indices go to ``out_actions``."""
         p = self.p
-        fl_pol = self._no_flat
+        return K.EvalResult(*K.eval_episode(p.plant, self.levels, p.classical, p.flat, p.spec, self._place(policy),
+                                            ref, out_actions))
+
+    def _place(self, policy: np.ndarray) -> np.ndarray:
+        """Put ``policy`` where the kernels read it: the flat table argument (returned) for the
+        flat agent, the learning level's row of the level policies otherwise (the flat argument
+        then unused)."""
+        p = self.p
         if p.kind == 3:
-            fl_pol = policy
-        else:
-            self.levels.policy[p.kind, : p.n_states] = policy
-        return K.EvalResult(*K.eval_episode(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, ref,
-                                            out_actions))
+            return policy
+        self.levels.policy[p.kind, : p.n_states] = policy
+        return self._no_flat
 
     def record(self, policy: np.ndarray, ref: np.ndarray, out_actions: np.ndarray, rec: np.ndarray,
                rec_i: np.ndarray) -> K.EvalResult:
         """:meth:`fly` with the flight's internals written to ``rec`` and ``rec_i``
         (kernels.record_flight: the states, thrust and every level's command and bin)."""
         p = self.p
-        fl_pol = self._no_flat
-        if p.kind == 3:
-            fl_pol = policy
-        else:
-            self.levels.policy[p.kind, : p.n_states] = policy
         return K.EvalResult(*K.record_flight(p.plant, self.levels, p.classical, p.flat, p.kind, p.options, p.hybrid,
-                                             p.act_vals, fl_pol, ref, out_actions, rec, rec_i))
+                                             p.act_vals, self._place(policy), ref, out_actions, rec, rec_i))
 
     def _fly(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
         p = self.p
@@ -254,12 +254,7 @@ class KernelEvaluator(_CachedEvaluation):
         # time: its results stand
         fly = (self._read[:, : p.n_states] & (self._flown != policy)).any(axis=1)
         if fly.any():
-            fl_pol = self._no_flat
-            if p.kind == 3:
-                fl_pol = policy
-            else:
-                self.levels.policy[p.kind, : p.n_states] = policy
-            K.eval_flights(p.plant, self.levels, p.classical, p.flat, p.spec, fl_pol, self._refs,
+            K.eval_flights(p.plant, self.levels, p.classical, p.flat, p.spec, self._place(policy), self._refs,
                            np.where(fly, self._n_steps, -1), self._outs, self._read, self._res_int, self._res_err)
             self._flown[fly] = policy
         out, terms = [], []
