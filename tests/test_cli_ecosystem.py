@@ -162,7 +162,7 @@ def test_adapt_list_json():
     (("adapt", "--controller", "hrl2"), "argument --controller: invalid choice: 'hrl2'"),
     (("adapt", "--plant", "jsbsimm"), "argument --plant: invalid choice: 'jsbsimm'"),
     (("adapt", "--layers", "q_delta_e,q_gamma"), "argument --layers: unknown q_gamma"),
-    (("paper", "--plant", "linaer"), "argument --plant: invalid choice: 'linaer'"),
+    (("paper", "--train-plant", "linaer"), "argument --train-plant/--plant: invalid choice: 'linaer'"),
     (("paper", "--parallel", "seed"), "argument --parallel: invalid choice: 'seed'"),
     (("compare", "--signal", "step"), "argument --signal: invalid choice: 'step'"),
     (("logs", "inf", "x.mcap"), "invalid choice: 'inf'"),
@@ -184,7 +184,7 @@ def test_name_flags_list_their_choices_in_help():
     assert all(str(s) in adapt for s in STRATEGIES) and "linear or jsbsim" in adapt
     assert "elevator-half" in adapt and "q_delta_e,gamma_q,h_gamma" in adapt
     paper = " ".join(f16rl_cmd("paper", "--help").stdout.split())
-    assert "training plant: linear or jsbsim" in paper and "--json" in paper
+    assert "trains on: linear (default, the compiled kernels) or jsbsim" in paper and "--json" in paper
 
 
 def test_help_texts_name_no_checkout_paths():

@@ -180,8 +180,8 @@ def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run, tiny_pa
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["paper", "--plant", "moon"], "argument --plant: invalid choice: 'moon'"),
-    (["paper", "--plant", "jsbsim"], "not available"),
+    (["paper", "--plant", "moon"], "argument --train-plant/--plant: invalid choice: 'moon'"),
+    (["paper", "--train-plant", "jsbsim", "--no-jsbsim"], "validated on linear and jsbsim"),
     (["paper", "--resume", "nope"], "no run 'nope'"),
     (["paper", "--runs", "0"], "--runs"),
 ])

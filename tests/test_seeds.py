@@ -268,7 +268,9 @@ def _closed_port() -> int:
     (["--workers", "2"], "needs --seeds"),
     (["--scheduler", "tcp://127.0.0.1:8786"], "needs --seeds"),
     (["--parallel", "seeds"], "needs --seeds"),
-    (["--parallel", "stages", "--plant", "moon"], "argument --plant: invalid choice: 'moon'"),
+    (["--parallel", "stages", "--train-plant", "moon"], "argument --train-plant/--plant: invalid choice: 'moon'"),
+    (["--parallel", "stages", "--train-plant", "jsbsim", "--no-jsbsim"], "validated on linear and jsbsim"),
+    (["--seeds", "2", "--train-plant", "jsbsim", "--no-jsbsim"], "validated on linear and jsbsim"),
     (["--parallel", "stages", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
     (["--seeds", "2", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
 ])

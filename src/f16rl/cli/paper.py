@@ -22,8 +22,12 @@ def add_parser(sub) -> None:
                                    "every episode.")
     from f16rl.plants import PLANT_NAMES
 
-    p.add_argument("--plant", default=None, choices=PLANT_NAMES, metavar="PLANT",
-                   help="training plant: linear or jsbsim (default linear; the only one trainable)")
+    p.add_argument("--train-plant", "--plant", dest="plant", default=None, choices=PLANT_NAMES, metavar="PLANT",
+                   help="the plant every strategy trains on: linear (default, the compiled kernels) or jsbsim (the "
+                        "nonlinear F-16, the compiled agent stepping JSBSim: about 100x fewer samples/s, so give "
+                        "--parallel stages or --seeds to spread it over workers); a jsbsim run also trains its "
+                        "linear twin (same seed and settings, in <run>/trained-linear/) and reports the trained-on "
+                        "x flown-on table (linear / jsbsim, tuning and held-out tasks). --plant is the old name")
     p.add_argument("--seed", type=int, default=None, help="run seed (default 0); every stage gets its own named stream")
     p.add_argument("--runs", type=int, default=None, help="runs per HRL layer, 1 to 100 (default 5, --quick 2)")
     p.add_argument("--quick", action="store_true",
@@ -32,7 +36,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
     p.add_argument("--resume", metavar="RUN_ID",
                    help="finish an interrupted run: the id of its folder inside --out; the run keeps its own "
-                        "seed, runs, config and plants (--seed/--runs/--config/--quick/--no-jsbsim/--plant may be "
+                        "seed, runs, config and plants (--seed/--runs/--config/--quick/--no-jsbsim/--train-plant may be "
                         "given only with the run's values); a finished run is reported complete, nothing written")
     p.add_argument("--config", metavar="FILE",
                    help="a complete learning config TOML, e.g. a copy of the packaged f16rl/data/learning_default.toml "
@@ -107,10 +111,9 @@ def run(args: argparse.Namespace) -> int:
             settings = replace(settings, runs_per_layer=args.runs)
         new = dict(seed=0 if args.seed is None else args.seed, plant=args.plant or "linear", settings=settings,
                    config=config, no_jsbsim=args.no_jsbsim)
+        paper.check_train_plant(new["plant"], settings, args.no_jsbsim)  # before any cluster or folder
         if not stages:
             r = paper.prepare_run(args.out, **new)
-        elif new["plant"] != "linear":
-            paper.prepare_run(args.out, plant=new["plant"])  # its one-line error, before any cluster or folder
     # --parallel stages: the cluster first (an unreachable scheduler: one line, nothing written)
     with seeds.dask_client(args.scheduler, args.workers, _MANY) if stages else nullcontext() as client:
         if new is not None and stages:
@@ -189,7 +192,7 @@ def _check_resume_flags(args: argparse.Namespace, r, config, custom=None) -> Non
     if args.runs is not None and args.runs != s.runs_per_layer:
         differ.append(f"--runs {args.runs} (the run has {s.runs_per_layer} runs per layer)")
     if args.plant is not None and args.plant != r.plant:
-        differ.append(f"--plant {args.plant} (the run trains on {r.plant})")
+        differ.append(f"--train-plant {args.plant} (the run trains on {r.plant})")
     if config is not None and config != r.config:
         given = " ".join(f for f in (f"--config {args.config}" if args.config else "",
                                      f"--timescales {args.timescales}" if args.timescales else "") if f)
@@ -231,8 +234,7 @@ def _run_seeds(args: argparse.Namespace, config, custom=None) -> int:
         settings = custom or paper.load_settings(quick=args.quick)
         if args.runs is not None:
             settings = replace(settings, runs_per_layer=args.runs)
-        if args.plant not in (None, "linear"):
-            paper.prepare_run(args.out, plant=args.plant)  # its one-line error, before any cluster or folder
+        paper.check_train_plant(args.plant or "linear", settings, args.no_jsbsim)  # before any cluster or folder
         new = dict(plant=args.plant or "linear", settings=settings, config=config, no_jsbsim=args.no_jsbsim)
     # the cluster first (an unreachable scheduler: one line, nothing written), then the folders
     n_tasks = max(1, len(todo)) if split == "seeds" else _MANY

@@ -18,8 +18,8 @@ REPORT_FILE = "report.md"
 # -- MCAP ------------------------------------------------------------------------------
 
 def turn_log(recorder, config, strategy: str, layer, aircraft, lower: dict, stage: str):
-    """A TrainingLog for one layer turn of an online learner. On JSBSim the context names
-    the plant stepper and the dynamics instead of the kernel matrices."""
+    """A TrainingLog for one layer turn of an online learner, its context naming the
+    aircraft's dynamics (on JSBSim TrainingLog names the plant stepper)."""
     if recorder is None:
         return None
     from f16rl.recording.adapters import TrainingLog
@@ -29,11 +29,7 @@ def turn_log(recorder, config, strategy: str, layer, aircraft, lower: dict, stag
     d = aircraft.cond.dynamics
     dyn = (("elevator_effectiveness", d.elevator_effectiveness), ("cg_shift_in", d.cg_shift_in),
            ("mass_change_lb", d.mass_change_lb))
-    if aircraft.learning_plant is not None:
-        log.context = replace(log.context, plant="jsbsim", stepper="plant", phi=(), gam=(), dynamics=dyn,
-                              plant_options=())
-    else:
-        log.context = replace(log.context, dynamics=dyn)
+    log.context = replace(log.context, dynamics=dyn)
     return log
 
 

@@ -376,6 +376,7 @@ class PaperRun:
     resumed_stages: list[str] = field(default_factory=list)
     wall_time_s: float = 0.0
     trim_digest: str = ""  # sha256 of the trim file the run's linear model comes from
+    twin: PaperRun | None = None  # trained on a nonlinear plant: the same run trained on linear (twin_run)
 
     def runs(self, strategy: str, task: str) -> list[StageResult]:
         return sorted((s for s in self.stages.values() if s.strategy == strategy and s.task == task),
@@ -479,8 +480,7 @@ def _resume_meta(out: Path, resume: str) -> PaperRun:
         config = config_from_dict(meta["config"])
         seed = check_seed(meta["seed"])
         plant = meta["plant"]
-        if plant != "linear":
-            raise ValueError(f"training plant {plant!r}")
+        check_plant(plant)
         digest = meta.get("trim_digest", "")
         if not isinstance(digest, str):
             raise TypeError(f"trim_digest {digest!r}")
@@ -491,6 +491,20 @@ def _resume_meta(out: Path, resume: str) -> PaperRun:
     return PaperRun(resume, run_dir, seed, plant, settings, config, trim_digest=digest)
 
 
+def check_train_plant(plant: str, settings: PaperSettings, no_jsbsim: bool = False) -> PaperSettings:
+    """The settings a new run trained on ``plant`` validates with (``no_jsbsim``: linear only);
+    ConfigError if a run trained on a nonlinear plant would not fly both plants (its
+    trained-on x flown-on table needs them)."""
+    check_plant(plant)
+    if no_jsbsim:
+        settings = replace(settings, validation_plants=tuple(p for p in settings.validation_plants if p != "jsbsim"))
+    if plant != "linear" and set(settings.validation_plants) != {"linear", plant}:
+        raise ConfigError(f"a run trained on {plant} is validated on linear and {plant} (its trained-on x flown-on "
+                          f"table); these settings validate on {', '.join(settings.validation_plants) or 'nothing'}"
+                          + (" (--no-jsbsim)" if no_jsbsim else ""))
+    return settings
+
+
 def prepare_run(out: str | os.PathLike, *, seed: int = 0, plant: str = "linear",
                 settings: PaperSettings | None = None, config: LearningConfig | None = None,
                 resume: str | None = None, no_jsbsim: bool = False) -> PaperRun:
@@ -499,13 +513,8 @@ def prepare_run(out: str | os.PathLike, *, seed: int = 0, plant: str = "linear",
     out = Path(out)
     if resume is not None:
         return _resume_meta(out, resume)
-    check_plant(plant)
-    if plant != "linear":
-        raise ConfigError(f"training on plant {plant!r} is not available; allowed: linear")
     check_seed(seed)
-    settings = settings or load_settings()
-    if no_jsbsim:
-        settings = replace(settings, validation_plants=tuple(p for p in settings.validation_plants if p != "jsbsim"))
+    settings = check_train_plant(plant, settings or load_settings(), no_jsbsim)
     # run.json must read back on resume: validate what is written the way resume reads it
     settings = settings_from_dict(json.loads(json.dumps(asdict(settings))), settings.name)
     config = config or load_config(None)
@@ -531,6 +540,43 @@ def is_complete(run: PaperRun) -> bool:
     """Every stage finished and the report written: resuming it would do nothing."""
     names = [n for n, *_ in training_stages(run.settings)] + [f"validation/{p}" for p in run.settings.validation_plants]
     return (run.run_dir / "report.md").is_file() and all(stage_path(run.run_dir, n, ".json").is_file() for n in names)
+
+
+def load_finished(run: PaperRun) -> PaperRun:
+    """A finished paper run with its stages and validation read from its folder."""
+    for name, *_ in training_stages(run.settings):
+        st = load_stage(run.run_dir, name)
+        if st is None:
+            raise ConfigError(f"stage {name} of run {run.run_id} (seed {run.seed}) has not finished")
+        run.stages[name] = st
+    for p in run.settings.validation_plants:
+        run.validation[p] = load_validation_stage(stage_path(run.run_dir, f"validation/{p}", ".json"))
+    twin = twin_run(run)
+    if twin is not None:
+        run.twin = load_finished(twin)
+    return run
+
+
+#: the folder, inside a run trained on a nonlinear plant, of its linear-trained twin
+TWIN_DIR = "trained-linear"
+
+
+def twin_run(run: PaperRun) -> PaperRun | None:
+    """The linear-trained twin of a run trained on JSBSim (None for a linear-trained run): the
+    same seed, settings, config and trim, trained on the linear model, in
+    ``<run>/trained-linear/`` (an ordinary run folder). Its stages draw the same named streams
+    as the run's (stage_seed), so it is bit for bit ``f16rl paper --seed K`` with these
+    settings, and the report's trained-on x flown-on table compares the two plants' training
+    with everything else equal. Made (run.json only) on first use, reopened after."""
+    if run.plant == "linear":
+        return None
+    folder = run.run_dir / TWIN_DIR
+    if not (folder / RUN_FILE).is_file():
+        folder.mkdir(exist_ok=True)
+        write_json_atomic(folder / RUN_FILE, {"run_id": TWIN_DIR, "seed": run.seed, "plant": "linear",
+                                              "settings": asdict(run.settings), "config": run.config.to_dict(),
+                                              "trim_digest": run.trim_digest})
+    return _resume_meta(run.run_dir, TWIN_DIR)
 
 
 @contextmanager
@@ -604,6 +650,13 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
             run.trim_digest = current
             model = load_trim().linear_model
         prog = Progress(progress, stream)
+        twin = twin_run(run) if only is None else None
+        if twin is not None and is_complete(twin):
+            run.twin = load_finished(twin)
+        elif twin is not None:  # the linear-trained row of the report's trained-on x flown-on table
+            prog.done(f"the linear-trained twin first ({run.run_id}/{TWIN_DIR}, seconds to minutes):")
+            run.twin = execute(twin, progress=progress, record=record, model=model, stream=stream)
+            prog.done(f"the linear-trained twin: done; now the protocol on {run.plant}")
         with ExitStack() as stack:
             log: list = []
 
@@ -700,7 +753,7 @@ def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec
     # every episode written and flushed as soon as the trainer hands it over (in bulk, per
     # kernel call), with the greedy policy and Q-table of every evaluation point
     log = TrainingLog(rec, task=task, strategy=strategy, config=run.config, seed=seed, model=model,
-                      lower_policies=lower, stage=name) if rec is not None else None
+                      lower_policies=lower, stage=name, plant=run.plant) if rec is not None else None
     prog.start(name, cap)
     last = [0]
 

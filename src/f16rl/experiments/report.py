@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.experiments import figures
-from f16rl.experiments.paper import paper_results  # noqa: F401 (the report's source of the thesis' numbers)
+from f16rl.experiments.paper import TWIN_DIR, paper_results  # noqa: F401 (paper_results: the thesis' numbers)
 from f16rl.fileio import write_text_atomic
 from f16rl.hierarchy import LAYERS, PAPER_STRATEGIES, Strategy, layer_key, layer_label, strategy_label
 from f16rl.hierarchy import STRATEGIES as STRATEGIES_ALL
@@ -444,6 +444,9 @@ def write_report(run) -> Path:
     plants = list(run.validation)
     hv, vrows = validation_plants_table(run)
     write_csv(d / "validation_plants.csv", hv, vrows)
+    htf, rtf = train_fly_table(run)
+    if rtf:
+        write_csv(d / "train_fly.csv", htf, rtf)
     figs = _figures(run)
 
     total_samples = sum(s.samples for s in run.stages.values())
@@ -476,6 +479,7 @@ def write_report(run) -> Path:
            "", f"## Table 9 by task set and plant (sample efficiency baseline: {sets_note})", "",
            _md_table(h9s, r9s),
            "", "## Validation scores by plant (same controllers)", "", _md_table(hv, vrows),
+           ] + train_fly_section(run) + [
            "", "## The classical cascade and hybrid HRL", ""] + classical_section(run, plants) + [
            "", "## Wall time and samples/s per stage", "", _md_table(
                ["stage", "samples", "steps", "samples_to_best", "wall_time_s", "M samples/s", "M steps/s",
@@ -514,6 +518,61 @@ def validation_plants_table(run) -> tuple[list[str], list[list]]:
                                        for p in plants])
         vrows.append([label, "average"] + [validation_scores(run, p).get(label, {}).get("mean") for p in plants])
     return ["strategy", "test"] + plants, vrows
+
+
+#: the trained-on x flown-on table's task sets and plants (columns, in this order)
+TRAIN_FLY_SETS = (("tuning", "tuning"), ("held-out", "heldout"))
+TRAIN_FLY_PLANTS = ("linear", "jsbsim")
+
+
+def train_fly_table(run) -> tuple[list[str], list[list]]:
+    """A run trained on JSBSim beside its linear-trained twin (paper.twin_run): per strategy,
+    one row per training plant (samples and plant steps as Table 9 counts them), one column
+    per task set x flight plant: the Eq. 10 mean over the set's tasks and, beside it, how many
+    of them left the envelope. Empty for a linear-trained run (it has no twin)."""
+    twin = getattr(run, "twin", None)
+    if twin is None:
+        return [], []
+    header = ["strategy", "trained_on", "samples", "steps"]
+    for set_label, _ in TRAIN_FLY_SETS:
+        for p in TRAIN_FLY_PLANTS:
+            header += [f"{set_label}_on_{p}", f"{set_label}_on_{p}_exits"]
+    rows = []
+    for s in run.controllers():
+        label = strategy_label(s)
+        for trained in (twin, run):
+            samples, steps, _, _ = strategy_counts(trained, s)
+            row = [label, trained.plant, samples, steps]
+            for _, key in TRAIN_FLY_SETS:
+                for p in TRAIN_FLY_PLANTS:
+                    rec = validation_scores(trained, p, key).get(label)
+                    exits = None if rec is None else sum(t != "NONE" for t in rec["terminations"].values())
+                    row += [None if rec is None else rec["mean"], exits]
+            rows.append(row)
+    return header, rows
+
+
+def train_fly_section(run) -> list[str]:
+    """The report's trained-on x flown-on section (issue 13 item 2); nothing for a linear-trained run."""
+    header, rows = train_fly_table(run)
+    if not rows:
+        return []
+    md_header = ["strategy", "trained on", "samples", "plant steps"] + [
+        f"{set_label}, flown on {p}" for set_label, _ in TRAIN_FLY_SETS for p in TRAIN_FLY_PLANTS]
+    md_rows = []
+    for row in rows:
+        cells = []
+        for i in range(4, len(row), 2):
+            mean, exits = row[i], row[i + 1]
+            cells.append("-" if mean is None else f"{mean:.2f}" + (f" ({exits} left the envelope)" if exits else ""))
+        md_rows.append(row[:2] + [_fmt(row[2], count=True), _fmt(row[3], count=True)] + cells)
+    return ["", f"## Trained on linear / {run.plant} x flown on linear / JSBSim", "",
+            f"Every strategy trained twice by the same protocol, stage seeds and stopping rules: on the linear "
+            f"model (the linear-trained twin, `{TWIN_DIR}/`, bit for bit `f16rl paper --seed {run.seed}` "
+            f"with these settings) and on {run.plant}; each greedy controller flies the tuning tasks (the paper's "
+            f"six tests, used to choose settings) and the held-out tasks (never used) on both plants. Cells: the "
+            f"Eq. 10 mean over the set's tasks (% of 250 m, higher is better); train_fly.csv has the numbers.", "",
+            _md_table(md_header, md_rows)]
 
 
 def classical_section(run, plants: list[str]) -> list[str]:

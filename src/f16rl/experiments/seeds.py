@@ -207,18 +207,6 @@ def is_complete(multi: MultiRun) -> bool:
     return (multi.run_dir / "report.md").is_file() and all(paper.is_complete(multi.seed_run(s)) for s in multi.seeds)
 
 
-def load_finished(run: paper.PaperRun) -> paper.PaperRun:
-    """A finished paper run with its stages and validation read from its folder."""
-    for name, *_ in paper.training_stages(run.settings):
-        st = paper.load_stage(run.run_dir, name)
-        if st is None:
-            raise ConfigError(f"stage {name} of run {run.run_id} (seed {run.seed}) has not finished")
-        run.stages[name] = st
-    for p in run.settings.validation_plants:
-        run.validation[p] = paper.load_validation_stage(paper.stage_path(run.run_dir, f"validation/{p}", ".json"))
-    return run
-
-
 # -- the task (runs in a Dask worker) --------------------------------------------------------
 
 class _StopWatcher:
@@ -572,7 +560,7 @@ def execute_multi(multi: MultiRun, client, *, split: str = "seeds", progress: bo
         runs = {s: multi.seed_run(s) for s in multi.seeds}
         run_all(client, runs, multi.run_dir / STOP_FILE, split=split, progress=progress, stream=stream,
                 on_task_done=on_task_done)
-        multi.runs = {s: load_finished(r) for s, r in runs.items()}
+        multi.runs = {s: paper.load_finished(r) for s, r in runs.items()}
         multi.wall_time_s = time.perf_counter() - t0
         multi.engine = getattr(client, "f16rl_engine", "") + (", one task per stage" if split == "stages" else "")
         write_multi_report(multi, multi.runs, wall_time_s=multi.wall_time_s, engine=multi.engine)
@@ -582,8 +570,12 @@ def execute_multi(multi: MultiRun, client, *, split: str = "seeds", progress: bo
 def execute_stages(run: paper.PaperRun, client, *, progress: bool = True, stream=None,
                    on_task_done: Callable[[dict], None] | None = None) -> paper.PaperRun:
     """One paper run with its independent stages side by side on Dask (``f16rl paper --parallel
-    stages`` without --seeds): the same stages, files and report as :func:`paper.execute`."""
+    stages`` without --seeds): the same stages, files and report as :func:`paper.execute`. A run
+    trained on JSBSim runs its linear-trained twin (paper.twin_run) the same way first."""
+    twin = paper.twin_run(run)
+    if twin is not None:
+        run.twin = execute_stages(twin, client, progress=progress, stream=stream, on_task_done=on_task_done)
     run_all(client, {run.seed: run}, run.run_dir / STOP_FILE, split="stages", progress=progress, stream=stream,
             on_task_done=on_task_done)
     (run.run_dir / STOP_FILE).unlink(missing_ok=True)
-    return load_finished(run)
+    return paper.load_finished(run)

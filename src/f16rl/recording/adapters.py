@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -180,7 +181,10 @@ class TrainingLog:
         self.rec = recorder
         self.problem = build_problem(config, task, strategy, model, lower_policies)
         self.context = kernel_context(self.problem, model, _action_counts(config), trim_digest)
+        if plant != "linear":  # flown on the plant (learning/stepped.py): replay re-drives make_plant
+            self.context = replace(self.context, plant=plant, stepper="plant", phi=(), gam=(), plant_options=())
         self.task, self.strategy, self.seed, self.plant = task, strategy, int(seed), plant
+        self.config, self.lower = config, dict(lower_policies or {})
         self.stage = stage or f"{strategy}/s{seed}/{task}"
         self._key = ("training", self.stage, strategy_label(strategy), task, plant, int(seed))
         p = self.problem
@@ -381,6 +385,8 @@ class TrainingLog:
         from f16rl.recording.replay import classical_of
 
         p = self.problem
+        if self.plant != "linear":
+            return self._record_plant_evaluations(policy, attachment)
         flights = KernelEvaluator(p)
         policy = np.asarray(policy, dtype=np.int64)
         out_eps = {}
@@ -408,6 +414,45 @@ class TrainingLog:
                 termination=termination_name(int(term)), extra={"signal": sig, "policy": attachment})
             out_eps[sig] = self.rec.episode(info, ReplayRecord(ctx, np.zeros(9), acts, reference=r),
                                             build_series(ctx, xs, us, r, acts, layer_values=used))
+        return out_eps
+
+
+    def _record_plant_evaluations(self, policy: np.ndarray, attachment: str) -> dict[str, int]:
+        """The four evaluation signals flown by ``policy`` (over the stage's frozen lower layers)
+        on the stage's plant, as the trainer's evaluator flew them, logged with series
+        (stepper "plant": replay re-drives make_plant)."""
+        from f16rl.hierarchy import Strategy
+        from f16rl.learning import signals
+        from f16rl.model import states
+        from f16rl.plants import make_plant
+        from f16rl.tasks.controller import FlatController, fly
+        from f16rl.tasks.layers import flat_policy, hierarchy
+
+        p = self.problem
+        strategy = Strategy(self.strategy)
+        policy = np.asarray(policy, dtype=np.int64)
+        classical = dict(self.context.extra).get("classical")
+        if p.kind == 3:
+            controller = FlatController(flat_policy(self.config, strategy, policy))
+        else:
+            loops = None
+            if strategy.hybrid:
+                from f16rl.classical import load_loops
+
+                loops = load_loops()
+            controller = hierarchy(self.config, self.task, {**self.lower, self.task: policy},
+                                   options=strategy.options, classical=loops)
+        plant = make_plant(self.plant)
+        top = states.STATE_NAMES.index(self.context.tracked[0])
+        out_eps = {}
+        for sig, ref in signals.evaluation_set(p.ref_domain, p.timescale_s).items():
+            flight = fly(controller, plant, ref[:-1])  # the kernel's steps: reward k from ref[k + 1]
+            n = flight.n_steps
+            ret = -float(np.abs(ref[1: n + 1] - flight.x_next[:, top]).sum())
+            out_eps[sig] = record_flight(
+                self.rec, flight, stage=self.stage, strategy=strategy_label(self.strategy), layer=self.task,
+                seed=self.seed, action_values=self.context.action_values, tracked=self.context.tracked,
+                kind="evaluation", score=ret, extra={"signal": sig, "policy": attachment}, classical=classical)
         return out_eps
 
 
