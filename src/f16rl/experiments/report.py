@@ -499,7 +499,8 @@ def write_report(run) -> Path:
            "- JSBSim validation adds the nonlinear effects the linear model lacks (leading-edge flap switch at "
            "alpha = 5 deg near the 4.1 deg trim, engine rate limits, table kinks)", "",
            "## Figures", ""] + [f"![{f}]({f})" for f in figs]
-    md += ["", "Every training episode (replayable on the kernel stepper), every evaluation (event) and every "
+    stepper = "the kernel stepper" if run.plant == "linear" else f"{run.plant}, re-driven"
+    md += ["", f"Every training episode (replayable on {stepper}), every evaluation (event) and every "
            "validation flight (with its 100 Hz series) is in the run's MCAP log(s): "
            + ", ".join(sorted(p.name for p in d.glob("*.mcap"))) + "."]
     path = d / "report.md"
