@@ -97,3 +97,13 @@ def test_a_finished_jsbsim_run_resumes_as_complete(jsb_run, capsys):
     assert "is complete" in capsys.readouterr().err
     assert main(["paper", "--out", str(out), "--resume", jsb_run.run_id, "--train-plant", "linear"]) == 2
     assert "--train-plant linear (the run trains on jsbsim)" in capsys.readouterr().err
+
+
+def test_json_summary_names_the_table_and_the_twin(jsb_run, capsys):
+    import json
+
+    assert main(["paper", "--out", str(jsb_run.run_dir.parent), "--resume", jsb_run.run_id, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["plant"] == "jsbsim" and doc["linear_twin"]["plant"] == "linear"
+    assert doc["linear_twin"]["run_dir"] == str(jsb_run.twin.run_dir)
+    assert str(jsb_run.run_dir / "train_fly.csv") in doc["files"]["tables"]

@@ -43,9 +43,13 @@ def run_summary(run: paper.PaperRun) -> dict:
             rec = paper.load_validation_stage(path)
         if rec is not None:
             validation[plant] = rec
-    return {"run_id": run.run_id, "run_dir": str(run.run_dir), "complete": paper.is_complete(run),
-            "seed": run.seed, "plant": run.plant, "settings": run.settings.name, "trim_digest": run.trim_digest,
-            "stages": stages, "validation": validation, "files": _files(run.run_dir)}
+    out = {"run_id": run.run_id, "run_dir": str(run.run_dir), "complete": paper.is_complete(run),
+           "seed": run.seed, "plant": run.plant, "settings": run.settings.name, "trim_digest": run.trim_digest,
+           "stages": stages, "validation": validation, "files": _files(run.run_dir)}
+    if run.plant != "linear":  # its linear-trained twin (paper.twin_run), summarised the same way
+        twin = run.twin or paper.twin_run(run)
+        out["linear_twin"] = run_summary(twin)
+    return out
 
 
 def multi_summary(multi) -> dict:
