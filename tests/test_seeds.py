@@ -224,6 +224,26 @@ def test_stages_of_one_run_side_by_side_equal_the_run_one_by_one(client, tiny_pa
         assert (run.run_dir / table).read_bytes() == (tiny_paper_run.run_dir / table).read_bytes(), table
 
 
+def test_jsbsim_trained_seeds_on_workers_equal_them_one_by_one(client, tmp_path):
+    """--train-plant jsbsim --seeds 3,4 --parallel stages: the twins' stages first, then the JSBSim
+    stages, on two worker processes; bit for bit the same seeds trained on JSBSim one by one in
+    this process (JSBSim training is deterministic across processes), twins included."""
+    pytest.importorskip("jsbsim")
+    from dataclasses import replace
+
+    tiny = replace(TINY, max_samples={"hrl": 6_000}, validation_plants=("linear", "jsbsim"), name="seeds-jsb")
+    one = {s: paper.execute(paper.prepare_run(tmp_path / "one", seed=s, plant="jsbsim", settings=tiny),
+                            progress=False, record=False) for s in SEEDS}
+    multi = seeds.prepare_multi(tmp_path / "dask", SEEDS, plant="jsbsim", settings=tiny)
+    done = seeds.execute_multi(multi, client, split="stages", progress=False)
+    for s in SEEDS:
+        run = done.runs[s]
+        assert run.plant == "jsbsim" and run.twin is not None and run.twin.plant == "linear"
+        _same_run(run, one[s])
+        _same_run(run.twin, one[s].twin)
+        assert (run.run_dir / "train_fly.csv").read_bytes() == (one[s].run_dir / "train_fly.csv").read_bytes()
+
+
 # -- the CLI ----------------------------------------------------------------------------------
 
 def test_cli_runs_seeds_and_reports_a_complete_run(client, tmp_path, capsys, monkeypatch):

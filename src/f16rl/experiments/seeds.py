@@ -446,7 +446,8 @@ class _Engine:
                     continue
                 if stage is None:  # the whole run takes the run's lock itself
                     self.holds.pop(s, ExitStack()).close()
-                key = f"f16rl-paper-{self.runs[s].run_id}-{(stage or 'run').replace('/', '-')}-{self.token}"
+                # the seed too: every seed's linear-trained twin has the run id "trained-linear"
+                key = f"f16rl-paper-{self.runs[s].run_id}-s{s}-{(stage or 'run').replace('/', '-')}-{self.token}"
                 f = self.client.submit(run_part, self.runs[s], str(self.stop), stage, key=key, pure=False)
                 f.add_done_callback(lambda _f: self.event.set())
                 self.futures[f] = (s, stage)
@@ -558,6 +559,10 @@ def execute_multi(multi: MultiRun, client, *, split: str = "seeds", progress: bo
     with paper.lock_run(multi):
         remove_stale_temp_files(multi.run_dir)
         runs = {s: multi.seed_run(s) for s in multi.seeds}
+        twins = {s: paper.twin_run(r) for s, r in runs.items()} if split == "stages" else {}
+        if twins := {s: t for s, t in twins.items() if t is not None}:  # trained on JSBSim: the twins first
+            run_all(client, twins, multi.run_dir / STOP_FILE, split=split, progress=progress, stream=stream,
+                    on_task_done=on_task_done)
         run_all(client, runs, multi.run_dir / STOP_FILE, split=split, progress=progress, stream=stream,
                 on_task_done=on_task_done)
         multi.runs = {s: paper.load_finished(r) for s, r in runs.items()}
