@@ -139,8 +139,8 @@ def test_dask_runs_equal_the_same_seeds_one_by_one(client, sequential, tmp_path)
         _same_run(run, sequential[s])
     # the aggregate: per-seed rows as each seed's own table, then the statistics over them
     d = multi.run_dir
-    for name in M.KEYS:
-        assert (d / f"{name}.csv").is_file(), name
+    for name in M.KEYS:  # train_fly: only runs trained on JSBSim have it
+        assert (d / f"{name}.csv").is_file() == (name != "train_fly"), name
     rows = [r for r in _csv(d / "table9_sets.csv") if r["strategy"] == "HRL" and r["task_set"] == "heldout"]
     vals = {r["seed"]: float(r["error"]) for r in rows if r["stat"] == "value"}
     assert vals == {str(s): sequential[s].validation["linear"]["heldout"]["controllers"]["HRL"]["mean"] for s in SEEDS}
@@ -242,6 +242,14 @@ def test_jsbsim_trained_seeds_on_workers_equal_them_one_by_one(client, tmp_path)
         _same_run(run, one[s])
         _same_run(run.twin, one[s].twin)
         assert (run.run_dir / "train_fly.csv").read_bytes() == (one[s].run_dir / "train_fly.csv").read_bytes()
+    # the multi-seed report: the table over the seeds, its mean from the seeds' own tables
+    rows = _csv(multi.run_dir / "train_fly.csv")
+    for trained in ("linear", "jsbsim"):
+        per = [float(r["tuning_on_jsbsim"]) for s in SEEDS for r in _csv(one[s].run_dir / "train_fly.csv")
+               if r["trained_on"] == trained]
+        mean = [r for r in rows if r["stat"] == "mean" and r["trained_on"] == trained]
+        assert len(mean) == 1 and float(mean[0]["tuning_on_jsbsim"]) == pytest.approx(np.mean(per), rel=1e-12)
+    assert "Trained on linear / JSBSim x flown on linear / JSBSim" in (multi.run_dir / "report.md").read_text()
 
 
 # -- the CLI ----------------------------------------------------------------------------------

@@ -93,6 +93,7 @@ KEYS = {
     "table8_heldout": ("strategy", "plant"),
     "table9_sets": ("strategy", "task_set", "plant"),
     "validation_plants": ("strategy", "test"),
+    "train_fly": ("strategy", "trained_on"),  # runs trained on JSBSim only
 }
 
 
@@ -245,8 +246,12 @@ def seed_tables(run) -> dict[str, tuple[list[str], list[list]]]:
     h8h, r8h = R.table8_heldout(run)
     h9s, r9s, _ = R.table9_sets(run, paper)
     hv, rv = R.validation_plants_table(run)
-    return {"table6": (h6, r6), "table7": (h7, r7), "table8": (h8, r8), "table9": (h9, r9),
-            "table8_heldout": (h8h, r8h), "table9_sets": (h9s, r9s), "validation_plants": (hv, rv)}
+    out = {"table6": (h6, r6), "table7": (h7, r7), "table8": (h8, r8), "table9": (h9, r9),
+           "table8_heldout": (h8h, r8h), "table9_sets": (h9s, r9s), "validation_plants": (hv, rv)}
+    htf, rtf = R.train_fly_table(run)
+    if rtf:  # trained on JSBSim: beside its linear-trained twin
+        out["train_fly"] = (htf, rtf)
+    return out
 
 
 TITLES = {
@@ -257,6 +262,8 @@ TITLES = {
     "table8_heldout": "Table 8, held-out tasks: validation tracking scores on every validation plant",
     "table9_sets": "Table 9 by task set and plant: samples, tracking error, sample efficiency",
     "validation_plants": "Validation scores by plant, tuning set (same controllers)",
+    "train_fly": "Trained on linear / JSBSim x flown on linear / JSBSim (Eq. 10 mean over each task set; "
+                 "_exits: tasks that left the envelope)",
 }
 
 
@@ -265,7 +272,8 @@ def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0
     (every seed's stages) into the multi-seed run folder; ``runs``: seed -> finished PaperRun."""
     d = Path(multi.run_dir)
     per_seed = {s: seed_tables(r) for s, r in runs.items()}
-    tables = {name: combine(name, {s: t[name] for s, t in per_seed.items()}) for name in KEYS}
+    tables = {name: combine(name, {s: t[name] for s, t in per_seed.items()}) for name in KEYS
+              if all(name in t for t in per_seed.values())}
     for name, table in tables.items():
         R.write_csv(d / f"{name}.csv", *csv_rows(table))
     stage_header = ["seed", "stage", "strategy", "task", "run", "stage_seed", "samples", "steps", "episodes",
