@@ -41,6 +41,11 @@ Measured (this host, --repeats 3, 1M samples, share of the logged run):
     This script right after (--repeats 7): episodes 8.7 % (cpu 11.1 %), options 7.8 % (7.8 %);
     the previous writer measured 8.5 % and 9.1 % here at load ~4. Bytes per training episode:
     options 1.3-1.7x (LZ4 leaves 0.24 of a chunk, zstd 0.14), q_delta_e +3 % (its probes stored).
+  Tried and dropped (2026-12-15, 7 interleaved rounds in one process, load ~2): training chunks
+    held open across kernel calls (flushed at 512 kB or 1 s, not per call): CPU per logged episode
+    q_delta_e 19.3 -> 18.1 us (-6 %), gamma_q options 25.8 -> 27.0 us (+5 %): the per-chunk cost is
+    not what remains, and a SIGKILL would have lost up to a second of episodes. What remains is the
+    per-episode work (row pack, info template, message heads, the actions' bytes, LZ4 or CRC).
 """
 
 from __future__ import annotations
