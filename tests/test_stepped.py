@@ -97,6 +97,34 @@ def test_compiled_greedy_flights_are_the_plain_python_flights(trim, plant, task,
         assert fast.eval_episode(plant, lv_pol, policy, ref) == want
 
 
+@pytest.mark.parametrize("task, strategy", [("gamma_q", "hrl"), ("gamma_q", "hrl_options"), ("flat", "frl97711")])
+def test_a_signal_is_flown_again_only_where_its_flight_read_the_policy(trim, plant, task, strategy):
+    """PlantEvaluator's per-signal cache: a policy changed only in states no flight visited
+    scores without a flight; one changed in a visited state flies the signals that visited it
+    again; every score equals a fresh evaluator's (which flies everything)."""
+    from f16rl.learning.learner import PlantEvaluator
+
+    p = build_problem(_config(), task, strategy, trim.linear_model, _lower(task, strategy))
+    cached = PlantEvaluator(p, PlantStepper(plant))
+    rng = np.random.default_rng(11)
+    p0 = rng.integers(0, p.n_actions, p.n_states)
+    assert cached.evaluate(p0) == PlantEvaluator(p, PlantStepper(plant)).evaluate(p0)
+    assert cached.flights == 4
+    reads = [entry[1] for entry in cached._flown]
+    unread = np.flatnonzero(~np.logical_or.reduce(reads))
+    assert unread.size  # the signals stay in part of the table
+    p1 = p0.copy()
+    p1[unread] = (p1[unread] + 1) % p.n_actions
+    assert cached.evaluate(p1) == PlantEvaluator(p, PlantStepper(plant)).evaluate(p1)
+    assert cached.flights == 4  # no flight: nothing they read changed
+    s = int(np.flatnonzero(reads[0])[0])
+    p2 = p1.copy()
+    p2[s] = (p2[s] + 1) % p.n_actions
+    fresh = PlantEvaluator(p, PlantStepper(plant))
+    assert cached.evaluate(p2) == fresh.evaluate(p2)
+    assert cached.flights == 4 + sum(int(r[s]) for r in reads) and fresh.flights == 4
+
+
 def test_the_learner_trains_on_jsbsim_compiled_as_on_the_plain_path(trim, plant):
     p = build_problem(_config(), "q_delta_e", "hrl", trim.linear_model)
     runs = []

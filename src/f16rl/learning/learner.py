@@ -267,7 +267,13 @@ class KernelEvaluator(_CachedEvaluation):
 class PlantEvaluator(_CachedEvaluation):
     """Greedy flights on a plant (JSBSim): compiled one step at a time
     (:mod:`f16rl.learning.stepped`) when the plant allows it and ``compiled``, else by the
-    plain-Python loop (same flights, bit for bit)."""
+    plain-Python loop (same flights, bit for bit).
+
+    Compiled, a signal is flown again only if the policy changed in a state where its last
+    flight's top level was (``SteppedAgent.read``), as :class:`KernelEvaluator` does: a flight
+    from the plant's reset (a re-trim) is deterministic and reads the policy only there. The
+    upper layers' signals are long (10x the time-scale: 4 x 19 140 steps for h-gamma every
+    12 000 samples), so on JSBSim they were most of a training run's plant steps."""
 
     def __init__(self, p: Problem, stepper: PlantStepper, compiled: bool = True) -> None:
         self.p, self.stepper = p, stepper
@@ -275,6 +281,9 @@ class PlantEvaluator(_CachedEvaluation):
         self.refs = [r.tolist() for r in refs]
         self._arrays = refs
         self._fast = None
+        # per signal: (the policy last flown, the states its flight read, (steps, term, err))
+        self._flown: list[tuple[np.ndarray, np.ndarray, tuple[int, int, float]] | None] = [None] * len(refs)
+        self.flights = 0  # signals flown (the rest were the same flight as the last)
         if compiled and _steppable(stepper):
             from f16rl.learning import stepped
 
@@ -290,11 +299,17 @@ class PlantEvaluator(_CachedEvaluation):
             lv_pol[p.kind, : p.n_states] = policy
         lv = lv_pol.tolist()
         out, terms = [], []
-        for ref, ref_arr in zip(self.refs, self._arrays):
-            if self._fast is not None:
+        for i, (ref, ref_arr) in enumerate(zip(self.refs, self._arrays)):
+            last = self._flown[i]
+            if last is not None and np.array_equal(policy[last[1]], last[0][last[1]]):
+                steps, term, err = last[2]
+            elif self._fast is not None:
                 steps, term, err = self._fast.eval_episode(self.stepper.plant, lv_pol, np.asarray(policy), ref_arr)
+                self._flown[i] = (policy.copy(), self._fast.read != 0, (steps, term, err))
+                self.flights += 1
             else:
                 steps, term, err = eval_episode(p, lv, fl_pol, ref, self.stepper)
+                self.flights += 1
             out.append(signal_score(err, steps, len(ref) - 1, p.ref_domain))
             terms.append(int(term))
         return tuple(out), tuple(terms)

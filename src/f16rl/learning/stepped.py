@@ -55,8 +55,8 @@ F_HEAD = F_HY + K.N_HYPER
 # offsets of the regions (float ones, then int ones)
 (O_Q, O_V, O_VS, O_A, O_E, O_TE, O_TABA, O_TABE, O_ACT, O_LVE, O_LVV, O_LVB, O_FLE, O_AMPS, O_CL, O_REF,
  O_N, O_GUESS, O_TPOS, O_TS, O_TA, O_TK, O_LVNE, O_LVPOL, O_LVTMAX, O_FLNE, O_FLNB, O_HOLD, O_CLACT, O_ACTS,
- O_FLPOL) = range(25, 56)
-I_HEAD = 56
+ O_FLPOL, O_READ) = range(25, 57)
+I_HEAD = 57
 #: what a step call returns as its status
 ST_GO, ST_DONE, ST_CHECK, ST_BAD = 0, 1, 2, 3
 _MB = K.MAX_BINS
@@ -552,8 +552,13 @@ def _eval_command(fw, iw, x):
     ref = fw[iw[O_REF] + t]
     if kind == 3:
         s, _ = _observe(fw, iw, ref, x)
+        iw[iw[O_READ] + s] = 1
         cmd = fw[iw[O_ACT] + iw[iw[O_FLPOL] + s]]
     else:
+        # the top level's state now: its policy is read here or (an option held) not at all,
+        # so the marks are a superset of the states whose policy the flight read
+        ls = K.bin_row(ref - x[K.level_var_in(kind)], _fv2(fw, iw[O_LVE], 3, _MB), kind, iw[iw[O_LVNE] + kind])
+        iw[iw[O_READ] + ls] = 1
         cmd = _cascade(fw, iw, ref, kind, x, -1, iw[O_LVPOL])
     return _inputs(fw, iw, cmd, x)
 
@@ -596,7 +601,7 @@ class SteppedAgent:
         n_ref = max(p.n_steps, int(max_ref_steps)) + 1
         f_sizes = [n_s * n_a, n_s * n_a, n_s, n_s * n_a, n_s, cap, n_tab, n_tab, n_a, 3 * _MB, 3 * _MB, 3, 3 * _MB,
                    p.n_segments, 3 * K.N_CL_PAR, n_ref]
-        i_sizes = [n_s * n_a, n_s, n_s, cap, cap, cap, 3, 3 * _MB, 3, 3, 3, 12, 3, 3 * n_ref, n_s]
+        i_sizes = [n_s * n_a, n_s, n_s, cap, cap, cap, 3, 3 * _MB, 3, 3, 3, 12, 3, 3 * n_ref, n_s, max(n_s, _MB)]
         f_off, i_off = [F_HEAD], [I_HEAD]
         for n in f_sizes:
             f_off.append(f_off[-1] + n)
@@ -641,6 +646,9 @@ class SteppedAgent:
         iv(O_CLACT, 3)[:] = p.classical.action
         self._fl_pol = iv(O_FLPOL, n_s)
         self._acts = iv(O_ACTS, 3 * n_ref)
+        #: after eval_episode: 1 where the flight's top level was (a superset of the states whose
+        #: policy it read: PlantEvaluator flies a signal again only if the policy changed there)
+        self.read = iv(O_READ, n_s)
         fw[F_HY:F_HY + K.N_HYPER] = p.hyper
         fw[F_VH] = p.plant.par[K.PP_VH_GAIN]
         fw[F_REF_DOMAIN] = p.ref_domain
@@ -725,6 +733,7 @@ class SteppedAgent:
             raise ValueError(f"reference of {n + 1} samples, the workspace holds {self._ref.size}")
         plant.reset()
         self._ref[: n + 1] = ref
+        self.read[:] = 0
         self._lv_pol[:] = lv_pol
         if self.p.kind == 3:
             self._fl_pol[:] = fl_pol
