@@ -496,8 +496,9 @@ def write_report(run) -> Path:
     md += ["- the thesis' episode details (training signal generator, test signals, validation tasks of Fig. 10, "
            "discount, initial Q) are only partly specified: ours are documented in data/learning_default.toml, "
            "learning/signals.py and data/validation_tasks.toml, so test-by-test comparisons are indicative only",
-           "- JSBSim validation adds the nonlinear effects the linear model lacks (leading-edge flap switch at "
-           "alpha = 5 deg near the 4.1 deg trim, engine rate limits, table kinks)", "",
+           "- JSBSim validation adds what the linear model lacks: the one-sample input delay of JSBSim's "
+           "run() (docs/jsbsim-f16.md), the aerodynamic tables' nonlinearity and kinks, the engine's rate "
+           "limits (the flaps are fixed retracted in our aircraft: their switch at alpha = 5 deg is gone)", "",
            "## Figures", ""] + [f"![{f}]({f})" for f in figs]
     stepper = "the kernel stepper" if run.plant == "linear" else f"{run.plant}, re-driven"
     md += ["", f"Every training episode (replayable on {stepper}), every evaluation (event) and every "

@@ -275,6 +275,9 @@ class PlantEvaluator(_CachedEvaluation):
     upper layers' signals are long (10x the time-scale: 4 x 19 140 steps for h-gamma every
     12 000 samples), so on JSBSim they were most of a training run's plant steps."""
 
+    #: False: every changed policy flies all four signals (benchmarks/bench_jsbsim_evaluations.py)
+    reuse_flights = True
+
     def __init__(self, p: Problem, stepper: PlantStepper, compiled: bool = True) -> None:
         self.p, self.stepper = p, stepper
         refs = list(signals.evaluation_set(p.ref_domain, p.timescale_s).values())
@@ -300,7 +303,7 @@ class PlantEvaluator(_CachedEvaluation):
         lv = lv_pol.tolist()
         out, terms = [], []
         for i, (ref, ref_arr) in enumerate(zip(self.refs, self._arrays)):
-            last = self._flown[i]
+            last = self._flown[i] if self.reuse_flights else None
             if last is not None and np.array_equal(policy[last[1]], last[0][last[1]]):
                 steps, term, err = last[2]
             elif self._fast is not None:
