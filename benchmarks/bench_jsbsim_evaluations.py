@@ -6,7 +6,7 @@ A training run of the upper layers on JSBSim spends most of its plant steps in e
 (every 12 000 samples four signals of 10x the time-scale: 4 x 10 360 steps for gamma-q,
 4 x 19 140 for h-gamma). The two modes must give the same run bit for bit (checked).
 
-    python benchmarks/bench_jsbsim_evaluations.py [--samples 120000] [--repeats 3]
+    python benchmarks/bench_jsbsim_evaluations.py [--samples 120000] [--repeats 3] [--cases h_gamma/hrl,...]
 
 Prints per layer: median wall and CPU seconds per run in each mode, the ratio (old / new),
 and the signals flown in each.
@@ -33,7 +33,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=120_000)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cases", default=",".join(f"{t}/{s}" for t, s in CASES), help="layer/strategy,...")
     a = ap.parse_args()
+    cases = [tuple(c.split("/")) for c in a.cases.split(",")]
     cfg, model = default_config(), load_trim().linear_model
     flights: dict[bool, int] = {}
     made = L.PlantEvaluator.__init__
@@ -46,7 +48,7 @@ def main() -> None:
     print(f"{a.samples} samples per run, {a.repeats} interleaved repeats (medians)")
     print(f"{'layer/strategy':<22}{'all s':>8}{'cpu':>8}{'reuse s':>9}{'cpu':>8}{'ratio':>7}{'flights all':>12}"
           f"{'reuse':>7}")
-    for task, strategy in CASES:
+    for task, strategy in cases:
         lower = {k: v for k, v in LOWER.items() if k != task and (task != "gamma_q" or k == "q_delta_e")}
         times = {True: [], False: []}
         results = {}
