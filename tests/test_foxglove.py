@@ -138,7 +138,28 @@ def validate_log(tiny_paper_run, tmp_path_factory) -> Path:
     return path
 
 
-LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log", "options_log", "validate_log"]
+@pytest.fixture(scope="module")
+def jsbsim_training_log(tmp_path_factory) -> Path:
+    """A logged q-delta_e training on JSBSim (f16rl paper --train-plant jsbsim's stages): plant-stepper
+    training episodes, the best policy's evaluation flights on JSBSim with their series."""
+    from f16rl.learning.config import default_config
+    from f16rl.learning.trainer import train
+    from f16rl.model.trimfile import load_trim
+    from f16rl.recording import Recorder
+    from f16rl.recording.adapters import TrainingLog
+
+    cfg, model = default_config(), load_trim().linear_model
+    path = tmp_path_factory.mktemp("jsbtrain") / "run.mcap"
+    with Recorder(path, {"run_id": "jsbtrain"}) as rec:
+        tl = TrainingLog(rec, task="q_delta_e", strategy="hrl", config=cfg, seed=4, model=model, plant="jsbsim")
+        res = train("q_delta_e", "hrl", cfg, seed=4, model=model, plant="jsbsim", max_samples=13000,
+                    on_episodes=tl.on_episodes, on_evaluation=tl.on_evaluation, evaluation_tables=True)
+        tl.finish(res)
+    return path
+
+
+LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log", "options_log", "validate_log",
+        "jsbsim_training_log"]
 
 
 @pytest.fixture(params=LOGS)

@@ -36,8 +36,9 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="logs", help="folder of run folders (default logs)")
     p.add_argument("--resume", metavar="RUN_ID",
                    help="finish an interrupted run: the id of its folder inside --out; the run keeps its own "
-                        "seed, runs, config and plants (--seed/--runs/--config/--quick/--no-jsbsim/--train-plant may be "
-                        "given only with the run's values); a finished run is reported complete, nothing written")
+                        "seed, runs, config and plants (--seed/--runs/--config/--quick/--no-jsbsim/--train-plant "
+                        "may be given only with the run's values); a finished run is reported complete, nothing "
+                        "written")
     p.add_argument("--config", metavar="FILE",
                    help="a complete learning config TOML, e.g. a copy of the packaged f16rl/data/learning_default.toml "
                         "with changed values (default: that file, the paper's Tables 4-5)")
