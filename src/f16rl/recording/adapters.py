@@ -416,11 +416,11 @@ class TrainingLog:
                                             build_series(ctx, xs, us, r, acts, layer_values=used))
         return out_eps
 
-
     def _record_plant_evaluations(self, policy: np.ndarray, attachment: str) -> dict[str, int]:
         """The four evaluation signals flown by ``policy`` (over the stage's frozen lower layers)
-        on the stage's plant, as the trainer's evaluator flew them, logged with series
-        (stepper "plant": replay re-drives make_plant)."""
+        on the stage's plant by :func:`f16rl.tasks.controller.fly` (the greedy controller the
+        trainer's evaluator flew, stepped in Python), logged with series (stepper "plant":
+        replay re-drives make_plant)."""
         from f16rl.hierarchy import Strategy
         from f16rl.learning import signals
         from f16rl.model import states
