@@ -14,12 +14,56 @@ Test modules do not import each other; what several of them need lives here.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from f16rl.model import states as S
 from f16rl.model.linear import LinearModel
+
+
+#: digest of numpy's BLAS RK4 matrices (and a BLAS matrix-vector product) of the model that
+#: tests/data/format-2.1.mcap carries, on the machine that wrote it (OpenBLAS's Haswell kernels;
+#: SkylakeX and Zen give the same bits, Sandybridge and Prescott others). Logs before format 3.1
+#: stepped the linear plant with those products, so they replay bit for bit only where they agree.
+PRE_3_1_RECORDER_BLAS = "c92949a3bd2784c5"
+
+
+def pre_3_1_blas_digest() -> str:
+    import hashlib
+
+    from f16rl.model.rk4 import blas_rk4_step
+    from f16rl.recording import open_log
+    from f16rl.recording.synthetic import model_from_extra
+
+    log = open_log(Path(__file__).parent / "data" / "format-2.1.mcap")
+    model = model_from_extra(dict(log.episode(2).context.extra)["linear_model"])
+    phi, gam = blas_rk4_step(model.A, model.B)
+    return hashlib.sha256(phi.tobytes() + gam.tobytes() + (phi @ gam[:, 1]).tobytes()).hexdigest()[:16]
+
+
+@pytest.fixture(scope="session")
+def recorder_blas() -> bool:
+    """Whether this CPU's BLAS gives the bits of the machine that wrote the pre-3.1 fixtures:
+    there they must replay bit for bit; elsewhere to within rounding (:func:`close_replay`)."""
+    return pre_3_1_blas_digest() == PRE_3_1_RECORDER_BLAS
+
+
+def assert_replays(r, log, recorder_blas: bool) -> None:
+    """A replay of a pre-3.1 log: bit for bit on the recorder's BLAS; elsewhere every
+    mismatch is a series column differing by rounding only (states within 1e-9 of the log)."""
+    if recorder_blas:
+        assert r.ok, (r.episode, r.mismatches)
+        return
+    if r.mismatches:
+        assert r.mismatches[-1].endswith("whose last bits are those of the CPU that wrote it (docs/testing.md)")
+    assert all(m.startswith("series column ") or "RK4 matrices" in m for m in r.mismatches[:-1]), r.mismatches
+    logged = log.episode(r.episode).series
+    if logged is not None:
+        for j, name in enumerate(S.STATE_NAMES):
+            if name in logged:
+                np.testing.assert_allclose(r.x[:-1, j], logged[name], rtol=1e-9, atol=1e-9)
 
 
 def build_hand_model() -> LinearModel:

@@ -14,6 +14,7 @@ import sys
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from f16rl.cli import main
@@ -375,11 +376,37 @@ def test_trim_refuses_to_overwrite_another_condition(tmp_path, capsys, monkeypat
 def test_run_records_the_trim_digest(done_run):
     from f16rl.recording import open_log
 
-    digest = file_digest(default_trim_path())
+    digest = paper.trim_digest()
+    assert digest.startswith("model-sha256:")
     assert json.loads((done_run.run_dir / "run.json").read_text())["trim_digest"] == digest
     assert open_log(done_run.run_dir / "run.mcap").run["trim_digest"] == digest
     head = (done_run.run_dir / "report.md").read_text().splitlines()[:8]  # after the protocol lines
     assert any(digest in line for line in head)
+
+
+def test_trim_digest_covers_the_model_not_the_digits_lapack_picks(tmp_path):
+    """Issue 25 item 10: regenerated on another CPU, the eigenmodes' last digits move; the
+    digest (and so every run's resume) must not, while any change of A, B or the trim must."""
+
+    data = json.loads(default_trim_path().read_text())
+    base = paper.trim_digest()
+    modes = json.loads(json.dumps(data))
+    modes["modes"][0]["eigenvalue_re"] = np.nextafter(modes["modes"][0]["eigenvalue_re"], 0.0)
+    modes["meta"] = dict(modes.get("meta", {}), note="regenerated elsewhere")
+    (tmp_path / "modes.json").write_text(json.dumps(modes))
+    assert paper.trim_digest(tmp_path / "modes.json") == base
+    a = json.loads(json.dumps(data))
+    a["linear_model"]["A"][6][3] = np.nextafter(a["linear_model"]["A"][6][3], 1.0)  # one ulp
+    (tmp_path / "a.json").write_text(json.dumps(a))
+    assert paper.trim_digest(tmp_path / "a.json") != base
+    t = json.loads(json.dumps(data))
+    t["trim_point"]["alpha_rad"] = np.nextafter(t["trim_point"]["alpha_rad"], 1.0)
+    (tmp_path / "t.json").write_text(json.dumps(t))
+    assert paper.trim_digest(tmp_path / "t.json") != base
+    # runs made before the digest changed recorded the file's sha256: still theirs
+    assert paper.trim_unchanged(file_digest(default_trim_path()))
+    assert not paper.trim_unchanged("sha256:" + "0" * 64)
+    assert paper.trim_unchanged(base) and not paper.trim_unchanged("model-sha256:" + "0" * 64)
 
 
 def test_resume_refuses_a_changed_trim_file(run_copy, capsys):

@@ -12,7 +12,7 @@ from f16rl.model.linear import LinearModel
 from f16rl.model.trimfile import load_trim
 from f16rl.plants import make_plant
 from f16rl.plants.base import velocity_hold_thrust_lbf
-from f16rl.plants.linear import scale_elevator_effectiveness
+from f16rl.plants.linear import ordered_step, scale_elevator_effectiveness
 
 
 @pytest.fixture(scope="module")
@@ -93,13 +93,16 @@ def test_100hz_model_is_the_plants_rk4_step(model, elevator):
     m = scale_elevator_effectiveness(model, elevator) if elevator != 1.0 else model
     n = 1500
     ref = _fly(make_plant("linear", trim=m, input_delay_steps=0), _inputs, n)
-    # 9-state form: the plant's own arithmetic, bit for bit
+    # 9-state form: the plant's own matrices and, summed in its index order, its arithmetic
+    # bit for bit (numpy's @ would leave the last bits to the CPU's BLAS kernel)
     d9 = m.discrete(minimal=False)
     assert d9.dt == S.DT_S
     x = np.zeros(9)
     xs = [x]
+    no_c = np.zeros(9)
     for k in range(n):
-        x = d9.A @ x + d9.B @ _inputs(k, x)
+        u = _inputs(k, x)
+        x = ordered_step(d9.A, d9.B, x, u[0], u[1], no_c)
         xs.append(x)
     np.testing.assert_array_equal(np.array(xs), ref)
     # 7-state form: its outputs are the plant's states to round-off

@@ -537,7 +537,8 @@ def _as_format_1(src: Path, dst: Path) -> None:
 FIXTURE_2_1 = Path(__file__).parent / "data" / "format-2.1.mcap"
 
 
-def test_format_1_logs_still_read_replay_and_recover(tmp_path):
+def test_format_1_logs_still_read_replay_and_recover(tmp_path, recorder_blas):
+    from conftest import assert_replays
     from f16rl.replay.episode import replay_episode
 
     old = tmp_path / "v1.mcap"
@@ -551,7 +552,7 @@ def test_format_1_logs_still_read_replay_and_recover(tmp_path):
     for n in range(len(ref.infos)):
         ep = log.episode(n)
         np.testing.assert_array_equal(ep.replay.actions, ref.episode(n).replay.actions)
-        assert replay_episode(log, n).ok
+        assert_replays(replay_episode(log, n), log, recorder_blas)
     out, n = recover(old, tmp_path / "v1.recovered.mcap")
     assert n == len(ref.infos) and len(open_log(out).infos) == n
 

@@ -15,6 +15,8 @@ from f16rl.cli import main
 from f16rl.recording import open_log, recover
 from f16rl.replay import check_policy, replay_episode
 
+from conftest import assert_replays
+
 FIXTURE = Path(__file__).parent / "data" / "format-2.1.mcap"
 
 
@@ -42,33 +44,39 @@ def test_format_2_log_reads_with_its_old_topics_and_series_columns_renamed():
     assert log.episode(0).series is None  # training: no series
 
 
-def test_format_2_episodes_replay_bit_for_bit_and_the_policy_check_passes():
+def test_format_2_episodes_replay_bit_for_bit_and_the_policy_check_passes(recorder_blas):
     log = open_log(FIXTURE)
     for n in range(len(log.infos)):
         r = replay_episode(log, n)
-        assert r.ok, (n, r.mismatches)
+        assert_replays(r, log, recorder_blas)
         if log.infos[n]["kind"] != "training":
             assert {k for k in r.checks if k.startswith("series.")} == {f"series.{c}" for c in log.episode(n).series}
     r = replay_episode(log, 2)
     assert check_policy(log, r) == log.infos[2]["length"]
 
 
-def test_format_2_log_recovers_into_an_indexed_file_of_the_same_format(old_log, tmp_path):
+def test_format_2_log_recovers_into_an_indexed_file_of_the_same_format(old_log, tmp_path, recorder_blas):
     out, n = recover(old_log, tmp_path / "fixed.mcap")
     assert n == 4
     log = open_log(out)
     assert log.run["format_version"] == "2.1" and log.recovered["episodes"] == "4"
-    assert all(replay_episode(log, k).ok for k in range(n))
+    for k in range(n):
+        assert_replays(replay_episode(log, k), log, recorder_blas)
     with open(out, "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary.chunk_indexes and all(ci.message_index_offsets for ci in summary.chunk_indexes)
 
 
-def test_format_2_log_through_the_command_line(old_log, capsys):
+def test_format_2_log_through_the_command_line(old_log, capsys, recorder_blas):
     assert main(["logs", "info", str(old_log)]) == 0
     out = capsys.readouterr().out
     assert "format     2.1" in out and "episodes   4 in 1 stage(s)" in out and "270 rows" in out
-    assert main(["replay", str(old_log.parent), "--episode", "3"]) == 0
-    assert "bitwise identical" in capsys.readouterr().out
+    if recorder_blas:
+        assert main(["replay", str(old_log.parent), "--episode", "3"]) == 0
+        assert "bitwise identical" in capsys.readouterr().out
+    else:  # another BLAS's last bits: the replay says so, in one line
+        assert main(["replay", str(old_log.parent), "--episode", "3"]) == 2
+        err = capsys.readouterr().err
+        assert "series column" in err and "the CPU that wrote it" in err and err.count("\n") == 1
     assert main(["logs", "recover", str(old_log)]) == 0
     assert open_log(old_log.with_name("run.recovered.mcap")).run["format_version"] == "2.1"

@@ -130,10 +130,10 @@ def discrete(model: LinearModel, dt_s: float = states.DT_S, *, minimal: bool = T
     """The plant's RK4 step as a discrete StateSpace with ``dt = dt_s``.
 
     ``minimal=False``: the 9-state ``(phi, gam) = model.rk4(dt_s)``, y = x; stepping
-    ``x+ = A x + B u`` with its matrices is, operation for operation, the linear plant's
-    step (``make_plant("linear")`` with no input delay). ``minimal=True``: the RK4 step of
-    the 7-state realisation with C = :func:`reduction` (equal to the 9-state step to round-off,
-    since RK4 is a polynomial in A and ``A9 T = T A7``).
+    ``x+ = A x + B u`` with its matrices, summed in index order, is operation for operation the
+    linear plant's step (``make_plant("linear")`` with no input delay; plants.linear.ordered_step).
+    ``minimal=True``: the RK4 step of the 7-state realisation with C = :func:`reduction` (equal
+    to the 9-state step to round-off, since RK4 is a polynomial in A and ``A9 T = T A7``).
     """
     import control
 

@@ -47,14 +47,41 @@ import math
 from collections import deque
 from dataclasses import replace
 
+import numba as nb
 import numpy as np
 
 from f16rl.errors import PlantError
 from f16rl.model import states
 from f16rl.model.linear import LinearModel
+from f16rl.model.rk4 import blas_rk4_step, ordered_product, rk4_step
 from f16rl.plants.base import Dynamics, Limits, Plant, Termination
 
 _DEG = math.pi / 180.0
+
+
+@nb.njit(cache=True, fastmath=False)
+def ordered_step(phi, gam, x, u0, u1, c_step):
+    """``Phi x + Gam u (+ c_step)`` summed in index order, the compiled kernels' order
+    (learning.kernels.plant_step), so this plant and the kernels fly the same bits; numpy's
+    ``@`` would call a BLAS kernel whose last bits depend on the CPU (model.rk4)."""
+    xn = np.empty(9)
+    for i in range(9):
+        acc = 0.0
+        for j in range(9):
+            acc += phi[i, j] * x[j]
+        acc += gam[i, 0] * u0
+        acc += gam[i, 1] * u1
+        xn[i] = acc + c_step[i]
+    return xn
+
+
+@nb.njit(cache=True, fastmath=False)
+def ordered_row(row, x):
+    """``row @ x`` summed in index order (see :func:`ordered_step`)."""
+    acc = 0.0
+    for j in range(row.shape[0]):
+        acc += row[j] * x[j]
+    return acc
 
 
 def scale_elevator_effectiveness(model: LinearModel, factor: float) -> LinearModel:
@@ -176,18 +203,31 @@ class LinearPlant(Plant):
         self._x = np.zeros(states.N_STATES)
         self._dynamics = Dynamics()
         self.reference_model = model
+        self._blas = False
         self._set_model(model)
         self.reset(dynamics or Dynamics())
 
     # -- model in effect ---------------------------------------------------------------
+    def use_blas_arithmetic(self) -> None:
+        """Step with numpy's ``@`` (BLAS) as before log format 3.1, so that such logs replay
+        (bit for bit only on a CPU whose BLAS kernel gives the recording machine's bits)."""
+        self._blas = True
+        self._set_model(self.model)
+
     def _set_model(self, model: LinearModel) -> None:
         self.model = model
-        self._phi, self._gam = model.rk4(self.dt_s)
         o_x, o_u = trim_offset(self.reference_model, model)
-        self._c = model.A @ o_x + model.B @ o_u  # 0 when the reference trim is this model's
+        if self._blas:
+            self._phi, self._gam = blas_rk4_step(model.A, model.B, self.dt_s)
+            self._c = model.A @ o_x + model.B @ o_u
+        else:
+            self._phi, self._gam = model.rk4(self.dt_s)
+            # 0 when the reference trim is this model's; in index order like every product here
+            self._c = ordered_product(model.A, o_x[:, None])[:, 0] + ordered_product(model.B, o_u[:, None])[:, 0]
         # the constant term enters the RK4 step like an input held over the step
-        with_c = replace(model, B=np.column_stack([self._c, np.zeros(states.N_STATES)]))
-        self._c_step = with_c.rk4(self.dt_s)[1][:, 0]
+        with_c = np.column_stack([self._c, np.zeros(states.N_STATES)])
+        step = blas_rk4_step if self._blas else rk4_step
+        self._c_step = step(model.A, with_c, self.dt_s)[1][:, 0]
         self._has_c = bool(np.any(self._c))
 
     def _model_for(self, dynamics: Dynamics) -> LinearModel:
@@ -232,9 +272,12 @@ class LinearPlant(Plant):
             u = self._u_queue.popleft()
         if self._de_step_max is not None:
             u = self._rate_limited(u)
-        x = self._phi @ self._x + self._gam @ u
-        if self._has_c:
-            x += self._c_step
+        if self._blas:
+            x = self._phi @ self._x + self._gam @ u
+            if self._has_c:
+                x += self._c_step
+        else:
+            x = ordered_step(self._phi, self._gam, self._x, u[0], u[1], self._c_step)
         self._x = x
         self._u_applied = u
         if self._termination is Termination.NONE:
@@ -247,7 +290,9 @@ class LinearPlant(Plant):
         (the actuator row of Phi, Gam: delta_e' = phi_ee delta_e + gam_e u1 + c_e)."""
         de = states.DELTA_E
         x = self._x
-        free = self._phi[de] @ x + self._gam[de, 0] * u[0] + (self._c_step[de] if self._has_c else 0.0)
+        free = (self._phi[de] @ x if self._blas else ordered_row(self._phi[de], x)) + self._gam[de, 0] * u[0]
+        if self._has_c:
+            free += self._c_step[de]
         move = free + self._gam[de, 1] * u[1] - x[de]
         lim = self._de_step_max
         if -lim <= move <= lim:
@@ -264,7 +309,11 @@ class LinearPlant(Plant):
         # gamma_dot = q - alpha_dot, and alpha_dot jumps with the new model (and its c)
         x = self._x
         m = self.model
-        alpha_dot = m.A[states.ALPHA] @ x + m.B[states.ALPHA] @ self._u_applied + self._c[states.ALPHA]
+        if self._blas:
+            alpha_dot = m.A[states.ALPHA] @ x + m.B[states.ALPHA] @ self._u_applied + self._c[states.ALPHA]
+        else:
+            alpha_dot = (ordered_row(m.A[states.ALPHA], x) + ordered_row(m.B[states.ALPHA], self._u_applied)
+                         + self._c[states.ALPHA])
         x[states.GAMMA_DOT] = x[states.Q] - alpha_dot
 
     @property

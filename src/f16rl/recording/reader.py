@@ -60,6 +60,10 @@ class LoggedAttachment:
     log_time_ns: int
     data: bytes
 
+    @property
+    def size(self) -> int:
+        return len(self.data)
+
     def arrays(self) -> dict[str, np.ndarray]:
         import io
         try:
@@ -122,6 +126,14 @@ class RunLog:
     time_span_ns: tuple[int, int] | None = None
     #: records skipped as damaged by a salvaging read (allow_truncated=True): (byte offset, reason)
     damaged: list[tuple[int, str]] = field(default_factory=list)
+    #: a salvaging read that stopped before the file's end: where and how (:class:`Tail`)
+    tail: Tail | None = None
+    #: episode numbers any surviving record names (infos, replay rows), kept or not (salvage)
+    seen_episodes: set[int] = field(default_factory=set)
+    #: episode numbers the cut-short or unreadable tail names (its readable prefix), and how many
+    #: more episodes its replay record declares than the prefix holds rows of
+    tail_episodes: set[int] = field(default_factory=set)
+    tail_more_episodes: int = 0
     _replay_at: dict[int, tuple[ReplayBatch, int]] = field(default_factory=dict, repr=False)
     #: format 1-2: episode -> [(channel, row bytes)]
     _series: dict[int, list[tuple[int, bytes]]] = field(default_factory=lambda: defaultdict(list), repr=False)
@@ -141,6 +153,16 @@ class RunLog:
             return int(str(self.run.get("format_version", S.FORMAT_VERSION)).split(".")[0])
         except ValueError:
             return int(S.FORMAT_MAJOR)
+
+    @property
+    def format_version(self) -> tuple[int, int]:
+        """(major, minor) of the log's format; the current one when the run record has none."""
+        text = str(self.run.get("format_version", S.FORMAT_VERSION))
+        try:
+            major, _, minor = text.partition(".")
+            return int(major), int(minor or 0)
+        except ValueError:
+            return tuple(int(v) for v in S.FORMAT_VERSION.split("."))
 
     @property
     def log_time_origin_ns(self) -> int:
@@ -264,11 +286,32 @@ class Damaged:
     reason: str
 
 
-def iter_records(path: Path, allow_truncated: bool):
+@dataclass(frozen=True)
+class Tail:
+    """Where a salvaging read stopped before the file's end: the record at byte ``offset``
+    (``opcode``, its declared body ``length``; None when its head is cut or unreadable), of
+    which ``available`` bytes (head included) are in the file; ``body``: those bytes of its body
+    (a cut-short record's prefix; empty when the head itself is unreadable); ``damaged``: the
+    bytes are not a record at all (an unreadable head, damage no later record follows)."""
+
+    offset: int
+    opcode: int | None
+    length: int | None
+    available: int
+    body: bytes = b""
+    damaged: bool = False
+
+    @property
+    def record_name(self) -> str:
+        return _OPS[self.opcode].__name__ if self.opcode in _OPS else "record"
+
+
+def iter_records(path: Path, allow_truncated: bool, tail: list | None = None):
     """Yield the file's records. Strict (``allow_truncated=False``): any damage raises. Salvaging:
-    a :class:`Damaged` marker for each skipped record, ``None`` where a cut-short tail ends it."""
+    a :class:`Damaged` marker for each skipped record, ``None`` where a cut-short tail ends it
+    (and, when ``tail`` is a list, a :class:`Tail` appended to it just before, saying where)."""
     if allow_truncated:
-        yield from _salvage(path)
+        yield from _salvage(path, tail if tail is not None else [])
         return
     with open(path, "rb") as f:
         reader = StreamReader(f, validate_crcs=True)
@@ -390,7 +433,7 @@ def _resync(mm, start: int, size: int) -> int | None:
     return None
 
 
-def _salvage(path: Path):
+def _salvage(path: Path, tail: list):
     size = os.path.getsize(path)
     with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
         if size < len(MAGIC) or mm[:len(MAGIC)] != MAGIC:
@@ -398,6 +441,7 @@ def _salvage(path: Path):
         pos = len(MAGIC)
         while pos < size:
             if pos + 9 > size:
+                tail.append(Tail(pos, mm[pos], None, size - pos))
                 yield None  # cut short inside a record head
                 return
             op = mm[pos]
@@ -407,8 +451,10 @@ def _salvage(path: Path):
                 nxt = _resync(mm, pos + 1, size)
                 if nxt is None:
                     if op in _OPS and end > size:
+                        tail.append(Tail(pos, op, ln, size - pos, bytes(mm[pos + 9:size])))
                         yield None  # the record a killed writer was writing
                     else:
+                        tail.append(Tail(pos, None, None, size - pos, damaged=True))
                         yield Damaged(pos, f"unreadable record head (opcode 0x{op:02x})")
                         yield None
                     return
@@ -431,6 +477,7 @@ def _salvage(path: Path):
                 else:
                     nxt = _resync(mm, pos + 1, size)
                 if nxt is None:
+                    tail.append(Tail(pos, op, ln, size - pos, damaged=True))
                     yield None
                     return
                 pos = nxt
@@ -508,9 +555,11 @@ def _read_into(log: RunLog, allow_truncated: bool) -> None:
     replay_version: dict[int, int] = {}
     lost: set[int] = set()  # episodes with a message on a channel lost to damage (salvage, formats 1-2)
     lost_times: list[int] = []  # log times of such messages (format 3: the episode's window holds them)
-    for rec in iter_records(path, allow_truncated):
+    tail: list[Tail] = []
+    for rec in iter_records(path, allow_truncated, tail):
         if rec is None:
             log.truncated = True
+            log.tail = tail[-1] if tail else None
             break
         if isinstance(rec, Damaged):
             log.damaged.append((rec.offset, rec.reason))
@@ -599,6 +648,10 @@ def _read_into(log: RunLog, allow_truncated: bool) -> None:
         raise LogError(f"{path} has log format {version or '?'}, this f16rl reads "
                        f"{', '.join(m + '.x' for m in S.READ_MAJORS)}")
     _assign_rows(log)
+    log.seen_episodes = {int(i["episode"]) for i in log.infos if isinstance(i.get("episode"), int)}
+    log.seen_episodes |= set(log._replay_at)
+    if log.tail is not None and log.tail.body:
+        log.tail_episodes, log.tail_more_episodes = _tail_episodes(log.tail, roles, replay_version)
     if lost_times and log.format_major >= 3:
         lost |= _episodes_at(log, lost_times)
     # an episode counts once its info and its replay record are in (a killed run may have cut
@@ -608,6 +661,73 @@ def _read_into(log: RunLog, allow_truncated: bool) -> None:
         keep = {ep: at for ep, at in keep.items() if ep not in lost and _complete(log, ep, at)}
     log.infos = sorted((i for i in log.infos if i.get("episode") in keep), key=lambda i: i["episode"])
     log.time_span_ns = None if t_min is None else (t_min, t_max)
+
+
+def _chunk_prefix(body: bytes) -> bytes:
+    """The uncompressed bytes a cut-short Chunk record's ``body`` (its prefix in the file) still
+    gives: its data stored as is, or what a streaming decompressor makes of the compressed prefix
+    (b"" when not even the chunk's fixed fields are there)."""
+    if len(body) < _CHUNK_FIXED.size:
+        return b""
+    (clen,) = struct.unpack_from("<I", body, 28)
+    start = 32 + clen + 8
+    if clen not in (0, 3, 4) or len(body) <= start:
+        return b""
+    compression, data = bytes(body[32:32 + clen]), body[start:]
+    try:
+        if compression == b"":
+            return bytes(data)
+        if compression == b"zstd":
+            import zstandard
+
+            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
+        if compression == b"lz4":
+            import lz4.frame
+
+            return lz4.frame.LZ4FrameDecompressor().decompress(data)
+    except MCAP_ERRORS:
+        pass
+    return b""
+
+
+def _tail_episodes(tail: Tail, roles: dict[int, str | None], replay_version: dict[int, int]) -> tuple[set[int], int]:
+    """The episode numbers the readable prefix of a cut-short record names (its episode infos and
+    the rows of its replay record, which a flush writes first), and how many more episodes that
+    replay record declares than the prefix holds rows of: what the log itself says was lost in
+    its last, unfinished record."""
+    from f16rl.recording.records import _BATCH_HEAD, REPLAY_ROW_DTYPE
+
+    if tail.opcode == Opcode.CHUNK:
+        data = _chunk_prefix(tail.body)
+    elif tail.opcode == Opcode.MESSAGE:
+        data = bytes([Opcode.MESSAGE]) + struct.pack("<Q", tail.length or 0) + tail.body
+    else:
+        return set(), 0
+    eps: set[int] = set()
+    more = 0
+    pos, head = 0, struct.Struct("<BQHIQQ")  # a Message record: opcode, length, channel, sequence, times
+    while pos + head.size <= len(data):
+        op, ln, ch, _seq, _t, _pub = head.unpack_from(data, pos)
+        if op != Opcode.MESSAGE or ln < head.size - 9:
+            break
+        end = pos + 9 + ln
+        body = data[pos + head.size:min(end, len(data))]
+        role = roles.get(ch)
+        if role == ROLE_EPISODE and end <= len(data):
+            try:
+                ep = json.loads(body).get("episode")
+            except (ValueError, AttributeError):
+                ep = None
+            if isinstance(ep, int):
+                eps.add(ep)
+        elif role == ROLE_REPLAY and replay_version.get(ch) == 2 and len(body) >= _BATCH_HEAD.size:
+            (count,) = _BATCH_HEAD.unpack_from(body, 0)
+            rows = min(count, (len(body) - _BATCH_HEAD.size) // REPLAY_ROW_DTYPE.itemsize)
+            got = np.frombuffer(body, REPLAY_ROW_DTYPE, rows, _BATCH_HEAD.size)["episode"]
+            eps.update(int(e) for e in got)
+            more = max(more, count - rows)
+        pos = end
+    return eps, more
 
 
 def _windows(log: RunLog) -> tuple[np.ndarray, np.ndarray, list[int]]:

@@ -50,12 +50,14 @@ import re
 
 from f16rl.model import states
 
+#: 3.1: the linear plant's Phi, Gam and steps summed in index order (model.rk4), the same bits
+#: on every CPU; before, numpy's BLAS ``@`` (replayed with it: plants.linear.use_blas_arithmetic);
 #: 3.0: epoch log times, topics per kind of flight, series without redundant columns and
 #: with units, JSON schemas for every JSON channel, chunks with MessageIndex records;
 #: 2.1: episode kind "compare" and open-loop thrust commands (replay extra
 #: ``thrust_cmd_runs``); 2.0: columnar replay batches (``f16rl-replay-v2``, records.py);
 #: 1.1: messages in zstd chunks; 1.0: first. This f16rl reads every major in READ_MAJORS.
-FORMAT_VERSION = "3.0"
+FORMAT_VERSION = "3.1"
 FORMAT_MAJOR = FORMAT_VERSION.split(".")[0]
 READ_MAJORS = ("1", "2", "3")
 

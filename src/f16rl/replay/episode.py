@@ -21,6 +21,8 @@ import numpy as np
 
 from f16rl.errors import LogError, PlantError, ReplayMismatch
 from f16rl.model import states
+from f16rl.model.rk4 import blas_rk4_step
+from f16rl.plants.linear import LinearPlant
 from f16rl.recording.reader import LoggedEpisode, RunLog, open_log
 from f16rl.recording.records import ReplayContext, thrust_cmd_of
 from f16rl.recording.series import build_series, command_name, episode_return
@@ -167,14 +169,14 @@ def kernel_states(phi, gam, ctx: ReplayContext, x0, de_cmd) -> tuple[np.ndarray,
     return xs, us
 
 
-def _step_kernel(plant, ctx: ReplayContext, x0, de_cmd, mismatches):
+def _step_kernel(plant, ctx: ReplayContext, x0, de_cmd, mismatches, blas: bool = False):
     phi = np.asarray(ctx.phi).reshape(9, 9)
     gam = np.asarray(ctx.gam).reshape(9, 2)
     model = getattr(plant, "model", None)
     if model is None:
         mismatches.append(f"plant {ctx.plant!r} has no linear model to check the logged RK4 matrices against")
     else:
-        p, g = model.rk4(ctx.dt_s)
+        p, g = blas_rk4_step(model.A, model.B, ctx.dt_s) if blas else model.rk4(ctx.dt_s)
         if not (np.array_equal(p, phi) and np.array_equal(g, gam)):
             mismatches.append("the rebuilt plant's RK4 matrices differ from the logged ones (other trim or dynamics)")
     xs, us = kernel_states(phi, gam, ctx, x0, de_cmd)
@@ -207,6 +209,10 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
         plant = factory(ctx)
     except PlantError as exc:
         raise LogError(f"cannot rebuild plant {ctx.plant!r} for episode {n}: {exc}") from None
+    # before format 3.1 the linear plant stepped with numpy's BLAS products (model.rk4)
+    blas = log.format_version < (3, 1)
+    if blas and isinstance(plant, LinearPlant):
+        plant.use_blas_arithmetic()
     classical = classical_of(ctx)
     if classical is not None:  # hybrid HRL or the classical cascade: commands from the loops' law
         try:
@@ -226,7 +232,7 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
             raise LogError(f"episode {n}: an open-loop thrust command is not replayable on the kernel stepper")
         if changes:
             raise LogError(f"episode {n}: mid-episode dynamics changes are not replayable on the kernel stepper")
-        xs, us, term = _step_kernel(plant, ctx, rep.x0, de_cmd, mismatches)
+        xs, us, term = _step_kernel(plant, ctx, rep.x0, de_cmd, mismatches, blas)
     else:
         xs, us, term = _step_plant(plant, ctx, rep.x0, de_cmd, changes, mismatches, thrust_cmd)
     checks: dict[str, bool] = {}
@@ -270,6 +276,10 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
                 d = np.abs(series[name] - logged_col) if series[name].shape == logged_col.shape else None
                 where = "" if d is None else f" (max |diff| {np.nanmax(d):.3g} first at step {int(np.argmax(d > 0))})"
                 mismatches.append(f"series column {name} differs{where}")
+    if blas and mismatches:
+        major, minor = log.format_version
+        mismatches.append(f"a format {major}.{minor} log steps with numpy's BLAS products, whose last bits are "
+                          "those of the CPU that wrote it (docs/testing.md)")
     return ReplayResult(n, ep.info, ctx, xs, us, series, term, ret, checks, mismatches, notes)
 
 

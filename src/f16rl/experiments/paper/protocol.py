@@ -344,7 +344,7 @@ class PaperRun:
     validation: dict[str, dict] = field(default_factory=dict)  # plant -> {"controllers": {...}, "wall_time_s"}
     resumed_stages: list[str] = field(default_factory=list)
     wall_time_s: float = 0.0
-    trim_digest: str = ""  # sha256 of the trim file the run's linear model comes from
+    trim_digest: str = ""  # trim_digest(): of what the results depend on in the run's trim file
     twin: PaperRun | None = None  # trained on a nonlinear plant: the same run trained on linear (twin_run)
     #: the aircraft (a nonlinear plant of the registry) whose committed trim, linear model and
     #: classical design the run uses: JSBSim's F-16 or the thesis's Stevens & Lewis F-16
@@ -425,15 +425,36 @@ class Progress:
 
 
 def trim_digest(path: str | os.PathLike | None = None, aircraft: str = JSBSIM) -> str:
-    """The digest (sha256) of the trim file a run's linear model comes from (default: the
-    committed trim of ``aircraft``); ConfigError if it is missing or is not a trim file."""
+    """The digest of what a run's results depend on in its trim file (default: the committed
+    trim of ``aircraft``): the trim point, the linear model (A, B, its meta), the JSBSim version
+    and the aircraft files' digest. Not the eigenmodes or the notes: LAPACK picks their last
+    digits per CPU, so a trim file regenerated on another machine with the same model keeps every
+    run resumable. ConfigError if the file is missing or is not a trim file."""
+    import hashlib
+
     from f16rl.model.trimfile import load_trim
+    from f16rl.plants.registry import default_trim_path
+
+    path = Path(path) if path is not None else default_trim_path(aircraft)
+    t = load_trim(path)  # a missing or malformed trim file fails here, before any folder is made
+    m = t.linear_model
+    facts = {"trim_point": asdict(t.point), "model_meta": m.meta, "jsbsim_version": t.jsbsim_version,
+             "aircraft_digest": t.aircraft_digest}
+    h = hashlib.sha256(json.dumps(facts, sort_keys=True).encode())
+    h.update(np.ascontiguousarray(m.A, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(m.B, dtype="<f8").tobytes())
+    return "model-sha256:" + h.hexdigest()
+
+
+def trim_unchanged(recorded: str, aircraft: str = JSBSIM) -> bool:
+    """Whether the trim a run recorded (its :func:`trim_digest`, or for runs before it the
+    sha256 of the whole file) is the committed one of ``aircraft`` now."""
     from f16rl.plants.registry import default_trim_path
     from f16rl.recording.recorder import file_digest
 
-    path = Path(path) if path is not None else default_trim_path(aircraft)
-    load_trim(path)  # a missing or malformed trim file fails here, before any folder is made
-    return file_digest(path)
+    if recorded.startswith("model-sha256:"):
+        return recorded == trim_digest(aircraft=aircraft)
+    return recorded == file_digest(default_trim_path(aircraft))
 
 
 def _resume_meta(out: Path, resume: str) -> PaperRun:
@@ -594,9 +615,9 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
     with hold_run(run.run_dir, run.run_id, "stages") if only is None else nullcontext():
         if model is None:
             current = trim_digest(aircraft=run.aircraft)
-            if run.trim_digest and run.trim_digest != current:
-                raise ConfigError(f"run {run.run_id} was made with trim {run.trim_digest[:23]}..., the trim file now "
-                                  f"is {current[:23]}...: restore that trim file to resume it")
+            if run.trim_digest and not trim_unchanged(run.trim_digest, run.aircraft):
+                raise ConfigError(f"run {run.run_id} was made with trim {run.trim_digest[:30]}..., the trim file now "
+                                  f"is {current[:30]}...: restore that trim file to resume it")
             run.trim_digest = current
             model = run.linear_model()
         prog = Progress(progress, stream)
