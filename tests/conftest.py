@@ -66,6 +66,34 @@ def assert_replays(r, log, recorder_blas: bool) -> None:
                 np.testing.assert_allclose(r.x[:-1, j], logged[name], rtol=1e-9, atol=1e-9)
 
 
+def assert_same_trim_file(new: dict, old: dict) -> None:
+    """A regenerated trim file (JSON dicts) is the committed one, as far as any CPU can promise.
+
+    Everything but the eigenmodes and A bit for bit: the trim and the measured rows come from
+    JSBSim and our own scalar finite differences, the same on every CPU. The augmented gamma_dot
+    row of A is a vector-matrix product (BLAS): its last bit depends on the kernel the CPU gets
+    (OPENBLAS_CORETYPE=Sandybridge here moves one entry by 1 ulp), so A is compared within 1e-12
+    of its largest entry. The modes are LAPACK's eigenvalues of A, whose last digits depend on
+    the BLAS kernel too: eigenvalues within 1e-9 of the largest one's magnitude; damping,
+    frequency and period (derived from them) within 1e-9 relative, where the mode is not a pole
+    at the origin (there a rounding-size eigenvalue makes the damping 0/0).
+    """
+    def without_a(d):
+        return {k: ({**v, "A": None} if k == "linear_model" else v) for k, v in d.items() if k != "modes"}
+
+    assert without_a(new) == without_a(old)
+    a_new, a_old = np.array(new["linear_model"]["A"]), np.array(old["linear_model"]["A"])
+    np.testing.assert_allclose(a_new, a_old, rtol=0, atol=1e-12 * np.max(np.abs(a_old)))
+    assert [(m["mode"], m.get("paper")) for m in new["modes"]] == [(m["mode"], m.get("paper")) for m in old["modes"]]
+    scale = max(abs(complex(m["eigenvalue_re"], m["eigenvalue_im"])) for m in old["modes"])
+    for a, b in zip(new["modes"], old["modes"]):
+        for k in ("eigenvalue_re", "eigenvalue_im"):
+            assert a[k] == pytest.approx(b[k], rel=0.0, abs=1e-9 * scale), (b["mode"], k)
+        if b["frequency_rad_s"] > 1e-6:
+            for k in ("damping", "frequency_rad_s", "period_s"):
+                assert a[k] == pytest.approx(b[k], rel=1e-9), (b["mode"], k)
+
+
 def build_hand_model() -> LinearModel:
     """Short period (alpha, q), phugoid (V, gamma), elevator and thrust actuators; positive
     elevator pitches the nose down; gamma = theta - alpha and gamma_dot = q - alpha_dot

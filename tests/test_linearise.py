@@ -20,9 +20,14 @@ def fresh():
 
 
 def test_committed_model_equals_fresh_linearisation(fresh):
+    # JSBSim's finite differences bit for bit; the gamma_dot row is q - alpha_row @ [A, B], a BLAS
+    # product whose last bits the CPU's kernel picks (docs/testing.md): to 8 ulp of its scale
     committed = load_trim().linear_model
-    np.testing.assert_array_equal(committed.A, fresh.linear_model.A)
-    np.testing.assert_array_equal(committed.B, fresh.linear_model.B)
+    rest = [i for i in range(S.N_STATES) if i != S.GAMMA_DOT]
+    for c, f in ((committed.A, fresh.linear_model.A), (committed.B, fresh.linear_model.B)):
+        np.testing.assert_array_equal(c[rest], f[rest])
+        scale = np.abs(c[S.GAMMA_DOT]).max()
+        np.testing.assert_allclose(c[S.GAMMA_DOT], f[S.GAMMA_DOT], rtol=0, atol=8 * np.finfo(float).eps * scale)
 
 
 def test_structure_inputs_only_drive_the_lags(fresh):

@@ -13,6 +13,8 @@ from f16rl.errors import ConfigError, TrimError
 from f16rl.model import trimfile
 from f16rl.model.trimfile import load_trim
 
+from conftest import assert_same_trim_file
+
 pytestmark = pytest.mark.jsbsim
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT = REPO / "trim" / "f16_h15000ft_v500fps.json"
@@ -52,29 +54,7 @@ def test_cli_regenerates_default_identically_and_prints_tables(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     new, old = json.loads((tmp_path / "f16_h15000ft_v500fps.json").read_text()), json.loads(DEFAULT.read_text())
-    # Everything but the eigenmodes and A bit for bit: the trim and the measured rows come from
-    # JSBSim and our own scalar finite differences, the same on every CPU. The augmented
-    # gamma_dot row of A is a vector-matrix product (BLAS): its last bit depends on the kernel
-    # the CPU gets (OPENBLAS_CORETYPE=Sandybridge here moves one entry by 1 ulp), so A is
-    # compared within 1e-12 of its largest entry. The modes are LAPACK's
-    # eigenvalues of A, whose last digits depend on the BLAS kernel the CPU gets
-    # (OPENBLAS_CORETYPE): eigenvalues within 1e-9 of the largest one's magnitude; damping,
-    # frequency and period (derived from them) within 1e-9 relative, where the mode is not a
-    # pole at the origin (there a rounding-size eigenvalue makes the damping 0/0).
-    def without_a(d):
-        return {k: ({**v, "A": None} if k == "linear_model" else v) for k, v in d.items() if k != "modes"}
-
-    assert without_a(new) == without_a(old)
-    a_new, a_old = np.array(new["linear_model"]["A"]), np.array(old["linear_model"]["A"])
-    np.testing.assert_allclose(a_new, a_old, rtol=0, atol=1e-12 * np.max(np.abs(a_old)))
-    assert [(m["mode"], m.get("paper")) for m in new["modes"]] == [(m["mode"], m.get("paper")) for m in old["modes"]]
-    scale = max(abs(complex(m["eigenvalue_re"], m["eigenvalue_im"])) for m in old["modes"])
-    for a, b in zip(new["modes"], old["modes"]):
-        for k in ("eigenvalue_re", "eigenvalue_im"):
-            assert a[k] == pytest.approx(b[k], rel=0.0, abs=1e-9 * scale), (b["mode"], k)
-        if b["frequency_rad_s"] > 1e-6:
-            for k in ("damping", "frequency_rad_s", "period_s"):
-                assert a[k] == pytest.approx(b[k], rel=1e-9), (b["mode"], k)
+    assert_same_trim_file(new, old)
     assert "Table 1" in r.stdout and "Table 2" in r.stdout and "-0.7621" in r.stdout
     assert r.stderr == ""  # JSBSim silenced
     assert "JSBSim" not in r.stdout.split("Trim:")[0]  # no banner before our output

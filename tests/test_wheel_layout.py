@@ -24,6 +24,8 @@ from pathlib import Path
 
 import pytest
 
+from conftest import assert_same_trim_file
+
 pytestmark = [pytest.mark.slow, pytest.mark.jsbsim]
 
 REPO = Path(__file__).resolve().parents[1]
@@ -158,8 +160,7 @@ def test_the_installed_wheel_reads_its_own_files_trims_and_flies(installed):
     out = installed["work"] / "trim-out"
     _run(installed, f16rl, "trim", "--out-dir", str(out))
     made = json.loads((out / DEFAULT_TRIM).read_text())
-    for key in ("aircraft_digest", "trim_point", "linear_model", "condition"):
-        assert made[key] == committed[key], key
+    assert_same_trim_file(made, committed)  # to the last bit where no BLAS kernel decides it
     # the default --out-dir is trim/ under the working directory
     _run(installed, f16rl, "trim", "--name", "here")
     assert (installed["work"] / "trim" / "here.json").is_file()
