@@ -24,6 +24,7 @@ from f16rl.plants.linear import LinearPlant
 from f16rl.tasks.altitude_tasks import AltitudeTask, load_validation_tasks
 from f16rl.tasks.controller import Controller, FlatController, Flight, HierarchicalController, fly
 from f16rl.fileio import pyplot, save_figure
+from f16rl.recording.plot import plot_dense
 
 #: Eq. 10 domain of the validation score (section VI.B: "percentage of 250 m")
 SCORE_DOMAIN_M = 250.0
@@ -251,6 +252,8 @@ def fly_validation(
 # measure it, and a legend's "best" place searches every vertex of every line (9000-step
 # flights, six controllers a panel); the two were over half of a figure's time here.
 _LEGEND = dict(fontsize=7, loc="upper left")
+#: above the axes, off the data (for the rows whose lines fill the whole panel)
+_LEGEND_OUT = dict(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=3, frameon=False)
 
 def plot_validation_traces(validations: Sequence[ValidationResult], path: str | Path, title: str = "") -> Path:
     """Fig. 18: altitude reference and each controller's response, one panel per task."""
@@ -315,8 +318,11 @@ def plot_internals(result: TaskResult, path: str | Path, title: str = "",
         tw = a1.twinx()
         tw.step(t, f.err_index[:, i], where="post", color="tab:orange", lw=0.8, label="bin")
         tw.set_ylabel("discrete state", color="tab:orange")
-        a2.step(t, f.action_value[:, i], where="post", lw=1.0)
+        # a layer that switches its action every few steps draws a solid band at 100 Hz:
+        # its block means and min-max instead (recording.plot.plot_dense says when)
         a2.set_ylabel(f"{act} [{act_unit}]")
+        if plot_dense(a2, t, f.action_value[:, i], color="tab:blue", label=act, step=True):
+            a2.legend(**_LEGEND_OUT)
         if i < len(classical_actions) and classical_actions[i] >= 0:
             on = f.action_index[:, i] == classical_actions[i]
             for ax in (a0, a1, a2):
@@ -326,10 +332,10 @@ def plot_internals(result: TaskResult, path: str | Path, title: str = "",
                 a2.legend(**_LEGEND)
         a0.set_title(name if i else f"{name}  (score {result.score:.1f})", fontsize=9)
     b0, b1, b2 = axes[n_layers]
-    b0.plot(t, f.u[:, states.DELTA_E_CMD], "k--", lw=1.0, label="delta_e_cmd")
-    b0.plot(t, f.x[:, states.DELTA_E], lw=1.0, label="delta_e")
+    plot_dense(b0, t, f.u[:, states.DELTA_E_CMD], color="k", label="delta_e_cmd", step=True, lw=0.8)
+    plot_dense(b0, t, f.x[:, states.DELTA_E], color="tab:blue", label="delta_e")
     b0.set_ylabel("elevator [deg]")
-    b0.legend(**_LEGEND)
+    b0.legend(**_LEGEND_OUT)
     b1.plot(t, f.u[:, states.T_CMD], lw=1.0, label="T_cmd")
     b1.plot(t, f.x[:, states.T], lw=1.0, label="T")
     b1.set_ylabel("thrust [lbf]")

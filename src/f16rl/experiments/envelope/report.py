@@ -27,6 +27,14 @@ def heatmap_name(controller: str) -> str:
     return f"heatmap_{controller}.png"
 
 
+def figure_names(res: EnvelopeResult) -> list[str]:
+    """The figures :func:`write_outputs` draws for ``res``: a heat map per controller with a
+    trimmed grid point, the sweep figure if there was a sweep (``--scales none``: none)."""
+    names = [heatmap_name(c) for c in res.controllers
+             if any(r.trimmed for r in res.grid if r.controller == c)]
+    return names + ([SWEEP_FIGURE] if res.sweep else [])
+
+
 # -- MCAP ------------------------------------------------------------------------------
 
 def stage_name(kind: str, point: tuple[float, float], scale: float, plant: str, controller: str) -> str:
@@ -178,7 +186,7 @@ def heatmap(res: EnvelopeResult, controller: str, path: Path, design: tuple[floa
 
 def sweep_figure(res: EnvelopeResult, path: Path) -> Path:
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = plt.subplots(figsize=(10, 4.2))
     for k, name in enumerate(res.controllers):
         rows = [r for r in res.sweep if r.controller == name]
         if not rows:
@@ -194,10 +202,10 @@ def sweep_figure(res: EnvelopeResult, path: Path) -> Path:
                         (first.scale, first.score_nonlinear), fontsize=7, xytext=(4, 4), textcoords="offset points")
     h, v = res.settings.sweep_at
     ax.set_xlabel("task amplitude scale")
-    ax.set_ylabel("score (Eq. 10, % of 250 m)")
+    ax.set_ylabel("score (Eq. 10):\n\u2212mean |h error| over the tasks, % of 250 m")
     ax.set_title(f"amplitude sweep at {h:g} ft, {v:g} ft/s (x: first envelope exit on JSBSim)", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # off the data
     fig.tight_layout()
     return save_figure(fig, path)
 
@@ -224,7 +232,10 @@ def summary(res: EnvelopeResult, meta: dict) -> dict:
             "steps": res.steps, "rows": [r.as_dict() for r in res.grid + res.sweep]}
 
 
-def report_text(res: EnvelopeResult, meta: dict) -> str:
+def report_text(res: EnvelopeResult, meta: dict, figures: list[str] | None = None) -> str:
+    """report.md; it links only the figures in ``figures`` (the files written; default: those
+    :func:`figure_names` says :func:`write_outputs` writes)."""
+    figures = figure_names(res) if figures is None else list(figures)
     s = res.settings
     n_points = len(s.grid)
     lines = [
@@ -267,9 +278,11 @@ def report_text(res: EnvelopeResult, meta: dict) -> str:
         lines.append(f"- {name}: {'; '.join(missed) if missed else 'none'}")
     lines.append("")
     lines += _table(res.grid, "trim point")
-    lines += ["", " ".join(f"![{c}]({heatmap_name(c)})" for c in res.controllers), "",
-              "## Amplitude sweep", ""]
-    for name in res.controllers:
+    maps = [f"![{c}]({heatmap_name(c)})" for c in res.controllers if heatmap_name(c) in figures]
+    lines += [""] + ([" ".join(maps), ""] if maps else []) + ["## Amplitude sweep", ""]
+    if not res.sweep:
+        lines += ["No amplitude sweep was flown" + ("" if s.scales else " (--scales none)") + ".", ""]
+    for name in res.controllers if res.sweep else ():
         first = res.first_exit(name)
         flown = [r.scale for r in res.sweep if r.controller == name]
         if first is None:
@@ -280,22 +293,27 @@ def report_text(res: EnvelopeResult, meta: dict) -> str:
                     else f"the linear prediction: {_exits(first, linear=True)}")
             lines.append(f"- {name}: first envelope exit at x{first.scale:g}: {_exits(first)} ({pred}); "
                          "the sweep stopped there")
-    lines += [""] + _table(res.sweep, "scale") + ["", f"![sweep]({SWEEP_FIGURE})", ""]
+    if res.sweep:
+        lines += [""] + _table(res.sweep, "scale")
+    if SWEEP_FIGURE in figures:
+        lines += ["", f"![sweep]({SWEEP_FIGURE})"]
+    lines.append("")
     return "\n".join(lines)
 
 
 def write_outputs(out_dir: Path, res: EnvelopeResult, meta: dict, design: tuple[float, float] | None) -> dict:
     """Heat maps, sweep figure, envelope.csv, summary.json and report.md; returns the summary."""
-    files = []
-    for name in res.controllers:
-        if any(r.trimmed for r in res.grid if r.controller == name):
-            files.append(heatmap(res, name, out_dir / heatmap_name(name), design).name)
-    if res.sweep:
-        files.append(sweep_figure(res, out_dir / SWEEP_FIGURE).name)
+    figures = []
+    for name in figure_names(res):
+        if name == SWEEP_FIGURE:
+            figures.append(sweep_figure(res, out_dir / SWEEP_FIGURE).name)
+        else:
+            c = next(c for c in res.controllers if heatmap_name(c) == name)
+            figures.append(heatmap(res, c, out_dir / name, design).name)
     header, rows = csv_rows(res)
     write_csv(out_dir / CSV_FILE, header, rows)
-    files += [CSV_FILE, SUMMARY_FILE, REPORT_FILE]
+    files = figures + [CSV_FILE, SUMMARY_FILE, REPORT_FILE]
     doc = summary(res, {**meta, "files": files})
     write_json_atomic(out_dir / SUMMARY_FILE, doc)
-    write_text_atomic(out_dir / REPORT_FILE, report_text(res, meta))
+    write_text_atomic(out_dir / REPORT_FILE, report_text(res, meta, figures))
     return doc

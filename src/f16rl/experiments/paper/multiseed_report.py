@@ -13,7 +13,9 @@ and layer):
 - the paper's rows (``source`` = ``paper``) once, as published (``stat`` = ``paper``).
 
 report.md shows each cell as ``mean +/- std [ci95_low, ci95_high]`` (one seed, or the same
-value in every seed: the value alone).
+value in every seed: the value alone), and links the figures over seeds
+(:func:`write_seed_figures`): the learning curves with their band over seeds and the validation
+scores of every seed per strategy, task set and plant.
 """
 
 from __future__ import annotations
@@ -25,12 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.experiments.common.seedstats import CONFIDENCE, SeedStats, seed_stats, t_quantile
+from f16rl.experiments.paper.figures import plot_seed_curves, plot_seed_scores, score_domain
 from f16rl.experiments.paper.sections import aircraft_lines, claims_section, protocol_lines
 from f16rl.experiments.paper.tables import COUNT_COLUMNS, md_table, seed_tables, write_csv
 from f16rl.fileio import write_text_atomic
 
-__all__ = ["KEYS", "STATS", "TEXT_COLUMNS", "TITLES", "SeedTable", "combine", "csv_rows", "md_rows", "text_cell",
-           "write_multi_report"]
+__all__ = ["FIGURES", "KEYS", "STATS", "TEXT_COLUMNS", "TITLES", "SeedTable", "combine", "csv_rows", "md_rows",
+           "seed_scores", "text_cell", "write_multi_report", "write_seed_figures"]
 
 #: the aggregate rows of a table row, in CSV order
 STATS = ("n", "mean", "std", "ci95_low", "ci95_high")
@@ -198,6 +201,58 @@ TITLES = {
 }
 
 
+# -- figures over seeds ------------------------------------------------------------------
+
+#: the figures of the multi-seed report: file name -> what report.md says of it
+FIGURES = {
+    "seeds_learning_curves.png": "Learning curves over the seeds, per layer and strategy (the flat agents in their "
+                                 "own panel): the line is the mean over the seeds of each seed's mean over its runs, "
+                                 "the band the min-max over the seeds; scores in Eq. 10's unit, % of the layer's "
+                                 "domain half-width (axis labels).",
+    "seeds_validation_scores.png": "Validation scores of every seed (Table 9 by task set and plant, `error` column: "
+                                   "the Eq. 10 mean over the set's tasks, % of 250 m): one point per seed, the box "
+                                   "its median and quartiles, per strategy, task set and plant.",
+}
+
+
+def seed_scores(table: SeedTable, column: str = "error") -> dict[str, dict[str, dict[str, dict[int, float]]]]:
+    """plant -> strategy -> task set -> seed -> ``column`` of the table9_sets table over seeds."""
+    out: dict = {}
+    i = table.header.index(column)
+    for key, by_seed, _ in table.rows:
+        k = dict(zip(table.keys, key))
+        vals = {s: _number(r[i]) for s, r in by_seed.items()}
+        out.setdefault(k["plant"], {}).setdefault(k["strategy"], {})[k["task_set"]] = {
+            s: v for s, v in vals.items() if v is not None}
+    return out
+
+
+def write_seed_figures(d: Path, runs: dict[int, object], tables: dict[str, SeedTable]) -> list[str]:
+    """The figures over seeds into ``d``; the names of those written (report.md links only these)."""
+    names = []
+    first = next(iter(runs.values()))
+    curves: dict[tuple[str, str], dict[int, list]] = {}
+    for s, r in runs.items():
+        for st in r.stages.values():
+            curves.setdefault((st.strategy, st.task), {}).setdefault(s, [])
+    for (strategy, task), per_seed in curves.items():
+        for s in per_seed:
+            per_seed[s] = runs[s].runs(strategy, task)
+    curves = {k: v for k, v in curves.items() if any(any(st.curve for st in runs_) for runs_ in v.values())}
+    if curves:
+        name = "seeds_learning_curves.png"
+        domains = {k: score_domain(k[1], k[0], first.config) for k in curves}
+        plot_seed_curves(curves, d / name, f"Learning curves over {len(runs)} seeds, trained on {first.plant}", domains)
+        names.append(name)
+    if "table9_sets" in tables:
+        scores = seed_scores(tables["table9_sets"])
+        if any(v for by in scores.values() for sets in by.values() for v in sets.values()):
+            name = "seeds_validation_scores.png"
+            plot_seed_scores(scores, d / name, f"Validation scores of {len(runs)} seeds, trained on {first.plant}")
+            names.append(name)
+    return names
+
+
 def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0.0, engine: str = "") -> Path:
     """Write ``report.md``, one CSV per table (per-seed rows + statistics) and ``stages.csv``
     (every seed's stages) into the multi-seed run folder; ``runs``: seed -> finished PaperRun."""
@@ -251,6 +306,11 @@ def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0
         md += ["", f"## {TITLES[name]}", "", md_table(h, rows) if rows else "(no rows)"]
     md += ["", "The held-out tasks (data/heldout_tasks.toml) were fixed before any further tuning and never used "
            "to choose a setting; every setting was chosen on the tuning set (the paper's six tests)."]
+    figures = write_seed_figures(d, runs, tables)
+    if figures:
+        md += ["", "## Figures over the seeds", "", "Each seed's own figures are in its report (## Seeds above)."]
+        for name in figures:
+            md += ["", FIGURES[name], "", f"![{name}]({name})"]
     path = d / "report.md"
     write_text_atomic(path, "\n".join(md) + "\n")
     return path

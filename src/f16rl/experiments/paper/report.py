@@ -16,14 +16,15 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.experiments.common.tables import cell
-from f16rl.experiments.paper.figures import plot_flat_curve, plot_flat_visits, plot_layer_curves, plot_layer_visits
+from f16rl.experiments.paper.figures import (plot_flat_curve, plot_flat_visits, plot_layer_curves, plot_layer_visits,
+                                             score_domain)
 from f16rl.experiments.paper.results import TWIN_DIR, paper_results
 from f16rl.experiments.paper.sections import aircraft_lines, claims_section, protocol_lines
 from f16rl.experiments.paper.tables import (CLASSICAL, LAYER_STRATEGIES, TABLE_NAMES, TRAIN_FLY_PLANTS,
                                             TRAIN_FLY_SETS, RunTables, extra_strategies, hier_samples, md_table,
                                             seed_tables, validation_scores, write_csv)
 from f16rl.fileio import write_text_atomic
-from f16rl.hierarchy import Strategy, layer_label, strategy_label
+from f16rl.hierarchy import FLAT_TASK, Strategy, layer_label, strategy_label
 from f16rl.plants.registry import Stepping, plant_entry
 
 __all__ = ["classical_section", "model_evidence", "train_fly_section", "write_report"]
@@ -208,13 +209,15 @@ def _figures(run) -> list[str]:
         by = {s: run.runs(s, layer) for s in LAYER_STRATEGIES + extra_strategies(run)}
         if any(by.values()):
             n = f"fig{fig}_curves_{layer}.png"
-            plot_layer_curves(by, d / n, f"Fig. {fig}: {layer_label(layer)} learning curves")
+            plot_layer_curves(by, d / n, f"Fig. {fig}: {layer_label(layer)} learning curves",
+                              domain=score_domain(layer, config=run.config))
             names.append(n)
     for s, fig, hfig in (("frl25", 11, 12), ("frl97711", 13, 14)):
         st = run.best(s, "flat")
         if st is not None:
             n = f"fig{fig}_curve_{s}.png"
-            plot_flat_curve(st, d / n, f"Fig. {fig}: {strategy_label(s)} learning process")
+            plot_flat_curve(st, d / n, f"Fig. {fig}: {strategy_label(s)} learning process",
+                            domain=score_domain(FLAT_TASK, s, run.config))
             names.append(n)
             v = run.config.flat[s]
             shape = (v["h"].bins, v["q"].bins, v["gamma"].bins)

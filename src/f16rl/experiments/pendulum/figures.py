@@ -64,9 +64,16 @@ def trace_figure(flights: list[tuple[str, L.Flight, np.ndarray | None, np.ndarra
         axes[0, c].set_title(f"{title}: total reward {f.total:.0f}")
         axes[0, c].set_ylim(-np.pi, np.pi)
         axes[2, c].set_xlabel("time step")
-        if ext is not None or pdm is not None:
-            axes[2, c].legend(loc="lower right", fontsize=7)
-    fig.tight_layout()
+    handles: dict[str, object] = {}  # the shadings' legend, once, below the panels (off the data)
+    for ax in axes.ravel():
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    if handles:
+        fig.tight_layout(rect=(0, 0.06, 1, 1))
+        fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=len(handles), fontsize=8,
+                   frameon=False)
+    else:
+        fig.tight_layout()
     return save_figure(fig, path)
 
 
@@ -147,23 +154,24 @@ def curves_figure(res: StudyResult, path: Path) -> Path:
     """Learning curves: test-set mean of the greedy policy over training episodes, mean of
     the runs with their min-max band, Table 5.4's learners and Table 5.3's sweep."""
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(13.5, 4.2))
     groups = [(axes[0], TABLE54, k, res.cfg.torque_bins, k) for k in ("flat", "hrl", "hybrid")]
     groups += [(axes[1], TABLE53, "flat", n, f"{n} torques") for n in res.cfg.sweep_torque_bins]
     for ax, table, kind, n, label in groups:
         runs = res.of(table, kind, n)
         x = np.array([p.episodes for p in runs[0].curve])
         y = np.array([[p.test_mean for p in r.curve] for r in runs])
-        ax.plot(x, y.mean(axis=0), label=label)
+        many = f"{label}: mean of {len(runs)} runs, min-max shaded"
+        (line,) = ax.plot(x, y.mean(axis=0), label=label if len(runs) == 1 else many)
         if len(runs) > 1:
-            ax.fill_between(x, y.min(axis=0), y.max(axis=0), alpha=0.2)
+            ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2, lw=0)
     axes[0].axhline(float(res.pd_returns.mean()), color="k", ls="--", lw=1, label="PD")
     for ax, t in zip(axes, ("Table 5.4 learners", "Table 5.3 sweep (flat RL)")):
         ax.set_title(t)
         ax.set_xlabel("training episodes")
-        ax.set_ylabel("test-set mean total reward")
+        ax.set_ylabel(f"test-set mean total reward\n(sum of \u2212cost, Eq. 5.1, over {res.cfg.episode_steps} steps)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # off the data
     fig.tight_layout()
     return save_figure(fig, path)
 
