@@ -262,7 +262,11 @@ def design_loop(p: Plant, obs: int, rate: int | None, wc: float, integral_ratio:
                                   f"{phase_margin_deg:g} deg phase margin at {wc:g} rad/s")
         tau = brentq(lambda t: pm(t) - phase_margin_deg, 0.0, hi, xtol=1e-14, rtol=1e-12)
     k = sign / abs(_response(p, (1.0, wi, tau), obs, damp, wc))
-    return k, k * wi + 0.0, k * tau + 0.0  # + 0.0: no negative zeros in the file
+    gains = (k, k * wi + 0.0, k * tau + 0.0)  # + 0.0: no negative zeros in the file
+    if not all(math.isfinite(g) for g in gains):  # a gain too small to invert (a subnormal B)
+        raise ConfigError(f"the loop observing {states.STATE_NAMES[obs]} has no usable gain at {wc:g} rad/s "
+                          f"(it would need kp = {k:g})")
+    return gains
 
 
 def minimal_transfer_function(sys):
@@ -326,7 +330,23 @@ def design(model: LinearModel, spec: DesignSpec | None = None, *, limits: tuple[
     """Design the three loops on ``model`` (see the module docstring); ConfigError if the
     result is unstable or misses the margins of ``spec``. ``limits``: each loop's command range,
     level order (delta_e deg, q deg/s, gamma deg): the learning config's action domains,
-    ``f16rl.learning.config.command_limits`` (passed in: classical sits below learning)."""
+    ``f16rl.learning.config.command_limits`` (passed in: classical sits below learning).
+
+    The model is a user's (``f16rl design --trim FILE``): the design runs under np.errstate, so
+    a model it cannot design for is the one-line ConfigError, never numpy RuntimeWarnings before
+    it (every result is checked: non-finite gains, poles or margins fail those checks)."""
+    with np.errstate(all="ignore"):
+        try:
+            return _design(model, spec, limits=limits, trim_name=trim_name, aircraft_digest=aircraft_digest)
+        except (np.linalg.LinAlgError, ValueError) as exc:  # ValueError: e.g. scipy refusing a NaN matrix
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(f"the classical design fails on this linear model ({type(exc).__name__}: {exc})") \
+                from None
+
+
+def _design(model: LinearModel, spec: DesignSpec | None, *, limits: tuple[float, ...], trim_name: str,
+            aircraft_digest: str) -> ClassicalDesign:
     spec = spec or DesignSpec()
     p = design_plant(model)
     gains, damping = [], []

@@ -37,16 +37,21 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from f16rl.experiments.pendulum.config import config_text, load_config_text
+    from f16rl.experiments.pendulum.config import check_plan, config_text, load_config_text
+    from f16rl.experiments.pendulum.env import study_sets
     from f16rl.experiments.pendulum.study import plan
 
     # everything validated before the run folder exists
+    source = args.config or "pendulum.toml"
     text = config_text(args.config)
-    cfg = load_config_text(text, args.config or "pendulum.toml")
+    cfg = load_config_text(text, source)
     if args.runs is not None:
         check_value(Int(1, 100), args.runs, "--runs")
     check_seed(args.seed, "--seed")
     plan(cfg, args.quick, args.runs)
+    # the plan this command runs (--quick, --runs) within the study's size limits (config.py)
+    check_plan(cfg, source if args.runs is None else f"{source} with --runs {args.runs}", args.quick, args.runs)
+    study_sets(cfg)  # the seed sets: disjoint or ConfigError (cached: the study reuses them)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file, not a folder")

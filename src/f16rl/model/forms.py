@@ -74,8 +74,15 @@ def reduction(model: LinearModel) -> np.ndarray:
     Identity on the 7 minimal states, ``gamma = theta - alpha`` and
     ``gamma_dot = q - alpha_dot = q - A[alpha] x``. ConfigError if the model is not of that
     form: gamma_dot must feed nothing, alpha_dot must not depend on the inputs, and the
-    9-state gamma and gamma_dot rows must be the derivatives of these combinations.
+    9-state gamma and gamma_dot rows must be the derivatives of these combinations. A check of
+    a user's numbers (a trim file's A and B): computed under np.errstate, so huge entries give
+    the one-line ConfigError, not numpy RuntimeWarnings before it.
     """
+    with np.errstate(all="ignore"):
+        return _reduction(model)
+
+
+def _reduction(model: LinearModel) -> np.ndarray:
     A, B = model.A, model.B
     scale = max(float(np.abs(A).max()), float(np.abs(B).max()), 1.0)
     tol = _CONSISTENCY_RTOL * scale
@@ -92,7 +99,8 @@ def reduction(model: LinearModel) -> np.ndarray:
     A7 = A[list(MINIMAL_INDEX)] @ T
     # the 9-state model must be the augmentation: d/dt (T x7) = A9 T x7 + B9 u = T (A7 x7 + B7 u)
     B7 = B[list(MINIMAL_INDEX)]
-    if np.abs(A @ T - T @ A7).max() > tol or np.abs(B - T @ B7).max() > tol:
+    # (written "not <=": an overflow to inf - inf is NaN, which no "> tol" would refuse)
+    if not (np.abs(A @ T - T @ A7).max() <= tol and np.abs(B - T @ B7).max() <= tol):
         raise ConfigError(
             "linear model: the gamma/gamma_dot rows are not theta - alpha and q - alpha_dot of the other states"
         )

@@ -195,6 +195,14 @@ def linear_model_from(point: TrimPoint, A, B, meta: dict | None = None, descript
 
 
 def from_dict(data: dict, source: str = "<dict>") -> TrimFile:
+    """The trim file of a parsed JSON document; ConfigError (one line naming ``source``) if it is
+    not one. Numbers are checked here under np.errstate: a bad entry is that one line, never a
+    numpy RuntimeWarning printed before it."""
+    with np.errstate(all="ignore"):
+        return _from_dict(data, source)
+
+
+def _from_dict(data: dict, source: str) -> TrimFile:
     if not isinstance(data, dict):
         kind = "null" if data is None else {list: "array", str: "string", bool: "boolean"}.get(type(data), "number")
         raise ConfigError(f"{source}: not an f16rl trim file (a JSON {kind}, not an object)")
@@ -220,7 +228,7 @@ def from_dict(data: dict, source: str = "<dict>") -> TrimFile:
             jsbsim_version=data["jsbsim_version"], aircraft_digest=data["aircraft_digest"],
             meta=dict(data.get("meta", {})),
         )
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:  # Overflow: a JSON integer past 1e308
         if isinstance(exc, ConfigError):
             raise
         raise ConfigError(f"{source}: malformed trim file ({type(exc).__name__}: {exc})") from None

@@ -45,7 +45,6 @@ def check_controller(name: str) -> Strategy:
 def load_controller(run_dir: str | Path, strategy: str) -> TrainedController:
     """The best trained stages of ``strategy`` in paper run folder ``run_dir``."""
     from f16rl.experiments.paper import protocol as paper
-    from f16rl.learning.qtable_io import load_qtable
 
     strategy = check_controller(strategy)
     run_dir = Path(run_dir)
@@ -63,7 +62,8 @@ def load_controller(run_dir: str | Path, strategy: str) -> TrainedController:
             have = ", ".join(run.controllers()) or "none"
             raise ConfigError(f"{run_dir} has no trained {strategy} controller ({task} not trained); "
                               f"trained controllers: {have}")
-        saved = load_qtable(paper.stage_path(run_dir, best.name, ".npz"))
+        # checked against the digest its stage record holds: a file changed since is not flown
+        saved = paper.load_stage_qtable(run_dir, best.name, best.npz_digest)
         q[task], pol[task], names[task] = np.asarray(saved.q), np.asarray(saved.policy), best.name
     return TrainedController(strategy, run.config, q, pol, names, run_dir, run.seed, run.classical_loops())
 

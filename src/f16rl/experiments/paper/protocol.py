@@ -9,7 +9,8 @@ Then ``validation/<plant>``: the six altitude tasks flown by every trained contr
 Every stage has its own seed, :func:`f16rl.seeding.stage_seed` (a stream of
 ``SeedSequence(seed)`` named by the stage, ``spawn_key = (crc32(stage name),)``), so a
 stage's result does not depend on which stages ran before it in this process. A finished
-training stage is persisted in ``<run>/stages/`` (Q-table npz + curve json, the json written last as the "done" marker);
+training stage is persisted in ``<run>/stages/`` (Q-table npz + curve json, the json written last as the "done" marker;
+it holds the npz's sha256, checked on every load: check_stage_file);
 a finished validation stage as its scores json (figures are drawn inside the stage).
 ``resume`` loads finished stages and runs the rest: the same policies and scores as an
 uninterrupted run, because every stage is a pure function of (config, seed, lower policies).
@@ -215,6 +216,9 @@ class StageResult:
     best_policy: np.ndarray
     visits: np.ndarray
     best_completed: bool = False  # the best policy flew all four evaluation signals (TrainResult.best_completed)
+    #: "sha256:<hex>" of the stage's Q-table file as save_stage wrote it (check_stage_file checks it
+    #: on every load); None: a stage record written before it was kept (loaded unchecked)
+    npz_digest: str | None = None
 
     @property
     def samples_per_s(self) -> float:
@@ -225,6 +229,8 @@ class StageResult:
                                            "samples_to_best", "samples", "steps", "episodes", "converged",
                                            "wall_time_s", "best_completed")}
         d["curve"] = list(self.curve)
+        if self.npz_digest is not None:
+            d["npz_digest"] = self.npz_digest
         return d
 
 
@@ -232,8 +238,44 @@ def stage_path(run_dir: Path, name: str, ext: str) -> Path:
     return run_dir / "stages" / (name.replace("/", "__") + ext)
 
 
+#: a stage record's npz_digest: recording.recorder.file_digest's form
+_NPZ_DIGEST = re.compile(r"sha256:[0-9a-f]{64}")
+
+
+def check_stage_file(npz: Path, digest: str | None) -> None:
+    """The one check of a stage's Q-table file against its record, made by every loader of a
+    stage's npz (load_stage, load_stage_qtable: resume, the report, f16rl validate and adapt):
+    ``digest`` is the sha256 the stage record holds (StageResult.npz_digest, written when the
+    stage was saved). A file changed since (a policy rewritten in range would otherwise be flown
+    without notice) is a one-line ConfigError naming it. ``digest`` None, a stage record from
+    before digests were kept: no check (old run folders still load). A missing or unreadable
+    file is left to load_qtable's message."""
+    if digest is None:
+        return
+    from f16rl.recording.recorder import file_digest
+
+    try:
+        got = file_digest(npz)
+    except OSError:
+        return
+    if got != digest:
+        raise ConfigError(f"{npz}: the Q-table file differs from what its stage record "
+                          f"{npz.with_suffix('.json').name} says was saved ({got[:15]}... vs {digest[:15]}...): "
+                          "changed after the stage finished; restore it, or delete both files to train the stage again")
+
+
+def load_stage_qtable(run_dir: Path, name: str, digest: str | None):
+    """The saved Q-table (learning.qtable_io.SavedQTable) of finished stage ``name``, checked
+    against ``digest`` (:func:`check_stage_file`) before anything is read from it."""
+    npz = stage_path(run_dir, name, ".npz")
+    check_stage_file(npz, digest)
+    return load_qtable(npz)
+
+
 def save_stage(run_dir: Path, result, name: str, run: int) -> StageResult:
     """Persist a TrainResult (npz first, json last = done) and return its StageResult."""
+    from f16rl.recording.recorder import file_digest
+
     npz = stage_path(run_dir, name, ".npz")
     npz.parent.mkdir(parents=True, exist_ok=True)
     save_qtable(npz, result)
@@ -241,7 +283,8 @@ def save_stage(run_dir: Path, result, name: str, run: int) -> StageResult:
                      int(result.samples_to_best), int(result.samples), int(result.steps), int(result.episodes),
                      bool(result.converged), float(result.wall_time_s),
                      tuple(_point_dict(p) for p in result.curve), np.asarray(result.best_policy),
-                     np.asarray(result.visits), bool(result.best_completed))
+                     np.asarray(result.visits), bool(result.best_completed),
+                     file_digest(npz))  # the record (written last) holds the digest of what was saved
     write_json_atomic(stage_path(run_dir, name, ".json"), st.summary())
     return st
 
@@ -270,7 +313,8 @@ def _damaged(path: Path, exc: BaseException) -> ConfigError:
 
 def load_stage(run_dir: Path, name: str) -> StageResult | None:
     """The finished stage ``name`` of ``run_dir``, None if it has not finished; ConfigError
-    (one line) if its record is damaged (wrong JSON shape, missing or corrupt Q-table)."""
+    (one line) if its record is damaged (wrong JSON shape, missing or corrupt Q-table) or its
+    Q-table file is not the one the record says was saved (:func:`check_stage_file`)."""
     js = stage_path(run_dir, name, ".json")
     if not js.exists():
         return None
@@ -295,7 +339,15 @@ def load_stage(run_dir: Path, name: str) -> StageResult | None:
         values = (d["name"], str(d["strategy"]), str(d["task"]), int(d["run"]), int(d["seed"]),
                   float(d["best_score"]), int(d["samples_to_best"]), int(d["samples"]), int(d["steps"]),
                   int(d["episodes"]), bool(d["converged"]), float(d["wall_time_s"]), tuple(curve))
-        saved = load_qtable(stage_path(run_dir, name, ".npz"))
+        digest = d.get("npz_digest")  # absent in stage records written before it was kept
+        if digest is not None and not (isinstance(digest, str) and _NPZ_DIGEST.fullmatch(digest)):
+            raise ValueError(f"npz_digest {str(digest)[:40]!r} is not a sha256 digest")
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
+        raise _damaged(js, exc) from None
+    npz = stage_path(run_dir, name, ".npz")
+    check_stage_file(npz, digest)  # a changed file: its own one-line error, not a damaged record
+    try:
+        saved = load_qtable(npz)
         q, pol = np.asarray(saved.q), np.asarray(saved.policy)
         if q.ndim != 2 or pol.shape != (q.shape[0],) or np.asarray(saved.visits).shape != q.shape:
             raise ValueError(f"its Q-table {q.shape}, policy {pol.shape} and visits do not fit together")
@@ -303,7 +355,7 @@ def load_stage(run_dir: Path, name: str) -> StageResult | None:
         raise _damaged(js, exc) from None
     return StageResult(*values, np.asarray(saved.policy), np.asarray(saved.visits),
                        # stage files written before the field existed: not known to complete
-                       bool(d.get("best_completed", False)))
+                       bool(d.get("best_completed", False)), digest)
 
 
 def load_validation_stage(path: Path) -> dict:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from f16rl import settings as S
+from f16rl.errors import ConfigError
 from f16rl.settings import Where
 from f16rl.learning.discretise import Discretiser
 from f16rl.experiments.pendulum.dynamics import ENV_ID, EPISODE_STEPS, MAX_SPEED_RADS, MAX_TORQUE_NM
@@ -33,6 +35,40 @@ _SCHEMA: dict[str, dict[str, S.Spec]] = {
 }
 METHODS = ("pd", "flat", "hrl", "hybrid")
 LEARNERS = ("flat", "hrl", "hybrid")
+
+# -- the size of a study ----------------------------------------------------------------------
+# Every value above is bounded on its own; these bound what the values multiply to: the work and
+# the arrays a plan (f16rl.experiments.pendulum.study.plan) implies. Within each range a config
+# could otherwise plan 8.3e9 episodes (255 x 255 x 255 pairs at 100000 samples per pair) and end
+# in an ArrayMemoryError, or run for months, after its run folder exists. Measured here (README,
+# benchmarks/bench_pendulum.py): the packaged study is 36 training runs, 407 k episodes (8.1e7
+# plant steps) in about a minute, its log about 140 bytes per episode.
+#: plant steps of a whole plan, training (200 per episode) and test-set evaluations (200 per test
+#: seed per evaluation): 1e10 is about 120x the packaged study (2 h here, a log of ~7 GB); the
+#: study also keeps every training episode's return (8 bytes each) until the report is written
+MAX_PLAN_STEPS = 10**10
+#: state-action pairs of all training runs together: every run's Q-table and visit counts (16
+#: bytes per pair) stay in the study's result for the report and figures; 2e8 pairs = 3.2 GB
+MAX_PLAN_PAIRS = 2 * 10**8
+#: training episodes of one run between two evaluations: one kernel call's buffers hold all of
+#: them (the option of every step, 200 x 8 bytes per episode, and the log's copies, ~2.5 kB per
+#: episode in all); 200 k episodes = 0.5 GB
+MAX_CHUNK_EPISODES = 200_000
+#: test-set scores one run holds in its learning curve until it ends (evaluations x test seeds,
+#: Python floats of ~32 bytes each): 1e7 = 0.3 GB
+MAX_RUN_SCORES = 10**7
+
+
+@dataclass(frozen=True)
+class PlanSize:
+    """What a plan of the study adds up to (:meth:`PendulumConfig.plan_size`)."""
+
+    runs: int  # training runs
+    episodes: int  # training episodes of all runs
+    steps: int  # plant steps: training and test-set evaluations, with the PD controller's
+    pairs: int  # state-action pairs of all runs' tables
+    chunk: int  # the most training episodes of one run between two evaluations
+    scores: int  # the most test-set scores of one run's evaluations
 
 
 @dataclass(frozen=True)
@@ -93,6 +129,40 @@ class PendulumConfig:
     def n_states(self) -> int:
         return self.theta_bins * self.thdot_bins
 
+    # -- what a plan adds up to ----------------------------------------------------------------
+    def planned_runs(self, quick: bool = False, runs: int | None = None) -> list[tuple[int, int]]:
+        """(episodes, actions) of every training run of the plan, in the order and with the
+        episode counts of :func:`f16rl.experiments.pendulum.study.plan` (a test holds the two equal):
+        Table 5.3's sweep, Table 5.4's flat / hrl / hybrid (hybrid: + the PD option), Fig. 5.4's run."""
+        n_runs = int(runs if runs is not None else (self.quick_runs if quick else self.runs))
+        frac = self.quick_episode_fraction if quick else 1.0
+
+        def eps(n: int) -> int:
+            return max(1, int(math.ceil(n * frac)))
+
+        out = [(eps(self.episodes_for(n)), n) for n in self.sweep_torque_bins for _ in range(n_runs)]
+        out += [(eps(self.table54_episodes), self.torque_bins + (kind == "hybrid"))
+                for kind in LEARNERS for _ in range(n_runs)]
+        out.append((eps(self.episodes_for(self.figure_torque_bins)), self.figure_torque_bins))
+        return out
+
+    def plan_size(self, quick: bool = False, runs: int | None = None) -> PlanSize:
+        """The totals of a plan (:meth:`planned_runs`): what :func:`check_plan` bounds. Evaluations
+        as learners.train makes them: every max(1, episodes // points) episodes and at the end."""
+        episodes = steps = pairs = chunk = scores = 0
+        jobs = self.planned_runs(quick, runs)
+        for n_episodes, n_actions in jobs:
+            points = max(1, min(self.curve_points, n_episodes))
+            every = max(1, n_episodes // points)
+            evaluations = -(-n_episodes // every)
+            episodes += n_episodes
+            steps += (n_episodes + evaluations * self.test_size) * self.episode_steps
+            pairs += self.n_states * n_actions
+            chunk = max(chunk, every)
+            scores = max(scores, evaluations * self.test_size)
+        steps += self.test_size * self.episode_steps  # the PD controller on the test set
+        return PlanSize(len(jobs), episodes, steps, pairs, chunk, scores)
+
 
 def config_text(path: str | Path | None = None) -> str:
     """The TOML text of data/pendulum.toml or of ``path`` (read as every settings file is:
@@ -105,6 +175,39 @@ def config_text(path: str | Path | None = None) -> str:
 def load_config(path: str | Path | None = None) -> PendulumConfig:
     """data/pendulum.toml, or the complete TOML at ``path``; ConfigError on any mistake."""
     return load_config_text(config_text(path), str(path or "pendulum.toml"))
+
+
+def check_plan(cfg: PendulumConfig, source: str = "pendulum.toml", quick: bool = False,
+               runs: int | None = None) -> PlanSize:
+    """The plan of ``cfg`` (``quick``, ``runs`` per learner as ``f16rl pendulum`` gives them)
+    within the limits above (MAX_PLAN_STEPS, MAX_PLAN_PAIRS, MAX_CHUNK_EPISODES, MAX_RUN_SCORES),
+    or a one-line ConfigError naming ``source`` and what to lower. Python integers throughout:
+    no product overflows."""
+    size = cfg.plan_size(quick, runs)
+    n_runs = int(runs if runs is not None else (cfg.quick_runs if quick else cfg.runs))
+    plan = f"{'--quick, ' if quick else ''}{n_runs} run{'s' if n_runs != 1 else ''} per learner"
+    head = f"{source}: the study ({plan}) plans"
+    if size.steps > MAX_PLAN_STEPS:
+        raise ConfigError(f"{head} {size.steps:.3g} plant steps ({size.runs} training runs of {size.episodes} "
+                          f"episodes in all, and their test-set evaluations), more than the {MAX_PLAN_STEPS:.0e} "
+                          "a study may take (hours here): lower [study] runs, table54_episodes or curve_points, "
+                          "[learning] samples_per_pair or the bins, or [seeds] test_size")
+    if size.pairs > MAX_PLAN_PAIRS:
+        raise ConfigError(f"{head} {size.pairs:.3g} state-action pairs over its {size.runs} training runs' tables "
+                          f"(all kept for the report), more than {MAX_PLAN_PAIRS:.0e}: lower [study] runs or "
+                          "the [learning] / [study] bins")
+    if size.chunk > MAX_CHUNK_EPISODES:
+        raise ConfigError(f"{head} {size.chunk} training episodes between two evaluations of one run (held in "
+                          f"memory at once), more than {MAX_CHUNK_EPISODES}: raise [study] curve_points or "
+                          "lower the episodes")
+    if size.scores > MAX_RUN_SCORES:
+        raise ConfigError(f"{head} {size.scores} test-set scores in one run's learning curve, more than "
+                          f"{MAX_RUN_SCORES:.0e}: lower [study] curve_points or [seeds] test_size")
+    return size
+
+
+#: a key of thesis.table53: torque bins written in ASCII digits (str.isdigit takes "²", which int refuses)
+_TORQUE_KEY = re.compile(r"[0-9]{1,3}")
 
 
 def _thesis_row(where: Where, key: str, v, first: S.Spec) -> tuple:
@@ -128,11 +231,14 @@ def load_config_text(text: str, name: str = "pendulum.toml") -> PendulumConfig:
     where = top.at("thesis.table53")
     t53 = []
     for n, v in flat["thesis_table53"].items():
-        if not n.isdigit():
-            raise where.error(n, "expected torque bins (an integer) as the key")
+        if not (_TORQUE_KEY.fullmatch(n) and 2 <= int(n) <= 255):
+            raise where.error(n, "expected torque bins (an integer in [2, 255]) as the key")
         t53.append((int(n), *_thesis_row(where, n, v, S.Int(0))))
     where = top.at("thesis.table54")
     S.check_keys(where, flat["thesis_table54"], METHODS, METHODS)
     t54 = tuple((m, *_thesis_row(where, m, v, S.Int(0))) for m, v in flat["thesis_table54"].items())
     flat["thesis_table53"], flat["thesis_table54"] = tuple(t53), t54
-    return PendulumConfig(**flat)
+    cfg = PendulumConfig(**flat)
+    for quick in (False, True):  # the two plans the file makes without --runs
+        check_plan(cfg, name, quick)
+    return cfg
