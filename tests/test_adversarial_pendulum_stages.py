@@ -289,20 +289,24 @@ def test_trim_reader_bad_numbers_one_line(tmp_path, capsys, command, edit, needl
     assert not out.exists()
 
 
-@pytest.mark.parametrize("edit, needle", [
-    # A @ T overflows in the check of the model's form: RuntimeWarnings before its one line
-    (_scale_a(1e160), "the gamma/gamma_dot rows are not theta - alpha"),
+@pytest.mark.parametrize("command, edit, needle", [
+    # finite entries whose 100 Hz step overflows: RuntimeWarnings before its one line (design),
+    # NaN flights and exit 0 (compare); the trim reader refuses it for every command
+    ("design", _scale_a(1e160), "100 Hz step is not finite"),
+    ("compare", _scale_a(1e160), "100 Hz step is not finite"),
     # a subnormal B: gains of 1e320 (inf), a LinAlgError traceback before
-    (_scale_b(1e-320), "has no usable gain"),
+    ("design", _scale_b(1e-320), "has no usable gain"),
 ])
-def test_design_bad_model_one_line_no_runtime_warning(tmp_path, capsys, edit, needle):
+def test_design_bad_model_one_line_no_runtime_warning(tmp_path, capsys, command, edit, needle):
     trim = _trim(tmp_path, edit)
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")  # a warning the session showed at that line before counts too
-        assert main(["design", "--trim", trim, "--out", str(tmp_path / "o.toml")]) == 2
+        out = (["--out", str(tmp_path / "o.toml")] if command == "design"
+               else ["--no-plot", "--out", str(tmp_path / "o")])
+        assert main([command, "--trim", trim, *out]) == 2
     assert not [w for w in seen if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in seen]
     _one_line(capsys, needle)
-    assert not (tmp_path / "o.toml").exists()
+    assert not (tmp_path / "o.toml").exists() and not (tmp_path / "o").exists()
 
 
 @pytest.mark.fast

@@ -70,6 +70,24 @@ def test_cli_untrimmable_exit_2_no_file(tmp_path, flags):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("flags", [["--aircraft", "stevens-lewis", "--speed-fps", "1e-300"], ["--speed-fps", "0"],
+                                   ["--speed-fps", "3000"], ["--altitude-ft", "-5000"]])
+def test_cli_a_condition_outside_the_envelope_is_one_line_before_any_trim(tmp_path, flags, capsys):
+    """A speed near 0 divided by the dynamic pressure in the Stevens & Lewis model: a traceback."""
+    from f16rl.cli import main
+
+    assert main(["trim", "--out-dir", str(tmp_path), *flags]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "must be within" in err and list(tmp_path.iterdir()) == []
+
+
+def test_stevens_lewis_trim_of_a_speed_its_model_divides_by_is_a_trim_error():
+    from f16rl.plants import stevens_lewis as SL
+
+    with pytest.raises(TrimError, match="cannot trim"):
+        SL.trim(15000.0, 1e-300)
+
+
 def test_cli_options_change_the_trim(tmp_path):
     from f16rl.cli import main
 

@@ -89,6 +89,12 @@ def run(args: argparse.Namespace) -> int:
                         ("--cg-shift-in", args.cg_shift_in), ("--mass-change-lb", args.mass_change_lb)):
         if not math.isfinite(value):
             raise ConfigError(f"{flag} must be a finite number (got {value})")
+    # the F-16's envelope with a margin (about Mach 2 at altitude, 50 000 ft ceiling): outside it
+    # neither aircraft model has data, and a speed near 0 divides by the dynamic pressure
+    if not 100.0 <= args.speed_fps <= 2500.0:
+        raise ConfigError(f"--speed-fps must be within [100, 2500] ft/s (got {args.speed_fps:g})")
+    if not -1000.0 <= args.altitude_ft <= 60000.0:
+        raise ConfigError(f"--altitude-ft must be within [-1000, 60000] ft (got {args.altitude_ft:g})")
     if not abs(args.cg_shift_in) <= 20.0:
         raise ConfigError(f"--cg-shift-in must be within +/-20 in (got {args.cg_shift_in:g})")
     if not -5000.0 <= args.mass_change_lb <= 10000.0:

@@ -223,6 +223,10 @@ def _from_dict(data: dict, source: str) -> TrimFile:
                 raise ConfigError(f"{source}: linear model {key} must be a finite {shape[0]}x{shape[1]} matrix")
         model = linear_model_from(point, lin["A"], lin["B"], lin.get("meta", {}),
                                   description=f"{data['name']} ({source})")
+        phi, gam = model.rk4()
+        if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(gam))):
+            # finite entries whose 100 Hz step overflows (A x 1e160): every flight would be NaN
+            raise ConfigError(f"{source}: the linear model's 100 Hz step is not finite (entries too large)")
         return TrimFile(
             name=data["name"], point=point, linear_model=model, modes=list(data.get("modes", [])),
             jsbsim_version=data["jsbsim_version"], aircraft_digest=data["aircraft_digest"],

@@ -296,9 +296,14 @@ def trim(altitude_ft: float = 15000.0, speed_fps: float = 500.0, dynamics: Dynam
         # scaled so that each residual is O(1) at a 1 % miss
         return [out[VT], out[ALPHA] * _RAD2DEG, out[Q] * _RAD2DEG]
 
-    sol = root(residual, [math.radians(4.0), 2000.0, -2.0], method="hybr", options={"xtol": 1e-13})
-    alpha, thrust, el = (float(v) for v in sol.x)
-    res = residual(sol.x)
+    try:
+        with np.errstate(all="ignore"):
+            sol = root(residual, [math.radians(4.0), 2000.0, -2.0], method="hybr", options={"xtol": 1e-13})
+            alpha, thrust, el = (float(v) for v in sol.x)
+            res = residual(sol.x)
+    except (ZeroDivisionError, OverflowError, ValueError) as exc:  # a condition the model's tables cannot hold
+        raise TrimError(f"cannot trim straight and level flight at {where}: {type(exc).__name__} in the model "
+                        f"({exc})") from None
     if not sol.success or max(abs(r) for r in res) > 1e-8:
         raise TrimError(f"cannot trim straight and level flight at {where}: no equilibrium found")
     if not (THRUST_MIN_LBF <= thrust <= THRUST_MAX_LBF):

@@ -20,6 +20,7 @@ import numpy as np
 from f16rl.errors import ConfigError
 from f16rl.experiments.pendulum import env as E
 from f16rl.experiments.pendulum import learners as L
+from f16rl.experiments.pendulum import config as C
 from f16rl.experiments.pendulum.config import PendulumConfig
 
 #: stream "table" ids (the SeedSequence spawn key names the table a run belongs to); FIGURE54:
@@ -96,7 +97,9 @@ class _Progress:
 
 def run_study(cfg: PendulumConfig, seed: int = 0, *, quick: bool = False, runs: int | None = None,
               logger=None, progress: bool = True) -> StudyResult:
-    """Run the whole study (module docstring); deterministic in ``seed``."""
+    """Run the whole study (module docstring); deterministic in ``seed``. Within
+    config.check_plan's limits: the Python API is bounded like the command line."""
+    C.check_plan(cfg, "the pendulum config", quick, runs)
     t0 = time.perf_counter()
     jobs = plan(cfg, quick, runs)
     (train_seeds, pool_x0), (test_seeds, test_x0) = E.study_sets(cfg)
