@@ -109,7 +109,8 @@ def test_report_csvs_hold_the_computed_numbers(tiny_run):
     assert float(t9["HRL"]["sample_efficiency"]) == pytest.approx(p25["samples"] / n * p25["error"] / e)
     md = (d / "report.md").read_text()
     # the thesis' claims table carries the computed numbers (no "target met / missed")
-    assert f"HRL {n / 1e6:.2f} M, {e:.1f}" in md and "meets the paper" not in md and "misses the paper" not in md
+    assert f"| HRL {n / 1e6:.2f} M" in md and f"HRL {e:.1f}; FRL25 -" in md
+    assert "meets the paper" not in md and "misses the paper" not in md
     assert "A[q, delta_e]" in md
     # counts are whole numbers in the CSVs and in report.md, the markdown titles are not CSV keys
     assert t9["HRL"]["samples"] == str(int(n)) and int(t7[("HRL", "q - delta_e")]["paper_samples"]) > 0

@@ -186,32 +186,42 @@ def test_the_multiseed_status_cell_counts_the_seeds():
             == "converged (2 seeds); not converged (x) (1 seed)")
 
 
-# -- item 5: the thesis' claims from known inputs ------------------------------------------
+# -- item 5 (issue 21): the thesis' claims from known inputs ----------------------------------
 
 _T9 = ["strategy", "task_set", "plant", "samples", "error", "sample_efficiency", "steps", "samples_to_best", "status"]
 _T7 = ["strategy", "layer", "runs", "ours_score_mean", "ours_score_std", "ours_samples_mean"]
 
 
-def _per_seed(t9: dict, t7: dict, seeds) -> dict:
+def _per_seed(t9: dict, t7: dict, seeds, status: dict | None = None, status7: dict | None = None) -> dict:
     """seed -> tables from {(label, set, plant): (samples per seed, errors per seed)} and
-    {(label, layer label): (scores per seed, samples per seed)}."""
+    {(label, layer label): (scores per seed, samples per seed)}; ``status``: label -> its Table 9
+    status per seed (else "converged"); ``status7``: (label, layer label) -> its Table 7 status
+    per seed (then Table 7 has a status column, else none)."""
+    status, status7 = status or {}, status7
+    h7 = _T7 + ["status"] if status7 is not None else _T7
     out = {}
     for i, seed in enumerate(seeds):
-        rows9 = [[lab, ts, pl, n[i], e[i], None, None, None, "converged"] for (lab, ts, pl), (n, e) in t9.items()]
-        rows7 = [[lab, lay, 5, sc[i], 0.0, n[i]] for (lab, lay), (sc, n) in t7.items()]
-        out[seed] = {"table9_sets": (_T9, rows9), "table7": (_T7, rows7)}
+        rows9 = [[lab, ts, pl, n[i], e[i], None, None, None, status.get(lab, ["converged"] * (i + 1))[i]]
+                 for (lab, ts, pl), (n, e) in t9.items()]
+        rows7 = [[lab, lay, 5, sc[i], 0.0, n[i]] + ([status7.get((lab, lay), ["converged"] * (i + 1))[i]]
+                                                      if status7 is not None else [])
+                 for (lab, lay), (sc, n) in t7.items()]
+        out[seed] = {"table9_sets": (_T9, rows9), "table7": (h7, rows7)}
     return out
 
 
 def _known():
     M = 1e6
-    t9 = {("HRL", "tuning", "linear"): ([10 * M, 11 * M, 12 * M], [-30.0, -28.0, -32.0]),
-          ("FRL25", "tuning", "linear"): ([119.9 * M] * 3, [-100.0, -110.0, -105.0]),
-          ("FRL97711", "tuning", "linear"): ([35 * M] * 3, [-200.0, -220.0, -210.0]),
-          ("HRL+options", "tuning", "linear"): ([2.3 * M, 2.4 * M, 2.5 * M], [-20.0, -21.0, -19.0])}
+    t9 = {}
+    for ts, shift in (("heldout", 1.0), ("tuning", 0.0)):  # the held-out set one point worse for everyone
+        t9.update({("HRL", ts, "linear"): ([10 * M, 11 * M, 12 * M], [-30.0 - shift, -28.0 - shift, -32.0 - shift]),
+                   ("FRL25", ts, "linear"): ([119.9 * M] * 3, [-100.0 - shift, -110.0 - shift, -105.0 - shift]),
+                   ("FRL97711", ts, "linear"): ([35 * M] * 3, [-200.0 - shift, -220.0 - shift, -210.0 - shift]),
+                   ("HRL+options", ts, "linear"): ([2.3 * M, 2.4 * M, 2.5 * M],
+                                                   [-20.0 - shift, -21.0 - shift, -19.0 - shift])})
     lay = {"q_delta_e": "q - delta_e", "gamma_q": "gamma - q", "h_gamma": "h - gamma"}
     t7 = {("HRL", lay["q_delta_e"]): ([-7.0, -6.0, -8.0], [2 * M, 2.2 * M, 2.4 * M]),
-          ("HRL+options", lay["q_delta_e"]): ([-7.5, -5.5, -8.0], [1 * M, 1.1 * M, 1.2 * M]),
+          ("HRL+options", lay["q_delta_e"]): ([-6.95, -6.05, -8.0], [1 * M, 1.1 * M, 1.2 * M]),
           ("HRL", lay["gamma_q"]): ([-9.0, -10.0, -11.0], [4 * M, 4.4 * M, 4.2 * M]),
           ("HRL+options", lay["gamma_q"]): ([-12.0, -13.0, -14.0], [0.4 * M, 0.5 * M, 0.45 * M]),
           ("HRL", lay["h_gamma"]): ([-24.0, -25.0, -23.0], [3.6 * M, 3.8 * M, 3.7 * M]),
@@ -219,55 +229,120 @@ def _known():
     return t9, t7
 
 
+SAMPLES_VS_FRL25 = "HRL needs fewer samples than FRL (FRL25)"
+RANKING = "ranking by tracking error: HRL, FRL97711, HRL+options, FRL25"
+
+
 def test_claims_from_known_inputs():
     from scipy import stats
 
-    from f16rl.experiments.paper.claims import NO_DIFFERENCE, OPPOSITE, REPRODUCED, check_claims
+    from f16rl.experiments.common.verdicts import VERDICTS
+    from f16rl.experiments.paper.claims import (CONTRADICTED, HEADER, REPRODUCED, UNDECIDABLE, check_claims,
+                                                claims_table)
 
     t9, t7 = _known()
     claims = check_claims(_per_seed(t9, t7, (0, 1, 2)))
+    assert all(c.verdict in VERDICTS for c in claims) and all(c.basis for c in claims)
     by = {(c.claim, c.where): c for c in claims}
-    where = "tuning set, linear"
-    c1 = by[("HRL needs fewer samples than FRL (FRL25) for a better tracking error", where)]
-    assert c1.verdict == REPRODUCED  # 108-110 M fewer samples; 70-78 points better
+    held, tuning = "held-out set, linear", "tuning set, linear (secondary)"
+    # the held-out rows come first and carry the primary verdicts; the tuning rows are secondary
+    tracked = [c for c in claims if c.claim == "HRL tracks better than FRL (FRL25)"]
+    assert [(c.where, c.primary) for c in tracked] == [(held, True), (tuning, False)]
+    c1 = by[("HRL tracks better than FRL (FRL25)", tuning)]
+    assert c1.verdict == REPRODUCED and "shown above 0" in c1.basis  # 70-78 points better in each seed
     # the numbers beside it: mean and Student-t 95 % interval of HRL's error over the three seeds
     e = np.array([-30.0, -28.0, -32.0])
     half = stats.t.ppf(0.975, 2) * e.std(ddof=1) / np.sqrt(3)
-    assert f"-30.0 [{-30 - half:.1f}, {-30 + half:.1f}]" in c1.ours and "HRL 11.00 M" in c1.ours
-    c3 = by[("HRL+options does not improve tracking over HRL", where)]
-    assert c3.verdict.startswith("not reproduced (options track better")  # options 10 points better in each seed
-    rank = by[("ranking by tracking error: HRL, FRL97711, HRL+options, FRL25", where)]
-    assert rank.verdict == "not reproduced (another order)"
+    assert f"HRL -30.0 [{-30 - half:.1f}, {-30 + half:.1f}]" in c1.ours
+    # options track 10 points better in each seed: the improvement is shown above the 1.765 margin
+    c3 = by[("HRL+options does not improve tracking over HRL", held)]
+    assert c3.verdict == CONTRADICTED and "above 1.765" in c3.basis
+    rank = by[(RANKING, held)]
+    assert rank.verdict == CONTRADICTED and "the opposite: " in rank.basis and "Holm" in rank.basis
     assert rank.ours.index("HRL+options") < rank.ours.index("HRL ") < rank.ours.index("FRL25") < rank.ours.index(
         "FRL97711")
+    # FRL25 converged (at 119.9 M) here: the sample comparison is a test, not the protocol's construction
+    assert by[(SAMPLES_VS_FRL25, "all layers (Table 9)")].verdict == REPRODUCED
+    assert "HRL 11.00 M" in by[(SAMPLES_VS_FRL25, "all layers (Table 9)")].ours
     assert by[("HRL+options needs fewer samples than HRL", "all layers (Table 9)")].verdict == REPRODUCED
-    # Table 7: options fewer samples in q-delta_e and gamma-q, more in h-gamma (the opposite)
+    # Table 7: options fewer samples in q-delta_e and gamma-q, more in h-gamma (contradicted)
     fewer = {c.where: c.verdict for c in claims if c.claim == "Table 7: HRL+options needs fewer samples than HRL"}
-    assert fewer == {"q - delta_e": REPRODUCED, "gamma - q": REPRODUCED, "h - gamma": OPPOSITE}
-    assert by[("Table 7: HRL and HRL+options score roughly equal", "q - delta_e")].verdict == REPRODUCED
+    assert fewer == {"q - delta_e": REPRODUCED, "gamma - q": REPRODUCED, "h - gamma": CONTRADICTED}
+    # "roughly equal" by TOST against the thesis' own gap 0.30: differences -0.05, +0.05, 0 are inside it
+    equal = by[("Table 7: HRL and HRL+options score roughly equal", "q - delta_e")]
+    assert equal.verdict == REPRODUCED and "TOST" in equal.basis and "0.3" in equal.basis
     assert by[("Table 7: HRL scores better than HRL+options", "gamma - q")].verdict == REPRODUCED  # 3 points each
-    assert by[("Table 7: HRL scores better than HRL+options", "h - gamma")].verdict == OPPOSITE
+    assert by[("Table 7: HRL scores better than HRL+options", "h - gamma")].verdict == CONTRADICTED
     assert by[("Table 7: options save the most samples in the gamma - q layer",
                "options / HRL samples per layer")].verdict == REPRODUCED
-    # a difference whose interval contains 0: no difference shown
-    t9[("HRL+options", "tuning", "linear")] = ([2.3e6] * 3, [-26.0, -36.0, -31.0])  # HRL - options: -4, 8, -1
-    t9[("FRL97711", "tuning", "linear")] = ([35e6] * 3, [-20.0, -40.0, -31.5])  # mean -30.5: between them
+    assert claims_table(_per_seed(t9, t7, (0, 1, 2))) == (HEADER, [c.row() for c in claims])
+
+    # a difference within the noise: "does not improve" is not reproduced merely because nothing was
+    # detected, and a ranking in the thesis' order by means is not reproduced where pairs are not separated
+    for ts in ("heldout", "tuning"):
+        t9[("HRL+options", ts, "linear")] = ([2.3e6] * 3, [-26.0, -36.0, -31.0])  # options - HRL: 4, -8, 1
+        t9[("FRL97711", ts, "linear")] = ([35e6] * 3, [-20.0, -40.0, -31.5])  # mean -30.5: between them
+    t7[("HRL+options", "q - delta_e")] = ([-7.5, -5.5, -8.0], [1e6, 1.1e6, 1.2e6])  # HRL - options 0.5, -0.5, 0
     c = {(x.claim, x.where): x for x in check_claims(_per_seed(t9, t7, (0, 1, 2)))}
-    no_gain = c[("HRL+options does not improve tracking over HRL", where)]
-    assert no_gain.verdict.startswith(REPRODUCED + " (no improvement")
-    assert c[("ranking by tracking error: HRL, FRL97711, HRL+options, FRL25", where)].verdict.startswith(
-        "not reproduced (same order, not separated")
-    assert NO_DIFFERENCE.startswith("not reproduced")
+    no_gain = c[("HRL+options does not improve tracking over HRL", tuning)]
+    assert no_gain.verdict == UNDECIDABLE and "neither above nor below 1.765" in no_gain.basis
+    loose = c[(RANKING, tuning)]
+    assert loose.verdict == UNDECIDABLE and "not separated: " in loose.basis and "HRL / FRL97711" in loose.basis
+    # a mean gap of 0 whose interval is wider than the margin: not decidable (it was "reproduced")
+    assert c[("Table 7: HRL and HRL+options score roughly equal", "q - delta_e")].verdict == UNDECIDABLE
+    # a gap shown larger than the margin: contradicted
+    t7[("HRL+options", "q - delta_e")] = ([-8.0, -7.1, -8.9], [1e6, 1.1e6, 1.2e6])  # HRL - options 1.0, 1.1, 0.9
+    c = {(x.claim, x.where): x for x in check_claims(_per_seed(t9, t7, (0, 1, 2)))}
+    assert c[("Table 7: HRL and HRL+options score roughly equal", "q - delta_e")].verdict == CONTRADICTED
+
+
+def test_claims_on_censored_counts_and_the_construction_label():
+    from f16rl.experiments.paper.claims import CONSTRUCTION, REPRODUCED, UNDECIDABLE, check_claims
+
+    t9, t7 = _known()
+    stop = "not converged (thesis stop 119.9 M)"
+    budget = "1 of 15 runs not converged (safety budget 2.15 M)"
+    status = {"FRL25": [stop] * 3, "HRL+options": [budget] * 3}
+    status7 = {("HRL+options", "gamma - q"): ["1 of 5 runs not converged (safety budget 2.15 M)"] * 3}
+    c = {(x.claim, x.where): x for x in check_claims(_per_seed(t9, t7, (0, 1, 2), status, status7))}
+    # FRL25 stopped at the thesis' fixed count in every seed, above HRL's budgets: the protocol's doing
+    frl = c[(SAMPLES_VS_FRL25, "all layers (Table 9)")]
+    assert frl.verdict == CONSTRUCTION and "119.9 M" in frl.basis and "51.75 M" in frl.basis
+    assert "KM median not reached by 119.90 M, 3 of 3 censored" in frl.ours
+    # options' counts are lower bounds (a run at its budget): "fewer than HRL" cannot be concluded
+    opt = c[("HRL+options needs fewer samples than HRL", "all layers (Table 9)")]
+    assert opt.verdict == UNDECIDABLE and "censored" in opt.basis
+    assert "KM median not reached by 2.50 M, 3 of 3 censored" in opt.ours
+    gq = c[("Table 7: HRL+options needs fewer samples than HRL", "gamma - q")]
+    assert gq.verdict == UNDECIDABLE and "censored" in gq.basis  # its Table 7 status
+    assert c[("Table 7: HRL+options needs fewer samples than HRL", "q - delta_e")].verdict == REPRODUCED
+    # options' gamma-q count only a lower bound: its ratio could be higher, "most saved there" not shown
+    assert c[("Table 7: options save the most samples in the gamma - q layer",
+              "options / HRL samples per layer")].verdict == UNDECIDABLE
+    # FRL25 converged in one seed: only that seed is a measurement (one seed: not decidable), the
+    # others are left out as the protocol's construction
+    mixed = check_claims(_per_seed(t9, t7, (0, 1, 2), {"FRL25": [stop, stop, "converged"]}))
+    frl = next(x for x in mixed if x.claim == SAMPLES_VS_FRL25)
+    assert frl.verdict == UNDECIDABLE and "1 seed" in frl.basis and "in 2 of 3 seeds" in frl.basis
+    # HRL's count censored, the other side of the same claim: a bound that cannot overturn it
+    status = {"HRL": [budget] * 3}
+    c = {(x.claim, x.where): x for x in check_claims(_per_seed(t9, t7, (0, 1, 2), status))}
+    assert c[("HRL+options needs fewer samples than HRL", "all layers (Table 9)")].verdict == REPRODUCED
 
 
 def test_one_seed_decides_no_claim_and_shows_its_numbers():
-    from f16rl.experiments.paper.claims import ONE_SEED, check_claims
+    from f16rl.experiments.paper.claims import CONSTRUCTION, UNDECIDABLE, check_claims
 
     t9, t7 = _known()
     claims = check_claims(_per_seed(t9, t7, (4,)))
-    assert claims and all(c.verdict.startswith(ONE_SEED) for c in claims)
-    c1 = next(c for c in claims if c.claim.startswith("HRL needs fewer samples"))
-    assert "HRL 10.00 M, -30.0" in c1.ours and c1.verdict == f"{ONE_SEED} (the seed agrees)"
+    assert claims and all(c.verdict == UNDECIDABLE for c in claims)
+    c1 = next(c for c in claims if c.claim == SAMPLES_VS_FRL25)
+    assert "HRL 10.00 M" in c1.ours and "1 seed" in c1.basis and "the seed's FRL25 - HRL samples (M) +110" in c1.basis
+    rank = next(c for c in claims if c.claim == RANKING)
+    assert "is not the claimed one" in rank.basis
+    # the construction does not need seeds: it is the protocol's
+    one = check_claims(_per_seed(t9, t7, (4,), {"FRL25": ["not converged (thesis stop 119.9 M)"]}))
+    assert next(c for c in one if c.claim == SAMPLES_VS_FRL25).verdict == CONSTRUCTION
 
 
 @pytest.mark.parametrize("name", [".hidden", "a/b", "x y", ""])

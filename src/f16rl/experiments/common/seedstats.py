@@ -2,13 +2,17 @@
 
 Every study that repeats a run over seeds reports a cell the same way (the paper's tables over
 seeds, the thesis' claims checked on them), so the arithmetic lives here once: the mean, the
-sample standard deviation (ddof = 1) and the interval ``mean -/+ t * std / sqrt(n)``, t the
-Student t quantile (``(1 + confidence) / 2``, n - 1 degrees of freedom).
+sample standard deviation (ddof = 1) and the confidence interval of the mean from
+``scipy.stats.ttest_1samp(values, 0).confidence_interval(confidence)`` (Student t, n - 1 degrees
+of freedom: ``mean -/+ t * std / sqrt(n)``, t the quantile ``(1 + confidence) / 2`` of
+``scipy.stats.t``). The decisions taken on such numbers (the thesis' claims) are
+:mod:`f16rl.experiments.common.verdicts`'.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -41,16 +45,17 @@ class SeedStats:
 
 
 def t_quantile(confidence: float, dof: int) -> float:
-    """Student's t quantile of the two-sided ``confidence`` interval: t_{(1+confidence)/2, dof}."""
-    from scipy.special import stdtrit  # the inverse of Student's t CDF (lighter than scipy.stats)
+    """Student's t quantile of the two-sided ``confidence`` interval: t_{(1+confidence)/2, dof}
+    (``scipy.stats.t.ppf``)."""
+    from scipy import stats
 
-    return float(stdtrit(dof, 0.5 + confidence / 2.0))
+    return float(stats.t.ppf(0.5 + confidence / 2.0, dof))
 
 
 def seed_stats(values: Sequence[float], confidence: float = CONFIDENCE) -> SeedStats:
     """Statistics of ``values`` (one number per seed; None and NaN are left out):
-    mean, sample std (ddof 1), and the confidence interval of the mean
-    ``mean +/- t_{(1+confidence)/2, n-1} * std / sqrt(n)`` (Student t)."""
+    mean, sample std (ddof 1), and the Student-t confidence interval of the mean
+    (``scipy.stats.ttest_1samp(...).confidence_interval(confidence)``)."""
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1) (got {confidence})")
     x = np.array([float(v) for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))],
@@ -64,5 +69,11 @@ def seed_stats(values: Sequence[float], confidence: float = CONFIDENCE) -> SeedS
         return SeedStats(1, mean, nan, nan, nan, nan)
     std = float(x.std(ddof=1))
     t = t_quantile(confidence, n - 1)
-    half = t * std / math.sqrt(n)
-    return SeedStats(n, mean, std, mean - half, mean + half, t)
+    if np.ptp(x) == 0.0:  # every seed the same number: the interval is that number (scipy would warn)
+        return SeedStats(n, mean, 0.0, mean, mean, t)
+    from scipy import stats
+
+    with warnings.catch_warnings():  # nearly identical values: scipy's notice; its interval is still right
+        warnings.filterwarnings("ignore", message="Precision loss occurred", category=RuntimeWarning)
+        ci = stats.ttest_1samp(x, 0.0).confidence_interval(confidence)
+    return SeedStats(n, mean, std, float(ci.low), float(ci.high), t)

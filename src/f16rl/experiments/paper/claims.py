@@ -1,99 +1,139 @@
 """The thesis' conclusions (Part I sections VI-VII) checked against a run's numbers.
 
-Each claim is tested on the per-seed numbers of the report's tables (one number per seed and
-strategy, from :func:`f16rl.experiments.paper.tables.seed_tables`): the per-seed
-difference that the claim says is positive (e.g. FRL25's samples minus HRL's), its mean and
-95 % confidence interval over the seeds (Student t, :func:`f16rl.experiments.common.seedstats.seed_stats`), and
+Each claim is decided on the per-seed numbers of the report's tables (one number per seed and
+strategy, from :func:`f16rl.experiments.paper.tables.seed_tables`), paired by seed (every seed
+trains every strategy, each from its own named stream), by the rules of
+:mod:`f16rl.experiments.common.verdicts` with the level and margins of
+``f16rl/data/verdicts.toml`` (fixed before the results they judge). Every verdict is exactly
+one of "reproduced", "contradicted", "not decidable with these seeds", "holds by construction";
+the ``basis`` column says what it rests on (the test, the margin, the interval, the seeds):
 
-- **reproduced**: the interval lies on the claim's side of zero;
-- **not reproduced (the opposite)**: it lies on the other side;
-- **not reproduced (no difference shown)**: it contains zero;
-- with one seed there is no interval: **one seed, not decidable** (the seed's own numbers are
-  shown, with the side they fall on).
+- **"A better than B"**, **"A needs fewer samples than B"**: the per-seed difference one-sided
+  against a margin (``[superiority]``, 0: plain superiority): reproduced when it is shown above,
+  contradicted when shown below, else not decidable.
+- **"A does not improve on B"**: the improvement of A over B shown *smaller* than a margin
+  (``[non_inferiority]``: 5 % of the thesis' score), not merely "no improvement detected".
+- **"roughly equal"**: two one-sided tests (TOST) against the thesis' own gap (``[equivalence]``):
+  reproduced when equivalence is shown, contradicted when the 90 % interval lies wholly outside.
+- **the ranking**: every pair by a paired t-test, Holm-adjusted over the ranking's six pairs; its
+  order is reproduced only where pairs are separated, and the unseparated pairs are named.
+- **"HRL needs fewer samples than FRL25"** holds by construction when FRL25 stopped at the
+  thesis' fixed 119.9 M in every seed: HRL's runs stop at safety budgets that sum below it
+  (under the thesis protocol 5 x 10.35 M = 51.75 M), so the comparison cannot fail; it is
+  labelled so, not counted as evidence.
+- **Censored counts**: a run stopped by a limit (not converged) needed at least the samples it
+  was stopped at; such counts are right-censored. Their Kaplan-Meier median is shown, and a
+  conclusion the censoring could overturn is not drawn (not decidable).
 
-A claim of no difference ("roughly equal") is reproduced when the interval contains zero.
-Pairs are matched by seed (every seed trains every strategy, each from its own named stream).
-Samples are the thesis' count (agent decisions); a strategy whose runs did not converge is
-named beside the numbers (its sample count is then where its runs were stopped).
+The held-out rows (task set ``heldout``, never used to choose a setting) carry the primary
+verdicts; the tuning rows (the thesis' six tasks, on which settings were chosen) are shown as
+secondary. With one seed nothing is decidable (the seed's own numbers are shown). Samples are the
+thesis' count (agent decisions); a strategy whose runs did not converge is named beside the
+numbers (its sample count is then where its runs were stopped).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
+from f16rl.experiments.common import verdicts as V
 from f16rl.experiments.common.seedstats import seed_stats
 from f16rl.hierarchy import LAYERS, layer_label
-from f16rl.plants.registry import LINEAR, PLANTS
+from f16rl.plants.registry import PLANTS
+
+__all__ = ["CONSTRUCTION", "CONTRADICTED", "FRL25", "FRL97711", "HEADER", "HRL", "METHOD", "OPTIONS", "REPRODUCED",
+           "THESIS_RANKING", "UNDECIDABLE", "Claim", "check_claims", "claims_table"]
 
 #: the strategies' display names as the tables write them (f16rl.hierarchy)
 FRL25, FRL97711, HRL, OPTIONS = "FRL25", "FRL97711", "HRL", "HRL+options"
 #: the thesis' ranking by tracking error, best first (Table 8 averages)
 THESIS_RANKING = (HRL, FRL97711, OPTIONS, FRL25)
 
-REPRODUCED = "reproduced"
-OPPOSITE = "not reproduced (the opposite)"
-NO_DIFFERENCE = "not reproduced (no difference shown: the 95 % CI contains 0)"
-ONE_SEED = "one seed, not decidable"
+REPRODUCED, CONTRADICTED, UNDECIDABLE, CONSTRUCTION = V.REPRODUCED, V.CONTRADICTED, V.UNDECIDABLE, V.CONSTRUCTION
+
+#: one line on how the verdicts are reached (for a report's text)
+METHOD = ("each claim decided on the per-seed numbers, paired by seed (f16rl.experiments.common.verdicts, margins "
+          "from f16rl/data/verdicts.toml): directional claims one-sided against a margin, \"does not improve\" as the "
+          "improvement shown below a margin, \"roughly equal\" by two one-sided tests against the thesis' own gap, "
+          "the ranking by Holm-adjusted paired t-tests, censored sample counts (runs stopped by a limit) by "
+          "Kaplan-Meier; claims the protocol makes true are labelled \"holds by construction\"; held-out rows "
+          "primary, tuning rows secondary")
+
+#: the thesis protocol's safety budget (paper_full.toml: budget_factor x the thesis' samples of the same run)
+_THESIS_BUDGET_FACTOR = 5
 
 
 @dataclass(frozen=True)
 class Claim:
     claim: str  # the thesis' statement
-    where: str  # task set and plant, or the layer
+    where: str  # task set and plant (the tuning set: "(secondary)"), or the layer
     thesis: str  # the thesis' numbers
-    ours: str  # ours: mean [95 % CI] over seeds (one seed: its value), the difference tested
-    verdict: str  # REPRODUCED, OPPOSITE, NO_DIFFERENCE, ONE_SEED (+ what the seed shows)
+    ours: str  # ours: mean [95 % CI] over seeds (one seed: its value); censored counts: their KM median
+    verdict: str  # one of verdicts.VERDICTS
+    basis: str = ""  # what the verdict rests on: the test, the margin, the interval, the seeds
+    primary: bool = True  # False: a tuning-set row (settings were chosen on it)
 
     def row(self) -> list[str]:
-        return [self.claim, self.where, self.thesis, self.ours, self.verdict]
+        return [self.claim, self.where, self.thesis, self.ours, self.verdict, self.basis]
 
 
-HEADER = ["claim", "where", "thesis", "ours", "verdict"]
+HEADER = ["claim", "where", "thesis", "ours", "verdict", "basis"]
 
 Values = dict[int, float]  # seed -> number
+Flags = dict[int, bool]  # seed -> censored (a run stopped by a limit, not converged)
 
 
 # -- per-seed numbers out of the tables --------------------------------------------------
 
+def _row(per_seed: dict, seed: int, table: str, match: dict[str, str]) -> tuple[list, list] | None:
+    if table not in per_seed[seed]:
+        return None
+    header, rows = per_seed[seed][table]
+    if any(k not in header for k in match):
+        return None
+    for r in rows:
+        if all(r[header.index(k)] == v for k, v in match.items()):
+            return header, r
+    return None
+
+
 def _column(per_seed: dict, table: str, match: dict[str, str], column: str) -> Values:
     out: Values = {}
-    for seed, tables in per_seed.items():
-        if table not in tables:
+    for seed in per_seed:
+        hr = _row(per_seed, seed, table, match)
+        if hr is None or column not in hr[0]:
             continue
-        header, rows = tables[table]
-        if column not in header or any(k not in header for k in match):
-            continue
-        for r in rows:
-            if all(r[header.index(k)] == v for k, v in match.items()):
-                v = r[header.index(column)]
-                if v is not None and not isinstance(v, str):
-                    out[seed] = float(v)
-                break
+        v = hr[1][hr[0].index(column)]
+        if v is not None and not isinstance(v, str):
+            out[seed] = float(v)
     return out
 
 
-def _statuses(per_seed: dict, match: dict[str, str]) -> list[str]:
-    out = []
-    for tables in per_seed.values():
-        header, rows = tables.get("table9_sets", ([], []))
-        if "status" not in header:
-            continue
-        for r in rows:
-            if all(r[header.index(k)] == v for k, v in match.items()):
-                out.append(r[header.index("status")])
-                break
+def _status(per_seed: dict, table: str, match: dict[str, str]) -> dict[int, str]:
+    out = {}
+    for seed in per_seed:
+        hr = _row(per_seed, seed, table, match)
+        if hr is not None and "status" in hr[0]:
+            out[seed] = str(hr[1][hr[0].index("status")])
     return out
 
 
-# -- statistics ------------------------------------------------------------------------
+def _censored(per_seed: dict, table: str, match: dict[str, str]) -> Flags:
+    """Per seed: the count is censored (a run of it stopped by a limit before converging); a
+    row without a status is taken as converged."""
+    return {s: st != "converged" for s, st in _status(per_seed, table, match).items()}
 
-def _stats(values: list[float]):
-    return seed_stats(values)
 
+def _not_converged(per_seed: dict, label: str) -> str:
+    st = list(_status(per_seed, "table9_sets", {"strategy": label}).values())
+    bad = [s for s in st if s != "converged"]
+    return f"; {label}: {bad[0]} in {len(bad)} of {len(st)} seeds" if bad else ""
+
+
+# -- formatting ------------------------------------------------------------------------
 
 def _fmt(values: Values, unit: str = "", scale: float = 1.0, nd: int = 1) -> str:
-    st = _stats([v / scale for v in values.values()])
+    st = seed_stats([v / scale for v in values.values()])
     if st.n == 0:
         return "-"
     if st.n == 1:
@@ -101,138 +141,158 @@ def _fmt(values: Values, unit: str = "", scale: float = 1.0, nd: int = 1) -> str
     return f"{st.mean:.{nd}f}{unit} [{st.ci_low:.{nd}f}, {st.ci_high:.{nd}f}]"
 
 
-def _paired(a: Values, b: Values, sign: Callable[[float, float], float]) -> Values:
-    return {s: sign(a[s], b[s]) for s in a if s in b}
+def _fmt_samples(values: Values, cens: Flags) -> str:
+    """Samples in M; with censored seeds, their Kaplan-Meier median beside the mean."""
+    text = _fmt(values, " M", 1e6, 2)
+    seeds = sorted(values)
+    if values and any(cens.get(s, False) for s in seeds):
+        km = V.km_median([values[s] / 1e6 for s in seeds], [cens.get(s, False) for s in seeds])
+        text += f" ({km.text(lambda v: f'{v:.2f} M')})"
+    return text
 
 
-def _verdict(diffs: Values, no_difference: bool = False) -> str:
-    """The verdict on per-seed differences that the claim says are > 0 (``no_difference``:
-    that are 0)."""
-    st = _stats(list(diffs.values()))
-    if st.n == 0:
-        return "not available (not run)"
-    if st.n == 1:
-        d = st.mean
-        if no_difference:
-            return f"{ONE_SEED} (the seed's difference {d:+.3g})"
-        return f"{ONE_SEED} (the seed {'agrees' if d > 0 else 'disagrees'})"
-    if no_difference:
-        return REPRODUCED if st.ci_low <= 0 <= st.ci_high else "not reproduced (a difference: the 95 % CI excludes 0)"
-    if st.ci_low > 0:
-        return REPRODUCED
-    if st.ci_high < 0:
-        return OPPOSITE
-    return NO_DIFFERENCE
+def _diff(a: Values, b: Values) -> Values:
+    return {s: a[s] - b[s] for s in sorted(a) if s in b}
 
 
-def _both(v1: str, v2: str) -> str:
-    """One verdict of a claim with two parts (samples ``v1``, tracking ``v2``)."""
-    if v1 == v2:
-        return v1
-    if v1.startswith(ONE_SEED) and v2.startswith(ONE_SEED):
-        part = len(ONE_SEED) + len(" (the seed ")
-        return f"{ONE_SEED} (samples: the seed {v1[part:-1]}; tracking: the seed {v2[part:-1]})"
-    if v1 == REPRODUCED:
-        return f"{v2} (samples part reproduced)"
-    if v2 == REPRODUCED:
-        return f"{v1} (tracking part reproduced)"
-    return f"{v1} (samples); {v2} (tracking)"
+# -- the rules on per-seed values ------------------------------------------------------
+
+def _missing(*named: tuple[str, Values]) -> V.Verdict | None:
+    absent = [name for name, v in named if not v]
+    if absent:
+        return V.Verdict(UNDECIDABLE, f"not run: no seed has {' and '.join(absent)}")
+    return None
 
 
-def _not_converged(per_seed: dict, label: str, task_set: str, plant: str) -> str:
-    st = _statuses(per_seed, {"strategy": label, "task_set": task_set, "plant": plant})
-    bad = [s for s in st if s != "converged"]
-    return f"; {label}: {bad[0]} in {len(bad)} of {len(st)} seeds" if bad else ""
+def _directional(a: Values, b: Values, margin: float, claim: str, what: str, scale: float = 1.0,
+                 cens_a: Flags | None = None, cens_b: Flags | None = None, names=("A", "B")) -> V.Verdict:
+    """The claim on the per-seed difference ``a - b`` (divided by ``scale``); ``cens_a`` / ``cens_b``:
+    seeds whose ``a`` / ``b`` is a lower bound (censored count)."""
+    gone = _missing((names[0], a), (names[1], b))
+    if gone:
+        return gone
+    seeds = [s for s in sorted(a) if s in b]
+    st = V.default_settings()
+    return V.directional([(a[s] - b[s]) / scale for s in seeds], margin, claim, st.alpha, what,
+                         true_may_be_higher=any((cens_a or {}).get(s, False) for s in seeds),
+                         true_may_be_lower=any((cens_b or {}).get(s, False) for s in seeds))
+
+
+def _fewer_samples(fewer: Values, more: Values, cens_fewer: Flags, cens_more: Flags,
+                   names: tuple[str, str]) -> V.Verdict:
+    """"``names[0]`` needs fewer samples than ``names[1]``": ``more - fewer`` (M) above the margin."""
+    margin = V.default_settings().margin("superiority", "samples")
+    return _directional(more, fewer, margin, "above", f"{names[1]} - {names[0]} samples (M)", 1e6,
+                        cens_a=cens_more, cens_b=cens_fewer, names=(names[1], names[0]))
 
 
 # -- the claims ------------------------------------------------------------------------
 
 def _sets(per_seed: dict) -> list[tuple[str, str]]:
-    """(task set, plant) pairs present, the thesis' (tuning, linear) first."""
+    """(task set, plant) pairs present: per plant (the linear model first) the held-out set
+    (primary), then the tuning set (secondary)."""
     seen: list[tuple[str, str]] = []
     for tables in per_seed.values():
         header, rows = tables.get("table9_sets", ([], []))
+        if "task_set" not in header or "plant" not in header:
+            continue
         for r in rows:
             k = (r[header.index("task_set")], r[header.index("plant")])
             if k not in seen:
                 seen.append(k)
-    order = {"tuning": 0, "heldout": 1}
-    return sorted(seen, key=lambda k: (PLANTS[k[1]].nonlinear if k[1] in PLANTS else True, order.get(k[0], 2), k))
+    order = {"heldout": 0, "tuning": 1}
+    return sorted(seen, key=lambda k: (PLANTS[k[1]].nonlinear if k[1] in PLANTS else True, k[1],
+                                       order.get(k[0], 2), k))
+
+
+def _where(ts: str, plant: str) -> str:
+    if ts == "heldout":
+        return f"held-out set, {plant}"
+    return f"{ts} set, {plant} (secondary)"
 
 
 def check_claims(per_seed: dict) -> list[Claim]:
     """The thesis' claims checked on ``per_seed`` (seed -> {table name: (header, rows)} as
     tables.seed_tables makes them), in the order of the report's table."""
+    st = V.default_settings()
     out: list[Claim] = []
-    sets = _sets(per_seed)
-    first = sets[0] if sets else ("tuning", LINEAR)
-
-    def samples(label: str) -> Values:
-        return _column(per_seed, "table9_sets", {"strategy": label, "task_set": first[0], "plant": first[1]},
-                       "samples")
 
     def error(label: str, ts: str, plant: str) -> Values:
         return _column(per_seed, "table9_sets", {"strategy": label, "task_set": ts, "plant": plant}, "error")
 
-    n_hrl, n_frl, n_opt = samples(HRL), samples(FRL25), samples(OPTIONS)
-    for ts, plant in sets:
-        where = f"{'tuning' if ts == 'tuning' else 'held-out'} set, {plant}"
+    for ts, plant in _sets(per_seed):
+        where, primary = _where(ts, plant), ts == "heldout"
         e_hrl, e_frl, e_opt = error(HRL, ts, plant), error(FRL25, ts, plant), error(OPTIONS, ts, plant)
-        # 1. HRL: fewer samples than FRL25 for a better tracking error (Table 9, Sec. VII)
-        v = _both(_verdict(_paired(n_frl, n_hrl, lambda a, b: a - b)),
-                  _verdict(_paired(e_hrl, e_frl, lambda a, b: a - b)))
-        out.append(Claim("HRL needs fewer samples than FRL (FRL25) for a better tracking error", where,
-                         "HRL 10.35 M, -35.3; FRL25 119.9 M (unconverged), -103.9",
-                         f"HRL {_fmt(n_hrl, ' M', 1e6, 2)}, {_fmt(e_hrl)}; FRL25 {_fmt(n_frl, ' M', 1e6, 2)}, "
-                         f"{_fmt(e_frl)}" + _not_converged(per_seed, FRL25, ts, plant), v))
-        # 3. options do not improve tracking over HRL (Table 8: -62.8 against -35.3)
-        d = _paired(e_hrl, e_opt, lambda a, b: a - b)  # > 0: options track worse
-        st = _stats(list(d.values()))
-        if st.n == 0:
-            v = "not available (not run)"
-        elif st.n == 1:
-            v = f"{ONE_SEED} (the seed: options {'worse' if st.mean > 0 else 'better'} by {abs(st.mean):.3g})"
-        elif st.ci_high < 0:
-            v = "not reproduced (options track better: the 95 % CI of HRL - options is below 0)"
-        elif st.ci_low > 0:
-            v = f"{REPRODUCED} (options track worse, as in the thesis)"
-        else:
-            v = f"{REPRODUCED} (no improvement shown: the 95 % CI contains 0; the thesis' options were worse)"
+        # HRL tracks better than FRL25 (Table 9, Sec. VII)
+        v = _directional(e_hrl, e_frl, st.margin("superiority", "tracking"), "above", "HRL - FRL25 error",
+                         names=(HRL, FRL25))
+        out.append(Claim("HRL tracks better than FRL (FRL25)", where, "HRL -35.3; FRL25 -103.9 (unconverged)",
+                         f"HRL {_fmt(e_hrl)}; FRL25 {_fmt(e_frl)}; HRL - FRL25 {_fmt(_diff(e_hrl, e_frl))}"
+                         + _not_converged(per_seed, FRL25), v.verdict, v.basis, primary))
+        # options do not improve tracking over HRL (Table 8: -62.8 against -35.3)
+        margin = st.margin("non_inferiority", "options_tracking")
+        v = _directional(e_opt, e_hrl, margin, "below", "improvement of options (options - HRL)",
+                         names=(OPTIONS, HRL))
         out.append(Claim("HRL+options does not improve tracking over HRL", where, "HRL -35.3; HRL+options -62.8",
-                         f"HRL {_fmt(e_hrl)}; HRL+options {_fmt(e_opt)}; HRL - options {_fmt(d)}", v))
-        # 4. the ranking by tracking error
-        errs = {lab: error(lab, ts, plant) for lab in THESIS_RANKING}
-        out.append(_ranking(errs, where))
-    # 2. HRL+options: fewer samples than HRL (Table 9: 2.45 M against 10.35 M)
+                         f"HRL {_fmt(e_hrl)}; HRL+options {_fmt(e_opt)}; options - HRL {_fmt(_diff(e_opt, e_hrl))}",
+                         v.verdict, v.basis, primary))
+        # the ranking by tracking error
+        out.append(_ranking({lab: error(lab, ts, plant) for lab in THESIS_RANKING}, where, primary))
+    out.append(_hrl_vs_frl25_samples(per_seed))
+    # HRL+options: fewer samples than HRL (Table 9: 2.45 M against 10.35 M)
+    n_hrl, n_opt = (_column(per_seed, "table9_sets", {"strategy": lab}, "samples") for lab in (HRL, OPTIONS))
+    c_hrl, c_opt = (_censored(per_seed, "table9_sets", {"strategy": lab}) for lab in (HRL, OPTIONS))
+    v = _fewer_samples(n_opt, n_hrl, c_opt, c_hrl, (OPTIONS, HRL))
     out.append(Claim("HRL+options needs fewer samples than HRL", "all layers (Table 9)",
                      "HRL 10.35 M; HRL+options 2.45 M",
-                     f"HRL {_fmt(n_hrl, ' M', 1e6, 2)}; HRL+options {_fmt(n_opt, ' M', 1e6, 2)}",
-                     _verdict(_paired(n_hrl, n_opt, lambda a, b: a - b))))
+                     f"HRL {_fmt_samples(n_hrl, c_hrl)}; HRL+options {_fmt_samples(n_opt, c_opt)}",
+                     v.verdict, v.basis))
     out += _layer_claims(per_seed)
     return out
 
 
-def _ranking(errs: dict[str, Values], where: str) -> Claim:
-    have = {k: v for k, v in errs.items() if v}
+def _hrl_vs_frl25_samples(per_seed: dict) -> Claim:
+    """HRL: fewer samples than FRL25 (Table 9). In a seed where FRL25 stopped at its fixed thesis
+    stop the comparison holds by construction (HRL's safety budgets sum below that stop): such
+    seeds are no evidence and are left out of the test; every seed so: the construction label."""
+    n_hrl, n_frl = (_column(per_seed, "table9_sets", {"strategy": lab}, "samples") for lab in (HRL, FRL25))
+    c_hrl, c_frl = (_censored(per_seed, "table9_sets", {"strategy": lab}) for lab in (HRL, FRL25))
+    frl_status = _status(per_seed, "table9_sets", {"strategy": FRL25})
+    ours = f"HRL {_fmt_samples(n_hrl, c_hrl)}; FRL25 {_fmt_samples(n_frl, c_frl)}" + _not_converged(per_seed, FRL25)
+    seeds = [s for s in sorted(n_hrl) if s in n_frl]
+    built = [s for s in seeds if "thesis stop" in frl_status.get(s, "") and n_hrl[s] < n_frl[s]]
+    claim = ("HRL needs fewer samples than FRL (FRL25)", "all layers (Table 9)",
+             "HRL 10.35 M; FRL25 119.9 M (unconverged)", ours)
+    if not built:
+        v = _fewer_samples(n_hrl, n_frl, c_hrl, c_frl, (HRL, FRL25))
+        return Claim(*claim, v.verdict, v.basis)
+    budgets = _THESIS_BUDGET_FACTOR * sum(n for (_, n), _ in _T7.values())
+    stop = max(n_frl[s] for s in built) / 1e6
+    reason = (f"FRL25 stops at the thesis' fixed {stop:.4g} M (Table 6), where it stopped unconverged in "
+              f"{len(built)} of {len(seeds)} seeds; HRL's runs stop by the 98 % rule or at their safety budgets, whose "
+              f"sum under the thesis protocol ({_THESIS_BUDGET_FACTOR} x the thesis' layer samples: {budgets:.4g} M) "
+              "is below it, so there HRL's count cannot reach FRL25's whatever HRL learns")
+    if len(built) == len(seeds):
+        v = V.by_construction(reason)
+        return Claim(*claim, v.verdict, v.basis)
+    rest = [s for s in seeds if s not in built]  # the seeds where the comparison is a measurement
+    v = _fewer_samples({s: n_hrl[s] for s in rest}, {s: n_frl[s] for s in rest}, c_hrl, c_frl, (HRL, FRL25))
+    return Claim(*claim, v.verdict, f"{v.basis}; the other seeds left out: {reason}")
+
+
+def _ranking(errs: dict[str, Values], where: str, primary: bool) -> Claim:
+    title = "ranking by tracking error: HRL, FRL97711, HRL+options, FRL25"
     thesis = "HRL -35.3 > FRL97711 -47.7 > HRL+options -62.8 > FRL25 -103.9"
-    if len(have) < len(THESIS_RANKING):
-        return Claim("ranking by tracking error: HRL, FRL97711, HRL+options, FRL25", where, thesis,
-                     "not every strategy run", "not available (not run)")
-    means = {k: _stats(list(v.values())).mean for k, v in have.items()}
-    ours = sorted(THESIS_RANKING, key=lambda k: -means[k])
-    text = " > ".join(f"{k} {_fmt(have[k])}" for k in ours)
-    n = min(len(v) for v in have.values())
-    if n == 1:
-        same = tuple(ours) == THESIS_RANKING
-        return Claim("ranking by tracking error: HRL, FRL97711, HRL+options, FRL25", where, thesis, text,
-                     f"{ONE_SEED} (the seed's order {'is' if same else 'is not'} the thesis')")
-    if tuple(ours) != THESIS_RANKING:
-        verdict = "not reproduced (another order)"
-    else:
-        loose = [f"{a} / {b}" for a, b in zip(THESIS_RANKING, THESIS_RANKING[1:])
-                 if _verdict(_paired(have[a], have[b], lambda x, y: x - y)) != REPRODUCED]
-        verdict = REPRODUCED if not loose else f"not reproduced (same order, not separated: {', '.join(loose)})"
-    return Claim("ranking by tracking error: HRL, FRL97711, HRL+options, FRL25", where, thesis, text, verdict)
+    absent = [k for k in THESIS_RANKING if not errs.get(k)]
+    if absent:
+        return Claim(title, where, thesis, "not every strategy run", UNDECIDABLE,
+                     f"not run: no seed has {', '.join(absent)}", primary)
+    means = {k: seed_stats(list(v.values())).mean for k, v in errs.items()}
+    text = " > ".join(f"{k} {_fmt(errs[k])}" for k in sorted(THESIS_RANKING, key=lambda k: -means[k]))
+    seeds = sorted(set.intersection(*(set(errs[k]) for k in THESIS_RANKING)))
+    st = V.default_settings()
+    r = V.ranking({k: [errs[k][s] for s in seeds] for k in THESIS_RANKING}, THESIS_RANKING, st.alpha, st.correction)
+    return Claim(title, where, thesis, text, r.verdict.verdict, r.verdict.basis, primary)
 
 
 #: Table 7 of the thesis: (score, samples M) per layer, HRL and HRL+options
@@ -241,39 +301,59 @@ _T7 = {"q_delta_e": ((-6.93, 2.39), (-6.63, 1.27)), "gamma_q": ((-9.82, 4.29), (
 
 
 def _layer_claims(per_seed: dict) -> list[Claim]:
+    st = V.default_settings()
     out = []
 
     def t7(label: str, layer: str, column: str) -> Values:
         return _column(per_seed, "table7", {"strategy": label, "layer": layer_label(layer)}, column)
 
-    ratio = {}
+    def cens(label: str, layer: str) -> Flags:
+        return _censored(per_seed, "table7", {"strategy": label, "layer": layer_label(layer)})
+
+    ratio: dict[str, Values] = {}
     for layer in LAYERS:
         lab = layer_label(layer)
         (ts_h, tn_h), (ts_o, tn_o) = _T7[layer]
         nh, no = t7(HRL, layer, "ours_samples_mean"), t7(OPTIONS, layer, "ours_samples_mean")
         sh, so = t7(HRL, layer, "ours_score_mean"), t7(OPTIONS, layer, "ours_score_mean")
-        ratio[layer] = _paired(no, nh, lambda a, b: a / b if b else float("nan"))
+        ch, co = cens(HRL, layer), cens(OPTIONS, layer)
+        ratio[layer] = {s: no[s] / nh[s] for s in sorted(no) if s in nh and nh[s]}
+        v = _fewer_samples(no, nh, co, ch, (OPTIONS, HRL))
         out.append(Claim("Table 7: HRL+options needs fewer samples than HRL", lab,
                          f"HRL {tn_h} M; HRL+options {tn_o} M",
-                         f"HRL {_fmt(nh, ' M', 1e6, 2)}; HRL+options {_fmt(no, ' M', 1e6, 2)}",
-                         _verdict(_paired(nh, no, lambda a, b: a - b))))
-        d = _paired(sh, so, lambda a, b: a - b)
+                         f"HRL {_fmt_samples(nh, ch)}; HRL+options {_fmt_samples(no, co)}", v.verdict, v.basis))
+        ours = f"HRL {_fmt(sh, nd=2)}; HRL+options {_fmt(so, nd=2)}; HRL - options {_fmt(_diff(sh, so), nd=2)}"
         if layer == "q_delta_e":  # "roughly equal on the first layer"
+            margin = st.margin("equivalence", "table7_q_delta_e_score")
+            seeds = [s for s in sorted(sh) if s in so]
+            v = _missing((HRL, sh), (OPTIONS, so)) or V.equivalence(
+                [sh[s] for s in seeds], [so[s] for s in seeds], margin, st.alpha, "HRL - options score")
             out.append(Claim("Table 7: HRL and HRL+options score roughly equal", lab, f"HRL {ts_h}; HRL+options {ts_o}",
-                             f"HRL {_fmt(sh, nd=2)}; HRL+options {_fmt(so, nd=2)}; HRL - options {_fmt(d, nd=2)}",
-                             _verdict(d, no_difference=True)))
+                             ours, v.verdict, v.basis))
         else:  # "options scores lower across the board"
+            v = _directional(sh, so, st.margin("superiority", "table7_score"), "above", "HRL - options score",
+                             names=(HRL, OPTIONS))
             out.append(Claim("Table 7: HRL scores better than HRL+options", lab, f"HRL {ts_h}; HRL+options {ts_o}",
-                             f"HRL {_fmt(sh, nd=2)}; HRL+options {_fmt(so, nd=2)}; HRL - options {_fmt(d, nd=2)}",
-                             _verdict(d)))
-    # "the large decrease in samples with options, most apparent in the second layer"
-    gq = ratio["gamma_q"]
-    d = {s: min(ratio["q_delta_e"].get(s, float("nan")), ratio["h_gamma"].get(s, float("nan"))) - gq[s] for s in gq
-         if s in ratio["q_delta_e"] and s in ratio["h_gamma"]}
+                             ours, v.verdict, v.basis))
+    # "the large decrease in samples with options, most apparent in the second layer": the
+    # gamma - q ratio options / HRL below the smaller of the other two
+    gq, others = ratio["gamma_q"], (ratio["q_delta_e"], ratio["h_gamma"])
+    smaller = {s: min(o[s] for o in others) for s in gq if all(s in o for o in others)}
+    c_opt = {layer: cens(OPTIONS, layer) for layer in LAYERS}
+    c_hrl = {layer: cens(HRL, layer) for layer in LAYERS}
+    # a censored count is a lower bound: options' in gamma - q (HRL's elsewhere) can only lower the
+    # true difference, options' elsewhere (HRL's in gamma - q) only raise it
+    lower = {s: c_opt["gamma_q"].get(s, False) or any(c_hrl[x].get(s, False) for x in ("q_delta_e", "h_gamma"))
+             for s in smaller}
+    higher = {s: c_hrl["gamma_q"].get(s, False) or any(c_opt[x].get(s, False) for x in ("q_delta_e", "h_gamma"))
+              for s in smaller}
+    v = _directional(smaller, gq, st.margin("superiority", "samples_ratio"), "above",
+                     "smaller other layer's ratio - gamma - q ratio", cens_a=higher, cens_b=lower,
+                     names=("the other layers' ratios", "the gamma - q ratio"))
     out.append(Claim("Table 7: options save the most samples in the gamma - q layer", "options / HRL samples per layer",
                      "0.53 (q - delta_e), 0.10 (gamma - q), 0.20 (h - gamma)",
                      ", ".join(f"{_fmt(ratio[lay], nd=2)} ({layer_label(lay)})" for lay in LAYERS),
-                     _verdict(d)))
+                     v.verdict, v.basis))
     return out
 
 

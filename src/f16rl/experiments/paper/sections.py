@@ -9,7 +9,7 @@ section of the thesis' claims (:func:`claims_section`, on the per-seed tables of
 
 from __future__ import annotations
 
-from f16rl.experiments.paper.claims import claims_table
+from f16rl.experiments.paper.claims import METHOD, claims_table
 from f16rl.experiments.paper.tables import md_table
 
 __all__ = ["aircraft_lines", "claims_section", "protocol_lines", "timescale_line"]
@@ -71,12 +71,12 @@ def timescale_line(config, model=None) -> str:
 def claims_section(per_seed: dict, n_seeds: int) -> list[str]:
     """The thesis' conclusions checked (f16rl.experiments.paper.claims) as a report section."""
     h, rows = claims_table(per_seed)
-    basis = (f"the per-seed differences over {n_seeds} seeds: reproduced when their 95 % confidence interval lies "
-             "on the claim's side of zero" if n_seeds > 1 else
-             "one seed: no confidence interval, so no claim is decidable; the seed's own numbers are shown")
+    basis = (f"{n_seeds} seeds, {METHOD}" if n_seeds > 1 else
+             "one seed: no interval, so no claim is decidable; the seed's own numbers are shown")
     return ["The thesis' conclusions (sections VI-VII) against ours, tested on " + basis + " (f16rl.experiments."
-            "claims). Samples are the thesis' count (agent decisions); tracking errors are Table 8 averages (Eq. 10).",
-            "", md_table(h, rows)]
+            "paper.claims). Every verdict is one of: reproduced, contradicted, not decidable with these seeds, holds "
+            "by construction. Samples are the thesis' count (agent decisions); tracking errors are Table 8 averages "
+            "(Eq. 10).", "", md_table(h, rows)]
 
 
 def aircraft_lines(run) -> list[str]:
