@@ -24,6 +24,13 @@ the ``basis`` column says what it rests on (the test, the margin, the interval, 
 - **Censored counts**: a run stopped by a limit (not converged) needed at least the samples it
   was stopped at; such counts are right-censored. Their Kaplan-Meier median is shown, and a
   conclusion the censoring could overturn is not drawn (not decidable).
+- **the flat agents' scores** (FRL97711 -47.7, FRL25 -103.9: Table 8/9 give ONE trained agent
+  each, no spread): a single run is not a mean to test ours against, so the claim is where it
+  lies in our seeds' distribution, "the thesis's run is at the Pth percentile of ours"
+  (``scipy.stats.percentileofscore``, ``kind="weak"``: the % of our seeds scoring at or below
+  it), decided by :func:`single_run_verdict` (the rule at :data:`SINGLE_RUN_CENTRAL`):
+  reproduced inside the central 90 % of our seeds, contradicted outside, not decidable with
+  fewer than 10 seeds.
 
 The held-out rows (task set ``heldout``, never used to choose a setting) carry the primary
 verdicts; the tuning rows (the thesis' six tasks, on which settings were chosen) are shown as
@@ -35,14 +42,20 @@ numbers (its sample count is then where its runs were stopped).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
 
 from f16rl.experiments.common import verdicts as V
 from f16rl.experiments.common.seedstats import seed_stats
+from f16rl.experiments.paper.results import paper_results
 from f16rl.hierarchy import LAYERS, layer_label
 from f16rl.plants.registry import PLANTS
 
-__all__ = ["CONSTRUCTION", "CONTRADICTED", "FRL25", "FRL97711", "HEADER", "HRL", "METHOD", "OPTIONS", "REPRODUCED",
-           "THESIS_RANKING", "UNDECIDABLE", "Claim", "check_claims", "claims_table"]
+__all__ = ["CONSTRUCTION", "CONTRADICTED", "FLAT", "FRL25", "FRL97711", "HEADER", "HRL", "METHOD", "OPTIONS",
+           "REPRODUCED", "SINGLE_RUN_CENTRAL", "SINGLE_RUN_MIN_SEEDS", "THESIS_RANKING", "UNDECIDABLE", "Claim",
+           "SingleRun", "check_claims", "claims_table", "ordinal", "percentile_phrase", "single_run",
+           "single_run_claim", "single_run_verdict", "thesis_single_runs", "weak_percentile"]
 
 #: the strategies' display names as the tables write them (f16rl.hierarchy)
 FRL25, FRL97711, HRL, OPTIONS = "FRL25", "FRL97711", "HRL", "HRL+options"
@@ -56,8 +69,9 @@ METHOD = ("each claim decided on the per-seed numbers, paired by seed (f16rl.exp
           "from f16rl/data/verdicts.toml): directional claims one-sided against a margin, \"does not improve\" as the "
           "improvement shown below a margin, \"roughly equal\" by two one-sided tests against the thesis' own gap, "
           "the ranking by Holm-adjusted paired t-tests, censored sample counts (runs stopped by a limit) by "
-          "Kaplan-Meier; claims the protocol makes true are labelled \"holds by construction\"; held-out rows "
-          "primary, tuning rows secondary")
+          "Kaplan-Meier; the flat agents' single thesis runs by their percentile among our seeds (reproduced "
+          "inside the central 90 %, at least 10 seeds); claims the protocol makes true are labelled \"holds by "
+          "construction\"; held-out rows primary, tuning rows secondary")
 
 #: the thesis protocol's safety budget (paper_full.toml: budget_factor x the thesis' samples of the same run)
 _THESIS_BUDGET_FACTOR = 5
@@ -238,6 +252,10 @@ def check_claims(per_seed: dict) -> list[Claim]:
                          v.verdict, v.basis, primary))
         # the ranking by tracking error
         out.append(_ranking({lab: error(lab, ts, plant) for lab in THESIS_RANKING}, where, primary))
+        # the flat agents: the thesis' one run of each against our seeds' distribution
+        for lab in FLAT:
+            out.append(single_run_claim(lab, error(lab, ts, plant), where, primary,
+                                        _not_converged(per_seed, lab)))
     out.append(_hrl_vs_frl25_samples(per_seed))
     # HRL+options: fewer samples than HRL (Table 9: 2.45 M against 10.35 M)
     n_hrl, n_opt = (_column(per_seed, "table9_sets", {"strategy": lab}, "samples") for lab in (HRL, OPTIONS))
@@ -249,6 +267,140 @@ def check_claims(per_seed: dict) -> list[Claim]:
                      v.verdict, v.basis))
     out += _layer_claims(per_seed)
     return out
+
+
+# -- the flat agents: one thesis run against our seeds' distribution (issue 21 item 5) -----
+
+#: the flat strategies, whose thesis scores are one run each (Table 8/9), in the report's order
+FLAT = (FRL97711, FRL25)
+
+# The rule for the flat agents, fixed by issue 21 item 5 before the verdicts it gives were computed
+# (like the margins of f16rl/data/verdicts.toml; that file's loader accepts no key for it, so it is
+# here). The thesis trained ONE agent of each flat strategy (Table 8/9: FRL97711 -47.7, FRL25
+# -103.9); comparing that one run with our ten-seed mean tests nothing (one run has no spread), so
+# the question is whether it is a run our seeds' distribution would produce. With
+#   P_weak   = scipy.stats.percentileofscore(ours, thesis, kind="weak")    (% of seeds <= thesis)
+#   P_strict = scipy.stats.percentileofscore(ours, thesis, kind="strict")  (% of seeds <  thesis)
+# (Eq. 10 scores: higher is better; P_weak is the percentile the claim names):
+#   "reproduced"   the thesis's run lies within the central SINGLE_RUN_CENTRAL (90 %) of our seeds,
+#                  the 5th-95th percentile: at least 5 % of our seeds score at or below it
+#                  (P_weak >= 5) and at least 5 % at or above it (100 - P_strict >= 5; a tie with a
+#                  seed counts on both sides, so the rule is the same read from either end);
+#   "contradicted" outside it: the thesis's run worse (P_weak < 5) or better (100 - P_strict < 5)
+#                  than more than 95 % of our seeds;
+#   "not decidable with these seeds" with fewer than SINGLE_RUN_MIN_SEEDS (10) seeds.
+# What the rule costs: with n seeds the central 90 % is at most the seeds' range (at 10 to 20
+# seeds exactly min .. max), and a run drawn from our own distribution falls outside the range of
+# n exchangeable seeds with probability 2 / (n + 1): 18 % at 10 seeds, 9.5 % at 20. Below 10 seeds
+# that false "contradicted" rate passes 20 %, hence the minimum. "Reproduced" says the thesis's run
+# is a plausible draw of our training, not that the two distributions are the same.
+SINGLE_RUN_CENTRAL = 0.90
+SINGLE_RUN_MIN_SEEDS = 10
+
+
+def _finite(values) -> np.ndarray:
+    x = np.asarray(values, dtype=float).ravel()
+    if not np.all(np.isfinite(x)):
+        raise ValueError("per-seed scores must be finite numbers")
+    return x
+
+
+def thesis_single_runs() -> dict[str, float]:
+    """The thesis's one run of each flat strategy: its Table 8/9 tracking error (data/paper_results.toml,
+    ``[table9]`` ``error``, the average of Table 8's six tests), by display label."""
+    t9 = paper_results()["table9"]
+    return {lab: float(t9[lab]["error"]) for lab in FLAT}
+
+
+def weak_percentile(values: Sequence[float], score: float) -> float:
+    """The percentile of ``score`` among ``values``: the % of them at or below it
+    (``scipy.stats.percentileofscore``, ``kind="weak"``)."""
+    from scipy import stats
+
+    return float(stats.percentileofscore(_finite(values), float(score), kind="weak"))
+
+
+def ordinal(p: float) -> str:
+    """A percentile as an ordinal, rounded to a whole number: 90 -> "90th", 1 -> "1st", 33.3 -> "33rd"."""
+    k = int(round(p))
+    suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
+    return f"{k}{suffix}"
+
+
+def percentile_phrase(values: Sequence[float], thesis: float) -> str:
+    """"the thesis's run is at the Pth percentile of ours" (P: :func:`weak_percentile`)."""
+    return f"the thesis's run is at the {ordinal(weak_percentile(values, thesis))} percentile of ours"
+
+
+@dataclass(frozen=True)
+class SingleRun:
+    """Where one thesis run lies among our seeds."""
+
+    n: int  # seeds
+    at_or_below: int  # seeds scoring at or below the thesis's run
+    at_or_above: int  # seeds scoring at or above it
+    percentile: float  # weak: 100 * at_or_below / n (nan without seeds)
+    verdict: V.Verdict
+
+
+def single_run(values: Sequence[float], thesis: float, central: float = SINGLE_RUN_CENTRAL,
+               min_seeds: int = SINGLE_RUN_MIN_SEEDS) -> SingleRun:
+    """The thesis's one run (``thesis``) among our per-seed ``values`` and the verdict of the rule
+    above: reproduced inside the central ``central`` of our seeds, contradicted outside, not
+    decidable with fewer than ``min_seeds`` seeds."""
+    from scipy import stats
+
+    if not 0.0 < central < 1.0:
+        raise ValueError(f"the central share is in (0, 1) (got {central})")
+    x = _finite(values)
+    n = int(x.size)
+    if not np.isfinite(thesis):
+        raise ValueError(f"the thesis's score is a finite number (got {thesis})")
+    if n == 0:
+        return SingleRun(0, 0, 0, float("nan"), V.Verdict(UNDECIDABLE, "not run: no seed"))
+    p_weak = float(stats.percentileofscore(x, thesis, kind="weak"))
+    p_strict = float(stats.percentileofscore(x, thesis, kind="strict"))
+    below, above = int((x <= thesis).sum()), int((x >= thesis).sum())
+    tail = round(100.0 * (1.0 - central) / 2.0, 9)  # 5 (not 4.999...) for 0.90
+    lo_pct, hi_pct = tail, 100.0 - tail
+    where = (f"{ordinal(p_weak)} percentile (percentileofscore, kind=\"weak\"): {below} of {n} seeds score at or "
+             f"below the thesis's {thesis:g}, {above} at or above it; our seeds {x.min():.1f} .. {x.max():.1f}, "
+             f"median {float(np.median(x)):.1f}")
+    rule = (f"rule (fixed before the results): reproduced inside the central {central * 100:g} % of our seeds "
+            f"({lo_pct:g}th-{hi_pct:g}th percentile), contradicted outside, at least {min_seeds} seeds")
+    if n < min_seeds:
+        return SingleRun(n, below, above, p_weak, V.Verdict(
+            UNDECIDABLE, f"{n} seed{'s' if n != 1 else ''}, fewer than {min_seeds}: {where}; {rule}"))
+    if p_weak < tail:  # hardly a seed at or below it: the thesis's run worse than nearly all of ours
+        verdict = V.Verdict(CONTRADICTED, f"{where}: below the central {central * 100:g} %, worse than more than "
+                                          f"{hi_pct:g} % of our seeds; {rule}")
+    elif 100.0 - p_strict < tail:  # hardly a seed at or above it: better than nearly all of ours
+        verdict = V.Verdict(CONTRADICTED, f"{where}: above the central {central * 100:g} %, better than more than "
+                                          f"{hi_pct:g} % of our seeds; {rule}")
+    else:
+        verdict = V.Verdict(REPRODUCED, f"{where}: inside the central {central * 100:g} %; {rule}")
+    return SingleRun(n, below, above, p_weak, verdict)
+
+
+def single_run_verdict(values: Sequence[float], thesis: float, central: float = SINGLE_RUN_CENTRAL,
+                       min_seeds: int = SINGLE_RUN_MIN_SEEDS) -> V.Verdict:
+    """The verdict of :func:`single_run`."""
+    return single_run(values, thesis, central, min_seeds).verdict
+
+
+def single_run_claim(label: str, errors: Values, where: str, primary: bool = True, note: str = "",
+                     thesis: float | None = None) -> Claim:
+    """The claim on a flat strategy's thesis score (one run) against our per-seed ``errors``
+    (seed -> Table 9 ``error``) in one task set and plant; ``note``: e.g. its runs' status."""
+    thesis = thesis_single_runs()[label] if thesis is None else float(thesis)
+    title = f"{label}: the thesis's one run lies within our seeds' distribution"
+    theirs = f"{label} {thesis:g} (one run; Table 8 average over its six tests, linear model)"
+    if not errors:
+        return Claim(title, where, theirs, "not run", UNDECIDABLE, f"not run: no seed has {label}", primary)
+    r = single_run(list(errors.values()), thesis)
+    ours = (f"{percentile_phrase(list(errors.values()), thesis)} ({r.at_or_below} of {r.n} seeds at or below it); "
+            f"{label} {_fmt(errors)}" + note)
+    return Claim(title, where, theirs, ours, r.verdict.verdict, r.verdict.basis, primary)
 
 
 def _hrl_vs_frl25_samples(per_seed: dict) -> Claim:

@@ -355,7 +355,7 @@ def plot_seed_scores(scores: Mapping[str, Mapping[str, Mapping[str, Mapping[int,
                     data.append(vals)
             if not data:
                 continue
-            ax.boxplot(data, positions=pos, widths=width * 0.8, showfliers=False, manage_ticks=False,
+            ax.boxplot(data, positions=pos, widths=width * 0.8, whis=(0, 100), showfliers=False, manage_ticks=False,
                        medianprops=dict(color=colors[ts]), boxprops=dict(color=colors[ts], alpha=0.6),
                        whiskerprops=dict(color=colors[ts], alpha=0.6), capprops=dict(color=colors[ts], alpha=0.6))
             label = f"{_SET_NAMES.get(ts, ts)} set (one point per seed)"
@@ -379,3 +379,73 @@ def plot_seed_scores(scores: Mapping[str, Mapping[str, Mapping[str, Mapping[int,
                  fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
+
+
+#: the gid of the thesis's one-run line in each panel of :func:`flat_distribution_figure`
+THESIS_LINE_GID = "thesis_run"
+
+
+def flat_distribution_figure(scores: Mapping[str, Mapping[str, Mapping[str, Mapping[int, float]]]],
+                             thesis: Mapping[str, float], title: str,
+                             notes: Mapping[tuple[str, str, str], str] | None = None):
+    """The flat agents' per-seed validation scores against the thesis's one run of each (issue 21
+    item 5): one panel per plant (rows) and strategy (columns), per task set a box over the seeds
+    and one point per seed, the thesis's run a dashed horizontal line (gid :data:`THESIS_LINE_GID`)
+    at its score. ``scores``: plant -> strategy label -> task set -> seed -> Eq. 10 mean over the
+    set's tasks; ``thesis``: strategy label -> the thesis's score; ``notes``: (plant, label, task
+    set) -> a line under that set's tick (e.g. the thesis's percentile). The matplotlib figure,
+    not yet saved (:func:`plot_flat_distributions` saves it)."""
+    plt = _pyplot()
+    plants = list(scores)
+    labels = list(dict.fromkeys(lab for p in plants for lab in scores[p]))
+    labels.sort(key=lambda lab: (lab not in thesis, list(thesis).index(lab) if lab in thesis else 0, lab))
+    sets = list(dict.fromkeys(ts for p in plants for by in scores[p].values() for ts in by))
+    colors = dict(zip(sets, ("tab:blue", "tab:orange", "tab:green", "tab:red")))
+    notes = notes or {}
+    fig, axes = plt.subplots(len(plants), len(labels), figsize=(4.6 * len(labels) + 1.0, 3.5 * len(plants) + 1.6),
+                             squeeze=False)
+    rng = np.random.default_rng(0)  # the strip's horizontal jitter only
+    handles: dict[str, object] = {}
+    for r, plant in enumerate(plants):
+        for c, lab in enumerate(labels):
+            ax = axes[r, c]
+            by = scores[plant].get(lab, {})
+            for j, ts in enumerate(sets):
+                vals = [float(v) for v in by.get(ts, {}).values() if v is not None and np.isfinite(v)]
+                if not vals:
+                    continue
+                ax.boxplot([vals], positions=[j], widths=0.5, whis=(0, 100), showfliers=False, manage_ticks=False,
+                           medianprops=dict(color=colors[ts]), boxprops=dict(color=colors[ts], alpha=0.7),
+                           whiskerprops=dict(color=colors[ts], alpha=0.7), capprops=dict(color=colors[ts], alpha=0.7))
+                pts = ax.scatter(j + rng.uniform(-0.15, 0.15, len(vals)), vals, s=18, color=colors[ts], edgecolor="k",
+                                 linewidth=0.4, zorder=3)
+                handles.setdefault(f"{_SET_NAMES.get(ts, ts)} set: one point per seed", pts)
+            head = f"{lab}, {plant} plant"
+            if lab in thesis:
+                v = float(thesis[lab])
+                line = ax.axhline(v, color="k", ls="--", lw=1.3, zorder=4, gid=THESIS_LINE_GID)
+                handles.setdefault("the thesis's one run (Table 8 average over its six tests)", line)
+                head += f"; thesis's run {v:g}"
+            ticks = [f"{_SET_NAMES.get(ts, ts)} set" + (f"\n{notes[(plant, lab, ts)]}" if (plant, lab, ts) in notes
+                                                        else "") for ts in sets]
+            ax.set_xticks(range(len(sets)), ticks, fontsize=8)
+            ax.set_xlim(-0.6, len(sets) - 0.4)
+            ax.set_title(head, fontsize=9, loc="left")
+            ax.grid(alpha=0.3, axis="y")
+            if c == 0:
+                ax.set_ylabel(VALIDATION_SCORE_LABEL, fontsize=8)
+    n_seeds = max((len(s) for p in scores.values() for by in p.values() for s in by.values()), default=0)
+    fig.suptitle(f"{title}\nbox: median and quartiles over {n_seeds} seeds, whiskers the range; higher is better",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(len(handles), 3), fontsize=8,
+                   frameon=False, bbox_to_anchor=(0.5, 0.0))
+    return fig
+
+
+def plot_flat_distributions(scores: Mapping[str, Mapping[str, Mapping[str, Mapping[int, float]]]],
+                            thesis: Mapping[str, float], path: str | Path, title: str,
+                            notes: Mapping[tuple[str, str, str], str] | None = None) -> Path:
+    """:func:`flat_distribution_figure` saved to ``path``."""
+    return _save(flat_distribution_figure(scores, thesis, title, notes), path)

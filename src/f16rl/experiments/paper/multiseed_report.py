@@ -14,8 +14,10 @@ and layer):
 
 report.md shows each cell as ``mean +/- std [ci95_low, ci95_high]`` (one seed, or the same
 value in every seed: the value alone), and links the figures over seeds
-(:func:`write_seed_figures`): the learning curves with their band over seeds and the validation
-scores of every seed per strategy, task set and plant.
+(:func:`write_seed_figures`): the learning curves with their band over seeds, the validation
+scores of every seed per strategy, task set and plant, and the flat agents' per-seed scores
+against the thesis's one run of each (:func:`flat_scores`; the thesis's run at its percentile
+among our seeds, f16rl.experiments.paper.claims.single_run).
 """
 
 from __future__ import annotations
@@ -27,13 +29,15 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.experiments.common.seedstats import CONFIDENCE, SeedStats, seed_stats, t_quantile
-from f16rl.experiments.paper.figures import plot_seed_curves, plot_seed_scores, score_domain
+from f16rl.experiments.paper.claims import FLAT, ordinal, single_run, thesis_single_runs
+from f16rl.experiments.paper.figures import plot_flat_distributions, plot_seed_curves, plot_seed_scores, score_domain
 from f16rl.experiments.paper.sections import aircraft_lines, claims_section, protocol_lines
 from f16rl.experiments.paper.tables import COUNT_COLUMNS, md_table, seed_tables, write_csv
 from f16rl.fileio import write_text_atomic
 
-__all__ = ["FIGURES", "KEYS", "STATS", "TEXT_COLUMNS", "TITLES", "SeedTable", "combine", "csv_rows", "md_rows",
-           "seed_scores", "text_cell", "write_multi_report", "write_seed_figures"]
+__all__ = ["FIGURES", "FLAT_FIGURE", "KEYS", "STATS", "TEXT_COLUMNS", "TITLES", "SeedTable", "combine", "csv_rows",
+           "flat_notes", "flat_scores", "md_rows", "seed_scores", "text_cell", "write_multi_report",
+           "write_seed_figures"]
 
 #: the aggregate rows of a table row, in CSV order
 STATS = ("n", "mean", "std", "ci95_low", "ci95_high")
@@ -212,7 +216,16 @@ FIGURES = {
     "seeds_validation_scores.png": "Validation scores of every seed (Table 9 by task set and plant, `error` column: "
                                    "the Eq. 10 mean over the set's tasks, % of 250 m): one point per seed, the box "
                                    "its median and quartiles, per strategy, task set and plant.",
+    "seeds_flat_distributions.png": "The flat agents against the thesis's one run of each (Table 8/9: FRL97711 "
+                                    "-47.7, FRL25 -103.9, one trained agent each, so no mean to compare ours with): "
+                                    "per strategy, task set and plant one point per seed (Table 9 by task set and "
+                                    "plant, `error`), the box its median and quartiles, the dashed line the thesis's "
+                                    "run; under each set its percentile among our seeds (scipy percentileofscore, "
+                                    "kind \"weak\": the % of our seeds at or below it) and the verdict (reproduced "
+                                    "inside the central 90 % of at least 10 seeds; the claims table above).",
 }
+#: the flat agents' figure (written when a flat strategy has scores)
+FLAT_FIGURE = "seeds_flat_distributions.png"
 
 
 def seed_scores(table: SeedTable, column: str = "error") -> dict[str, dict[str, dict[str, dict[int, float]]]]:
@@ -224,6 +237,28 @@ def seed_scores(table: SeedTable, column: str = "error") -> dict[str, dict[str, 
         vals = {s: _number(r[i]) for s, r in by_seed.items()}
         out.setdefault(k["plant"], {}).setdefault(k["strategy"], {})[k["task_set"]] = {
             s: v for s, v in vals.items() if v is not None}
+    return out
+
+
+def flat_scores(scores: dict) -> dict:
+    """The flat strategies' part of :func:`seed_scores` (plant -> label -> task set -> seed ->
+    score), plants without one left out."""
+    out = {plant: {lab: by[lab] for lab in FLAT if lab in by and any(by[lab].values())}
+           for plant, by in scores.items()}
+    return {plant: by for plant, by in out.items() if by}
+
+
+def flat_notes(flat: dict, thesis: dict[str, float] | None = None) -> dict[tuple[str, str, str], str]:
+    """(plant, label, task set) -> "thesis at the Pth pct" and the verdict of
+    f16rl.experiments.paper.claims.single_run, for the figure's ticks."""
+    thesis = thesis_single_runs() if thesis is None else thesis
+    out = {}
+    for plant, by in flat.items():
+        for lab, sets in by.items():
+            for ts, vals in sets.items():
+                if vals and lab in thesis:
+                    r = single_run(list(vals.values()), thesis[lab])
+                    out[(plant, lab, ts)] = f"thesis at the {ordinal(r.percentile)} pct\n{r.verdict.verdict}"
     return out
 
 
@@ -250,6 +285,13 @@ def write_seed_figures(d: Path, runs: dict[int, object], tables: dict[str, SeedT
             name = "seeds_validation_scores.png"
             plot_seed_scores(scores, d / name, f"Validation scores of {len(runs)} seeds, trained on {first.plant}")
             names.append(name)
+        flat = flat_scores(scores)
+        if flat:
+            thesis = thesis_single_runs()
+            plot_flat_distributions(flat, thesis, d / FLAT_FIGURE,
+                                    f"Flat agents: {len(runs)} seeds, trained on {first.plant}, against the thesis's "
+                                    "one run of each", flat_notes(flat, thesis))
+            names.append(FLAT_FIGURE)
     return names
 
 
