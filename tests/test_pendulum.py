@@ -182,12 +182,14 @@ def test_same_seed_same_tables_other_seed_other(cfg, sets):
     c = L.train(cfg, m, 200, L.stream_key(8, 4, m, 0), pool, test_x0[:3], curve_points=2)
     assert np.array_equal(a.q, b.q) and np.array_equal(a.train_returns, b.train_returns)
     assert not np.array_equal(a.q, c.q)
-    # the core's training loop ran it: the kept policy is the final greedy policy (Eq. 3) of its tables
+    # the core's training loop ran it: the final policy is the final greedy policy (Eq. 3) of its tables,
+    # the kept one the evaluated policy the validation set selected (tests/test_pendulum_protocol.py)
     from f16rl.learning.learner import Learner, LearningLoop
     from f16rl.learning.problem import greedy_policy
 
     assert issubclass(L.PendulumLearner, LearningLoop) and L.PendulumLearner.learn is Learner.learn
-    assert np.array_equal(a.policy, greedy_policy(a.q)) and [p.episodes for p in a.curve] == [100, 200]
+    assert np.array_equal(a.final_policy, greedy_policy(a.q)) and [p.episodes for p in a.curve] == [100, 200]
+    assert np.array_equal(a.policy, b.policy) and a.selected == b.selected
 
 
 # -- the command end to end, and its log replayed ---------------------------------------------
@@ -318,7 +320,7 @@ def _golden_case(cfg, sets, kind: str) -> dict:
     r = L.train(cfg, m, 300, L.stream_key(0, 4, m, 0), pool, test_x0[:20], curve_points=3)
     return {"q": hashlib.sha256(np.ascontiguousarray(r.q).tobytes()).hexdigest(),
             "returns": hashlib.sha256(np.ascontiguousarray(r.train_returns).tobytes()).hexdigest(),
-            "score": r.score}
+            "score": r.score, "final_score": r.final_score, "selected": r.selected}
 
 
 @pytest.mark.parametrize("kind", ["flat", "hrl", "hybrid"])

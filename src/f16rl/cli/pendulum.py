@@ -16,7 +16,9 @@ def add_parser(sub) -> None:
                                    "switch logic, flat Q-learning (Table 5.3's sweep over 15, 10, 6 and 4 torques at "
                                    "400 samples per state-action pair), HRL with the four torques as options and "
                                    "hybrid HRL with the PD balance as a fifth option (Table 5.4, 10000 episodes), "
-                                   "five runs each, scored on the 200-seed test set. Writes a report with both "
+                                   "five runs each; each run's policy selected on the 200-seed validation set among "
+                                   "its evaluated greedy policies and scored on the 200-seed test set, the final "
+                                   "greedy policy's test score beside it. Writes a report with both "
                                    "tables beside the thesis's numbers, CSVs, the chapter's figures and an MCAP "
                                    "log of every training and test episode (f16rl replay re-flies any of them).")
     p.add_argument("--seed", type=int, default=0, help="study seed (default 0); every run gets its own named stream")
@@ -51,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     plan(cfg, args.quick, args.runs)
     # the plan this command runs (--quick, --runs) within the study's size limits (config.py)
     check_plan(cfg, source if args.runs is None else f"{source} with --runs {args.runs}", args.quick, args.runs)
-    study_sets(cfg)  # the seed sets: disjoint or ConfigError (cached: the study reuses them)
+    study_sets(cfg)  # the seed sets: pairwise disjoint or ConfigError (checked at load; cached: the study reuses them)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file, not a folder")

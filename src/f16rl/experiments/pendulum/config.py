@@ -20,14 +20,16 @@ _SCHEMA: dict[str, dict[str, S.Spec]] = {
     "environment": {"env_id": S.Str((ENV_ID,)),  # the study's environment
                     "episode_steps": S.Int(EPISODE_STEPS, EPISODE_STEPS)},  # Pendulum-v1's time limit
     "seeds": {"test_first": S.Int(0, 2**31), "test_size": S.Int(1, 100_000),
-              "train_first": S.Int(0, 2**31), "train_size": S.Int(1, 100_000)},
+              "train_first": S.Int(0, 2**31), "train_size": S.Int(1, 100_000),
+              "validation_first": S.Int(0, 2**31), "validation_size": S.Int(1, 100_000)},
     "learning": {"samples_per_pair": S.Int(1, 100_000), "discount": S.Num(0.0, 1.0, hi_open=True),
                  "alpha": S.Num(0.0, 1.0, lo_open=True), "greedy_start": S.Num(0.0, 1.0),
                  "greedy_end": S.Num(0.0, 1.0), "theta_bins": S.Int(1, 255, odd=True),
                  "thdot_bins": S.Int(1, 255, odd=True), "torque_bins": S.Int(2, 255)},
     "study": {"sweep_torque_bins": S.Ints(S.Int(2, 255), nonempty=True), "table54_episodes": S.Int(1, 10_000_000),
               "figure_torque_bins": S.Int(2, 255), "runs": S.Int(1, 100), "curve_points": S.Int(1, 1000),
-              "quick_runs": S.Int(1, 100), "quick_episode_fraction": S.Num(0.0, 1.0, lo_open=True)},
+              "quick_runs": S.Int(1, 100), "quick_episode_fraction": S.Num(0.0, 1.0, lo_open=True),
+              "pd_test_sets": S.Int(1, 1000)},
     "options": {"max_steps": S.Int(1, EPISODE_STEPS), "slope_sign_change": S.Bool(), "slope_peak": S.Bool()},
     "pd": {"p_gain": S.Num(), "d_gain": S.Num(), "balance_angle": S.Num(), "balance_speed": S.Num(),
            "zero_torque_speed": S.Num()},
@@ -43,8 +45,8 @@ LEARNERS = ("flat", "hrl", "hybrid")
 # in an ArrayMemoryError, or run for months, after its run folder exists. Measured here (README,
 # benchmarks/bench_pendulum.py): the packaged study is 36 training runs, 407 k episodes (8.1e7
 # plant steps) in about a minute, its log about 140 bytes per episode.
-#: plant steps of a whole plan, training (200 per episode) and test-set evaluations (200 per test
-#: seed per evaluation): 1e10 is about 120x the packaged study (2 h here, a log of ~7 GB); the
+#: plant steps of a whole plan, training (200 per episode) and evaluations (200 per validation and
+#: test seed per evaluation; PD on its test sets): 1e10 is about 120x the packaged study (2 h here, a log of ~7 GB); the
 #: study also keeps every training episode's return (8 bytes each) until the report is written
 MAX_PLAN_STEPS = 10**10
 #: state-action pairs of all training runs together: every run's Q-table and visit counts (16
@@ -54,9 +56,13 @@ MAX_PLAN_PAIRS = 2 * 10**8
 #: them (the option of every step, 200 x 8 bytes per episode, and the log's copies, ~2.5 kB per
 #: episode in all); 200 k episodes = 0.5 GB
 MAX_CHUNK_EPISODES = 200_000
-#: test-set scores one run holds in its learning curve until it ends (evaluations x test seeds,
-#: Python floats of ~32 bytes each): 1e7 = 0.3 GB
+#: scores one run holds in its learning curve until it ends (evaluations x (validation + test
+#: seeds), Python floats of ~32 bytes each): 1e7 = 0.3 GB
 MAX_RUN_SCORES = 10**7
+#: lower-half seeds the seed sets take from Pendulum-v1's resets (training pool, validation set and
+#: PD's test sets, the first of which is the test set), about two resets of ~80 us each per seed:
+#: 300 k seeds = ~50 s before the study starts (the packaged sets: 7200)
+MAX_SET_SEEDS = 300_000
 
 
 @dataclass(frozen=True)
@@ -65,10 +71,11 @@ class PlanSize:
 
     runs: int  # training runs
     episodes: int  # training episodes of all runs
-    steps: int  # plant steps: training and test-set evaluations, with the PD controller's
+    steps: int  # plant steps: training, validation and test-set evaluations, with the PD controller's
     pairs: int  # state-action pairs of all runs' tables
     chunk: int  # the most training episodes of one run between two evaluations
-    scores: int  # the most test-set scores of one run's evaluations
+    scores: int  # the most validation and test-set scores of one run's evaluations
+    seeds: int  # lower-half seeds of all seed sets together (the test set inside PD's test sets)
 
 
 @dataclass(frozen=True)
@@ -79,6 +86,8 @@ class PendulumConfig:
     test_size: int
     train_first: int
     train_size: int
+    validation_first: int
+    validation_size: int
     samples_per_pair: int
     discount: float
     alpha: float
@@ -94,6 +103,7 @@ class PendulumConfig:
     curve_points: int
     quick_runs: int
     quick_episode_fraction: float
+    pd_test_sets: int
     max_steps: int
     slope_sign_change: bool
     slope_peak: bool
@@ -156,12 +166,13 @@ class PendulumConfig:
             every = max(1, n_episodes // points)
             evaluations = -(-n_episodes // every)
             episodes += n_episodes
-            steps += (n_episodes + evaluations * self.test_size) * self.episode_steps
+            steps += (n_episodes + evaluations * (self.validation_size + self.test_size)) * self.episode_steps
             pairs += self.n_states * n_actions
             chunk = max(chunk, every)
-            scores = max(scores, evaluations * self.test_size)
-        steps += self.test_size * self.episode_steps  # the PD controller on the test set
-        return PlanSize(len(jobs), episodes, steps, pairs, chunk, scores)
+            scores = max(scores, evaluations * (self.validation_size + self.test_size))
+        steps += self.pd_test_sets * self.test_size * self.episode_steps  # the PD controller on its test sets
+        seeds = self.train_size + self.validation_size + self.pd_test_sets * self.test_size
+        return PlanSize(len(jobs), episodes, steps, pairs, chunk, scores, seeds)
 
 
 def config_text(path: str | Path | None = None) -> str:
@@ -180,7 +191,8 @@ def load_config(path: str | Path | None = None) -> PendulumConfig:
 def check_plan(cfg: PendulumConfig, source: str = "pendulum.toml", quick: bool = False,
                runs: int | None = None) -> PlanSize:
     """The plan of ``cfg`` (``quick``, ``runs`` per learner as ``f16rl pendulum`` gives them)
-    within the limits above (MAX_PLAN_STEPS, MAX_PLAN_PAIRS, MAX_CHUNK_EPISODES, MAX_RUN_SCORES),
+    within the limits above (MAX_PLAN_STEPS, MAX_PLAN_PAIRS, MAX_CHUNK_EPISODES, MAX_RUN_SCORES,
+    MAX_SET_SEEDS),
     or a one-line ConfigError naming ``source`` and what to lower. Python integers throughout:
     no product overflows."""
     size = cfg.plan_size(quick, runs)
@@ -189,9 +201,10 @@ def check_plan(cfg: PendulumConfig, source: str = "pendulum.toml", quick: bool =
     head = f"{source}: the study ({plan}) plans"
     if size.steps > MAX_PLAN_STEPS:
         raise ConfigError(f"{head} {size.steps:.3g} plant steps ({size.runs} training runs of {size.episodes} "
-                          f"episodes in all, and their test-set evaluations), more than the {MAX_PLAN_STEPS:.0e} "
-                          "a study may take (hours here): lower [study] runs, table54_episodes or curve_points, "
-                          "[learning] samples_per_pair or the bins, or [seeds] test_size")
+                          f"episodes in all, and their validation and test-set evaluations), more than the "
+                          f"{MAX_PLAN_STEPS:.0e} a study may take (hours here): lower [study] runs, table54_episodes, "
+                          "curve_points or pd_test_sets, [learning] samples_per_pair or the bins, or [seeds] test_size "
+                          "or validation_size")
     if size.pairs > MAX_PLAN_PAIRS:
         raise ConfigError(f"{head} {size.pairs:.3g} state-action pairs over its {size.runs} training runs' tables "
                           f"(all kept for the report), more than {MAX_PLAN_PAIRS:.0e}: lower [study] runs or "
@@ -201,8 +214,14 @@ def check_plan(cfg: PendulumConfig, source: str = "pendulum.toml", quick: bool =
                           f"memory at once), more than {MAX_CHUNK_EPISODES}: raise [study] curve_points or "
                           "lower the episodes")
     if size.scores > MAX_RUN_SCORES:
-        raise ConfigError(f"{head} {size.scores} test-set scores in one run's learning curve, more than "
-                          f"{MAX_RUN_SCORES:.0e}: lower [study] curve_points or [seeds] test_size")
+        raise ConfigError(f"{head} {size.scores} validation and test-set scores in one run's learning curve, more "
+                          f"than {MAX_RUN_SCORES:.0e}: lower [study] curve_points or [seeds] test_size or "
+                          "validation_size")
+    if size.seeds > MAX_SET_SEEDS:
+        raise ConfigError(f"{source}: the seed sets take {size.seeds} lower-half seeds from Pendulum-v1's resets "
+                          f"(training pool, validation set, {cfg.pd_test_sets} PD test sets), more than "
+                          f"{MAX_SET_SEEDS}: lower [seeds] train_size, validation_size or test_size, or "
+                          "[study] pd_test_sets")
     return size
 
 
@@ -241,4 +260,7 @@ def load_config_text(text: str, name: str = "pendulum.toml") -> PendulumConfig:
     cfg = PendulumConfig(**flat)
     for quick in (False, True):  # the two plans the file makes without --runs
         check_plan(cfg, name, quick)
+    from f16rl.experiments.pendulum.env import check_seed_sets
+
+    check_seed_sets(cfg, name)  # training, validation and test seeds pairwise disjoint (Pendulum-v1's resets)
     return cfg

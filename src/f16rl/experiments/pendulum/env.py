@@ -4,8 +4,10 @@ Every initial state comes from ``Pendulum-v1``'s own ``reset(seed=...)``; the le
 step the compiled copy of its dynamics (:mod:`f16rl.experiments.pendulum.dynamics`, tested equal to the
 env step for step). The sets (``[seeds]`` of data/pendulum.toml): seeds whose initial angle
 lies in the lower half of the circle (|theta| > pi/2 from upright), the test set the first
-``test_size`` such seeds from ``test_first`` on, the training pool the first ``train_size``
-from ``train_first`` on (disjoint by construction, checked).
+``test_size`` such seeds from ``test_first`` on, the validation set (which selects each run's
+policy) the first ``validation_size`` from ``validation_first`` on, the training pool the first
+``train_size`` from ``train_first`` on; the three pairwise disjoint (:func:`check_seed_sets`, at
+config load).
 """
 
 from __future__ import annotations
@@ -59,12 +61,38 @@ def seed_set(first: int, size: int) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
+def check_seed_sets(cfg, source: str = "pendulum.toml") -> None:
+    """The training pool, the validation set and the test set of ``cfg`` pairwise disjoint, or a
+    one-line ConfigError naming ``source``, the two sets and where they meet."""
+    sets = {"training": (cfg.train_first, seed_set(cfg.train_first, cfg.train_size)[0], "train_first"),
+            "validation": (cfg.validation_first, seed_set(cfg.validation_first, cfg.validation_size)[0],
+                           "validation_first"),
+            "test": (cfg.test_first, seed_set(cfg.test_first, cfg.test_size)[0], "test_first")}
+    for a, b in (("training", "test"), ("validation", "test"), ("training", "validation")):
+        (fa, sa, ka), (fb, sb, _kb) = sets[a], sets[b]
+        common = np.intersect1d(sa, sb)
+        if common.size:
+            raise ConfigError(f"{source}: [seeds] the {a} seeds ({fa} .. {sa[-1]}) overlap the {b} seeds ({fb} .. "
+                              f"{sb[-1]}) in {common.size} seed{'s' if common.size != 1 else ''} (first {common[0]}): "
+                              f"move seeds.{ka} above the {b} set's last seed ({sb[-1]}) or below its first")
+
+
 def study_sets(cfg) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """(training pool, test set) of a :class:`~f16rl.experiments.pendulum.config.PendulumConfig`, each
-    (seeds, x0); disjoint or ConfigError."""
-    train = seed_set(cfg.train_first, cfg.train_size)
-    test = seed_set(cfg.test_first, cfg.test_size)
-    if np.intersect1d(train[0], test[0]).size:
-        raise ConfigError(f"the training seeds ({cfg.train_first} on) overlap the test seeds ({cfg.test_first} on): "
-                          "move seeds.train_first above the test set's last seed")
-    return train, test
+    (seeds, x0); pairwise disjoint with the validation set or ConfigError."""
+    check_seed_sets(cfg)
+    return seed_set(cfg.train_first, cfg.train_size), seed_set(cfg.test_first, cfg.test_size)
+
+
+def validation_set(cfg) -> tuple[np.ndarray, np.ndarray]:
+    """The validation set (seeds, x0) of a config: it selects each run's policy; the test set scores it."""
+    check_seed_sets(cfg)
+    return seed_set(cfg.validation_first, cfg.validation_size)
+
+
+def pd_test_sets(cfg) -> tuple[np.ndarray, np.ndarray]:
+    """``cfg.pd_test_sets`` disjoint sets of ``test_size`` lower-half seeds from ``test_first`` on,
+    consecutive (the first is the test set): (seeds (sets, size), x0 (sets, size, 2)). PD's mean
+    over them is the spread the choice of test set alone gives a deterministic controller."""
+    seeds, x0 = seed_set(cfg.test_first, cfg.pd_test_sets * cfg.test_size)
+    return seeds.reshape(cfg.pd_test_sets, cfg.test_size), x0.reshape(cfg.pd_test_sets, cfg.test_size, 2)

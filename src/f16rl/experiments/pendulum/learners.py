@@ -4,8 +4,12 @@ A :class:`Method` says which learner of chapter 5 runs (flat, hrl, hybrid) with 
 torques; :func:`train` runs one training of it from empty tables as a
 :class:`PendulumLearner`, the core's :class:`~f16rl.learning.learner.Learner` (its training
 loop ``learn``: batches of episodes between evaluations, the curve of evaluation points, the
-kept policy) with the pendulum's episode kernel and test-set evaluation, and returns a
-:class:`TrainedRun`. The tables are the core's (:class:`f16rl.learning.kernels.Tables`, built by
+kept policy) with the pendulum's episode kernel, and returns a :class:`TrainedRun`. The protocol
+is the F-16's: at every evaluation point the greedy policy is flown from the validation set,
+and the run keeps the one with the best validation mean (the core's ``higher_score`` rule: the
+earliest on ties); it is scored on the test set, which selects nothing. The test set is flown
+at every point too, for the learning curve and the final greedy policy's score (kept beside).
+The tables are the core's (:class:`f16rl.learning.kernels.Tables`, built by
 :func:`f16rl.learning.problem.empty_tables`; alpha constant at Table 5.2's 0.10: no Eq. 9
 decay), the greedy policy the core's Eq. 3 rule, the update the core's ``smdp_update``
 (:mod:`f16rl.experiments.pendulum.kernels`).
@@ -21,7 +25,7 @@ import numpy as np
 
 from f16rl import seeding
 from f16rl.learning import kernels as K
-from f16rl.learning.learner import LearningLoop
+from f16rl.learning.learner import LearningLoop, higher_score
 from f16rl.learning.problem import empty_tables
 from f16rl.experiments.pendulum import kernels as PK
 from f16rl.experiments.pendulum.config import LEARNERS, PendulumConfig
@@ -156,6 +160,7 @@ class CurvePoint:
     episodes: int
     test_mean: float  # mean total reward of the greedy policy over the test set
     train_mean: float  # mean training return of the chunk
+    validation_mean: float = float("nan")  # the same policy's mean over the validation set (selects)
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,14 +175,33 @@ class TrainedRun:
     seconds: float  # training wall time (kernels only; evaluation and logging excluded)
     q: np.ndarray
     visits: np.ndarray  # v(s, a)
-    policy: np.ndarray
-    test_returns: np.ndarray  # greedy policy after training, per test seed
+    policy: np.ndarray  # the selected policy: the evaluated greedy policy with the best validation mean
+    test_returns: np.ndarray  # the selected policy's total reward per test seed
     curve: tuple[CurvePoint, ...]
     train_returns: np.ndarray  # every training episode's return
+    selected: int  # index into curve of the evaluation point whose policy was selected
+    final_policy: np.ndarray  # the greedy policy after training (the last evaluation point's)
+    final_test_returns: np.ndarray  # the final policy's total reward per test seed
 
     @property
     def score(self) -> float:
+        """The protocol's score: the selected policy's mean over the test set."""
         return float(self.test_returns.mean())
+
+    @property
+    def final_score(self) -> float:
+        """The final greedy policy's mean over the test set (the study's score before issue 21)."""
+        return float(self.final_test_returns.mean())
+
+    @property
+    def validation_score(self) -> float:
+        """The selected policy's validation mean (the best of the curve's)."""
+        return self.curve[self.selected].validation_mean
+
+    @property
+    def selected_episodes(self) -> int:
+        """Training episodes after which the selected policy was evaluated."""
+        return self.curve[self.selected].episodes
 
 
 class EpisodeChunk(NamedTuple):
@@ -204,12 +228,13 @@ class PendulumLearner(LearningLoop):
     :meth:`~f16rl.learning.learner.LearningLoop.learn` the F-16's Learner runs too) on the
     pendulum: its tables, episode counter, greedy policy, with the pendulum's episodes
     (:func:`f16rl.experiments.pendulum.kernels.train_episodes`) and evaluation (the greedy options
-    flown from every test seed). A *sample* here is one plant step, the thesis's count
-    (chapter 5: episodes x 200 = state-action pairs x s/sap); each evaluation's ``signal_scores``
-    are the test seeds' total rewards, its score their mean."""
+    flown from every initial state of ``eval_x0``, the validation set in :func:`train`: the
+    evaluation the core's best-policy rule selects on). A *sample* here is one plant step, the
+    thesis's count (chapter 5: episodes x 200 = state-action pairs x s/sap); each evaluation's
+    ``signal_scores`` are the seeds' total rewards, its score their mean."""
 
     def __init__(self, cfg: PendulumConfig, m: Method, episodes: int, key: np.uint64, pool_x0: np.ndarray,
-                 test_x0: np.ndarray) -> None:
+                 eval_x0: np.ndarray) -> None:
         # the stream is the study's named SeedSequence stream (stream_key), so seed and key are one
         super().__init__(int(key), np.uint64(key))
         self.cfg, self.method, self.total_episodes = cfg, m, int(episodes)
@@ -217,7 +242,7 @@ class PendulumLearner(LearningLoop):
         self._tables = new_tables(cfg.n_states, m.n_actions, cfg.alpha)
         self._guess = np.zeros(cfg.n_states, dtype=np.int64)
         self._pool = np.ascontiguousarray(pool_x0)
-        self._test_x0 = np.ascontiguousarray(test_x0)
+        self._eval_x0 = np.ascontiguousarray(eval_x0)
         self._bufs: tuple | None = None
         self.kernel_seconds = 0.0
 
@@ -229,7 +254,7 @@ class PendulumLearner(LearningLoop):
         return self._k.hy
 
     def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
-        r = greedy_returns(self.cfg, self.method, policy, self._test_x0)
+        r = greedy_returns(self.cfg, self.method, policy, self._eval_x0)
         return tuple(float(x) for x in r), (0,) * r.size
 
     def run_batch(self, samples: int, last_eval: int, every: int, cap: int, td0: float = 0.0,
@@ -265,20 +290,25 @@ class PendulumLearner(LearningLoop):
         return res, chunk
 
 
-def _latest(point, best) -> bool:
-    """The best-policy rule of the study: the latest evaluation's policy (the final greedy
-    policy is scored; picking the best evaluation would select on the test set)."""
-    return True
+#: the study's best-policy rule: the higher validation mean (strictly: the earliest of equals)
+SELECTION_RULE = higher_score
 
 
 def train(cfg: PendulumConfig, m: Method, episodes: int, key: np.uint64, pool_x0: np.ndarray, test_x0: np.ndarray,
-          *, run: int = 0, curve_points: int | None = None,
+          *, val_x0: np.ndarray | None = None, run: int = 0, curve_points: int | None = None,
           on_chunk: Callable[[EpisodeChunk], None] | None = None,
           on_progress: Callable[[int], None] | None = None) -> TrainedRun:
     """One training run of ``m`` for ``episodes`` episodes from empty tables on stream ``key``:
-    :meth:`PendulumLearner.learn`, the greedy policy evaluated on the test set every
-    ``episodes / curve_points`` episodes and at the end (the learning curve)."""
-    learner = PendulumLearner(cfg, m, episodes, key, pool_x0, test_x0)
+    :meth:`PendulumLearner.learn`, the greedy policy evaluated every ``episodes / curve_points``
+    episodes and at the end (the learning curve) on the validation set ``val_x0`` (default the
+    config's, :func:`f16rl.experiments.pendulum.env.validation_set`), which selects the run's
+    policy (:data:`SELECTION_RULE`), and on the test set ``test_x0``, which scores it and the
+    final greedy policy."""
+    if val_x0 is None:
+        from f16rl.experiments.pendulum.env import validation_set
+
+        val_x0 = validation_set(cfg)[1]
+    learner = PendulumLearner(cfg, m, episodes, key, pool_x0, val_x0)
     points = max(1, min(int(curve_points or cfg.curve_points), episodes))
     every = max(1, episodes // points) * EPISODE_STEPS
     train_returns = np.zeros(episodes)
@@ -294,10 +324,21 @@ def train(cfg: PendulumConfig, m: Method, episodes: int, key: np.uint64, pool_x0
         if on_progress is not None:
             on_progress(int(c.returns.size))
 
-    run_ = learner.learn(episodes * EPISODE_STEPS, every, rule=_latest, on_episodes=on_episodes)
-    curve = tuple(CurvePoint(p.episodes, p.score, cm) for p, cm in zip(run_.curve, chunk_means))
+    tests: list[np.ndarray] = []  # the test set's returns of every evaluation point's policy
+    policies: list[np.ndarray] = []
+
+    def on_evaluation(point, q, policy) -> None:
+        policies.append(np.array(policy, dtype=np.int64))
+        tests.append(greedy_returns(cfg, m, policy, test_x0))
+
+    run_ = learner.learn(episodes * EPISODE_STEPS, every, rule=SELECTION_RULE, on_episodes=on_episodes,
+                         on_evaluation=on_evaluation, evaluation_tables=True)
+    curve = tuple(CurvePoint(p.episodes, float(t.mean()), cm, p.score)
+                  for p, t, cm in zip(run_.curve, tests, chunk_means))
+    sel = [p.samples for p in run_.curve].index(run_.best.samples)
+    if not np.array_equal(policies[sel], run_.best.policy):  # the loop kept another policy than point sel's
+        raise RuntimeError(f"{m}: the selected policy is not the one evaluated at point {sel}")
     tables = learner.tables()
     return TrainedRun(m, run, int(key), run_.episodes, run_.steps, int(tables.N.sum()), explorations[0],
-                      learner.kernel_seconds,
-                      tables.Q.copy(), tables.V.copy(), run_.best.policy, np.array(run_.curve[-1].signal_scores),
-                      curve, train_returns)
+                      learner.kernel_seconds, tables.Q.copy(), tables.V.copy(), policies[sel], tests[sel], curve,
+                      train_returns, sel, policies[-1], tests[-1])

@@ -2,10 +2,13 @@
 
 :func:`run_study` trains every run (flat RL for each torque count of the sweep at 400
 samples per state-action pair; flat RL, HRL and hybrid HRL at Table 5.4's 10000 episodes),
-scores each final greedy policy on the 200-seed test set, scores the PD controller there,
-and returns a :class:`StudyResult` the report (:mod:`f16rl.experiments.pendulum.report`) turns into
-tables and figures. A ``logger`` (:class:`f16rl.experiments.pendulum.log.PendulumLog`) receives every
-training episode and every test episode.
+keeps each run's greedy policy with the best mean over the 200-seed validation set among its
+evaluation points and scores it on the 200-seed test set (the F-16 protocol; the final greedy
+policy's test score is kept beside it), scores the PD controller on the test set and on
+``pd_test_sets`` disjoint sets like it, and returns a :class:`StudyResult` the report
+(:mod:`f16rl.experiments.pendulum.report`) turns into tables and figures. A ``logger``
+(:class:`f16rl.experiments.pendulum.log.PendulumLog`) receives every training episode and every
+test episode (of each run's selected policy, and of PD).
 """
 
 from __future__ import annotations
@@ -73,6 +76,9 @@ class StudyResult:
     test_x0: np.ndarray
     train_seeds: np.ndarray
     seconds: float
+    val_seeds: np.ndarray
+    pd_set_means: np.ndarray  # PD's mean over each of the pd_test_sets disjoint test-size sets ([0]: the test set)
+    pd_set_seeds: np.ndarray  # (sets, test_size) seeds of those sets
 
     def of(self, table: int, kind: str, n_torques: int) -> list[L.TrainedRun]:
         return [r for j, r in zip(self.jobs, self.results)
@@ -89,8 +95,9 @@ class _Progress:
         self.done += job.episodes
         if self.enabled:
             pct = 100.0 * self.done / max(self.total, 1)
-            print(f"[pendulum] {pct:5.1f} % {job.label}: test score {r.score:8.1f} "
-                  f"({job.episodes} episodes, {r.seconds:.2f} s training, "
+            print(f"[pendulum] {pct:5.1f} % {job.label}: test score {r.score:8.1f} (final policy "
+                  f"{r.final_score:.1f}; selected after {r.selected_episodes} episodes; {job.episodes} episodes, "
+                  f"{r.seconds:.2f} s training, "
                   f"{time.perf_counter() - self.t0:.0f} s so far)",
                   file=sys.stderr, flush=True)
 
@@ -103,7 +110,10 @@ def run_study(cfg: PendulumConfig, seed: int = 0, *, quick: bool = False, runs: 
     t0 = time.perf_counter()
     jobs = plan(cfg, quick, runs)
     (train_seeds, pool_x0), (test_seeds, test_x0) = E.study_sets(cfg)
+    val_seeds, val_x0 = E.validation_set(cfg)
     pd = L.pd_returns(cfg, test_x0)
+    set_seeds, set_x0 = E.pd_test_sets(cfg)
+    pd_sets = np.array([L.pd_returns(cfg, x).mean() for x in set_x0])
     if logger is not None:
         logger.test_set("pd", -1, None, test_seeds, test_x0, pd, None)
     prog = _Progress(sum(j.episodes for j in jobs), progress)
@@ -113,10 +123,10 @@ def run_study(cfg: PendulumConfig, seed: int = 0, *, quick: bool = False, runs: 
         on_chunk = None
         if logger is not None:
             on_chunk = logger.training_run(j, key, train_seeds)
-        r = L.train(cfg, j.method, j.episodes, key, pool_x0, test_x0, run=j.run, on_chunk=on_chunk)
+        r = L.train(cfg, j.method, j.episodes, key, pool_x0, test_x0, val_x0=val_x0, run=j.run, on_chunk=on_chunk)
         if logger is not None:
             logger.test_set(j.method.kind, j.run, j, test_seeds, test_x0, r.test_returns, r.policy)
         results.append(r)
         prog.runs(j, r)
     return StudyResult(cfg, int(seed), quick, len({j.run for j in jobs}), tuple(jobs), tuple(results), pd,
-                       test_seeds, test_x0, train_seeds, time.perf_counter() - t0)
+                       test_seeds, test_x0, train_seeds, time.perf_counter() - t0, val_seeds, pd_sets, set_seeds)
