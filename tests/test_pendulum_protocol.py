@@ -204,3 +204,25 @@ def test_same_seed_same_result_other_seed_other():
         assert [p.validation_mean for p in rx.curve] == [p.validation_mean for p in ry.curve]
     assert np.array_equal(x.pd_set_means, y.pd_set_means) and x.pd_set_means[0] == x.pd_returns.mean()
     assert any(not np.array_equal(rx.q, rz.q) for rx, rz in zip(x.results, z.results))
+
+
+def test_a_log_config_from_before_the_validation_set_still_loads():
+    """Pendulum logs keep the config text they ran with; those written before the validation set
+    and PD's test sets lack their keys and must still replay (the keys change no episode)."""
+    import re
+
+    from f16rl.errors import ConfigError
+    from f16rl.experiments.pendulum.config import (ADDED_KEYS, config_text, load_config_text,
+                                                   load_logged_config_text)
+
+    text = config_text(None)
+    old = text
+    for keys in ADDED_KEYS.values():
+        for k in keys:
+            old = re.sub(rf"(?m)^{k}\s*=.*$", "", old)
+    assert old != text
+    with pytest.raises(ConfigError, match="validation_first|pd_test_sets|missing"):
+        load_config_text(old)
+    assert load_logged_config_text(old) == load_config_text(text)
+    # a key of the log's own is kept, not overwritten by the packaged value
+    assert load_logged_config_text(text.replace("test_size = 200", "test_size = 150")).test_size == 150

@@ -237,8 +237,31 @@ def _thesis_row(where: Where, key: str, v, first: S.Spec) -> tuple:
 
 def load_config_text(text: str, name: str = "pendulum.toml") -> PendulumConfig:
     """A config from its TOML text (a log keeps the text it ran with)."""
-    top = Where(name)
+    return _config_of(S.parse_toml(text, name, "pendulum config"), name)
+
+
+#: keys added after pendulum logs were first written: a log's own config text may lack them, and
+#: none of them changes how an episode is flown (the validation set selects policies, PD's test
+#: sets only score PD), so such a log replays with the packaged values filled in
+ADDED_KEYS = {"seeds": ("validation_first", "validation_size"), "study": ("pd_test_sets",)}
+
+
+def load_logged_config_text(text: str, name: str = "the log's pendulum config") -> PendulumConfig:
+    """The config a pendulum log ran with (:func:`load_config_text`), with the keys of
+    :data:`ADDED_KEYS` that an older log lacks taken from the packaged config."""
+    import tomllib
+
     raw = S.parse_toml(text, name, "pendulum config")
+    packaged = tomllib.loads(config_text(None))
+    for sec, keys in ADDED_KEYS.items():
+        if isinstance(raw.get(sec), dict):
+            for k in keys:
+                raw[sec].setdefault(k, packaged[sec][k])
+    return _config_of(raw, name)
+
+
+def _config_of(raw: dict, name: str) -> PendulumConfig:
+    top = Where(name)
     S.check_keys(top, raw, _SCHEMA, _SCHEMA)
     flat: dict = {}
     for sec, specs in _SCHEMA.items():
