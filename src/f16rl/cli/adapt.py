@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     check_seed(args.seed, "--seed")  # the one seed rule (f16rl.seeding)
     if args.list:
         scenarios = load_scenarios(args.scenarios)
-        costs = C.load_costs(args.costs)
+        costs = _load_costs(C, args.costs)
         if args.json:
             emit_json(args, {"scenarios": [{"name": s.name, "description": s.description,
                                             "cost_pct": C.scenario_cost(s, costs)} for s in scenarios.values()]})
@@ -142,3 +142,32 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(out_dir / "report.md")
     return 0
+
+
+def _load_costs(C, path: str | None) -> dict:
+    """The calibration document ``--costs`` names (C.load_costs), checked first as a settings
+    file is (a regular file of at most 1 MB of UTF-8: never /dev/zero read to the end) and then
+    for what ``--list`` reads of it, so that a broken one is one line and exit 2, not a traceback
+    (deep nesting, a cost that is not a number)."""
+    from f16rl import settings as S
+    from f16rl.errors import ConfigError
+
+    what = f"scenario costs {path}"
+    if path is not None:
+        S.read_text(path, "scenario costs file")
+    try:
+        doc = C.load_costs(path)
+    except ConfigError:
+        raise
+    except RecursionError:
+        raise ConfigError(f"{what}: nests arrays or objects too deep: not a calibration file") from None
+    except ValueError as exc:  # not a JSONDecodeError: an integer of more than 4300 digits
+        raise ConfigError(f"{what}: not a readable calibration file ({str(exc).split(';')[0]})") from None
+    for name, entry in doc.get("scenarios", {}).items():
+        cost = entry.get("cost_pct", {}) if isinstance(entry, dict) else {}
+        # (a calibration writes what it measured, NaN included: only a cost that is no number is refused)
+        if not isinstance(cost, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                 for v in cost.values()):
+            raise ConfigError(f"{what}: scenario {name!r}: cost_pct: expected a table of controller -> "
+                              f"percentage, got {str(cost)[:60]}")
+    return doc

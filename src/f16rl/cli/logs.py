@@ -13,7 +13,12 @@ def add_parser(sub) -> None:
                                    "into a valid, indexed file (recover).")
     cmds = p.add_subparsers(dest="logs_command", metavar="ACTION")
     cmds.required = True
-    info = cmds.add_parser("info", help="runs, stages, episode counts per stage and kind, time span, attachments")
+    info = cmds.add_parser("info", help="runs, stages, episode counts per stage and kind, time span, attachments",
+                           description="Runs, status, stages, episode counts per stage and kind, time span, series "
+                                       "and attachments of an f16rl MCAP log. An indexed log (closed by its writer, "
+                                       "or recovered) is read by its summary section and index, a chunk at a time; "
+                                       "a file without them (formats 1.x and 2.x) is read whole, and the output "
+                                       "says so.")
     info.add_argument("log", help="run.mcap, or its logs/<run-id>/ folder")
     add_json_flag(info, "the same facts (run, format, status, time span, stages, series, events, attachments)")
     info.set_defaults(func=_info)
@@ -21,7 +26,10 @@ def add_parser(sub) -> None:
                           help="salvage every completed episode of a killed or damaged run into a valid file",
                           description="Rewrite the log of a killed run (or one with damaged bytes) into a valid, "
                                       "indexed MCAP file with every complete episode: all before the first "
-                                      "damaged record, and the intact ones after it.")
+                                      "damaged record, and the intact ones after it. It says what was lost, from the "
+                                      "log's own records: the damaged records skipped, the episodes missing between "
+                                      "kept ones, and the tail (the record the file ends in, and the episodes after "
+                                      "the last kept one that the surviving records number).")
     rec.add_argument("log", help="the damaged run.mcap, or its logs/<run-id>/ folder")
     rec.add_argument("-o", "--output", help="output file (default: run.recovered.mcap beside run.mcap, "
                                             "i.e. the input's name with .mcap replaced by .recovered.mcap)")

@@ -62,6 +62,11 @@ def add_parser(sub) -> None:
                         "that end runs early, e.g. a copy of the packaged f16rl/data/paper_capped.toml (the report "
                         "then says so in its first lines)")
     p.add_argument("--no-jsbsim", action="store_true", help="validate on the linear plant only")
+    p.add_argument("--no-log", action="store_true",
+                   help="write no MCAP log (the tables, figures and report are written as always; the report "
+                        "then names no log): for this invocation, so give it again with --resume to finish a "
+                        "run without logging the rest; one seed in this process only (not with --seeds or "
+                        "--parallel stages, whose tasks always log)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars (summary lines stay)")
     p.add_argument("--seeds", metavar="SPEC",
                    help="run many seeds, in parallel on Dask, and write one report over them: N (seeds 0..N-1), "
@@ -141,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
             r = paper.prepare_run(args.out, **new)
         on = f" on {client.f16rl_engine}, one task per stage" if stages else ""
         print(f"[paper] run {r.run_id} in {r.run_dir}{on} (trim {r.trim_digest})", file=sys.stderr, flush=True)
-        hint = f"Resume with: f16rl paper --out {args.out} --resume {r.run_id}"
+        hint = f"Resume with: f16rl paper --out {args.out} --resume {r.run_id}" + (" --no-log" if args.no_log else "")
         try:
             if stages:
                 try:
@@ -149,12 +154,13 @@ def run(args: argparse.Namespace) -> int:
                 except ConfigError as exc:
                     raise ConfigError(f"{exc}. {hint}") from None
             else:
-                paper.execute(r, progress=not args.no_progress)
+                paper.execute(r, progress=not args.no_progress, record=not args.no_log)
             interrupts.check()
         except KeyboardInterrupt as exc:
             interrupts.clear()  # reported here, once
-            print(f"f16rl paper: interrupted; finished stages are kept in {r.run_dir}/stages and finished episodes "
-                  f"in its MCAP log{'s' if stages else ''}. {hint}", file=sys.stderr)
+            logs = "" if args.no_log else f" and finished episodes in its MCAP log{'s' if stages else ''}"
+            print(f"f16rl paper: interrupted; finished stages are kept in {r.run_dir}/stages{logs}. {hint}",
+                  file=sys.stderr)
             return interrupts.exit_status(exc)
         except OSError as exc:
             print(f"f16rl paper: error: {os_error_message(exc, str(r.run_dir))}; finished stages are kept in "
@@ -193,6 +199,9 @@ def _check_dask_flags(args: argparse.Namespace) -> None:
     if args.workers is not None:
         seeds.local_workers(1, args.workers)
     multi = args.seeds is not None or (args.resume is not None and seeds.is_multi(args.out, args.resume))
+    if args.no_log and (multi or args.parallel is not None):
+        raise ConfigError("--no-log runs one seed in this process: not with --seeds, --parallel or the --resume of a "
+                          "multi-seed run (their Dask tasks always log)")
     if args.parallel == "seeds" and not multi:
         raise ConfigError("--parallel seeds runs whole seeds as tasks: it needs --seeds (or --resume of a "
                           "multi-seed run)")

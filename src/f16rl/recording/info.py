@@ -6,7 +6,7 @@ import datetime as _dt
 import json
 from collections import Counter
 
-from f16rl.recording.reader import open_log
+from f16rl.recording.reader import LogSummary, NoSummary, info_fields, open_log, read_summary, stage_table
 from f16rl.recording.schemas import EPISODE_KINDS
 
 
@@ -15,8 +15,17 @@ def _utc(ns: int) -> str:
 
 
 def summary(path) -> dict:
-    """What ``f16rl logs info`` shows, as a JSON-ready dict (``--json`` prints it)."""
-    log = open_log(path)
+    """What ``f16rl logs info`` shows, as a JSON-ready dict (``--json`` prints it). An indexed
+    log (every log closed by its writer, and every recovered one) is read by its summary section
+    and index (:func:`f16rl.recording.reader.read_summary`: seconds and one chunk in memory even
+    for a log of GB); only a file without them (a killed run's, which open_log then refuses as
+    truncated, or a format before 3) is read whole, and ``read`` says so."""
+    try:
+        log = read_summary(path)
+        read = "summary and index"
+    except NoSummary as exc:
+        log = open_log(path)
+        read = f"every record ({exc.reason})"
     run = log.run
     try:
         versions = json.loads(run.get("package_versions", "{}"))
@@ -28,7 +37,8 @@ def summary(path) -> dict:
         except ValueError:
             damaged = []
         recovered = {"source": log.recovered.get("source"), "damaged_records": len(damaged),
-                     "lost_episodes": log.recovered.get("lost_episodes")}
+                     "lost_episodes": log.recovered.get("lost_episodes"),
+                     "lost_tail": log.recovered.get("lost_tail")}
     else:
         recovered = None
     origin = log.log_time_origin_ns
@@ -39,24 +49,26 @@ def summary(path) -> dict:
         if origin:
             span["log_time_utc"] = [_utc(a), _utc(b)]
             span["days"] = (b - a) / 86400e9
-    counts = log.counts()
-    stages = []
-    for st in dict.fromkeys(i["stage"] for i in log.infos):
-        infos = [i for i in log.infos if i["stage"] == st]
-        stages.append({"stage": st, "episodes": {k: counts.get((st, k), 0) for k in EPISODE_KINDS},
-                       "samples": max(i.get("samples", 0) for i in infos),
-                       "plants": sorted({i.get("plant", "?") for i in infos})})
+    if isinstance(log, LogSummary):
+        episodes, table, events = log.episodes, log.stages, log.event_kinds
+    else:
+        episodes, table = len(log.infos), stage_table(map(info_fields, log.infos))
+        events = Counter(e.get("kind", "?") if isinstance(e.get("kind", "?"), str) else json.dumps(e["kind"])
+                         for e in log.events)
+    stages = [{"stage": st.stage, "episodes": {k: st.episodes.get(k, 0) for k in EPISODE_KINDS},
+               "samples": st.samples, "plants": sorted(st.plants)} for st in table]
     topics = [t for t in log.series_topics if log.message_counts.get(t)]
     return {
         "log": str(log.path), "run_id": log.run_id, "format_version": run.get("format_version"),
         "created_utc": run.get("created_utc"), "git_revision": run.get("git_revision"),
         "trim_digest": run.get("trim_digest") or None, "package_versions": versions,
         "status": log.end.get("status") if log.end else "not closed", "recovered": recovered,
-        "time_span": span, "episodes": len(log.infos), "stages": stages,
+        "time_span": span, "episodes": episodes, "stages": stages,
         "series": {t: log.message_counts[t] for t in topics},
-        "events": dict(Counter(e.get("kind", "?") for e in log.events)),
-        "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data),
+        "events": dict(events),
+        "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": a.size,
                          "sim_time_s": (a.log_time_ns - origin) / 1e9} for a in log.attachments],
+        "read": read,
     }
 
 
@@ -75,8 +87,11 @@ def describe(path) -> str:
     if rec:
         status += f" (recovered from {rec['source'] or '?'}"
         if rec["damaged_records"]:
-            status += (f"; {rec['damaged_records']} damaged record(s) skipped, episodes "
-                       f"{rec['lost_episodes'] or '?'} lost")
+            status += f"; {rec['damaged_records']} damaged record(s) skipped"
+            if rec["lost_episodes"] != "none":
+                status += f", episodes {rec['lost_episodes'] or '?'} lost"
+        if rec.get("lost_tail"):
+            status += f"; lost the tail: {rec['lost_tail']}"
         status += ")"
     lines.append(f"status     {status}")
     span = d["time_span"]
@@ -104,4 +119,6 @@ def describe(path) -> str:
     lines.append(f"attachments {len(d['attachments'])}")
     for a in d["attachments"]:
         lines.append(f"  {a['name']}  {a['media_type']}  {a['bytes']} bytes  at {a['sim_time_s']:.2f} s")
+    if d["read"].startswith("every record"):  # (an indexed log is read by its summary: not news)
+        lines.append(f"read       {d['read']}")
     return "\n".join(lines)

@@ -545,6 +545,377 @@ def open_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> RunLo
     return log
 
 
+# -- the summary section: what `f16rl logs info` reads of an indexed file --------------
+
+@dataclass(frozen=True)
+class IndexedAttachment:
+    """An attachment as the summary's attachment index describes it (its data not read)."""
+
+    name: str
+    media_type: str
+    log_time_ns: int
+    size: int
+
+
+@dataclass
+class StageCounts:
+    """One stage of a log: its episodes per kind, the largest sample count an info of it names,
+    the plants they flew on (``f16rl logs info``'s stage table)."""
+
+    stage: str
+    episodes: Counter = field(default_factory=Counter)
+    samples: int = 0
+    plants: set = field(default_factory=set)
+
+
+def _name(v) -> str:
+    return v if isinstance(v, str) else json.dumps(v)
+
+
+def info_fields(info: dict) -> tuple:
+    """(stage, kind, samples, plant) of an episode info, what :func:`stage_table` counts."""
+    return (_name(info.get("stage", "?")), _name(info.get("kind", "?")), info.get("samples", 0),
+            _name(info.get("plant", "?")))
+
+
+def stage_table(rows) -> list[StageCounts]:
+    """The stages of ``rows`` (:func:`info_fields` of episode infos in episode order), in the
+    order they first appear."""
+    out: dict[str, StageCounts] = {}
+    for stage, kind, samples, plant in rows:
+        st = out.get(stage)
+        if st is None:
+            st = out[stage] = StageCounts(stage)
+        st.episodes[kind] += 1
+        if isinstance(samples, (int, float)) and samples > st.samples:
+            st.samples = samples
+        st.plants.add(plant)
+    return list(out.values())
+
+
+@dataclass
+class LogSummary:
+    """What an indexed log's summary section and index say, with the few records read through
+    them (:func:`read_summary`): the run's metadata records, the episodes (counted once their
+    info and replay record are in, as :func:`open_log` counts them) by stage and kind, the events
+    by kind; no series rows, replay data or attachment data are read."""
+
+    path: Path
+    run: dict = field(default_factory=dict)
+    config: dict = field(default_factory=dict)
+    end: dict | None = None
+    recovered: dict | None = None
+    episodes: int = 0
+    stages: list[StageCounts] = field(default_factory=list)
+    event_kinds: Counter = field(default_factory=Counter)
+    attachments: list[IndexedAttachment] = field(default_factory=list)
+    message_counts: Counter = field(default_factory=Counter)
+    topic_roles: dict[str, str] = field(default_factory=dict)
+    time_span_ns: tuple[int, int] | None = None
+    #: chunks of the file, and those read (the ones holding an episode info, replay record or event)
+    chunks: int = 0
+    chunks_read: int = 0
+
+    run_id = RunLog.run_id
+    log_time_origin_ns = RunLog.log_time_origin_ns
+    series_topics = RunLog.series_topics
+
+
+class NoSummary(Exception):
+    """The file has no summary section or index to read it by (``reason`` says which): a
+    killed writer's file, or a format before 3 (chunks without message indexes)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+_FOOTER = struct.Struct("<BQQQI")  # opcode, record length, summary start, summary offset start, summary CRC
+_SUMMARY_OPS = (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.STATISTICS, Opcode.ATTACHMENT_INDEX, Opcode.METADATA_INDEX)
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")  # start and end time, chunk offset and length, offsets map length
+_MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel id, byte length of the entries
+_MESSAGE_HEAD = struct.Struct("<BQH")  # a Message record's opcode, length, channel id (then 28 bytes to its data)
+_METADATA_ATTR = {S.METADATA_RUN: "run", S.METADATA_CONFIG: "config", S.METADATA_END: "end",
+                  S.METADATA_RECOVERED: "recovered"}
+_JSON = json.JSONDecoder()
+
+
+@dataclass(frozen=True)
+class _ChunkIndex:
+    chunk_start_offset: int
+    chunk_length: int
+    message_index_offsets: dict[int, int]
+    message_index_length: int
+    compression: str
+    compressed_size: int
+    uncompressed_size: int
+
+
+class _RawChunkIndex(bytes):
+    """A ChunkIndex record's body, unparsed; ``offset``: the chunk's (its third field)."""
+
+    @property
+    def offset(self) -> int:
+        return struct.unpack_from("<Q", self, 16)[0]
+
+
+def _chunk_index(body: bytes) -> _ChunkIndex:
+    """A ChunkIndex record's body (struct, not mcap's record reader: a long log has ~30000)."""
+    _t0, _t1, start, length, n = _CHUNK_INDEX_HEAD.unpack_from(body, 0)
+    at = _CHUNK_INDEX_HEAD.size
+    if n % 10:
+        raise ValueError("chunk index offsets of a broken length")
+    pairs = struct.unpack_from("<" + "HQ" * (n // 10), body, at)
+    at += n
+    index_length, clen = struct.unpack_from("<QI", body, at)
+    at += 12
+    compression = bytes(body[at:at + clen]).decode()
+    csize, usize = struct.unpack_from("<QQ", body, at + clen)
+    return _ChunkIndex(start, length, dict(zip(pairs[0::2], pairs[1::2])), index_length, compression, csize, usize)
+
+
+def read_summary(path: str | os.PathLike) -> LogSummary:
+    """What ``f16rl logs info`` needs of a log, from the file's summary section (statistics,
+    schemas and channels, chunk, attachment and metadata indexes) and the few records read
+    through it: the metadata records, and in each chunk that holds any (its chunk index says)
+    the episode infos, replay records and events, at the offsets its message indexes give. No
+    series row or attachment data is decoded; memory is one chunk at a time. The chunks read
+    are checked (CRC or zstd checksum, lengths against the index), so damage there is reported
+    as :func:`open_log` reports it; damage in a chunk of series rows only is not seen (``f16rl
+    replay`` and ``f16rl logs recover`` read every byte).
+
+    Raises :class:`NoSummary` for a file without a summary or message indexes (a killed run's,
+    formats before 3: :func:`open_log` reads those whole), :class:`LogError` for a damaged
+    summary or chunk, or a file that is not an f16rl log."""
+    path = _check_path(Path(path))
+    with open(path, "rb") as f:
+        return _read_summary(path, f)
+
+
+def _corrupt(path: Path, detail: str) -> LogError:
+    return LogError(f"{path} is corrupt ({detail}): `f16rl logs recover {path}` keeps every episode "
+                    "in its intact records")
+
+
+def _summary_records(path: Path, f) -> list:
+    """The summary section's records (its footer found, its CRC checked), chunk indexes as
+    :class:`_ChunkIndex`."""
+    size = os.fstat(f.fileno()).st_size
+    if size < 2 * len(MAGIC) + _FOOTER.size:
+        raise NoSummary("too short for a footer")
+    footer_at = size - len(MAGIC) - _FOOTER.size
+    f.seek(footer_at)
+    end = f.read(_FOOTER.size + len(MAGIC))
+    if end[-len(MAGIC):] != MAGIC:
+        raise NoSummary("it does not end with MCAP's closing magic")
+    op, ln, start, _offsets, crc = _FOOTER.unpack_from(end)
+    if op != Opcode.FOOTER or ln != _FOOTER.size - 9:
+        raise NoSummary("it has no footer")
+    if start == 0:
+        raise NoSummary("it has no summary section")
+    if not len(MAGIC) <= start <= footer_at:
+        raise _corrupt(path, "its footer points outside the file")
+    f.seek(start)
+    data = f.read(footer_at - start)
+    if crc and zlib.crc32(end[:_FOOTER.size - 4], zlib.crc32(data)) != crc:
+        raise _corrupt(path, "summary CRC mismatch")
+    data = memoryview(data)
+    out, pos = [], 0
+    try:
+        while pos < len(data):
+            op, ln = struct.unpack_from("<BQ", data, pos)
+            body = data[pos + 9:pos + 9 + ln]
+            if len(body) != ln:
+                raise ValueError("record longer than the summary")
+            if op == Opcode.CHUNK_INDEX:  # parsed one at a time when read (a long log has ~30000)
+                if ln < _CHUNK_INDEX_HEAD.size:
+                    raise ValueError("chunk index too short")
+                out.append(_RawChunkIndex(body))
+            elif op in _SUMMARY_OPS:
+                out.append(_OPS[op].read(ReadDataStream(io.BytesIO(body))))
+            pos += 9 + ln
+    except MCAP_ERRORS as exc:
+        raise _corrupt(path, f"summary unreadable: {type(exc).__name__}") from None
+    return out
+
+
+def _read_at(f, offset: int, length: int) -> bytes:
+    f.seek(offset)
+    data = f.read(length)
+    if len(data) != length:
+        raise ValueError("an index points past the end of the file")
+    return data
+
+
+_ZSTD = None
+
+
+def _chunk_data(buf: bytes, ci: _ChunkIndex) -> bytes:
+    """The uncompressed data of the Chunk record at the start of ``buf``, checked against its
+    chunk index ``ci``, its CRC or its zstd frame's checksum (ValueError on any mismatch)."""
+    global _ZSTD
+    op, ln = struct.unpack_from("<BQ", buf, 0)
+    if op != Opcode.CHUNK or 9 + ln != ci.chunk_length:
+        raise ValueError("chunk record does not match its index")
+    body = memoryview(buf)[9:9 + ln]
+    _chunk_fields(body)
+    _t0, _t1, usize, crc, clen = _CHUNK_FIXED.unpack_from(body, 0)
+    compression = bytes(body[32:32 + clen]).decode()
+    payload = body[32 + clen + 8:]
+    if compression != ci.compression or len(payload) != ci.compressed_size or usize != ci.uncompressed_size:
+        raise ValueError("chunk record does not match its index")
+    if compression == "":
+        data = payload
+    elif compression == "zstd":
+        if _ZSTD is None:
+            import zstandard
+
+            _ZSTD = zstandard.ZstdDecompressor()
+        data = _ZSTD.decompress(payload, max_output_size=usize)
+    elif compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.decompress(payload)
+    else:
+        raise ValueError(f"unknown chunk compression {compression!r}")
+    if len(data) != usize:
+        raise ValueError("chunk data of another size than its header says")
+    if crc and zlib.crc32(data) != crc:
+        raise ValueError("CRC mismatch")
+    return data
+
+
+def _replay_episodes(data, version: int) -> np.ndarray:
+    """The episode numbers of a replay record (a v2 batch's row table, without the rest parsed)."""
+    if version != 2:
+        return np.asarray(ReplayBatch(bytes(data), version).episodes, np.uint64)
+    from f16rl.recording.records import REPLAY_ROW_DTYPE
+
+    (count,) = struct.unpack_from("<I", data, 0)
+    if 4 + count * REPLAY_ROW_DTYPE.itemsize > len(data):
+        raise ValueError("replay record shorter than its row table")
+    return np.frombuffer(data, REPLAY_ROW_DTYPE, count, 4)["episode"].astype(np.uint64)
+
+
+def _json_records(msgs: list, what: str) -> list[dict]:
+    """Each message's JSON object, decoded in one pass (a JSON array of them)."""
+    if not msgs:
+        return []
+    try:
+        out = _JSON.decode("[" + b",".join(msgs).decode("utf-8") + "]")
+    except ValueError:
+        out = [_json(bytes(m), what) for m in msgs]  # (names the bad record)
+    if len(out) != len(msgs) or not all(isinstance(d, dict) for d in out):
+        raise LogError(f"corrupt {what} record (not a JSON object)")
+    return out
+
+
+def _read_summary(path: Path, f) -> LogSummary:
+    recs = _summary_records(path, f)
+    schemas = {r.id: r for r in recs if isinstance(r, Schema)}
+    channels = {r.id: r for r in recs if isinstance(r, Channel)}
+    stats = next((r for r in recs if isinstance(r, _mr.Statistics)), None)
+    chunk_indexes = sorted((r for r in recs if isinstance(r, _RawChunkIndex)), key=lambda c: c.offset)
+    if stats is None:
+        raise NoSummary("its summary has no statistics")
+    if stats.chunk_count != len(chunk_indexes):
+        raise NoSummary("its summary indexes only some of its chunks")
+    out = LogSummary(path=path, chunks=len(chunk_indexes))
+    try:
+        for mi in (r for r in recs if isinstance(r, _mr.MetadataIndex) and r.name in _METADATA_ATTR):
+            body = _read_at(f, mi.offset, mi.length)
+            if body[0] != Opcode.METADATA:
+                raise ValueError("metadata index points at another record")
+            meta = Metadata.read(ReadDataStream(io.BytesIO(body[9:])))
+            setattr(out, _METADATA_ATTR[meta.name], dict(meta.metadata))  # the last of each name, as open_log
+    except MCAP_ERRORS as exc:
+        raise _corrupt(path, f"metadata record: {str(exc)[:60] or type(exc).__name__}") from None
+    if not out.run:
+        raise _not_f16rl(path)
+    version = out.run.get("format_version", "")
+    if version.split(".")[0] not in S.READ_MAJORS:
+        raise LogError(f"{path} has log format {version or '?'}, this f16rl reads "
+                       f"{', '.join(m + '.x' for m in S.READ_MAJORS)}")
+    roles: dict[int, str | None] = {}
+    replay_version: dict[int, int] = {}
+    for cid, ch in sorted(channels.items()):
+        schema = schemas.get(ch.schema_id)
+        role = roles[cid] = channel_role(ch.topic, schema.name if schema is not None else None)
+        if role is not None:
+            out.topic_roles.setdefault(ch.topic, role)
+        if role == ROLE_REPLAY:
+            if ch.message_encoding not in S.REPLAY_ENCODINGS:  # open_log decides (and words) what it reads
+                raise NoSummary(f"its replay records are in encoding {ch.message_encoding!r}")
+            replay_version[cid] = S.REPLAY_ENCODINGS[ch.message_encoding]
+    counts = dict(stats.channel_message_counts)
+    if stats.message_count and not counts:
+        raise NoSummary("its statistics count no messages per channel")
+    for cid, n in counts.items():
+        if cid in channels:
+            out.message_counts[channels[cid].topic] += n
+    if stats.message_count:
+        out.time_span_ns = (stats.message_start_time, stats.message_end_time)
+    out.attachments = [IndexedAttachment(a.name, a.media_type, a.log_time, a.data_size)
+                       for a in sorted((r for r in recs if isinstance(r, _mr.AttachmentIndex)), key=lambda a: a.offset)]
+    wanted = {cid for cid, r in roles.items() if r in (ROLE_EPISODE, ROLE_REPLAY, ROLE_EVENT)}
+    if any(counts.get(cid, 0) for cid in wanted) and not any(struct.unpack_from("<I", ci, 32)[0]
+                                                             for ci in chunk_indexes):
+        raise NoSummary("its chunks have no message indexes (a format before 3)")
+    found: Counter = Counter()
+    replayed: list = []  # the episode numbers of every replay record (arrays)
+    rows: list[tuple] = []  # (episode, (stage, kind, plant), samples) of every info
+    keys: dict[tuple, tuple] = {}  # one tuple object per (stage, kind, plant)
+    for raw in chunk_indexes:
+        try:
+            ci = _chunk_index(raw)
+        except MCAP_ERRORS as exc:
+            raise _corrupt(path, f"summary unreadable: chunk index ({type(exc).__name__})") from None
+        here = [cid for cid in ci.message_index_offsets if cid in wanted]
+        if not here:
+            continue
+        try:
+            buf = _read_at(f, ci.chunk_start_offset, ci.chunk_length + ci.message_index_length)
+            data = _chunk_data(buf, ci)
+            size = len(data)
+            infos, events = [], []
+            for cid in here:
+                at = ci.message_index_offsets[cid] - ci.chunk_start_offset
+                op, ln, ch, n = _MESSAGE_INDEX_HEAD.unpack_from(buf, at)
+                if op != Opcode.MESSAGE_INDEX or ch != cid or ln != 6 + n or n % 16:
+                    raise ValueError("message index does not match its chunk index")
+                offs = np.frombuffer(buf, "<u8", n // 8, at + _MESSAGE_INDEX_HEAD.size)[1::2].tolist()
+                found[cid] += len(offs)
+                role = roles[cid]
+                into = infos if role == ROLE_EPISODE else events if role == ROLE_EVENT else None
+                for off in offs:
+                    mop, mln, mch = _MESSAGE_HEAD.unpack_from(data, off)
+                    if mop != Opcode.MESSAGE or mch != cid or mln < 22 or off + 9 + mln > size:
+                        raise ValueError("message index points at another record")
+                    if into is not None:
+                        into.append(data[off + 31:off + 9 + mln])
+                    else:
+                        replayed.append(_replay_episodes(data[off + 31:off + 9 + mln], replay_version[cid]))
+            for i in _json_records(infos, "episode"):
+                ep = i.get("episode")
+                if isinstance(ep, int):  # (an info without its number is no episode, as open_log reads it)
+                    stage, kind, samples, plant = info_fields(i)
+                    key = (stage, kind, plant)
+                    rows.append((ep, keys.setdefault(key, key), samples))
+            out.event_kinds.update(_name(e.get("kind", "?")) for e in _json_records(events, "event"))
+        except MCAP_ERRORS as exc:
+            raise _corrupt(path, f"chunk at byte {ci.chunk_start_offset}: {str(exc)[:60] or type(exc).__name__}") \
+                from None
+        out.chunks_read += 1
+    if any(found[cid] != counts.get(cid, 0) for cid in wanted):
+        raise NoSummary("its message indexes and its statistics count different records")
+    # as open_log: an episode counts once its info and its replay record are in
+    replayed = set(np.unique(np.concatenate(replayed)).tolist()) if replayed else set()
+    kept = sorted((r for r in rows if r[0] in replayed), key=lambda r: r[0])
+    out.episodes = len(kept)
+    out.stages = stage_table((k[0], k[1], samples, k[2]) for _, k, samples in kept)
+    return out
+
+
 def _read_into(log: RunLog, allow_truncated: bool) -> None:
     path = log.path
     schemas: dict[int, Schema] = {}

@@ -161,7 +161,9 @@ def parse_scenario(raw: dict, where: Where) -> Scenario:
 
 def load_scenarios(path: str | Path | None = None) -> dict[str, Scenario]:
     """Scenarios by name from ``path`` (default: the shipped data/scenarios.toml); every
-    mistake a one-line ConfigError naming the file, the scenario and the key (f16rl.settings)."""
+    mistake a one-line ConfigError naming the file, the scenario and the key (f16rl.settings),
+    a file without any scenario included. The file is read by ``f16rl.settings.load_toml``
+    (regular files of at most 1 MB, UTF-8, nested at most MAX_DEPTH deep)."""
     raw, source = S.load_toml(path, "data/scenarios.toml", "scenarios file")
     where = Where(source)
     S.check_keys(where, raw, ("scenario",))
@@ -177,6 +179,9 @@ def load_scenarios(path: str | Path | None = None) -> dict[str, Scenario]:
         if sc.name in out:
             raise w.error("name", f"scenario {sc.name!r} defined twice")
         out[sc.name] = sc
+    if not out:  # an empty file (or one of comments, or `scenario = []`) is a mistake, not an empty list
+        raise where.error("", "holds no scenario: expected [[scenario]] tables (name, changes, ...), "
+                              "like the packaged f16rl/data/scenarios.toml")
     return out
 
 
