@@ -205,9 +205,6 @@ def test_an_interrupted_log_reads_interrupted_in_logs_info(tmp_path, capsys, com
     assert status == 0 and json.loads(out)["status"] == "interrupted"
 
 
-@pytest.mark.xfail(strict=True, reason="src/f16rl/cli/validate.py has no interrupt safe point: a Ctrl-C that a "
-                                       "finalizer swallowed is raised only after the run, whose log is closed "
-                                       "'complete' (fix: interrupts.check() in its on_point; outside this change)")
 def test_a_validate_run_whose_ctrl_c_a_finalizer_swallowed_is_not_logged_complete(tiny_paper_run, tmp_path, capsys,
                                                                                  monkeypatch, commands):
     commands("validate", "logs")

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from f16rl import interrupts
 from f16rl.cli.output import add_actuator_flags, add_json_flag, emit_json
 from f16rl.errors import ConfigError
 from f16rl.seeding import check_seed
@@ -236,6 +237,9 @@ def run(args: argparse.Namespace) -> int:
                 R.log_pair(rec, out_dir, kind, point, scale, op, f, pair, seed, settings.linear_delay_steps,
                            settings.aircraft, settings.linear_rate_limit_deg_s)
             line(kind, point, scale, op, f, pair)
+            # a safe point between flights: a Ctrl-C a finalizer swallowed (tqdm's) stops here,
+            # so the log is closed "interrupted", never "complete"
+            interrupts.check()
 
         res = E.run_envelope(flown, tasks, settings, trim=trim, on_point=on_point, progress=bar)
     except KeyboardInterrupt:
