@@ -374,6 +374,7 @@ def test_paper_no_log_writes_no_mcap_and_resumes_without_one(tmp_path, capsys, c
     assert doc["files"]["logs"] == [] and not list(out.rglob("*.mcap"))
     report = (run_dir / "report.md").read_text()
     assert ".mcap" not in report and "run.mcap" not in report
+    assert "wrote no MCAP log (`f16rl paper --no-log`)" in report and "MCAP log(s): ." not in report
     assert (run_dir / "table7.csv").is_file() and list(run_dir.glob("*.png"))
     # stopped before its validation stage and report: --resume finishes it, still without a log
     (run_dir / "report.md").unlink()

@@ -155,9 +155,13 @@ def write_report(run) -> Path:
            "## Figures", ""] + [f"![{f}]({f})" for f in figs]
     in_kernels = plant_entry(run.plant).learns_by is Stepping.KERNEL
     stepper = "the kernel stepper" if in_kernels else f"{run.plant}, re-driven"
-    md += ["", f"Every training episode (replayable on {stepper}), every evaluation (event) and every "
-           "validation flight (with its 100 Hz series) is in the run's MCAP log(s): "
-           + ", ".join(sorted(p.name for p in d.glob("*.mcap"))) + "."]
+    logs = sorted(p.name for p in d.glob("*.mcap"))
+    if logs:
+        md += ["", f"Every training episode (replayable on {stepper}), every evaluation (event) and every "
+               "validation flight (with its 100 Hz series) is in the run's MCAP log(s): " + ", ".join(logs) + "."]
+    else:
+        md += ["", "This run wrote no MCAP log (`f16rl paper --no-log`): its episodes cannot be replayed or "
+               "browsed; rerun without `--no-log` to record them."]
     path = d / "report.md"
     write_text_atomic(path, "\n".join(md) + "\n")
     return path
