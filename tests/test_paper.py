@@ -262,6 +262,31 @@ def test_a_stage_record_out_of_range_is_damaged_not_an_overflow(tiny_run, tmp_pa
         paper.load_stage(run_dir, name)
 
 
+def test_a_stage_q_table_of_another_shape_than_the_config_makes_is_refused(tiny_run, tmp_path):
+    """Issue 25 item 15: a Q-table of shape (3, 25), consistent in itself, loaded and was reported."""
+    import shutil
+
+    from f16rl.errors import ConfigError
+    from f16rl.learning.problem import table_shape
+    run_dir = tmp_path / tiny_run.run_dir.name
+    shutil.copytree(tiny_run.run_dir / "stages", run_dir / "stages")
+    name, st = next(iter(tiny_run.stages.items()))
+    assert paper.load_stage(run_dir, name, tiny_run.config).best_policy.shape == \
+        (table_shape(tiny_run.config, st.task, st.strategy)[0],)
+    npz = paper.stage_path(run_dir, name, ".npz")
+    with np.load(npz) as z:
+        meta = z["meta"]
+    with open(npz, "wb") as f:  # consistent in itself: Q, policy and visits of 3 states, 25 actions
+        np.savez(f, q=np.zeros((3, 25)), policy=np.zeros(3, dtype=np.int64), final_q=np.zeros((3, 25)),
+                 visits=np.zeros((3, 25), dtype=np.int64), meta=meta)
+    js = paper.stage_path(run_dir, name, ".json")
+    d = json.loads(js.read_text())
+    d.pop("npz_digest", None)  # a stage record from before digests: only the shape can tell
+    js.write_text(json.dumps(d))
+    with pytest.raises(ConfigError, match=r"shape \(3, 25\), the run's config makes"):
+        paper.load_stage(run_dir, name, tiny_run.config)
+
+
 def test_a_resume_leaves_the_killed_runs_log_readable(tmp_path, tiny_paper_settings, tiny_paper_seed):
     """Issue 25 item 21: after a SIGKILL and a successful resume, run.mcap stayed truncated (and
     `logs info` said so) until recovered by hand."""

@@ -260,6 +260,22 @@ def build_problem(config: LearningConfig, task: str, strategy: str, model: Linea
     )
 
 
+def table_shape(config: LearningConfig, task: str, strategy: str) -> tuple[int, int]:
+    """(states, actions) of the Q-table of ``task`` trained with ``strategy`` under ``config``:
+    what :func:`build_problem` makes, without a model (a saved table is checked against it)."""
+    check_task_strategy(task, strategy)
+    strategy = Strategy(strategy)
+    if task == FLAT_TASK:
+        fv = config.flat[strategy]
+        n_states = int(np.prod([fv[v].discretiser().n_bins for v in FLAT_STATE_VARIABLES]))
+        n_actions = fv["delta_e"].discretiser().n_bins
+    else:
+        lay = LEVELS[LAYERS.index(task)]
+        n_states = config.discretisation[lay.observed].discretiser().n_bins
+        n_actions = config.discretisation[lay.commanded].discretiser().n_bins
+    return n_states, n_actions + (1 if strategy.hybrid else 0)  # hybrid: + the classical loop
+
+
 def new_tables(p: Problem, q0: np.ndarray | None = None,
                restart: tuple[float, float] | None = None) -> K.Tables:
     """A learner's tables for ``p``: Q zero (or a copy of ``q0``), no visits, the Eq. 9

@@ -52,7 +52,7 @@ def load_controller(run_dir: str | Path, strategy: str) -> TrainedController:
         raise ConfigError(f"{run_dir} is not a paper run folder (no {paper.RUN_FILE}); run f16rl paper first")
     run = paper.prepare_run(run_dir.parent, resume=run_dir.name)
     for name, *_ in paper.training_stages(run.settings):
-        st = paper.load_stage(run_dir, name)
+        st = paper.load_stage(run_dir, name, run.config)
         if st is not None:
             run.stages[name] = st
     q, pol, names = {}, {}, {}

@@ -311,9 +311,10 @@ def _damaged(path: Path, exc: BaseException) -> ConfigError:
     return ConfigError(f"{path} is a damaged stage record ({detail}); delete it to run the stage again")
 
 
-def load_stage(run_dir: Path, name: str) -> StageResult | None:
+def load_stage(run_dir: Path, name: str, config: LearningConfig | None = None) -> StageResult | None:
     """The finished stage ``name`` of ``run_dir``, None if it has not finished; ConfigError
-    (one line) if its record is damaged (wrong JSON shape, missing or corrupt Q-table) or its
+    (one line) if its record is damaged (wrong JSON shape, missing or corrupt Q-table, with
+    ``config`` a Q-table of another shape than the run's config makes for the stage) or its
     Q-table file is not the one the record says was saved (:func:`check_stage_file`)."""
     js = stage_path(run_dir, name, ".json")
     if not js.exists():
@@ -351,6 +352,12 @@ def load_stage(run_dir: Path, name: str) -> StageResult | None:
         q, pol = np.asarray(saved.q), np.asarray(saved.policy)
         if q.ndim != 2 or pol.shape != (q.shape[0],) or np.asarray(saved.visits).shape != q.shape:
             raise ValueError(f"its Q-table {q.shape}, policy {pol.shape} and visits do not fit together")
+        if config is not None:
+            from f16rl.learning.problem import table_shape
+
+            want = table_shape(config, values[2], values[1])
+            if q.shape != want:  # a table of (3, 25) flew and was reported (issue 25 item 15)
+                raise ValueError(f"its Q-table has shape {q.shape}, the run's config makes {want} for {values[2]}")
     except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise _damaged(js, exc) from None
     return StageResult(*values, np.asarray(saved.policy), np.asarray(saved.visits),
@@ -603,7 +610,7 @@ def is_complete(run: PaperRun) -> bool:
 def load_finished(run: PaperRun) -> PaperRun:
     """A finished paper run with its stages and validation read from its folder."""
     for name, *_ in training_stages(run.settings):
-        st = load_stage(run.run_dir, name)
+        st = load_stage(run.run_dir, name, run.config)
         if st is None:
             raise ConfigError(f"stage {name} of run {run.run_id} (seed {run.seed}) has not finished")
         run.stages[name] = st
@@ -694,7 +701,7 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
             kernels_loaded = plant_entry(run.plant).learns_by is not Stepping.KERNEL
             for name, strategy, task, k in training_stages(run.settings):
                 interrupts.check()
-                done = load_stage(run.run_dir, name)
+                done = load_stage(run.run_dir, name, run.config)
                 if done is None and only is not None and name not in only:
                     continue  # another call's stage
                 if done is None:

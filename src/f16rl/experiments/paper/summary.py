@@ -33,7 +33,7 @@ def run_summary(run: paper.PaperRun) -> dict:
     """One seed's run: settings, training stages, validation records and files."""
     stages = []
     for name, *_ in paper.training_stages(run.settings):
-        st = run.stages.get(name) or paper.load_stage(run.run_dir, name)
+        st = run.stages.get(name) or paper.load_stage(run.run_dir, name, run.config)
         if st is not None:
             stages.append({k: getattr(st, k) for k in _STAGE_FIELDS})
     validation = {}
