@@ -246,3 +246,20 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("slow") is None and fast.intersection(_fast_key(item)):
             item.add_marker(pytest.mark.fast)
+
+
+@pytest.fixture(scope="session")
+def pendulum_log(tmp_path_factory) -> Path:
+    """A tiny `f16rl pendulum --quick` (12 test seeds, a hundredth of the episodes): its run.mcap."""
+    from f16rl.cli import main
+    from f16rl.experiments.pendulum.config import config_text
+
+    out = tmp_path_factory.mktemp("pendulum")
+    cfg = out / "tiny.toml"
+    cfg.write_text(config_text().replace("test_size = 200", "test_size = 12")
+                   .replace("train_size = 2000", "train_size = 40")
+                   .replace("quick_episode_fraction = 0.2", "quick_episode_fraction = 0.01"))
+    assert main(["pendulum", "--quick", "--config", str(cfg), "--out", str(out / "logs"), "--no-figures",
+                 "--no-progress"]) == 0
+    (path,) = out.glob("logs/*/run.mcap")
+    return path

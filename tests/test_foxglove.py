@@ -88,22 +88,6 @@ def synthetic_log(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def pendulum_log(tmp_path_factory) -> Path:
-    """A tiny `f16rl pendulum --quick` (12 test seeds, a hundredth of the episodes)."""
-    from f16rl.experiments.pendulum.config import config_text
-
-    out = tmp_path_factory.mktemp("pendulum")
-    cfg = out / "tiny.toml"
-    cfg.write_text(config_text().replace("test_size = 200", "test_size = 12")
-                   .replace("train_size = 2000", "train_size = 40")
-                   .replace("quick_episode_fraction = 0.2", "quick_episode_fraction = 0.01"))
-    assert main(["pendulum", "--quick", "--config", str(cfg), "--out", str(out / "logs"), "--no-figures",
-                 "--no-progress"]) == 0
-    (path,) = out.glob("logs/*/run.mcap")
-    return path
-
-
-@pytest.fixture(scope="module")
 def options_log(tmp_path_factory) -> Path:
     """A logged HRL+options training of the gamma layer: its batches compress (the options hold
     their actions), so they are LZ4 chunks; with its evaluation tables and evaluation flights."""
@@ -410,13 +394,18 @@ def test_every_json_message_validates_against_its_channels_schema(log_path):
 
 def test_series_definitions_carry_units_and_each_column_once(log_path):
     summary = walked(log_path).summary
-    series = [c for c in summary.channels.values() if c.message_encoding == "ros1"]
+    ros1 = [c for c in summary.channels.values() if c.message_encoding == "ros1"]
+    series = [c for c in ros1 if c.topic.endswith("/series")]
     assert series
+    for c in ros1:  # every ros1 channel: a series, a flight log's clock, or the replay batches
+        assert c.topic == S.TOPIC_REPLAY or c.topic.endswith(("/series", "/clock")), c.topic
+        assert c.topic == S.TOPIC_REPLAY or c.topic.split("/")[1] in S.EPISODE_KINDS
+    assert {summary.schemas[c.schema_id].data for c in ros1 if c.topic == S.TOPIC_REPLAY} <= {S.REPLAY_DEFINITION}
     for c in series:
-        assert c.topic.endswith("/series") and c.topic.split("/")[1] in S.EPISODE_KINDS
         text = summary.schemas[c.schema_id].data.decode()
         cols = S.definition_columns(text)
-        assert cols[0] == "t" and len(set(cols)) == len(cols) and "episode" not in cols and "option" not in cols
+        # each row names its flight (episode, task: format 3.2), then t and the rest, each once
+        assert cols[:3] == ("episode", "task", "t") and len(set(cols)) == len(cols) and "option" not in cols
         units = json.loads(c.metadata["units"])
         assert set(units) == set(cols) and units["t"] == "s" and units["h"] == "m"
         fields = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
@@ -449,7 +438,7 @@ def test_log_times_are_epoch_ns_in_file_order(log_path):
     series = {c.id for c in w.summary.channels.values() if c.topic.endswith("/series")}
     for ch, x, d in w.messages:
         if ch in series and x in starts:
-            assert np.frombuffer(d, "<f8", 1)[0] == 0.0  # an episode's first row: t = 0
+            assert np.frombuffer(d, "<f8", 1, 16)[0] == 0.0  # an episode's first row: t (after episode, task) = 0
 
 
 # -- Foxglove's reader --------------------------------------------------------------
@@ -592,19 +581,20 @@ def test_the_layout_plots_fields_that_the_logs_have(paper_log):
     n = 3
     columns = set(build_series(ctx, np.zeros((n + 1, 9)), np.zeros((n, 2)), np.zeros(n + 1),
                                np.zeros((3, n), np.uint8)))
-    fields = {"series": columns, "episodes": set(S.EPISODE_SCHEMA["properties"]),
-              "event": set(S.EVENT_SCHEMA["properties"])}
+    fields = {"series": columns | {"episode", "task"}, "episodes": set(S.EPISODE_SCHEMA["properties"]),
+              "event": set(S.EVENT_SCHEMA["properties"]), "clock": {"t"}}
     paths, topics = _layout_paths()
     assert len(paths) > 20 and topics
     for path in paths:
         topic, field = path.split("{")[0].split(".")[0], path.rsplit(".", 1)[1]
         what = "event" if topic == S.TOPIC_EVENT else topic.rsplit("/", 1)[1]
         assert field in fields[what], path
-    # the HRL flights of a paper run are there: the tiny run (tests/conftest.py) validates HRL on the linear plant
+    # the Learning tab's topics are in a paper run's run.mcap (the flight tabs' topics are in the flight
+    # logs they name: tests/test_viewer_logs.py checks every tab against a quick run's files)
     log_topics = {c.topic for c in walked(paper_log).summary.channels.values()}
-    wanted = {p.split("{")[0].split(".")[0] for p in paths if "/linear/hrl/" in p or p.startswith(S.TOPIC_EVENT)}
-    wanted |= {t for t in topics if "/linear/hrl/" in t or t.count("/") == 1}
-    assert len(wanted) > 5 and wanted <= log_topics, wanted - log_topics
+    wanted = {p.split("{")[0].split(".")[0] for p in paths if p.startswith(S.TOPIC_EVENT)}
+    wanted |= {t for t in topics if t.count("/") == 1}
+    assert {S.TOPIC_EVENT, S.TOPIC_CONTEXT} <= wanted <= log_topics, wanted - log_topics
 
 
 # -- the pendulum study's log (its own format: the format-agnostic checks) ----------------

@@ -78,17 +78,29 @@ def plain_records(path: Path):
     return summary, msgs, meta, atts
 
 
-def _decode_v2_by_hand(d: bytes, played) -> int:
-    """Check one v2 replay batch against the played episodes, with struct and numpy only."""
+def _decode_replay_by_hand(d: bytes, played) -> int:
+    """Check one replay batch (format 3.2: ros1 layout of f16rl/ReplayBatch, schemas.REPLAY_DEFINITION)
+    against the played episodes, with struct and numpy only: the v2 columns, each variable-length
+    one after its u32 element count."""
     (count,) = struct.unpack_from("<I", d, 0)
     row = struct.Struct("<QIIIIBI9d")
     heads = [row.unpack_from(d, 4 + i * row.size) for i in range(count)]
     off = 4 + count * row.size
     runs = [h[3] for h in heads]
+
+    def counted(n_expected):
+        nonlocal off
+        (n,) = struct.unpack_from("<I", d, off)
+        assert n == n_expected  # ros1's array count is the column's length the rows imply
+        off += 4
+
+    counted(sum(runs))
     values = np.frombuffer(d, "<f8", sum(runs), off)
     off += 8 * sum(runs)
+    counted(sum(runs))
     starts = np.frombuffer(d, "<u4", sum(runs), off)
     off += 4 * sum(runs)
+    counted(sum(h[5] * h[2] for h in heads))
     r0 = 0
     for ep, cid, n, n_runs, n_extra, n_layers, ref_len, *x0 in heads:
         acts = np.frombuffer(d, np.uint8, n_layers * n, off).reshape(n_layers, n)
@@ -101,6 +113,7 @@ def _decode_v2_by_hand(d: bytes, played) -> int:
         r0 += n_runs
         ref = np.repeat(v, np.diff(np.append(st, ref_len)))
         assert ref.tobytes() == np.asarray(rec.reference).tobytes()
+    counted(sum(h[4] for h in heads))
     off += sum(h[4] for h in heads)  # extras
     assert off == len(d)
     return count
@@ -134,12 +147,14 @@ def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
     assert before - 1_000_000 <= origin <= time.time_ns()
     assert [i["t_start_ns"] for i in infos] == [origin + round(i["sim_time_s"] * 1e9) for i in infos]
     assert infos[0]["sim_time_s"] == 0.0 and summary.statistics.message_start_time == origin
-    # replay records: decode the documented columnar layout (records.py, v2) by hand
+    # replay records: decode the documented columnar layout (records.py, ros1 form of v2) by hand
     raw = b"".join(m.data for _, _, m in by_topic[S.TOPIC_REPLAY])
-    assert by_topic[S.TOPIC_REPLAY][0][1].message_encoding == S.ENCODING_REPLAY == "f16rl-replay-v2"
+    sc, ch, _ = by_topic[S.TOPIC_REPLAY][0]
+    assert ch.message_encoding == S.ENCODING_REPLAY == "ros1" and sc.encoding == "ros1msg"
+    assert sc.data == S.REPLAY_DEFINITION
     seen = 0
     for _, _, m in by_topic[S.TOPIC_REPLAY]:
-        seen += _decode_v2_by_hand(m.data, played)
+        seen += _decode_replay_by_hand(m.data, played)
     assert seen == len(played) and raw
     assert len(by_topic[S.TOPIC_REPLAY]) == 1 + 2  # the three batched training episodes share one
     # context: JSON with the action tables, exact
@@ -151,8 +166,8 @@ def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
     schema, channel, _ = by_topic[topic][0]
     assert schema.encoding == "ros1msg" and channel.message_encoding == "ros1"
     cols = list(S.definition_columns(schema.data))
-    assert cols == ["t", *("h theta V alpha q gamma gamma_dot T delta_e".split()), "h_ref", "h_err", "gamma_ref",
-                    "gamma_err", "q_ref", "q_err", "delta_e_cmd", "reward"]  # each once: no episode, no option
+    assert cols == ["episode", "task", "t", *("h theta V alpha q gamma gamma_dot T delta_e".split()), "h_ref", "h_err",
+                    "gamma_ref", "gamma_err", "q_ref", "q_err", "delta_e_cmd", "reward"]  # each once, no option
     fields = [ln for ln in schema.data.decode().splitlines() if not ln.startswith("#")]
     assert all(ln.startswith("float64 ") and "  # " in ln and "[" in ln for ln in fields)
     assert "# altitude, deviation from trim [m]" in schema.data.decode()
@@ -167,7 +182,10 @@ def test_every_record_kind_reads_back_with_the_plain_mcap_reader(tmp_path):
         mine = (stamps >= t0) & (stamps < t0 + info.length * 10_000_000)
         assert mine.sum() == info.length and np.all(np.diff(stamps[mine]) == 10_000_000)
         np.testing.assert_array_equal(rows[mine][:, cols.index("h_ref")], series["h_ref"])
-        np.testing.assert_array_equal(rows[mine][:, 0], np.arange(info.length) * 0.01)  # t: sim time in the episode
+        t = rows[mine][:, cols.index("t")]
+        np.testing.assert_array_equal(t, np.arange(info.length) * 0.01)  # t: sim time in the episode
+        assert np.all(rows[mine][:, cols.index("episode")] == n)  # each row names its episode
+        assert np.all(rows[mine][:, cols.index("task")] == 0)  # 0: no validation task, no evaluation signal
     assert all(m.publish_time == m.log_time for _, _, m in by_topic[topic])
     # every message in log-time order in the file
     with open(path, "rb") as f:

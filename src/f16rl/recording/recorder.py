@@ -11,7 +11,12 @@ Log and publish times are nanoseconds since the Unix epoch: the run's start
 (``log_time_origin_ns``, run metadata) plus simulated time, episodes laid back to back with
 :data:`~f16rl.recording.schemas.EPISODE_GAP_NS` between them. Messages are written in
 log-time order: a flush writes the replay batch, then per episode its info and its series
-rows; contexts and events come before the episodes after them.
+rows; contexts and events come before the episodes after them. Flights recorded in a
+:meth:`Recorder.flights` block (the paper's validation flights, its flight logs) are laid out
+side by side: flight k of every controller (the same task, :func:`~f16rl.recording.schemas.flight_slot`)
+starts at one log time, so that a viewer overlays them, and each task's flights follow the
+longest of the task before; they are written when the block ends, task by task, in log-time
+order (one chunk per task).
 """
 
 from __future__ import annotations
@@ -35,7 +40,6 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from f16rl.errors import LogError
-from f16rl.recording import records as _records
 from f16rl.recording import schemas as S
 from f16rl.recording.mcapfile import MSG_HEAD, MSG_OVERHEAD, LogWriter
 from f16rl.recording.records import (REPLAY_ROW_DTYPE, EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_parts,
@@ -44,6 +48,8 @@ from f16rl.recording.series import column_notes, column_units
 
 _ZERO_X0 = np.zeros(9)
 _BATCH_HEAD = struct.Struct("<I")
+#: the ros1 form's count of a column that is empty (a trainer batch's extras)
+_NO_EXTRA = _BATCH_HEAD.pack(0)
 #: a records.REPLAY_ROW_DTYPE row with x0 = 0 (the trim): 72 pad bytes are zeros
 _ROW_TRIM = struct.Struct("<QIIIIBI72x")
 assert _ROW_TRIM.size == REPLAY_ROW_DTYPE.itemsize
@@ -280,7 +286,13 @@ class Recorder:
         self._ch_event = self._channel(S.TOPIC_EVENT, S.SCHEMA_EVENT, S.SCHEMA_ENCODING_JSON,
                                        S.EVENT_JSON_SCHEMA, S.ENCODING_JSON)
         self._ch_replay = self._channel(S.TOPIC_REPLAY, S.SCHEMA_REPLAY, S.SCHEMA_ENCODING_REPLAY,
-                                        (_records.__doc__ or "").encode(), S.ENCODING_REPLAY)
+                                        S.REPLAY_DEFINITION, S.ENCODING_REPLAY)
+        #: a flights block's buffered flights (None outside one), and its flight-table channels
+        self._flights: list | None = None
+        self._flight_tables: dict[tuple[str, str], int] = {}
+        self._sid_flights: int | None = None
+        self._clocks: dict[tuple, int] = {}
+        self._sid_clock: int | None = None
         config = meta.pop("config", {})
         trim_path = meta.pop("trim_path", None)
         if trim_path is not None and "trim_digest" not in meta:
@@ -384,7 +396,7 @@ class Recorder:
         order, into the open chunk (no flush)."""
         w = self._w
         if self._pending:
-            w.add_messages([(self._ch_replay, self._pending_t_ns, encode_parts(self._pending))])
+            w.add_messages([(self._ch_replay, self._pending_t_ns, encode_parts(self._pending, ros1=True))])
             self._pending = []
         msgs = []
         for item in self._pending_msgs:
@@ -431,7 +443,14 @@ class Recorder:
         cid = self._context_id(replay.context)
         dt_ns = int(round(replay.context.dt_s * 1e9))
         parts = episode_parts(ep, cid, replay)
-        rows = self._series(info, t0, dt_ns, replay.context, series) if series is not None else None
+        if self._flights is not None:  # laid out and written when the block ends
+            table = self._series_table(info, ep, replay.context, series) if series is not None else None
+            steps = max(info.length, replay.length, 1)
+            slot = S.flight_slot(info.kind, info.plant, replay.context.tracked[0], info.extra)
+            self._flights.append((ep, info, parts, table, dt_ns, steps, slot, replay.context))
+            self._episode += 1
+            return ep
+        rows = self._series(info, ep, t0, dt_ns, replay.context, series) if series is not None else None
         ch = self._episode_channel(info.kind, info.plant, info.strategy, info.layer)
         if not self._pending:
             self._pending_t_ns = t0
@@ -514,17 +533,20 @@ class Recorder:
         ep0 = self._episode
         t0 = self._t_ns
         step, gap, origin = self._dt_ns_of(ctx), S.EPISODE_GAP_NS, self._origin
-        size = _BATCH_HEAD.size + REPLAY_ROW_DTYPE.itemsize * k + len(ref_values) + len(ref_starts) + n_actions
+        # the replay batch's ros1 form (records.py): the v2 columns, each after its u32 count
+        size = 5 * _BATCH_HEAD.size + REPLAY_ROW_DTYPE.itemsize * k + len(ref_values) + len(ref_starts) + n_actions
         head = [_MSG_HEAD.pack(5, MSG_OVERHEAD - 9 + size, self._ch_replay, 0, t0, t0), _BATCH_HEAD.pack(k)]
         rows, infos, times, offsets, t = self._bulk_parts(tmpl, ch_e, cid, n_layers, ep0, t0, step, gap, origin,
                                                           lengths, samples, returns, terminations, extras, ref_runs,
                                                           MSG_OVERHEAD + size)
         parts = head + rows
-        parts += (ref_values, ref_starts)
+        count = _BATCH_HEAD.pack(n_runs)
+        parts += (count, ref_values, count, ref_starts, _BATCH_HEAD.pack(n_actions))
         if isinstance(actions, list):
             parts += actions
         else:
             parts.append(actions)
+        parts.append(_NO_EXTRA)
         parts += infos
         self._episode = ep0 + k
         self._t_ns = t
@@ -589,33 +611,46 @@ class Recorder:
                 f'"exploration":{dumps(info.exploration).decode() if info.exploration else "{}"},'
                 f'"extra":{dumps(info.extra).decode() if info.extra else "{}"}}}').encode()
 
-    def _series(self, info: EpisodeInfo, t0: int, dt_ns: int, ctx: ReplayContext, series: dict) -> tuple:
-        """The ("r", channel, times, table) item of an episode's series (columns as given, ``t`` first)."""
+    def _series(self, info: EpisodeInfo, ep: int, t0: int, dt_ns: int, ctx: ReplayContext, series: dict) -> tuple:
+        """The ("r", channel, times, table) item of an episode's series."""
+        ch, table = self._series_table(info, ep, ctx, series)
+        # row k is step k, at time k dt from the episode's start (the state the controller saw)
+        return ("r", ch, t0 + np.arange(table.shape[0], dtype=np.int64) * dt_ns, table)
+
+    def _series_table(self, info: EpisodeInfo, ep: int, ctx: ReplayContext, series: dict) -> tuple[int, np.ndarray]:
+        """(channel, rows) of an episode's series: the columns as given after ``episode``, ``task``
+        and ``t`` (schemas.SERIES_LEAD)."""
         cols = {S.field_name(k): np.asarray(v, dtype=np.float64) for k, v in series.items()}
-        cols.pop("episode", None)
+        for lead in S.SERIES_LEAD[:2]:
+            cols.pop(lead, None)
         n = len(next(iter(cols.values()))) if cols else 0
         t_s = cols.pop("t", None)
         if t_s is None:
-            t_s = np.arange(n) * (dt_ns / 1e9)
-        names = ("t", *cols)
+            t_s = np.arange(n) * ctx.dt_s
+        names = (*S.SERIES_LEAD, *cols)
         table = np.empty((n, len(names)), dtype="<f8")
-        table[:, 0] = t_s
-        for j, v in enumerate(cols.values(), start=1):
+        table[:, 0] = ep
+        table[:, 1] = S.series_task(info.extra)
+        table[:, 2] = t_s
+        for j, v in enumerate(cols.values(), start=3):
             if v.shape != (n,):
                 raise ValueError(f"series column {names[j]!r} has shape {v.shape}, expected ({n},)")
             table[:, j] = v
-        key = (info.kind, info.plant, info.strategy, info.layer, names)
+        flight = S.flight_level(info.extra)
+        key = (info.kind, info.plant, info.strategy, info.layer, flight, names)
         ch = self._series_channels.get(key)
         if ch is None:
-            ch = self._series_channels[key] = self._series_channel(info, ctx, names)
-        # row k is step k, at time k dt from the episode's start (the state the controller saw)
-        times = t0 + np.arange(n, dtype=np.int64) * dt_ns
-        return ("r", ch, times, table)
+            ch = self._series_channels[key] = self._series_channel(info, ctx, names, flight)
+        return ch, table
 
-    def _series_channel(self, info: EpisodeInfo, ctx: ReplayContext, names: tuple[str, ...]) -> int:
-        title = (f"f16rl 100 Hz series (log format {S.FORMAT_VERSION}): one message per step of an episode, "
-                 f"row k at log time t_start_ns + k dt;\n{info.kind} flights of {info.strategy} "
-                 f"({' -> '.join(ctx.layers)}) on the {info.plant} plant. States are deviations from trim.")
+    def _series_channel(self, info: EpisodeInfo, ctx: ReplayContext, names: tuple[str, ...],
+                        flight: str | None = None) -> int:
+        """A series channel; its schema is the layer stack's (one per set of columns), what its
+        flights are (kind, plant, strategy, layer) is in the channel's metadata."""
+        title = (f"f16rl 100 Hz series (log format {S.FORMAT_VERSION}) of flights through the layers "
+                 f"{' -> '.join(ctx.layers)}:\none message per step, row k at log time t_start_ns + k dt of its "
+                 f"episode (the row's episode and task name its flight).\nStates are deviations from trim; the "
+                 f"channel metadata says whose flights a topic holds (kind, plant, strategy, layer, task).")
         definition = S.series_definition(names, column_notes(ctx, names), title)
         sid = self._series_schemas.get(definition)
         if sid is None:
@@ -625,10 +660,144 @@ class Recorder:
                 name, k = f"{base}_{k}", k + 1
             self._series_names.add(name)
             sid = self._series_schemas[definition] = self._w.register_schema(name, S.SCHEMA_ENCODING_ROS1, definition)
-        topic = self._unique_topic(S.series_topic(info.kind, info.plant, info.strategy, info.layer))
+        topic = self._unique_topic(S.series_topic(info.kind, info.plant, info.strategy, info.layer, flight))
         meta = {"units": json.dumps(column_units(ctx, names)), "layers": json.dumps(list(ctx.layers)),
-                "dt_s": repr(float(ctx.dt_s))}
+                "dt_s": repr(float(ctx.dt_s)), "kind": info.kind, "plant": info.plant, "strategy": info.strategy,
+                "layer": info.layer}
+        if flight:
+            meta["task"] = str(S.series_task(info.extra))
+            meta["flight"] = flight
         return self._w.register_channel(topic, S.ENCODING_ROS1, sid, meta)
+
+    # -- flights side by side ------------------------------------------------------
+    @contextlib.contextmanager
+    def flights(self, viewer: bool = False):
+        """Flights recorded inside (:meth:`episode`) are laid out side by side: those of one
+        task (schemas.flight_slot: kind, plant, tracked state, validation task or evaluation
+        signal) start at the same log time, so that a viewer overlays every controller's flight
+        k; the tasks follow each other in the order they first came, each after the longest
+        flight of the one before (+ EPISODE_GAP_NS), from the log time the block ends at. The
+        episode numbers are handed out as they are recorded; the flights are written when the
+        block ends, task by task in log-time order (a replay batch, the infos, the series rows
+        merged by log time: one chunk per task). Events and attachments inside come at the log
+        time the block starts at; training episodes (compact, bulk) are not for a block.
+
+        ``viewer`` (a flight log, docs/viewer.md): also what a viewer shows it with: first a
+        flight table per kind and plant (``/<kind>/<plant>/flights``, schemas.FLIGHTS_SCHEMA) at
+        the block's first log time, there when the log opens; and per task a clock
+        (``/<kind>/<plant>/<task>/clock``, schemas.CLOCK_DEFINITION: ``t`` of every step of the
+        task's longest flight, at its log time), the x axis a viewer plots the task's flights on
+        (Lichtblick's and Foxglove's Plot pair a custom x axis with the series by row); and at
+        the end an event ``flights_done``, at least twice the widest task after the block's start
+        (no topic then holds more than half of the log's time: a viewer warns of topics above 60
+        messages per second of the log)."""
+        self._guard()
+        if self._flights is not None:
+            raise LogError("Recorder.flights blocks do not nest")
+        self._flights = []
+        try:
+            yield self
+        finally:
+            block, self._flights = self._flights, None
+            if block and not self._closed:
+                self._write_flights(block, viewer)
+
+    def _write_flights(self, block: list, viewer: bool) -> None:
+        self._queue_pending()
+        slots: list[list[int]] = []
+        where: dict[tuple, int] = {}
+        for i, f in enumerate(block):
+            key = f[6]
+            if key is None or key not in where:
+                if key is not None:
+                    where[key] = len(slots)
+                slots.append([i])
+            else:
+                slots[where[key]].append(i)
+        t = begin = self._t_ns
+        starts = {}
+        widest = 0
+        for members in slots:
+            for i in members:
+                starts[i] = t
+            width = max(block[i][5] * block[i][4] for i in members)
+            widest = max(widest, width)
+            t += width + S.EPISODE_GAP_NS
+        if viewer:
+            self._write_flight_tables(block, starts)
+        w = self._w
+        for members in slots:
+            t0 = starts[members[0]]
+            msgs = [(t0, 0, -1, 0, self._ch_replay, encode_parts([block[i][2] for i in members], ros1=True))]
+            for pos, i in enumerate(members):
+                ep, info, _parts, rows, dt_ns, _steps, _slot, _ctx = block[i]
+                msgs.append((t0, 1, pos, 0, self._episode_channel(info.kind, info.plant, info.strategy, info.layer),
+                             self._info_json(info, ep, t0)))
+                if rows is not None:
+                    ch, tab = rows
+                    times = (t0 + np.arange(tab.shape[0], dtype=np.int64) * dt_ns).tolist()
+                    msgs += [(tk, 2, pos, k, ch, tab[k].tobytes()) for k, tk in enumerate(times)]
+            if viewer and block[members[0]][6] is not None:
+                msgs += self._clock(block, members, t0)
+            msgs.sort(key=lambda m: m[:4])
+            w.add_messages([(m[4], m[0], m[5]) for m in msgs])
+            w.flush()
+        self._t_ns = t
+        if viewer:
+            # the end of a flight log's flights: at least twice its widest task after its start, so
+            # that no topic holds more than half of the log's time (a viewer warns of a topic above 60
+            # messages per second of the log; a 100 Hz flight over the whole log would be one)
+            self._t_ns = max(t, begin + 2 * widest)
+            self.event("flights_done", {"flights": len(block), "tasks": len(slots)})
+
+    def _clock(self, block: list, members: list[int], t0: int) -> list[tuple]:
+        """A task's clock messages (the steps of its longest flight with a series), as
+        _write_flights sorts them (after the series rows of the same log time)."""
+        flown = [i for i in members if block[i][3] is not None]
+        if not flown:
+            return []
+        longest = max(flown, key=lambda i: block[i][3][1].shape[0])
+        ep, info, _parts, (_ch, tab), dt_ns, _steps, _slot, _ctx = block[longest]
+        key = (info.kind, info.plant, S.flight_level(info.extra))
+        ch = self._clocks.get(key)
+        if ch is None:
+            if self._sid_clock is None:
+                self._sid_clock = self._w.register_schema(S.SCHEMA_CLOCK, S.SCHEMA_ENCODING_ROS1, S.CLOCK_DEFINITION)
+            ch = self._clocks[key] = self._w.register_channel(
+                self._unique_topic(S.clock_topic(*key)), S.ENCODING_ROS1, self._sid_clock,
+                {"kind": info.kind, "plant": info.plant, "task": str(S.series_task(info.extra)),
+                 "units": json.dumps({"task": "", "t": "s"})})
+        rows = np.ascontiguousarray(tab[:, 1:3])  # task, t
+        times = (t0 + np.arange(rows.shape[0], dtype=np.int64) * dt_ns).tolist()
+        return [(tk, 3, 0, k, ch, rows[k].tobytes()) for k, tk in enumerate(times)]
+
+    def _write_flight_tables(self, block: list, starts: dict) -> None:
+        """One flight table message per (kind, plant) of the block, at its first log time."""
+        tables: dict[tuple[str, str], list] = {}
+        for i, (ep, info, *_rest) in enumerate(block):
+            extra = info.extra or {}
+            row = {"episode": ep, "task": S.series_task(extra), "strategy": info.strategy, "layer": info.layer,
+                   "stage": info.stage, "termination": str(info.termination), "length": int(info.length),
+                   "t_start_ns": starts[i]}
+            if "signal" in extra:
+                row["signal"] = str(extra["signal"])
+            score = extra.get("score", info.return_)
+            if isinstance(score, (int, float)) and math.isfinite(score):
+                row["score"] = float(score)
+            tables.setdefault((info.kind, info.plant), []).append(row)
+        t = self._t_ns
+        msgs = []
+        for (kind, plant), rows in tables.items():
+            ch = self._flight_tables.get((kind, plant))
+            if ch is None:
+                if self._sid_flights is None:
+                    self._sid_flights = self._w.register_schema(S.SCHEMA_FLIGHTS, S.SCHEMA_ENCODING_JSON,
+                                                                S.FLIGHTS_JSON_SCHEMA)
+                ch = self._flight_tables[(kind, plant)] = self._w.register_channel(
+                    self._unique_topic(S.flights_topic(kind, plant)), S.ENCODING_JSON, self._sid_flights,
+                    {"kind": kind, "plant": plant})
+            msgs.append((ch, t, dumps({"kind": kind, "plant": plant, "flights": rows})))
+        self._w.add_messages(msgs)
 
     def event(self, kind: str, data: dict | None = None, flush: bool = True) -> None:
         """A run event (stage start, dynamics change...) at the current sim time, after the

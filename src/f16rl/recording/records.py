@@ -17,7 +17,7 @@ Actions are one uint8 per layer and step (an index into the context's action tab
 chunk compression takes them to ~4.8 bits per learning-layer step (25 actions, exploring)
 and far less for held options and frozen layers, so no bit packing is done here.
 
-Replay batch message, encoding ``f16rl-replay-v2`` (log format 2.x), little-endian,
+Replay batch message, encoding ``f16rl-replay-v2`` (log formats 2.0-3.1), little-endian,
 one message per batch of episodes, columnar so that a whole batch is built with a few
 numpy calls::
 
@@ -32,8 +32,21 @@ numpy calls::
     u8[sum extra_len] extra             (episode after episode, UTF-8 JSON: reference parameters,
                                          rng, dynamics changes, open-loop thrust; empty = {})
 
-Episode i's parts start at the exclusive cumulative sums of the columns above. The
-reference of an episode is ``np.repeat(values, np.diff([*starts, ref_len]))``; an extra
+Episode i's parts start at the exclusive cumulative sums of the columns above.
+
+Log format 3.2 writes the same batch as a ros1 message (message encoding ``ros1``, schema
+:data:`f16rl.recording.schemas.REPLAY_DEFINITION`, which a viewer decodes): the columns above
+in the same order, each variable-length one after its u32 element count (ros1's array layout;
+the rows' array already starts with its count, ``n_episodes``)::
+
+    u32 n_episodes, n_episodes x EPISODE_ROW,
+    u32 n, f64[n] ref_values, u32 n, u32[n] ref_starts, u32 m, u8[m] actions, u32 k, u8[k] extra
+
+:class:`ReplayBatch` (version 2) reads both forms: the rows fix every column's size, so the
+batch's length says which one it is (the ros1 form is 16 bytes longer), and the counts are
+checked.
+
+The reference of an episode is ``np.repeat(values, np.diff([*starts, ref_len]))``; an extra
 ``{"no_reference": true}`` means none was logged. Format 2.1 adds the extra
 ``{"thrust_cmd_runs": {"values": [...], "starts": [...], "length": n}}``: an open-loop thrust
 command (lbf) per step, run-length encoded the same way (JSON floats round-trip exactly),
@@ -308,21 +321,27 @@ def episode_parts(episode: int, context_id: int, rec: ReplayRecord) -> tuple:
     return row, values, starts, np.ascontiguousarray(actions).tobytes(), extra_b
 
 
-def encode_rows(rows: np.ndarray, ref_values: np.ndarray, ref_starts: np.ndarray, actions, extra: bytes = b"") -> bytes:
+def encode_rows(rows: np.ndarray, ref_values: np.ndarray, ref_starts: np.ndarray, actions, extra: bytes = b"",
+                ros1: bool = False) -> bytes:
     """A v2 replay batch from its columns (``rows`` of REPLAY_ROW_DTYPE; the others concatenated
-    over the episodes in row order; ``actions`` any bytes-like object)."""
-    return b"".join((_BATCH_HEAD.pack(rows.shape[0]), rows.tobytes(),
-                     np.ascontiguousarray(ref_values, dtype="<f8").tobytes(),
-                     np.ascontiguousarray(ref_starts, dtype="<u4").tobytes(), actions, extra))
+    over the episodes in row order; ``actions`` any bytes-like object); ``ros1``: in its ros1
+    form (format 3.2: each variable-length column after its u32 count)."""
+    values = np.ascontiguousarray(ref_values, dtype="<f8").tobytes()
+    starts = np.ascontiguousarray(ref_starts, dtype="<u4").tobytes()
+    if not ros1:
+        return b"".join((_BATCH_HEAD.pack(rows.shape[0]), rows.tobytes(), values, starts, actions, extra))
+    count = _BATCH_HEAD.pack
+    return b"".join((count(rows.shape[0]), rows.tobytes(), count(len(values) // 8), values, count(len(starts) // 4),
+                     starts, count(len(actions)), actions, count(len(extra)), extra))
 
 
-def encode_parts(parts: list[tuple]) -> bytes:
-    """A v2 replay batch of :func:`episode_parts` results."""
+def encode_parts(parts: list[tuple], ros1: bool = False) -> bytes:
+    """A v2 replay batch of :func:`episode_parts` results (``ros1``: its format-3.2 ros1 form)."""
     rows = np.array([p[0] for p in parts], dtype=REPLAY_ROW_DTYPE)
     cat = np.concatenate
     return encode_rows(rows, cat([p[1] for p in parts]) if parts else np.empty(0),
                        cat([p[2] for p in parts]) if parts else np.empty(0, np.uint32),
-                       b"".join(p[3] for p in parts), b"".join(p[4] for p in parts))
+                       b"".join(p[3] for p in parts), b"".join(p[4] for p in parts), ros1)
 
 
 def encode_episode(episode: int, context_id: int, rec: ReplayRecord) -> bytes:
@@ -359,10 +378,12 @@ def _corrupt(exc) -> LogError:
 
 
 class ReplayBatch:
-    """One replay batch message, parsed down to per-episode offsets (nothing else decoded)."""
+    """One replay batch message, parsed down to per-episode offsets (nothing else decoded);
+    version 2 in either form (``ros1``: the format-3.2 ros1 message, module docstring)."""
 
     def __init__(self, data: bytes, version: int) -> None:
         self.data, self.version = data, version
+        self.ros1 = False
         try:
             if version == 1:
                 self._parse_v1(data)
@@ -389,14 +410,25 @@ class ReplayBatch:
             out[1:] += base
             return out
 
-        n_runs = int(runs.sum())
-        v = starts(8 * runs, off)
-        s = starts(4 * runs, off + 8 * n_runs)
-        a = starts(acts, off + 12 * n_runs)
-        e = starts(extra, int(a[-1]))
+        n_runs, n_acts, n_extra = int(runs.sum()), int(acts.sum()), int(extra.sum())
+        bare = off + 12 * n_runs + n_acts + n_extra
+        # the ros1 form: a u32 count before each of the four columns after the rows
+        ros1 = len(data) == bare + 4 * _BATCH_HEAD.size
+        if ros1:
+            counts = (n_runs, n_runs, n_acts, n_extra)
+            at = (off, off + 4 + 8 * n_runs, off + 8 + 12 * n_runs, off + 12 + 12 * n_runs + n_acts)
+            for k, (want, pos) in enumerate(zip(counts, at)):
+                if _BATCH_HEAD.unpack_from(data, pos)[0] != want:
+                    raise ValueError(f"ros1 array count {k + 1} does not match the episode rows")
+        c = _BATCH_HEAD.size if ros1 else 0
+        v = starts(8 * runs, off + c)
+        s = starts(4 * runs, off + 2 * c + 8 * n_runs)
+        a = starts(acts, off + 3 * c + 12 * n_runs)
+        e = starts(extra, int(a[-1]) + c)
         if int(e[-1]) != len(data):
             raise ValueError(f"{len(data) - int(e[-1])} stray bytes")
         self.rows = rows
+        self.ros1 = ros1
         self._off = (v[:-1], s[:-1], a[:-1], e[:-1])
 
     def _parse_v1(self, data: bytes) -> None:
@@ -463,9 +495,9 @@ class ReplayBatch:
 
         runs = rows["n_ref_runs"].astype(np.int64)
         sub = rows[idx].copy()
-        return b"".join((_BATCH_HEAD.pack(idx.size), sub.tobytes(), cut(v, 8 * runs), cut(s, 4 * runs),
-                         cut(a, rows["n_layers"].astype(np.int64) * rows["length"]),
-                         cut(e, rows["extra_len"].astype(np.int64))))
+        return encode_rows(sub, np.frombuffer(cut(v, 8 * runs), "<f8"), np.frombuffer(cut(s, 4 * runs), "<u4"),
+                           cut(a, rows["n_layers"].astype(np.int64) * rows["length"]),
+                           cut(e, rows["extra_len"].astype(np.int64)), self.ros1)
 
 
 def scan_batch(data: bytes) -> list[tuple[int, int]]:

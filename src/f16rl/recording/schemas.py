@@ -14,17 +14,30 @@ topic                                           encoding      content
 ``/<kind>/<plant>/<strategy>/<layer>/episodes``  json          one :class:`~f16rl.recording.records.EpisodeInfo`
                                                               per episode of that kind of flight (e.g.
                                                               ``/training/linear/hrl/q_delta_e/episodes``)
-``/<kind>/<plant>/<strategy>/<layer>/series``    ros1          one float64 row per 100 Hz step (evaluation,
-                                                              validation, compare), units in the message
-                                                              definition's comments and in the channel
-                                                              metadata ``units`` (e.g.
-                                                              ``/validation/jsbsim/hrl_options/h_gamma/series``)
+``/<kind>/<plant>/<strategy>/<layer>[/<flight>]``  ros1          one float64 row per 100 Hz step (evaluation,
+``/series``                                                   validation, compare): the flight's ``episode``
+                                                              and ``task`` (:func:`series_task`), then ``t``
+                                                              and the columns of series.py, units in the
+                                                              message definition's comments and in the
+                                                              channel metadata ``units``; a flight of a task
+                                                              on its task's topic (:func:`flight_level`, e.g.
+                                                              ``/validation/jsbsim/hrl_options/h_gamma/task06/series``,
+                                                              ``/evaluation/linear/hrl/h_gamma/3211/series``)
+``/<kind>/<plant>/flights``                     json          a flight log's table of its flights of that
+                                                              kind (:data:`FLIGHTS_SCHEMA`), at its first time
+``/<kind>/<plant>/<task>/clock``                ros1          a flight log's clock of a task
+                                                              (:data:`CLOCK_DEFINITION`): a viewer's x axis
 ``/context``                                    json          plant, dt, dynamics, layers, action tables
                                                               (once per change)
-``/replay``                                     f16rl-replay  a batch of compact replay records (records.py)
+``/replay``                                     ros1          a batch of compact replay records (records.py,
+                                                              :data:`REPLAY_DEFINITION`)
 ``/event``                                      json          run events: stage start, evaluation point,
                                                               dynamics change, ...
 ==============================================  ============  ===============================================
+
+Every channel's message encoding is one a viewer decodes (json, ros1: MCAP's well-known
+encodings); the series of one layer stack share one schema (``f16rl/Series_<layers>``), the facts of
+a channel's flights (kind, plant, strategy, layer) are in its metadata.
 
 ``<kind>`` is the episode kind (:data:`EPISODE_KINDS`), ``<strategy>`` the strategy's label as
 a lower-case identifier (``HRL+options`` -> ``hrl_options``), ``<layer>`` the layer that learns
@@ -33,11 +46,19 @@ or is scored (``flat``, ``h_gamma``...; left out when it repeats the strategy, a
 
 Log times (and publish times) are nanoseconds since the Unix epoch: the run's start
 (``log_time_origin_ns`` in the run metadata) plus simulated time, episodes laid back to back
-with :data:`EPISODE_GAP_NS` between them, non-decreasing in file order. The simulated time
-is in the messages too (``sim_time_s`` of infos and events, ``t`` of series rows).
+with :data:`EPISODE_GAP_NS` between them, non-decreasing in file order; flights recorded in a
+:meth:`~f16rl.recording.recorder.Recorder.flights` block are laid out side by side instead:
+those of one task (:func:`flight_slot`) start at the same log time (the paper's validation
+flights, and its flight logs ``validation_<plant>.mcap`` and ``evaluation.mcap``), so a
+viewer overlays them. The simulated time is in the messages too (``sim_time_s`` of infos and
+events, ``t`` of series rows); a series row names its episode, so flights may share log times.
 No JSON message holds a non-finite number: a typed field that is not finite (a NaN return,
 no convergence monitor) is left out, a free-form value becomes null.
 
+Format 3.0-3.1 series rows had no ``episode`` and ``task``, a kind of flight's series were on
+one topic (``/<kind>/<plant>/<strategy>/<layer>/series``) (a row belonged to the episode whose
+time window held it; one schema per kind of flight) and replay batches were in the message
+encoding ``f16rl-replay-v2`` (its bytes, without ros1's array counts).
 Formats 1.x and 2.x (still read) had the topics ``/episode`` (every info), ``/series/<layers>``
 (with ``episode`` as column 0 and the layer-named columns of :func:`f16rl.recording.series.legacy_names`),
 sim-time log times from 0 and chunks without MessageIndex records.
@@ -50,6 +71,12 @@ import re
 
 from f16rl.model import states
 
+#: 3.2: logs a viewer shows (issue 24 item 2): series rows start with ``episode`` and ``task``
+#: (flights may share log times: a Recorder.flights block lays flight k of every controller at one
+#: log time), one series schema per layer stack (the per-flight facts in channel metadata), replay
+#: batches as ros1 messages (REPLAY_DEFINITION: the v2 columns with ros1's array counts), flight
+#: tables (/<kind>/<plant>/flights); the paper writes the flight logs validation_<plant>.mcap
+#: and evaluation.mcap beside run.mcap;
 #: 3.1: the linear plant's Phi, Gam and steps summed in index order (model.rk4), the same bits
 #: on every CPU; before, numpy's BLAS ``@`` (replayed with it: plants.linear.use_blas_arithmetic);
 #: 3.0: epoch log times, topics per kind of flight, series without redundant columns and
@@ -57,7 +84,7 @@ from f16rl.model import states
 #: 2.1: episode kind "compare" and open-loop thrust commands (replay extra
 #: ``thrust_cmd_runs``); 2.0: columnar replay batches (``f16rl-replay-v2``, records.py);
 #: 1.1: messages in zstd chunks; 1.0: first. This f16rl reads every major in READ_MAJORS.
-FORMAT_VERSION = "3.1"
+FORMAT_VERSION = "3.2"
 FORMAT_MAJOR = FORMAT_VERSION.split(".")[0]
 READ_MAJORS = ("1", "2", "3")
 
@@ -77,15 +104,25 @@ SCHEMA_CONTEXT = "f16rl.ReplayContext"
 SCHEMA_EVENT = "f16rl.Event"
 SCHEMA_REPLAY = "f16rl.ReplayBatch"
 SCHEMA_SERIES_PREFIX = "f16rl/Series_"
+SCHEMA_FLIGHTS = "f16rl.Flights"
+SCHEMA_CLOCK = "f16rl/FlightClock"
+#: a flight log's table of its flights of one kind: ``/<kind>/<plant>/flights``
+TOPIC_FLIGHTS_SUFFIX = "/flights"
 
 ENCODING_JSON = "json"
 ENCODING_ROS1 = "ros1"
-ENCODING_REPLAY = "f16rl-replay-v2"
+ENCODING_REPLAY = "ros1"
 SCHEMA_ENCODING_JSON = "jsonschema"
 SCHEMA_ENCODING_ROS1 = "ros1msg"
-SCHEMA_ENCODING_REPLAY = "f16rl-replay-v2"
-#: replay message encoding -> layout version (records.ReplayBatch; layout documented in records.py)
-REPLAY_ENCODINGS = {"f16rl-replay-v1": 1, "f16rl-replay-v2": 2}
+SCHEMA_ENCODING_REPLAY = "ros1msg"
+#: replay message encoding -> layout version (records.ReplayBatch; layout documented in records.py):
+#: version 2, the columnar batch, either as its bare bytes (encoding ``f16rl-replay-v2``, formats
+#: 2.0-3.1) or as the ros1 message of REPLAY_DEFINITION (format 3.2: the same columns, each
+#: variable-length one after its u32 count; ReplayBatch tells the two apart by their length)
+REPLAY_ENCODINGS = {"f16rl-replay-v1": 1, "f16rl-replay-v2": 2, "ros1": 2}
+#: the message encodings an MCAP viewer decodes (MCAP's well-known ones); every channel of a
+#: format-3.2 log uses one of them
+WELL_KNOWN_ENCODINGS = ("json", "ros1", "protobuf", "cdr", "flatbuffer", "cbor")
 
 METADATA_RUN = "f16rl.run"  # format_version, run_id, created_utc, log_time_origin_ns, versions, git, trim digest
 METADATA_CONFIG = "f16rl.config"  # the run's configuration (JSON strings)
@@ -99,6 +136,30 @@ EPISODE_KINDS = ("training", "evaluation", "validation", "compare")
 
 #: gap between episodes on the sim-time axis, so Foxglove shows them apart
 EPISODE_GAP_NS = 1_000_000_000
+
+#: the evaluation signals (learning.signals.EVAL_SIGNALS) as the task numbers of their series rows
+SIGNAL_TASKS = {"doublet": 1, "3211": 2, "ramp": 3, "sine": 4}
+#: the first columns of every series row (format 3.2): the flight it belongs to, then its time
+SERIES_LEAD = ("episode", "task", "t")
+
+
+def series_task(extra: dict | None) -> int:
+    """The ``task`` of an episode's series rows, from its info's ``extra``: a validation task's id
+    (``extra["task"]``, 1-12), an evaluation signal's number (``extra["signal"]``: 1 doublet,
+    2 3211, 3 ramp, 4 sine), else 0."""
+    extra = extra or {}
+    task = extra.get("task")
+    if isinstance(task, (int, float)) and not isinstance(task, bool) and float(task).is_integer():
+        return int(task)
+    return SIGNAL_TASKS.get(str(extra.get("signal")), 0)
+
+
+def flight_slot(kind: str, plant: str, tracked: str, extra: dict | None) -> tuple:
+    """The flights laid side by side in a :meth:`~f16rl.recording.recorder.Recorder.flights` block:
+    those of one kind, plant, tracked top state and task (validation task, evaluation signal) start
+    at one log time. A flight without a task has a slot of its own (None)."""
+    task = series_task(extra)
+    return (kind, plant, tracked, task) if task else None
 
 _NOT_IDENT = re.compile(r"[^A-Za-z0-9_]")
 _NOT_SLUG = re.compile(r"[^a-z0-9]+")
@@ -128,8 +189,47 @@ def episodes_topic(kind: str, plant: str, strategy: str, layer: str) -> str:
     return flight_topic(kind, plant, strategy, layer, TOPIC_EPISODES_SUFFIX[1:])
 
 
-def series_topic(kind: str, plant: str, strategy: str, layer: str) -> str:
+def series_topic(kind: str, plant: str, strategy: str, layer: str, flight: str | None = None) -> str:
+    """The series topic of one kind of flight, or (``flight``: :func:`flight_level`) of its
+    flights of one task: ``/<kind>/<plant>/<strategy>/<layer>[/<flight>]/series``."""
+    if flight:
+        return flight_topic(kind, plant, strategy, layer, f"{slug(flight)}/{TOPIC_SERIES_SUFFIX[1:]}")
     return flight_topic(kind, plant, strategy, layer, TOPIC_SERIES_SUFFIX[1:])
+
+
+def flight_level(extra: dict | None) -> str | None:
+    """The topic level of a flight's series (format 3.2): ``task06`` for validation task 6,
+    the signal's name (``doublet``, ``3211``, ``ramp``, ``sine``) for an evaluation flight, None
+    for a flight of no task (an open-loop comparison's signal is none). A flight's series is on a topic of its task, so that a topic holds
+    a small share of a short log's steps (a viewer warns of topics above 60 messages per second
+    of the log: a 100 Hz series covering the log is one) and a task's flights are plotted by topic."""
+    extra = extra or {}
+    task = extra.get("task")
+    if isinstance(task, (int, float)) and not isinstance(task, bool) and float(task).is_integer():
+        return f"task{int(task):02d}"
+    signal = str(extra.get("signal"))
+    return slug(signal) if signal in SIGNAL_TASKS else None
+
+
+def flights_topic(kind: str, plant: str) -> str:
+    """``/<kind>/<plant>/flights``: a flight log's table of its flights of that kind."""
+    return f"/{slug(kind)}/{slug(plant)}{TOPIC_FLIGHTS_SUFFIX}"
+
+
+def clock_topic(kind: str, plant: str, flight: str) -> str:
+    """``/<kind>/<plant>/<flight>/clock``: a flight log's clock of one task (:func:`flight_level`)."""
+    return f"/{slug(kind)}/{slug(plant)}/{slug(flight)}/clock"
+
+
+#: a flight log's clock of one task: a row per step of its longest flight, at that step's log
+#: time (Recorder.flights(viewer=True)); a viewer's x axis for the task's flights (a Plot's custom x
+#: axis pairs its rows with the series rows of the flights by index: row k is step k of each)
+CLOCK_DEFINITION = b"""\
+# f16rl flight clock (log format 3.2): the steps of one task's longest flight in a flight log;
+# plot a task's flights against its t (row k here is step k of every flight of the task)
+float64 task  # validation task id, evaluation signal (1 doublet, 2 3211, 3 ramp, 4 sine) [-]
+float64 t  # time since the flights' start [s]
+"""
 
 
 # -- JSON schemas -------------------------------------------------------------------
@@ -268,6 +368,38 @@ EVENT_SCHEMA = {
 }
 
 
+FLIGHTS_SCHEMA = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": SCHEMA_FLIGHTS,
+    "description": "A flight log's flights of one kind, one row each (a viewer's table: written at the log's "
+                   "first time, so it is there when the log opens); the flights of one task start at one log "
+                   "time",
+    "type": "object",
+    "properties": {
+        "kind": _str("episode kind of the flights", EPISODE_KINDS),
+        "plant": _str("plant flown"),
+        "flights": {"type": "array", "description": "the flights, in the order they were recorded", "items": {
+            "type": "object", "properties": {
+                "episode": _int("index in the log (f16rl replay LOG --episode N)"),
+                "task": _int("validation task id, evaluation signal number (1 doublet, 2 3211, 3 ramp, 4 sine), "
+                             "0: none (the task column of its series rows)"),
+                "strategy": _str("controller (strategy label, or classical)"),
+                "layer": _str("the layer scored"),
+                "stage": _str("stage of the run"),
+                "signal": _str("evaluation signal (evaluation flights)"),
+                "score": _num("validation score (Eq. 10) [% of the signal's range; 0 is best]; for an evaluation "
+                              "flight its return"),
+                "termination": _str("why the flight ended (NONE: its full length)"),
+                "length": _int("steps of 10 ms"),
+                "t_start_ns": _int("log time of its first step [ns since the Unix epoch]"),
+            }, "required": ["episode", "task", "strategy", "layer", "stage", "termination", "length",
+                            "t_start_ns"], "additionalProperties": False}},
+    },
+    "required": ["kind", "plant", "flights"],
+    "additionalProperties": False,
+}
+
+
 def _schema_bytes(schema: dict) -> bytes:
     return json.dumps(schema, indent=1).encode()
 
@@ -275,6 +407,34 @@ def _schema_bytes(schema: dict) -> bytes:
 EPISODE_JSON_SCHEMA = _schema_bytes(EPISODE_SCHEMA)
 CONTEXT_JSON_SCHEMA = _schema_bytes(CONTEXT_SCHEMA)
 EVENT_JSON_SCHEMA = _schema_bytes(EVENT_SCHEMA)
+FLIGHTS_JSON_SCHEMA = _schema_bytes(FLIGHTS_SCHEMA)
+
+
+# -- the replay batch's ros1 message definition (format 3.2) ----------------------------
+
+#: the ros1msg definition of a replay batch message: records.py's v2 columns, each variable-length
+#: column after its u32 count (ros1's array layout), so that a viewer decodes it (the bytes: the
+#: v2 batch with four counts inserted, records.encode_rows(..., ros1=True))
+REPLAY_DEFINITION = b"""\
+# f16rl replay batch (log format 3.2, f16rl.recording.records): the episodes of one flush, what
+# `f16rl replay` needs to re-fly them bit for bit; episode i's reference runs, actions and extra
+# start at the sums of the earlier episodes' n_ref_runs, n_layers * length and extra_len
+f16rl/ReplayEpisode[] episodes
+float64[] ref_values  # reference run values, episode after episode [unit of the top layer's state]
+uint32[] ref_starts  # reference run start steps, each episode's from 0
+uint8[] actions  # action index per layer and step (layer-major, top layer first), episode after episode
+uint8[] extra  # UTF-8 JSON per episode (reference parameters, rng, dynamics changes, thrust command)
+================================================================================
+MSG: f16rl/ReplayEpisode
+uint64 episode  # index in the log
+uint32 context_id  # the /context record it refers to
+uint32 length  # steps
+uint32 n_ref_runs
+uint32 extra_len
+uint8 n_layers
+uint32 ref_len  # reference length: length or length + 1
+float64[9] x0  # initial state, deviation from trim (f16rl.model.states)
+"""
 
 
 # -- the series' ros1 message definition ---------------------------------------------
@@ -295,10 +455,13 @@ def ros1_float64_schema(columns: tuple[str, ...]) -> bytes:
 
 
 def definition_columns(definition: bytes | str) -> tuple[str, ...]:
-    """The field names of a ros1msg definition of plain fields (comments and blank lines skipped)."""
+    """The field names of a ros1msg definition of plain fields (comments and blank lines skipped;
+    the root message's only, up to a sub-message's ``====`` separator)."""
     text = definition.decode() if isinstance(definition, bytes) else definition
     out = []
     for line in text.splitlines():
+        if line.startswith("=="):
+            break
         line = line.split("#", 1)[0].strip()
         if line:
             out.append(line.split()[1])

@@ -3,6 +3,10 @@
 Row k (k = 0 .. n-1) is step k at ``t = k dt`` since the episode's start. Columns (format 3),
 named by what they are, each once:
 
+- (format 3.2, written by the recorder: schemas.SERIES_LEAD) ``episode``, the flight's episode
+  number in the log, and ``task``, its validation task id or evaluation signal number
+  (schemas.series_task): a viewer's filters (``.../series{task==6}.h``) pick one flight, and a
+  reader the episode a row belongs to; a reader drops both (:func:`legacy_names`);
 - ``t`` [s], then the state x_k the controller saw (deviation from trim, the nine states of
   :mod:`f16rl.model.states` in their units);
 - per layer (top first), tracking state X: the top layer's reference ``X_ref``, every layer's
@@ -111,7 +115,9 @@ def build_series(ctx: ReplayContext, x: np.ndarray, u: np.ndarray, reference: np
 def column_notes(ctx: ReplayContext, names) -> dict[str, str]:
     """Meaning and unit of each series column ``names`` (the message definition's comments)."""
     notes = {"t": "time since the episode's start [s]", "T_cmd": "open-loop thrust command [lbf]",
-             "delta_e_cmd": "elevator command [deg]"}
+             "delta_e_cmd": "elevator command [deg]",
+             "episode": "the flight's episode number in the log (f16rl replay LOG --episode N) [-]",
+             "task": "its task: validation task id, evaluation signal (1 doublet, 2 3211, 3 ramp, 4 sine), 0 none [-]"}
     for name in states.STATE_NAMES:
         notes[name] = f"{_MEANING[name]}, deviation from trim [{_UNIT[name]}]"
     top = ctx.tracked[0]
@@ -132,7 +138,8 @@ def column_notes(ctx: ReplayContext, names) -> dict[str, str]:
 
 def column_units(ctx: ReplayContext, names) -> dict[str, str]:
     """The unit of each column (the channel metadata ``units``)."""
-    fixed = {"t": "s", "T_cmd": "lbf", "delta_e_cmd": "deg", "reward": _UNIT.get(ctx.tracked[0], "")}
+    fixed = {"t": "s", "T_cmd": "lbf", "delta_e_cmd": "deg", "reward": _UNIT.get(ctx.tracked[0], ""), "episode": "",
+             "task": ""}
     out = {}
     for name in names:
         base = name[:-4] if name.endswith(("_ref", "_err")) else name
@@ -141,8 +148,12 @@ def column_units(ctx: ReplayContext, names) -> dict[str, str]:
 
 
 def legacy_names(ctx: ReplayContext, columns) -> dict[str, str | None]:
-    """Formats 1-2 column name -> its format-3 name (None: a redundant column, dropped)."""
+    """Column name of a series whose rows name their episode (formats 1-2, and 3.2) -> its
+    format-3 name (None: a column that names the flight, or a redundant one: dropped). A
+    format-3.2 series has format 3's names already, after ``episode`` and ``task``."""
     out: dict[str, str | None] = {"episode": None, "option": None}
+    if "task" in columns and "t" in columns and list(columns).index("task") < list(columns).index("t"):
+        out["task"] = None  # format 3.2's lead columns (schemas.SERIES_LEAD)
     for i, layer in enumerate(ctx.layers):
         f = field_name(layer)
         c_ref, c_err, c_act = layer_columns(ctx, i)

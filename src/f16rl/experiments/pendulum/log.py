@@ -15,10 +15,19 @@ the deterministic dynamics regenerate the rest:
   1 where the balance PD is in control), and the greedy policy flown;
 * ``/pendulum/episodes``: one ros1 float64 row per episode (:data:`EPISODE_COLUMNS`: episode,
   run, method, torques, test or training, seed, epsilon, total reward), which Foxglove
-  decodes and plots (the learning curves over log time).
+  decodes and plots (the learning curves over log time);
+* ``/pendulum/test/series``: one ros1 float64 row per 50 ms step (:data:`SERIES_COLUMNS`: the
+  episode and how it was flown, ``t``, the angle, its rate, the torque applied and the option)
+  of the first :data:`SERIES_SEEDS` test episodes of every test-set evaluation, flown again
+  from the logged policy (the PD controller: its law) when the evaluation is logged.
 
-Message bytes: ``u32 header length | JSON header | arrays`` (little-endian, in the order and
-dtypes the header's ``arrays`` lists). :func:`replay_episode` takes episode N's initial state
+Every channel is in an encoding a viewer decodes (ros1). The messages of ``/pendulum/training``
+and ``/pendulum/test`` (format pendulum-1.1) are ros1 messages of :data:`TRAINING_DEFINITION`
+and :data:`TEST_DEFINITION`: ``u32 header length | JSON header`` (a ros1 string) and then each
+array after its u32 element count (little-endian; the header's ``arrays`` lists their names,
+dtypes and shapes, ``"layout": "ros1"``). Format pendulum-1.0 (still read) wrote the same header
+with the arrays right after it, without counts, in an encoding of its own
+(``f16rl.pendulum.columns``), which viewers do not decode. :func:`replay_episode` takes episode N's initial state
 from ``Pendulum-v1.reset(seed)``, re-drives the compiled dynamics with the logged options
 (the PD option's torque recomputed from the state, as the learner flew it) and requires the
 logged total reward bit for bit; it also steps Pendulum-v1 itself with the same torques
@@ -44,10 +53,46 @@ from f16rl.experiments.pendulum.config import PendulumConfig
 from f16rl.experiments.pendulum.dynamics import DT_S, EPISODE_STEPS
 
 METADATA = "f16rl.pendulum"
-FORMAT = "pendulum-1.0"
+#: pendulum-1.1: every channel in ros1 (the training and test messages with ros1 array counts),
+#: the test flights' per-step series; pendulum-1.0: first (custom encoding ``f16rl.pendulum.columns``)
+FORMAT = "pendulum-1.1"
 TOPIC_TRAINING = "/pendulum/training"
 TOPIC_TEST = "/pendulum/test"
-ENCODING = "f16rl.pendulum.columns"
+TOPIC_SERIES = "/pendulum/test/series"
+#: format pendulum-1.0's message encoding of /pendulum/training and /pendulum/test
+LEGACY_ENCODING = "f16rl.pendulum.columns"
+ENCODING = "ros1"
+#: the arrays of a message, in order, and their dtypes
+TRAINING_ARRAYS = (("seed", "<i8"), ("epsilon", "<f8"), ("return", "<f8"), ("action", "u1"))
+TEST_ARRAYS = (("seed", "<i8"), ("return", "<f8"), ("action", "u1"), ("policy", "<i8"))
+_ROS1_TYPES = {"<i8": "int64", "<f8": "float64", "u1": "uint8"}
+_ARRAY_NOTES = {"seed": "Pendulum-v1 reset seed per episode", "epsilon": "exploration share per episode",
+                "return": "total reward per episode (Eq. 5.1 summed)",
+                "action": "option index per step, episode after episode (n x 200; PD: 1 where the balance PD is "
+                          "in control)",
+                "policy": "the greedy policy flown (action per state bin; empty for PD)"}
+
+
+def _definition(title: str, arrays) -> bytes:
+    lines = [f"# {title}", "string header  # JSON: method, torques, table, run, episode_first, n, the arrays' "
+             "names, dtypes and shapes"]
+    lines += [f"{_ROS1_TYPES[dt]}[] {name}  # {_ARRAY_NOTES[name]}" for name, dt in arrays]
+    return "\n".join(lines).encode()
+
+
+TRAINING_DEFINITION = _definition("a chunk of one pendulum training run's episodes (f16rl pendulum)", TRAINING_ARRAYS)
+TEST_DEFINITION = _definition("one test-set evaluation (a run's final greedy policy, or PD)", TEST_ARRAYS)
+#: per-step series of test flights: rows of these columns (ros1 float64 fields)
+SERIES_COLUMNS = ("episode", "seed", "method", "torques", "run", "t", "theta", "thdot", "torque", "option")
+_SERIES_NOTES = {
+    "episode": "global episode number in the log (f16rl replay --episode) [-]", "seed": "Pendulum-v1 reset seed [-]",
+    "method": "0 PD, 1 flat RL, 2 HRL, 3 hybrid HRL [-]", "torques": "torque options (PD: 0) [-]",
+    "run": "run of the learner (PD: -1) [-]", "t": "time since the episode's start [s]",
+    "theta": "angle, Gymnasium's (0 upright) [rad]", "thdot": "angular rate [rad/s]",
+    "torque": "torque applied [N m]", "option": "option chosen (PD: 1 balance, 0 swing-up) [-]"}
+#: test episodes per test-set evaluation with a per-step series (the first ones: the same seeds for
+#: every learner and PD, so a viewer compares them)
+SERIES_SEEDS = 10
 #: log time between episode starts: 200 steps of 50 ms and a 1 s gap
 EPISODE_NS = int(round(EPISODE_STEPS * DT_S * 1e9)) + 1_000_000_000
 _HEAD = struct.Struct("<I")
@@ -64,22 +109,38 @@ _COLUMN_NOTES = {
 _METHOD_CODE = {"pd": 0, "flat": 1, "hrl": 2, "hybrid": 3}
 
 
-def _pack(header: dict, arrays: list[tuple[str, np.ndarray]]) -> bytes:
-    header = {**header, "arrays": [[n, a.dtype.str, list(a.shape)] for n, a in arrays]}
+def _pack(header: dict, arrays: list[tuple[str, np.ndarray]], layout=TRAINING_ARRAYS) -> bytes:
+    """A ros1 message of ``layout`` (TRAINING_ARRAYS, TEST_ARRAYS): the JSON header, then every
+    array of ``layout`` in its dtype after its element count (one ``arrays`` leaves out: empty,
+    and not listed in the header)."""
+    given = dict(arrays)
+    cast = [(n, np.ascontiguousarray(given[n], dtype=dt)) for n, dt in layout if n in given]
+    header = {**header, "layout": "ros1", "arrays": [[n, a.dtype.str, list(a.shape)] for n, a in cast]}
     h = json.dumps(header, separators=(",", ":")).encode()
-    return b"".join([_HEAD.pack(len(h)), h] + [np.ascontiguousarray(a).tobytes() for _, a in arrays])
+    out = [_HEAD.pack(len(h)), h]
+    for name, _dt in layout:
+        a = dict(cast).get(name)
+        out += [_HEAD.pack(0)] if a is None else [_HEAD.pack(a.size), a.tobytes()]
+    return b"".join(out)
 
 
 def _unpack(data: bytes) -> tuple[dict, dict[str, np.ndarray]]:
+    """(header, arrays) of a training or test message, of either format (module docstring)."""
     (n,) = _HEAD.unpack_from(data)
     header = json.loads(data[4:4 + n])
     off = 4 + n
+    ros1 = header.get("layout") == "ros1"
     arrays = {}
     for name, dt, shape in header["arrays"]:
         dtype = np.dtype(dt)
-        size = int(np.prod(shape)) * dtype.itemsize
-        arrays[name] = np.frombuffer(data, dtype=dtype, count=int(np.prod(shape)), offset=off).reshape(shape)
-        off += size
+        count = int(np.prod(shape))
+        if ros1:
+            (got,) = _HEAD.unpack_from(data, off)
+            if got != count:
+                raise LogError(f"pendulum record: array {name} has {got} elements, its header says {count}")
+            off += _HEAD.size
+        arrays[name] = np.frombuffer(data, dtype=dtype, count=count, offset=off).reshape(shape)
+        off += count * dtype.itemsize
     return header, arrays
 
 
@@ -106,14 +167,21 @@ class PendulumLog:
                 "package_versions": json.dumps(package_versions()), "config_toml": config_toml}
         meta.update({k: v if isinstance(v, str) else json.dumps(v) for k, v in run_meta.items()})
         self._w.add_metadata(METADATA, meta)
-        sid = self._w.register_schema("f16rl.experiments.pendulum.Columns", "", (__doc__ or "").encode())
-        self._ch_train = self._w.register_channel(TOPIC_TRAINING, ENCODING, sid)
-        self._ch_test = self._w.register_channel(TOPIC_TEST, ENCODING, sid)
         from f16rl.recording import schemas as S
 
+        sid = self._w.register_schema("f16rl/PendulumTraining", S.SCHEMA_ENCODING_ROS1, TRAINING_DEFINITION)
+        self._ch_train = self._w.register_channel(TOPIC_TRAINING, ENCODING, sid)
+        sid = self._w.register_schema("f16rl/PendulumTest", S.SCHEMA_ENCODING_ROS1, TEST_DEFINITION)
+        self._ch_test = self._w.register_channel(TOPIC_TEST, ENCODING, sid)
         rid = self._w.register_schema("f16rl.experiments.pendulum.Episode", S.SCHEMA_ENCODING_ROS1, S.series_definition(
             EPISODE_COLUMNS, _COLUMN_NOTES, "one pendulum episode (f16rl pendulum)"))
         self._ch_rows = self._w.register_channel(TOPIC_EPISODES, S.ENCODING_ROS1, rid)
+        qid = self._w.register_schema("f16rl/PendulumSeries", S.SCHEMA_ENCODING_ROS1, S.series_definition(
+            SERIES_COLUMNS, _SERIES_NOTES, f"one 50 ms step of a pendulum test flight (f16rl pendulum): the first "
+            f"{SERIES_SEEDS} test episodes of every test-set evaluation"))
+        self._ch_series = self._w.register_channel(TOPIC_SERIES, S.ENCODING_ROS1, qid, {
+            "units": json.dumps({c: n.rsplit("[", 1)[1].rstrip("]") for c, n in _SERIES_NOTES.items()}),
+            "dt_s": repr(float(DT_S))})
         self._w.flush()
 
     def __enter__(self) -> "PendulumLog":
@@ -134,11 +202,13 @@ class PendulumLog:
     def episodes(self) -> int:
         return self._episode
 
-    def _add(self, ch: int, header: dict, arrays, n: int) -> None:
+    def _add(self, ch: int, header: dict, arrays, n: int, series: list | None = None) -> None:
+        """One training chunk or test set (``series``: per-step rows of its first episodes)."""
         header = {**header, "episode_first": self._episode, "n": n}
         ep = self._episode + np.arange(n)
         times = self._origin + ep * EPISODE_NS
-        self._w.add_messages([(ch, int(times[0]), _pack(header, arrays))])
+        layout = TEST_ARRAYS if ch == self._ch_test else TRAINING_ARRAYS
+        self._w.add_messages([(ch, int(times[0]), _pack(header, arrays, layout))])
         a = dict(arrays)
         rows = np.zeros((n, len(EPISODE_COLUMNS)))
         rows[:, 0] = ep
@@ -150,7 +220,16 @@ class PendulumLog:
         rows[:, 6] = a["seed"]
         rows[:, 7] = a["epsilon"] if "epsilon" in a else 0.0
         rows[:, 8] = a["return"]
-        self._w.add_rows(self._ch_rows, times, rows)
+        # in log-time order: each episode's row, then its series' rows (within its EPISODE_NS)
+        k = len(series or ())
+        for i in range(k):
+            self._w.add_rows(self._ch_rows, times[i:i + 1], rows[i:i + 1])
+            table = series[i]
+            table[:, 0] = ep[i]
+            self._w.add_rows(self._ch_series, times[i] + np.arange(table.shape[0], dtype=np.int64) *
+                             int(round(DT_S * 1e9)), table)
+        if k < n:
+            self._w.add_rows(self._ch_rows, times[k:], rows[k:])
         self._w.flush()
         self._episode += n
 
@@ -177,7 +256,33 @@ class PendulumLog:
                   ("action", actions.astype(np.uint8))]
         if policy is not None:
             arrays.append(("policy", np.asarray(policy, dtype=np.int64)))
-        self._add(self._ch_test, head, arrays, n)
+        series = _test_series(self.cfg, head, policy, np.asarray(seeds), x0, min(n, SERIES_SEEDS))
+        self._add(self._ch_test, head, arrays, n, series)
+
+
+def _test_series(cfg: PendulumConfig, head: dict, policy, seeds: np.ndarray, x0, k: int) -> list[np.ndarray]:
+    """The per-step rows (SERIES_COLUMNS, episode left 0) of the first ``k`` test episodes, flown
+    again as the test set flew them (the greedy policy's kernel flight, or the PD controller)."""
+    out = []
+    method = head["method"]
+    code = _METHOD_CODE[method]
+    for i in range(k):
+        if method == "pd":
+            f = L.pd_flight(cfg, x0[i])
+        else:
+            f = L.greedy_flight(cfg, L.Method(method, head["torques"]), policy, x0[i])
+        rows = np.zeros((EPISODE_STEPS, len(SERIES_COLUMNS)))
+        rows[:, 1] = seeds[i]
+        rows[:, 2] = code
+        rows[:, 3] = head.get("torques", 0)
+        rows[:, 4] = head["run"]
+        rows[:, 5] = np.arange(EPISODE_STEPS) * DT_S
+        rows[:, 6] = f.theta[:EPISODE_STEPS]
+        rows[:, 7] = f.thdot[:EPISODE_STEPS]
+        rows[:, 8] = f.torque[:EPISODE_STEPS]
+        rows[:, 9] = f.action[:EPISODE_STEPS]
+        out.append(rows)
+    return out
 
 
 def _test_actions(cfg: PendulumConfig, head: dict, policy, x0) -> np.ndarray:
@@ -349,12 +454,13 @@ def _stream_find(p: Path, n: int) -> tuple[str, dict, dict, dict]:
 
 def replay_episode(path: str | os.PathLike, n: int) -> PendulumReplay:
     """Re-fly episode ``n`` of a pendulum log (module docstring); ReplayMismatch if it differs."""
-    from f16rl.experiments.pendulum.config import load_config_text
+    from f16rl.experiments.pendulum.config import load_logged_config_text
 
     if n < 0:
         raise LogError(f"episode must be >= 0 (got {n})")
     kind, meta, head, arrays = _find(_log_path(path), int(n))
-    return replay_record(load_config_text(meta["config_toml"]), kind, head, arrays, int(n))
+    # the logged config text: a log from before a key was added still replays (config.ADDED_KEYS)
+    return replay_record(load_logged_config_text(meta["config_toml"]), kind, head, arrays, int(n))
 
 
 def replay_record(cfg: PendulumConfig, kind: str, head: dict, arrays: dict, n: int) -> PendulumReplay:
