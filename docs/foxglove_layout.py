@@ -7,7 +7,7 @@ the flight's own time (the task's clock as the custom x axis), the internals of 
 table; "Evaluation, best policies" (evaluation.mcap): the same for the four evaluation signals;
 "Learning" (run.mcap): the evaluation score per stage, the training returns per stage, the events,
 the replay context. Colors are fixed per controller (HRL+options orange, HRL blue, classical green,
-the reference grey; commands in the light shade), since a panel's legend is off where it would
+hybrid HRL+options purple, hybrid HRL brown, the reference grey; commands in the light shade), since a panel's legend is off where it would
 cover the flights.
 """
 
@@ -67,9 +67,14 @@ def stack(items, direction="column"):
     return split(items[0], stack(items[1:], direction), direction, round(100 / len(items), 1))
 
 
-GREY, ORANGE, BLUE, GREEN = "#7f7f7f", "#f28e2b", "#4e79a7", "#59a14f"
+GREY, ORANGE, BLUE, GREEN, PURPLE, BROWN = "#7f7f7f", "#f28e2b", "#4e79a7", "#59a14f", "#b07aa1", "#9c755f"
 LIGHT = {ORANGE: "#ffbe7d", BLUE: "#a0cbe8"}
-CONTROLLERS = [("hrl_options", "HRL+options", ORANGE), ("hrl", "HRL", BLUE), ("classical", "classical", GREEN)]
+COLOR_NAMES = {ORANGE: "orange", BLUE: "blue", GREEN: "green", PURPLE: "purple", BROWN: "brown"}
+#: every controller the README's main command (`f16rl paper --quick`) validates, in drawing order
+CONTROLLERS = [("hrl_options", "HRL+options", ORANGE), ("hrl", "HRL", BLUE),
+               ("hybrid_hrl_options", "hybrid HRL+options", PURPLE), ("hybrid_hrl", "hybrid HRL", BROWN),
+               ("classical", "classical", GREEN)]
+LEARNED = [c for c in CONTROLLERS if c[0] != "classical"]
 
 
 def flights_tab(kind, plant, controllers, flights, names, detail, file, title, cols):
@@ -78,8 +83,7 @@ def flights_tab(kind, plant, controllers, flights, names, detail, file, title, c
     def clock(f):
         return f"/{kind}/{plant}/{f}/clock"
     first = controllers[0][0]
-    key = "grey reference, " + ", ".join(f"{c} {lab}" for (_, lab, _), c in
-                                          zip(controllers, ("orange", "blue", "green")))
+    key = "grey reference, " + ", ".join(f"{COLOR_NAMES[c]} {lab}" for _, lab, c in controllers)
     grid = []
     for i, (f, name) in enumerate(zip(flights, names)):
         title_h = f"{name}: altitude h [m] over the flight's t [s]" + (f" ({key})" if i == 0 else "")
@@ -90,8 +94,7 @@ def flights_tab(kind, plant, controllers, flights, names, detail, file, title, c
     d, dname = detail
     inner = []
     key1 = key.split(", ", 1)[1]
-    key2 = "light: the command, dark: the response; " + ", ".join(
-        f"{c} {lab}" for (_, lab, _), c in zip(two, ("orange", "blue")))
+    key2 = "light: the command, dark: the response; " + ", ".join(f"{COLOR_NAMES[c]} {lab}" for _, lab, c in two)
     inner.append(plot(f"{dname}: h_gamma's error h_err [m] ({key1})",
                       [(topic(s, d) + ".h_err", f"h_err {lab}", col) for s, lab, col in controllers], False,
                       clock(d) + ".t"))
@@ -120,21 +123,24 @@ tabs = [flights_tab("validation", "linear", CONTROLLERS, TASKS, TASK_NAMES, ("ta
                     "validation_linear.mcap", "Validation, linear (validation_linear.mcap)", 6),
         flights_tab("validation", "jsbsim", CONTROLLERS, TASKS, TASK_NAMES, ("task06", "task 6"),
                     "validation_jsbsim.mcap", "Validation, JSBSim (validation_jsbsim.mcap)", 6),
-        flights_tab("evaluation", "linear", CONTROLLERS[:2], SIGNALS, [f"signal {s}" for s in SIGNALS],
+        flights_tab("evaluation", "linear", LEARNED, SIGNALS, [f"signal {s}" for s in SIGNALS],
                     ("3211", "signal 3211"), "evaluation.mcap", "Evaluation, best policies (evaluation.mcap)", 4)]
 
 RUNS = ("run0", "run1")
-STRATS = (("hrl", "HRL", (BLUE, "#a0cbe8")), ("hrl_options", "HRL+options", (ORANGE, "#ffbe7d")))
+#: (the stages' name, the topics' name of the strategy: its label's, label, colors of run0 and run1)
+STRATS = (("hrl", "hrl", "HRL", (BLUE, "#a0cbe8")), ("hrl_options", "hrl_options", "HRL+options", (ORANGE, "#ffbe7d")),
+          ("hybrid", "hybrid_hrl", "hybrid HRL", (BROWN, "#d7b5a6")),
+          ("hybrid_options", "hybrid_hrl_options", "hybrid HRL+options", (PURPLE, "#d4a6c8")))
 learn = []
 for layer in ("h_gamma", "gamma_q", "q_delta_e"):
     learn.append(plot(f"{layer}: evaluation score (Eq. 10) [%] per evaluation point, one line per stage",
                       [(f'/event{{kind=="evaluation"}}{{stage=="{s}/{layer}/{r}"}}.score', f"{lab} {r}", cols[i])
-                       for s, lab, cols in STRATS for i, r in enumerate(RUNS)], legend=True))
+                       for s, _t, lab, cols in STRATS for i, r in enumerate(RUNS)], legend=True))
 LAYER_COLORS = {"q_delta_e": ("#59a14f", "#8cd17d"), "gamma_q": ("#e15759", "#ff9d9a"),
                 "h_gamma": ("#b07aa1", "#d4a6c8")}
-for s, lab, _ in STRATS:
+for s, t, lab, _ in STRATS:
     learn.append(plot(f"training episode return per stage ({lab})",
-                      [(f'/training/linear/{s}/{layer}/episodes{{stage=="{s}/{layer}/{r}"}}.return', f"{layer} {r}",
+                      [(f'/training/linear/{t}/{layer}/episodes{{stage=="{s}/{layer}/{r}"}}.return', f"{layer} {r}",
                         LAYER_COLORS[layer][i])
                        for layer in ("q_delta_e", "gamma_q", "h_gamma") for i, r in enumerate(RUNS)], legend=True))
 ev = table("run.mcap: run events (stage start/done, evaluations)", "/event")

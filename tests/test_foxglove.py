@@ -47,6 +47,13 @@ def paper_log(tiny_paper_run) -> Path:
 
 
 @pytest.fixture(scope="module")
+def paper_flight_log(tiny_paper_run) -> Path:
+    """The paper run's flight log of its validation on the linear plant (the series are there:
+    run.mcap keeps their digests only)."""
+    return tiny_paper_run.run_dir / "validation_linear.mcap"
+
+
+@pytest.fixture(scope="module")
 def compare_log(tmp_path_factory) -> Path:
     pytest.importorskip("f16rl.plants.jsbsim")
     out = tmp_path_factory.mktemp("compare")
@@ -142,7 +149,7 @@ def jsbsim_training_log(tmp_path_factory) -> Path:
     return path
 
 
-LOGS = ["synthetic_log", "paper_log", "adapt_log", "compare_log", "options_log", "validate_log",
+LOGS = ["synthetic_log", "paper_log", "paper_flight_log", "adapt_log", "compare_log", "options_log", "validate_log",
         "jsbsim_training_log"]
 
 
@@ -375,7 +382,8 @@ def test_every_json_message_validates_against_its_channels_schema(log_path):
     w = walked(log_path)
     channels, schemas = w.summary.channels, w.summary.schemas
     declared = {sc.name: json.loads(sc.data) for sc in schemas.values() if sc.encoding == "jsonschema"}
-    assert set(declared) == {S.SCHEMA_EPISODE, S.SCHEMA_CONTEXT, S.SCHEMA_EVENT}
+    # a flight log adds its flight table's (f16rl.Flights)
+    assert set(declared) - {S.SCHEMA_FLIGHTS} == {S.SCHEMA_EPISODE, S.SCHEMA_CONTEXT, S.SCHEMA_EVENT}
     problems = {name: foxglove_problems(sch) for name, sch in declared.items()}
     assert not any(problems.values()), problems
     assert all(sch["properties"] and sch["required"] for sch in declared.values())
@@ -396,7 +404,12 @@ def test_series_definitions_carry_units_and_each_column_once(log_path):
     summary = walked(log_path).summary
     ros1 = [c for c in summary.channels.values() if c.message_encoding == "ros1"]
     series = [c for c in ros1 if c.topic.endswith("/series")]
-    assert series
+    if not series:  # a paper run's run.mcap: every flight's series only as its digest (flight logs hold them)
+        infos = [json.loads(d) for ch, _, d in walked(log_path).messages
+                 if summary.channels[ch].topic.endswith("/episodes")]
+        flown = [i for i in infos if i["kind"] in ("evaluation", "validation")]
+        assert flown and all(i["extra"]["series"]["sha256"].startswith("sha256:") for i in flown)
+        return
     for c in ros1:  # every ros1 channel: a series, a flight log's clock, or the replay batches
         assert c.topic == S.TOPIC_REPLAY or c.topic.endswith(("/series", "/clock")), c.topic
         assert c.topic == S.TOPIC_REPLAY or c.topic.split("/")[1] in S.EPISODE_KINDS
@@ -418,7 +431,9 @@ def test_topics_say_what_they_hold(log_path):
     assert {S.TOPIC_CONTEXT, S.TOPIC_REPLAY, S.TOPIC_EVENT} <= topics
     for t in topics - {S.TOPIC_CONTEXT, S.TOPIC_REPLAY, S.TOPIC_EVENT}:
         kind, plant, *_rest, what = t.split("/")[1:]
-        assert kind in S.EPISODE_KINDS and plant in ("linear", "jsbsim") and what in ("episodes", "series"), t
+        assert kind in S.EPISODE_KINDS and plant in ("linear", "jsbsim"), t
+        assert what in ("episodes", "series") or (what in ("clock", "flights") and "flight_log" in w.metadata[
+            S.METADATA_RUN]), t  # a flight log's per-task clocks and its flight table
 
 
 def test_log_times_are_epoch_ns_in_file_order(log_path):

@@ -146,6 +146,43 @@ def test_every_training_and_validation_episode_is_logged_and_replays(tiny_run):
     assert r.ok and r.context.layers == ("h_gamma", "gamma_q", "q_delta_e")
 
 
+def test_run_mcap_keeps_each_flights_series_as_a_digest_that_replay_checks(tiny_run, tmp_path):
+    """Log format 3.2: a paper run's run.mcap stores no 100 Hz series (the flight logs beside it do);
+    each evaluation and validation episode's info keeps the series' digest, and replay re-flies the
+    episode and checks it: the same flight in the flight log has those very series bytes, and a
+    digest changed by one character fails the replay."""
+    import dataclasses
+
+    from f16rl.recording import open_log
+    from f16rl.recording.series import series_digest
+    from f16rl.replay import replay_episode
+
+    log = open_log(tiny_run.run_dir / "run.mcap")
+    assert not log.series_topics
+    flown = [n for n, i in enumerate(log.infos) if i["kind"] in ("evaluation", "validation")]
+    assert flown
+    for n in (flown[0], flown[-1]):
+        r = replay_episode(log, n)
+        assert r.ok and r.checks["series.sha256"], r.mismatches
+    # the flight log holds the series whose digest run.mcap kept (same flight, same task and score)
+    flights = open_log(tiny_run.run_dir / "validation_linear.mcap")
+    n = next(n for n in flown if log.infos[n]["kind"] == "validation" and log.infos[n]["plant"] == "linear")
+    info = log.infos[n]
+    (m,) = [k for k, i in enumerate(flights.infos) if i["stage"] == info["stage"] and i["extra"]["task"] ==
+            info["extra"]["task"] and i["strategy"] == info["strategy"]]
+    stored = flights.episode(m).series
+    digest = info["extra"]["series"]
+    assert series_digest(digest["columns"], [stored[c] for c in digest["columns"]]) == digest["sha256"]
+    # a changed digest: the replay says the series differs
+    ep = log.episode(n)
+    bad = dict(digest, sha256=digest["sha256"][:-1] + ("0" if digest["sha256"][-1] != "0" else "1"))
+    forged = dataclasses.replace(ep, info={**ep.info, "extra": {**ep.info["extra"], "series": bad}})
+    real = log.episode
+    log.episode = lambda k: forged if k == n else real(k)
+    r = replay_episode(log, n)
+    assert not r.ok and not r.checks["series.sha256"] and any("digest" in x for x in r.mismatches)
+
+
 def test_resume_after_interrupt_equals_uninterrupted(tmp_path, tiny_run, tiny_paper_settings, tiny_paper_seed,
                                                      monkeypatch):
     class Stop(KeyboardInterrupt):

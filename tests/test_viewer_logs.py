@@ -304,13 +304,15 @@ def test_a_format_3_1_log_still_reads_and_replays_bit_for_bit():
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
-    """A quick paper run of HRL and HRL+options (2 runs per layer, small budgets), validated on
-    both plants on every task: what the shipped layout's tabs show."""
+    """A quick paper run of the README's main command's strategies (HRL, HRL+options and their
+    hybrids; 2 runs per layer, small budgets), validated on both plants on every task: what the
+    shipped layout's tabs show."""
     pytest.importorskip("f16rl.plants.jsbsim")
     from f16rl.experiments.paper import protocol as paper
 
-    settings = paper.PaperSettings(runs_per_layer=2, strategies=("hrl", "hrl_options"),
-                                   max_samples={"hrl": 24_000, "hrl_options": 24_000},
+    strategies = ("hrl", "hrl_options", "hybrid", "hybrid_options")
+    settings = paper.PaperSettings(runs_per_layer=2, strategies=strategies,
+                                   max_samples={s: 24_000 for s in strategies},
                                    validation_plants=("linear", "jsbsim"), name="viewer-test")
     run = paper.prepare_run(tmp_path_factory.mktemp("quick"), seed=3, settings=settings)
     return paper.execute(run, progress=False)
@@ -319,6 +321,8 @@ def quick_run(tmp_path_factory):
 @pytest.mark.slow
 @pytest.mark.jsbsim
 def test_the_paper_writes_flight_logs_in_which_every_controllers_flight_k_starts_together(quick_run):
+    from f16rl.recording.series import series_digest
+
     d = quick_run.run_dir
     run_log = open_log(d / "run.mcap")
     for name in ("validation_linear.mcap", "validation_jsbsim.mcap", "evaluation.mcap"):
@@ -331,7 +335,8 @@ def test_the_paper_writes_flight_logs_in_which_every_controllers_flight_k_starts
         assert all(len(v) == 1 for v in starts.values()), starts
         assert len(starts) == (4 if name == "evaluation.mcap" else 12)
         controllers = {i["strategy"] for i in log.infos}
-        assert controllers == ({"HRL", "HRL+options"} | ({"classical"} if name != "evaluation.mcap" else set()))
+        learned = {"HRL", "HRL+options", "hybrid HRL", "hybrid HRL+options"}
+        assert controllers == (learned | ({"classical"} if name != "evaluation.mcap" else set()))
         check_viewer_log(d / name, flight_log=True)
         for n in (0, len(log.infos) - 1):
             assert replay_episode(log, n).ok
@@ -348,8 +353,9 @@ def test_the_paper_writes_flight_logs_in_which_every_controllers_flight_k_starts
         twin = [j for j in run_log.infos if j["kind"] == "evaluation" and j["stage"] == i["stage"]
                 and j["extra"]["signal"] == i["extra"]["signal"]]
         assert len(twin) == 1 and twin[0]["return"] == i["return"]
-        a, b = ev.episode(i["episode"]).series, run_log.episode(twin[0]["episode"]).series
-        assert all(np.array_equal(a[c], b[c]) for c in b)
+        # run.mcap keeps the digest of the series (format 3.2), the flight log the series themselves
+        a, digest = ev.episode(i["episode"]).series, twin[0]["extra"]["series"]
+        assert series_digest(digest["columns"], [a[c] for c in digest["columns"]]) == digest["sha256"]
 
 
 def _tab_paths() -> list[tuple[str, list[str], list[str]]]:

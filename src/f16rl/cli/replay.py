@@ -48,7 +48,9 @@ def _run(args: argparse.Namespace) -> int:
     result.raise_on_mismatch()
     info = result.info
     checked = ", ".join(k for k in result.checks if not k.startswith("series.")) or "-"
-    n_series = sum(k.startswith("series.") for k in result.checks)
+    n_series = sum(k.startswith("series.") and k != "series.sha256" for k in result.checks)
+    if "series.sha256" in result.checks:
+        checked += ", series digest"
     print(f"episode {result.episode} ({info.get('kind')}, stage {info.get('stage')}, plant {result.context.plant}, "
           f"{result.u.shape[0]} steps): bitwise identical [{checked}"
           f"{f', {n_series} series columns' if n_series else ''}] in {dt_ms:.1f} ms")

@@ -33,6 +33,7 @@ import struct
 import subprocess
 import time
 import zipfile
+from dataclasses import replace
 from importlib import metadata as _md
 from pathlib import Path
 
@@ -44,7 +45,7 @@ from f16rl.recording import schemas as S
 from f16rl.recording.mcapfile import MSG_HEAD, MSG_OVERHEAD, LogWriter
 from f16rl.recording.records import (REPLAY_ROW_DTYPE, EpisodeInfo, ReplayContext, ReplayRecord, dumps, encode_parts,
                                      episode_parts, finite_members)
-from f16rl.recording.series import column_notes, column_units
+from f16rl.recording.series import column_notes, column_units, series_digest
 
 _ZERO_X0 = np.zeros(9)
 _BATCH_HEAD = struct.Struct("<I")
@@ -248,8 +249,12 @@ class Recorder:
         return cls(run_dir / "run.mcap", {**(run_meta or {}), "run_id": run_id, "seed": int(seed)}, **kwargs)
 
     def __init__(self, path: str | os.PathLike, run_meta: dict | None = None, *, reference_writer: bool = False,
-                 log_time_origin_ns: int | None = None):
+                 log_time_origin_ns: int | None = None, store_series: bool = True):
         self.path = Path(path)
+        #: False: an episode's 100 Hz series is not written, only its digest (info ``extra.series``:
+        #: ``sha256`` and ``columns``, series.series_digest), which replay checks; a paper run's
+        #: run.mcap, whose flights' series are in the flight logs beside it (docs/viewer.md)
+        self.store_series = bool(store_series)
         meta = dict(run_meta or {})
         self.run_id = str(meta.pop("run_id", self.path.parent.name or self.path.stem))
         self._batch_depth = 0
@@ -443,6 +448,11 @@ class Recorder:
         cid = self._context_id(replay.context)
         dt_ns = int(round(replay.context.dt_s * 1e9))
         parts = episode_parts(ep, cid, replay)
+        if series is not None and not self.store_series:
+            names, table = self._table(info, ep, replay.context, series)
+            digest = {"sha256": series_digest(names[2:], table[:, 2:].T), "columns": list(names[2:])}
+            info = replace(info, extra={**(info.extra or {}), "series": digest})
+            series = None
         if self._flights is not None:  # laid out and written when the block ends
             table = self._series_table(info, ep, replay.context, series) if series is not None else None
             steps = max(info.length, replay.length, 1)
@@ -618,8 +628,18 @@ class Recorder:
         return ("r", ch, t0 + np.arange(table.shape[0], dtype=np.int64) * dt_ns, table)
 
     def _series_table(self, info: EpisodeInfo, ep: int, ctx: ReplayContext, series: dict) -> tuple[int, np.ndarray]:
-        """(channel, rows) of an episode's series: the columns as given after ``episode``, ``task``
-        and ``t`` (schemas.SERIES_LEAD)."""
+        """(channel, rows) of an episode's series (:meth:`_table`)."""
+        names, table = self._table(info, ep, ctx, series)
+        flight = S.flight_level(info.extra)
+        key = (info.kind, info.plant, info.strategy, info.layer, flight, names)
+        ch = self._series_channels.get(key)
+        if ch is None:
+            ch = self._series_channels[key] = self._series_channel(info, ctx, names, flight)
+        return ch, table
+
+    def _table(self, info: EpisodeInfo, ep: int, ctx: ReplayContext, series: dict) -> tuple[tuple[str, ...], np.ndarray]:
+        """(column names, rows) of an episode's series: the columns as given after ``episode``,
+        ``task`` and ``t`` (schemas.SERIES_LEAD)."""
         cols = {S.field_name(k): np.asarray(v, dtype=np.float64) for k, v in series.items()}
         for lead in S.SERIES_LEAD[:2]:
             cols.pop(lead, None)
@@ -636,12 +656,7 @@ class Recorder:
             if v.shape != (n,):
                 raise ValueError(f"series column {names[j]!r} has shape {v.shape}, expected ({n},)")
             table[:, j] = v
-        flight = S.flight_level(info.extra)
-        key = (info.kind, info.plant, info.strategy, info.layer, flight, names)
-        ch = self._series_channels.get(key)
-        if ch is None:
-            ch = self._series_channels[key] = self._series_channel(info, ctx, names, flight)
-        return ch, table
+        return names, table
 
     def _series_channel(self, info: EpisodeInfo, ctx: ReplayContext, names: tuple[str, ...],
                         flight: str | None = None) -> int:

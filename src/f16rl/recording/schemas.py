@@ -76,7 +76,8 @@ from f16rl.model import states
 #: log time), one series schema per layer stack (the per-flight facts in channel metadata), replay
 #: batches as ros1 messages (REPLAY_DEFINITION: the v2 columns with ros1's array counts), flight
 #: tables (/<kind>/<plant>/flights); the paper writes the flight logs validation_<plant>.mcap
-#: and evaluation.mcap beside run.mcap;
+#: and evaluation.mcap beside run.mcap, and its run.mcap keeps each flight's series as a digest
+#: only (Recorder(store_series=False), info ``extra.series``; replay checks it);
 #: 3.1: the linear plant's Phi, Gam and steps summed in index order (model.rk4), the same bits
 #: on every CPU; before, numpy's BLAS ``@`` (replayed with it: plants.linear.use_blas_arithmetic);
 #: 3.0: epoch log times, topics per kind of flight, series without redundant columns and

@@ -27,6 +27,8 @@ action index), ``reward`` and ``T_cmd``; :func:`legacy_names` maps them to these
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from f16rl.model import states
@@ -161,3 +163,25 @@ def legacy_names(ctx: ReplayContext, columns) -> dict[str, str | None]:
         out[f"{f}_err"] = c_err
         out[f"{f}_action"] = c_act
     return {c: out.get(c, c) for c in columns}
+
+
+def series_digest(columns, values) -> str:
+    """The digest a log keeps of a series it does not store (log format 3.2: a paper run's
+    run.mcap; the flight logs beside it hold the series): sha256 over each column's name, a NUL
+    and its float64 little-endian bytes, in the given order, as ``"sha256:<hex>"``. ``values``:
+    one array per column. Replay re-flies the episode and compares the digest of its own series
+    (:func:`logged_series_digest`): the same bit-for-bit check as comparing stored columns."""
+    h = hashlib.sha256()
+    for name, v in zip(columns, values, strict=True):
+        h.update(field_name(str(name)).encode() + b"\0")
+        h.update(np.ascontiguousarray(v, dtype="<f8").tobytes())
+    return "sha256:" + h.hexdigest()
+
+
+def logged_series_digest(series: dict[str, np.ndarray], columns) -> str | None:
+    """:func:`series_digest` of the columns a log's digest names, taken from a replayed
+    ``series`` (build_series's); None if the replay lacks one of them."""
+    by_field = {field_name(k): v for k, v in series.items()}
+    if not all(field_name(str(c)) in by_field for c in columns):
+        return None
+    return series_digest(columns, [by_field[field_name(str(c))] for c in columns])

@@ -25,7 +25,7 @@ from f16rl.model.rk4 import blas_rk4_step
 from f16rl.plants.linear import LinearPlant
 from f16rl.recording.reader import LoggedEpisode, RunLog, open_log
 from f16rl.recording.records import ReplayContext, thrust_cmd_of
-from f16rl.recording.series import build_series, command_name, episode_return
+from f16rl.recording.series import build_series, command_name, episode_return, logged_series_digest
 from f16rl.replay.classical import ClassicalSpec, classical_of  # noqa: F401 (classical_of: re-exported)
 
 PlantFactory = Callable[[ReplayContext], object]
@@ -276,6 +276,14 @@ def replay_episode(log: RunLog | str, n: int, *, plant_factory: PlantFactory | N
                 d = np.abs(series[name] - logged_col) if series[name].shape == logged_col.shape else None
                 where = "" if d is None else f" (max |diff| {np.nanmax(d):.3g} first at step {int(np.argmax(d > 0))})"
                 mismatches.append(f"series column {name} differs{where}")
+    digest = (ep.info.get("extra") or {}).get("series")
+    if ep.series is None and isinstance(digest, dict) and "sha256" in digest:
+        # the log kept only the series' digest (Recorder(store_series=False)): the same bit-for-bit check
+        mine = logged_series_digest(series, digest.get("columns") or [])
+        checks["series.sha256"] = mine == digest["sha256"]
+        if not checks["series.sha256"]:
+            missing = " (the replay lacks one of its columns)" if mine is None else ""
+            mismatches.append(f"the series differs from the one whose digest the log kept{missing}")
     if blas and mismatches:
         major, minor = log.format_version
         mismatches.append(f"a format {major}.{minor} log steps with numpy's BLAS products, whose last bits are "

@@ -695,7 +695,10 @@ def execute(run: PaperRun, *, progress: bool = True, record: bool = True,
                     meta = {"run_id": run.run_id, "config": run.config.to_dict(), "seed": run.seed,
                             "settings": asdict(run.settings), "trim_digest": run.trim_digest}
                     name = "run" if only is None else stage_log_name(sorted(only)[0])
-                    log.append(stack.enter_context(Recorder(next_log_path(run.run_dir, name), meta)))
+                    # no 100 Hz series in run.mcap, their digests only (replay checks them): the
+                    # flights a viewer shows are in the flight logs beside it (validate.py)
+                    log.append(stack.enter_context(Recorder(next_log_path(run.run_dir, name), meta,
+                                                            store_series=False)))
                 return log[0] if log else None
 
             kernels_loaded = plant_entry(run.plant).learns_by is not Stepping.KERNEL
