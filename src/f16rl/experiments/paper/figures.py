@@ -449,3 +449,75 @@ def plot_flat_distributions(scores: Mapping[str, Mapping[str, Mapping[str, Mappi
                             notes: Mapping[tuple[str, str, str], str] | None = None) -> Path:
     """:func:`flat_distribution_figure` saved to ``path``."""
     return _save(flat_distribution_figure(scores, thesis, title, notes), path)
+
+
+# -- samples to a score (efficiency.py) ------------------------------------------------------
+
+def heldout_bands(per_seed: Mapping[int, Sequence], cost: str, n_grid: int = 160):
+    """(cost grid, median, min, max, n) over seeds of one strategy's controller curve
+    (efficiency.CurvePoint lists) against ``cost`` ("steps" or "decisions"), on a log grid: a
+    seed's held-out score at cost x is that of its last point at or below x; a seed counts from
+    its first point to its end (``n``: the seeds there)."""
+    curves = [(np.array([getattr(p, cost) for p in c], float), np.array([p.heldout_score for p in c]))
+              for c in per_seed.values() if c]
+    if not curves:
+        return (np.empty(0),) * 5
+    lo, hi = min(x[0] for x, _ in curves), max(x[-1] for x, _ in curves)
+    grid = np.geomspace(lo, hi, n_grid) if hi > lo else np.array([lo])
+    vals = np.full((len(curves), grid.size), np.nan)
+    for i, (x, y) in enumerate(curves):
+        k = np.searchsorted(x, grid * (1 + 1e-12), side="right") - 1
+        inside = (k >= 0) & (grid <= x[-1] * (1 + 1e-12))
+        vals[i, inside] = y[k[inside]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return grid, np.nanmedian(vals, 0), np.nanmin(vals, 0), np.nanmax(vals, 0), np.isfinite(vals).sum(0)
+
+
+def plot_heldout_curves(curves: Mapping[str, Mapping[int, Sequence]], path: str | Path, title: str,
+                        thresholds: Sequence[float] = ()) -> Path:
+    """The held-out score of each strategy's controller against its whole cost (efficiency.py),
+    in plant steps (left) and decisions (right), log axes: the median over seeds, shaded the
+    min-max over the seeds (one seed: its curve); the thresholds of samples-to-a-score dashed.
+    ``curves``: strategy -> seed -> that seed's controller curve."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12.4, 4.6))
+    handles: dict[str, object] = {}
+    lo_all, hi_all = np.inf, 0.0
+    for ax, cost, xlabel in zip(axes, ("steps", "decisions"),
+                                ("plant steps of every run the controller needed (100 Hz)",
+                                 "decisions of every run the controller needed (the thesis's samples)")):
+        for strategy in _ordered(curves):
+            grid, med, lo, hi, n = heldout_bands(curves[strategy], cost)
+            if grid.size == 0:
+                continue
+            color, _ = _STYLE.get(strategy, ("0.3", "o"))
+            most = n >= max(1, -(-len(curves[strategy]) // 2))
+            if len(curves[strategy]) > 1:
+                ax.fill_between(grid, lo, hi, where=most & (n > 1), color=color, alpha=0.18, lw=0, step="post")
+            (line,) = ax.step(grid, np.where(most, med, np.nan), where="post", color=color, lw=1.2)
+            handles.setdefault(strategy, line)
+            fin = np.concatenate([lo[np.isfinite(lo)], hi[np.isfinite(hi)]])
+            if fin.size:
+                lo_all, hi_all = min(lo_all, -fin.max()), max(hi_all, -fin.min())
+        for t in thresholds:
+            ax.axhline(t, color="0.45", lw=0.8, ls="--")
+            ax.annotate(f"{t:g}", (1.0, t), xycoords=("axes fraction", "data"), fontsize=7, color="0.35",
+                        xytext=(2, 0), textcoords="offset points", va="center")
+        ax.set_xscale("log")
+        ax.set_xlabel(xlabel, fontsize=9)
+        ax.set_ylabel(VALIDATION_SCORE_LABEL.replace("validation score", "held-out score"), fontsize=8)
+        ax.grid(alpha=0.3, which="both")
+    if np.isfinite(lo_all) and hi_all > 0:
+        for ax in axes:
+            _log_negative_axis(ax, max(min(lo_all, *[-t for t in thresholds if t < 0] or [lo_all]), 0.5),
+                               max(hi_all, 1.0))
+    n_seeds = max((len(v) for v in curves.values()), default=0)
+    fig.suptitle(f"{title}\n{'median over ' + str(n_seeds) + ' seeds, shaded: min-max over the seeds' if n_seeds > 1 else 'one seed'}"
+                 "; held-out tasks (never used to choose a setting), the best policy so far of every top-layer "
+                 "run, the one chosen by the training signals", fontsize=9)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    if handles:
+        fig.legend(list(handles.values()), [strategy_label(s) for s in handles], loc="lower center",
+                   ncol=min(len(handles), 6), fontsize=9, frameon=False, bbox_to_anchor=(0.5, 0.0))
+    return _save(fig, path)

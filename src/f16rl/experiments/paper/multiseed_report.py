@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.experiments.common.seedstats import CONFIDENCE, SeedStats, seed_stats, t_quantile
+from f16rl.experiments.paper import efficiency
 from f16rl.experiments.paper.claims import FLAT, ordinal, single_run, thesis_single_runs
 from f16rl.experiments.paper.figures import plot_flat_distributions, plot_seed_curves, plot_seed_scores, score_domain
 from f16rl.experiments.paper.sections import aircraft_lines, claims_section, protocol_lines
@@ -348,6 +349,15 @@ def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0
         md += ["", f"## {TITLES[name]}", "", md_table(h, rows) if rows else "(no rows)"]
     md += ["", "The held-out tasks (data/heldout_tasks.toml) were fixed before any further tuning and never used "
            "to choose a setting; every setting was chosen on the tuning set (the paper's six tests)."]
+    md += ["", "## Samples to a held-out score (the primary efficiency measure)", "", *efficiency.seeds_section(runs)]
+    curves: dict[str, dict[int, list]] = {}
+    for seed, r in runs.items():
+        for strategy, c in efficiency.run_curves(r).items():
+            curves.setdefault(strategy, {})[seed] = c
+    if curves:
+        efficiency.write_figure(curves, d / efficiency.SEEDS_FIGURE,
+                                f"Samples to a held-out score over {n} seeds, trained on {first.plant}",
+                                settings.score_thresholds)
     figures = write_seed_figures(d, runs, tables)
     if figures:
         md += ["", "## Figures over the seeds", "", "Each seed's own figures are in its report (## Seeds above)."]

@@ -92,6 +92,11 @@ class PaperSettings:
     budget_factor: float = 0.0
     #: strategies stopped where the thesis stopped them, unconverged (Table 6: FRL25 at 119.9 M)
     thesis_stop: tuple[str, ...] = ()
+    #: held-out scores (Eq. 10, mean over the held-out tasks) whose first reaching along training is
+    #: the primary efficiency measure (efficiency.py: samples to a score). Fixed 2026-12-25 before
+    #: any held-out curve was measured, the same for every strategy and aircraft: issue 21's own
+    #: example values (-40 flies the tasks at all, -25 and -15 track them); not tuned afterwards
+    score_thresholds: tuple[float, ...] = (-40.0, -25.0, -15.0)
 
     def stop(self, strategy: str, task: str, config: LearningConfig) -> RunStop:
         """Where a run of ``strategy`` on ``task`` stops at the latest (RunStop)."""
@@ -134,6 +139,7 @@ _SETTINGS_SPECS: dict[str, S.Spec] = {
     "heldout_tasks": S.Ints(),
     "budget_factor": S.Num(0.0, BUDGET_FACTOR_MAX),
     "thesis_stop": S.Names(PAPER_STRATEGIES),
+    "score_thresholds": S.Nums(S.Num(-1e6, 100.0), unique=True),
 }
 
 
@@ -219,6 +225,9 @@ class StageResult:
     #: "sha256:<hex>" of the stage's Q-table file as save_stage wrote it (check_stage_file checks it
     #: on every load); None: a stage record written before it was kept (loaded unchecked)
     npz_digest: str | None = None
+    #: a top-layer run's held-out score along its training (efficiency.HeldoutTracker's rows);
+    #: () for lower layers and for stages recorded before it was measured
+    heldout_curve: tuple[dict, ...] = ()
 
     @property
     def samples_per_s(self) -> float:
@@ -231,6 +240,8 @@ class StageResult:
         d["curve"] = list(self.curve)
         if self.npz_digest is not None:
             d["npz_digest"] = self.npz_digest
+        if self.heldout_curve:
+            d["heldout_curve"] = list(self.heldout_curve)
         return d
 
 
@@ -272,8 +283,9 @@ def load_stage_qtable(run_dir: Path, name: str, digest: str | None):
     return load_qtable(npz)
 
 
-def save_stage(run_dir: Path, result, name: str, run: int) -> StageResult:
-    """Persist a TrainResult (npz first, json last = done) and return its StageResult."""
+def save_stage(run_dir: Path, result, name: str, run: int, heldout_curve=()) -> StageResult:
+    """Persist a TrainResult (npz first, json last = done) and return its StageResult;
+    ``heldout_curve``: a top-layer run's held-out rows (efficiency.HeldoutTracker)."""
     from f16rl.recording.recorder import file_digest
 
     npz = stage_path(run_dir, name, ".npz")
@@ -284,7 +296,8 @@ def save_stage(run_dir: Path, result, name: str, run: int) -> StageResult:
                      bool(result.converged), float(result.wall_time_s),
                      tuple(_point_dict(p) for p in result.curve), np.asarray(result.best_policy),
                      np.asarray(result.visits), bool(result.best_completed),
-                     file_digest(npz))  # the record (written last) holds the digest of what was saved
+                     file_digest(npz),  # the record (written last) holds the digest of what was saved
+                     tuple(heldout_curve))
     write_json_atomic(stage_path(run_dir, name, ".json"), st.summary())
     return st
 
@@ -340,6 +353,9 @@ def load_stage(run_dir: Path, name: str, config: LearningConfig | None = None) -
         values = (d["name"], str(d["strategy"]), str(d["task"]), int(d["run"]), int(d["seed"]),
                   float(d["best_score"]), int(d["samples_to_best"]), int(d["samples"]), int(d["steps"]),
                   int(d["episodes"]), bool(d["converged"]), float(d["wall_time_s"]), tuple(curve))
+        from f16rl.experiments.paper.efficiency import check_rows
+
+        heldout = check_rows(d.get("heldout_curve", []))  # absent: a lower layer, or an older record
         digest = d.get("npz_digest")  # absent in stage records written before it was kept
         if digest is not None and not (isinstance(digest, str) and _NPZ_DIGEST.fullmatch(digest)):
             raise ValueError(f"npz_digest {str(digest)[:40]!r} is not a sha256 digest")
@@ -362,7 +378,7 @@ def load_stage(run_dir: Path, name: str, config: LearningConfig | None = None) -
         raise _damaged(js, exc) from None
     return StageResult(*values, np.asarray(saved.policy), np.asarray(saved.visits),
                        # stage files written before the field existed: not known to complete
-                       bool(d.get("best_completed", False)), digest)
+                       bool(d.get("best_completed", False)), digest, heldout)
 
 
 def load_validation_stage(path: Path) -> dict:
@@ -773,6 +789,29 @@ def _load_kernels(run: PaperRun, model) -> None:
     train("q_delta_e", "hrl", run.config, seed=0, model=model, max_samples=1)
 
 
+def _heldout_tracker(run: PaperRun, strategy: str, task: str, lower: dict, model):
+    """(efficiency.HeldoutTracker, its plant) for a top-layer stage: its best policy so far flies
+    the run's held-out tasks on the training plant along its training (samples to a score);
+    (None, None) for a lower layer or a run without held-out tasks."""
+    from f16rl.experiments.paper.efficiency import HeldoutTracker, is_curve_stage
+    from f16rl.experiments.paper.validate import HELDOUT, selected_tasks, validation_plant
+    from f16rl.tasks.flights import fly_validation
+    from f16rl.tasks.layers import strategy_controller
+
+    tasks = selected_tasks(run, HELDOUT)
+    if not is_curve_stage(strategy, task) or not tasks:
+        return None, None
+    plant, _options = validation_plant(run, run.plant, model)
+    classical = run.classical_loops()
+
+    def fly(policy):
+        ctrl = strategy_controller(run.config, strategy, {**lower, task: policy}, classical=classical)
+        v = fly_validation(ctrl, plant, tasks, controller_name=strategy)
+        return v.mean_score, all(r.termination.name == "NONE" for r in v.results)
+
+    return HeldoutTracker(fly), plant
+
+
 def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec, prog: Progress, model):
     from f16rl.learning.trainer import train
     from f16rl.replay.training_log import TrainingLog
@@ -790,6 +829,7 @@ def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec
     log = TrainingLog(rec, task=task, strategy=strategy, config=run.config, seed=seed, model=model,
                       lower_policies=lower, stage=name, plant=run.plant, classical=classical,
                       timescale_model=timescale_model) if rec is not None else None
+    tracker, plant = _heldout_tracker(run, strategy, task, lower, model)
     prog.start(name, cap)
     last = [0]
 
@@ -806,13 +846,22 @@ def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec
     def on_evaluation(point, q=None, policy=None):
         interrupts.check()
         prog.score(point.score)
+        if tracker is not None:
+            tracker.on_evaluation(point, policy)
         if log is not None:
             with interrupts.deferred():
                 log.on_evaluation(point, q=q, policy=policy)
 
-    result = train(task, strategy, run.config, seed=seed, plant=run.plant, lower_policies=lower, model=model,
-                   max_samples=cap, on_episodes=on_episodes, on_evaluation=on_evaluation,
-                   evaluation_tables=log is not None, classical=classical, timescale_model=timescale_model)
+    try:
+        result = train(task, strategy, run.config, seed=seed, plant=run.plant, lower_policies=lower, model=model,
+                       max_samples=cap, on_episodes=on_episodes, on_evaluation=on_evaluation,
+                       evaluation_tables=log is not None or tracker is not None, classical=classical,
+                       timescale_model=timescale_model)
+        heldout = () if tracker is None else tracker.finish(result.steps, result.samples, result.best_score,
+                                                            result.best_completed, result.best_policy)
+    finally:
+        if plant is not None and hasattr(plant, "close"):
+            plant.close()
     with interrupts.deferred():  # the stage's files and its last log records, whole
         # the log's last records first (flushed with the event), the stage's files last: a stage
         # is done only when its records are (issue 25 item 7: a full disk between the two left
@@ -821,7 +870,7 @@ def _train_stage(run: PaperRun, name: str, strategy: str, task: str, k: int, rec
             log.finish(result)
             rec.event("stage_done", {"stage": name, "samples": int(result.samples),
                                      "best_score": float(result.best_score)})
-        st = save_stage(run.run_dir, result, name, k)
+        st = save_stage(run.run_dir, result, name, k, heldout)
     prog.done(f"{name}: {st.samples} samples ({st.steps} plant steps) in {st.wall_time_s:.1f} s, "
               f"{st.samples_per_s / 1e6:.2f} M samples/s; best {st.best_score:.2f} at {st.samples_to_best}; "
               f"{stop.status(st.converged).upper() if not st.converged else 'converged'}")

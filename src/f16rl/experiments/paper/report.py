@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from f16rl.experiments.common.tables import cell
+from f16rl.experiments.paper import efficiency
 from f16rl.experiments.paper.figures import (plot_flat_curve, plot_flat_visits, plot_layer_curves, plot_layer_visits,
                                              score_domain)
 from f16rl.experiments.paper.results import TWIN_DIR, paper_results
@@ -126,6 +127,8 @@ def write_report(run) -> Path:
            md_table(h8h, r8h) if r8h else "(not flown: this run's validation predates the held-out set)",
            "", f"## Table 9 by task set and plant (sample efficiency baseline: {sets_note})", "",
            md_table(h9s, r9s),
+           "", "## Samples to a held-out score (the primary efficiency measure)", "",
+           *efficiency.run_section(run),
            "", "## Validation scores by plant (same controllers)", "", md_table(hv, vrows),
            ] + train_fly_section(run, tables) + [
            "", "## The classical cascade and hybrid HRL", ""] + classical_section(run, plants) + [
@@ -235,6 +238,12 @@ def _figures(run) -> list[str]:
         plot_layer_visits(bottoms, np.asarray(q.values), d / n,
                                   "Fig. 6: q_err state visits of the best q - delta_e runs", "q_err bin centre [deg/s]")
         names.append(n)
+    curves = efficiency.run_curves(run)
+    if curves:
+        efficiency.write_figure({s: {run.seed: c} for s, c in curves.items()}, d / efficiency.FIGURE,
+                                f"Samples to a held-out score: seed {run.seed}, trained on {run.plant}",
+                                run.settings.score_thresholds)
+        names.append(efficiency.FIGURE)
     for p in run.validation.values():
         names += p.get("figures", [])
     return names

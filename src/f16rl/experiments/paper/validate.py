@@ -104,21 +104,26 @@ def _summary(strategy: str, v, wall_time_s: float) -> dict:
             "mean": v.mean_score, "steps": sum(r.flight.n_steps for r in v.results), "wall_time_s": wall_time_s}
 
 
-def validate(run, plant_name: str, recorder, model=None) -> dict:
-    t0 = time.perf_counter()
-    tasks = selected_tasks(run)
-    heldout = selected_tasks(run, HELDOUT)
-    # the linear plant is the training model, with the actuator the run trained with
+def validation_plant(run, plant_name: str, model=None):
+    """(the plant a validation of ``run`` flies, the make_plant options replay passes): the linear
+    plant is the training model with the actuator the run trained with; the thesis's aircraft
+    flies from its own trim."""
     from f16rl.plants.registry import NO_ACTUATOR, actuator_preset
 
     actuator = run.config.actuator
     options = {} if plant_entry(plant_name).nonlinear or actuator == NO_ACTUATOR else actuator_preset(actuator)
     if not run.on_thesis_aircraft:
-        plant = make_plant(plant_name, **options)  # the committed JSBSim trim, as always
-    elif plant_entry(plant_name).nonlinear:
-        plant = make_plant(plant_name, trim=default_trim_path(run.aircraft))
-    else:
-        plant = make_plant(plant_name, trim=model if model is not None else run.linear_model(), **options)
+        return make_plant(plant_name, **options), options  # the committed JSBSim trim, as always
+    if plant_entry(plant_name).nonlinear:
+        return make_plant(plant_name, trim=default_trim_path(run.aircraft)), options
+    return make_plant(plant_name, trim=model if model is not None else run.linear_model(), **options), options
+
+
+def validate(run, plant_name: str, recorder, model=None) -> dict:
+    t0 = time.perf_counter()
+    tasks = selected_tasks(run)
+    heldout = selected_tasks(run, HELDOUT)
+    plant, options = validation_plant(run, plant_name, model)
     out: dict = {"plant": plant_name, "controllers": {}, "steps": 0, "figures": [],
                  HELDOUT: {"tasks": [t.id for t in heldout], "controllers": {}, "steps": 0, "wall_time_s": 0.0}}
     vals, held = [], []
