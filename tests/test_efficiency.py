@@ -82,17 +82,27 @@ def test_the_controller_costs_every_run_it_needed_and_is_chosen_by_the_training_
                                                     (False, base + 90_000)]
 
 
-def test_kaplan_meier_median_counts_censored_seeds():
-    # no censoring: the plain median of four
-    assert E.km_median([10, 20, 30, 40], [True] * 4).median == 20
-    # seed at 20 censored: S(10) = 3/4, S(30) = 3/4 * 1/2 = 3/8, so the KM median is 30 (dropping it: 30 too,
-    # counting it as reached: 20)
-    km = E.km_median([10, 20, 30, 40], [True, False, True, True])
-    assert km.median == 30 and km.reached == 3 and km.seeds == 4
-    # fewer than half reach it by the largest cost: no median, the budget named
-    km = E.km_median([10, 50, 60, 70], [True, False, False, False])
-    assert km.median is None and km.budget == 70
-    assert E.km_median([5, 6], [False, False]).median is None
+def test_kaplan_meier_median_over_seeds_counts_censored_seeds_in_both_costs():
+    def hit(steps, reached):
+        return E.Reached(-25.0, reached, steps, steps // 10)
+
+    # no censoring: the plain median of four (the smallest cost where the survival is <= 0.5)
+    assert E.km_median([hit(c, True) for c in (10, 20, 30, 40)], "steps").median == 20
+    # the seed at 20 censored: S(10) = 3/4, S(30) = 3/4 * 1/2 = 3/8, so the KM median is 30; counting the
+    # censored seed as reached would give 20
+    hits = [hit(10, True), hit(20, False), hit(30, True), hit(40, True)]
+    km = E.km_median(hits, "steps")
+    assert km.median == 30 and km.reached and km.censored == 1 and km.n == 4
+    assert E.km_median(hits, "decisions").median == 3
+    # most seeds never reach it: not reached by the largest cost
+    km = E.km_median([hit(10, True), hit(50, False), hit(60, False), hit(70, False)], "steps")
+    assert not km.reached and km.bound == 70
+
+
+def test_the_thresholds_are_the_verdict_settings():
+    from f16rl.experiments.common import verdicts as V
+
+    assert E.score_thresholds() == V.default_settings().thresholds == (-40.0, -25.0, -15.0)
 
 
 def test_a_damaged_heldout_curve_is_refused():

@@ -264,27 +264,6 @@ class Ints(Spec):
 
 
 @dataclass(frozen=True)
-class Nums(Spec):
-    """A list of finite numbers, each as ``item`` says."""
-
-    item: Num = Num()
-    unique: bool = False
-    nonempty: bool = False
-
-    def describe(self) -> str:
-        each = self.item.describe().removeprefix("a ")
-        return (f"a {'non-empty ' if self.nonempty else ''}list of {each.replace('number', 'numbers', 1)}"
-                + (", none twice" if self.unique else ""))
-
-    def accepts(self, v) -> bool:
-        return (isinstance(v, (list, tuple)) and all(self.item.accepts(x) for x in v)
-                and (not self.unique or len(set(v)) == len(v)) and (bool(v) or not self.nonempty))
-
-    def convert(self, v) -> tuple[float, ...]:
-        return tuple(float(x) for x in v)
-
-
-@dataclass(frozen=True)
 class Pair(Spec):
     """``[initial, minimum]``: two numbers with ``lo <= minimum <= initial <= hi``."""
 

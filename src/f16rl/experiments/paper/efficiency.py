@@ -17,10 +17,11 @@ much experience a strategy needs to fly well. This module measures that on the h
   held-out score. Costs are stated in plant steps (100 Hz) and in decisions (the agent's samples,
   the thesis's count).
 - **Samples to a score.** The first cost at which the controller's held-out score reaches each
-  threshold of the settings (``score_thresholds``, fixed before any curve was measured); a
-  controller that never reaches it is *censored* at its whole cost (:func:`samples_to_score`).
-  Over seeds: the Kaplan-Meier median (scipy.stats.ecdf on CensoredData), or "not reached by B"
-  when fewer than half of the seeds reach it (:func:`km_median`).
+  threshold of data/verdicts.toml (``[samples_to_score] thresholds``, fixed with their reasons
+  before any curve was measured); a controller that never reaches it is *censored* at its whole
+  cost (:func:`samples_to_score`). Over seeds: the Kaplan-Meier median, or "not reached by B"
+  (:func:`km_median`). The statistics are common.verdicts' (samples_to_threshold, km_median:
+  scipy.stats.ecdf on CensoredData).
 
 The lower layers are not scored on the held-out tasks along their own training: a q - delta_e
 policy alone flies no altitude task; their cost enters every point of the curve.
@@ -179,41 +180,29 @@ class Reached:
     decisions: int
 
 
-def samples_to_score(curve: Sequence[CurvePoint], thresholds: Sequence[float]) -> list[Reached]:
+def samples_to_score(curve: Sequence[CurvePoint], thresholds: Sequence[float] | None = None) -> list[Reached]:
+    """Per threshold (None: verdicts.toml's ``[samples_to_score] thresholds``), where the
+    controller's curve first reaches it (common.verdicts.samples_to_threshold), in plant steps
+    and in decisions; censored at its whole cost when it never does."""
+    from f16rl.experiments.common import verdicts as V
+
+    thresholds = V.default_settings().thresholds if thresholds is None else tuple(thresholds)
+    steps = [p.steps for p in curve]
+    decisions = [p.decisions for p in curve]
+    scores = [p.heldout_score for p in curve]
     out = []
     for t in thresholds:
-        hit = next((p for p in curve if p.heldout_score >= t), None)
-        end = curve[-1]
-        out.append(Reached(float(t), hit is not None, (hit or end).steps, (hit or end).decisions))
+        a, b = V.samples_to_threshold(steps, scores, t), V.samples_to_threshold(decisions, scores, t)
+        out.append(Reached(float(t), not a.censored, int(a.count), int(b.count)))
     return out
 
 
-@dataclass(frozen=True)
-class KMMedian:
-    """The Kaplan-Meier median of a cost over seeds (None: fewer than half reach the threshold
-    by the largest censoring cost ``budget``), with the seeds that reached it."""
+def km_median(hits: Sequence[Reached], cost: str):
+    """The Kaplan-Meier median over seeds of ``cost`` ("steps" or "decisions") to one threshold
+    (common.verdicts.km_median: a seed that never reached it is censored at its whole cost)."""
+    from f16rl.experiments.common import verdicts as V
 
-    median: float | None
-    reached: int
-    seeds: int
-    budget: float
-
-
-def km_median(values: Sequence[float], reached: Sequence[bool]) -> KMMedian:
-    """scipy.stats.ecdf on right-censored data (Kaplan-Meier): the smallest cost at which the
-    estimated share of seeds that reached the threshold is at least one half."""
-    from scipy import stats
-
-    values = np.asarray(values, dtype=float)
-    reached = np.asarray(reached, dtype=bool)
-    budget = float(values.max()) if values.size else float("nan")
-    if not reached.any():
-        return KMMedian(None, 0, int(values.size), budget)
-    data = stats.CensoredData(uncensored=values[reached], right=values[~reached])
-    cdf = stats.ecdf(data).cdf
-    ok = np.nonzero(cdf.probabilities >= 0.5 - 1e-12)[0]
-    median = float(cdf.quantiles[ok[0]]) if ok.size else None
-    return KMMedian(median, int(reached.sum()), int(values.size), budget)
+    return V.km_median([getattr(h, cost) for h in hits], [not h.reached for h in hits])
 
 
 # -- report sections ---------------------------------------------------------------------
@@ -229,8 +218,8 @@ _INTRO = ("The primary measure of sample efficiency (the thesis's question): the
           "point, in plant steps (100 Hz) and in decisions (the agents' samples, the thesis's count). Along "
           "training each top-layer run flies the held-out tasks with its best policy so far (chosen by the "
           "training signals) at 1, 2, 5 x 10^k plant steps and at its end; the controller at a point is the run "
-          "whose policy the training signals rank first. Thresholds {t} (settings `score_thresholds`), fixed "
-          "before any curve was measured. A controller that never reaches a threshold is censored at its whole "
+          "whose policy the training signals rank first. Thresholds {t} (`src/f16rl/data/verdicts.toml`, "
+          "`[samples_to_score]`, with their reasons), fixed before any curve was measured. A controller that never reaches a threshold is censored at its whole "
           "cost: \"not reached by B\". Runs the protocol ended at a cap or budget end the curve there: their "
           "costs are a setting, not a result.")
 
@@ -246,12 +235,20 @@ def _count(x: float | None) -> str:
     return "-" if x is None else f"{x:,.0f}"
 
 
+def score_thresholds() -> tuple[float, ...]:
+    """The held-out scores of samples-to-a-score: verdicts.toml's, fixed with their reasons
+    before any curve was measured, the same for every strategy and aircraft."""
+    from f16rl.experiments.common import verdicts as V
+
+    return V.default_settings().thresholds
+
+
 def run_section(run) -> list[str]:
     """The single-seed report's section (markdown lines)."""
     from f16rl.hierarchy import strategy_label
 
     curves = run_curves(run)
-    thresholds = run.settings.score_thresholds
+    thresholds = score_thresholds()
     md = [_INTRO.format(t=", ".join(f"{t:g}" for t in thresholds)), ""]
     if not curves:
         return md + ["(not measured: this run's top-layer stages were trained before the held-out curves were "
@@ -276,7 +273,7 @@ def seeds_section(runs: dict) -> list[str]:
 
     per_seed = {seed: run_curves(r) for seed, r in runs.items()}
     first = next(iter(runs.values()))
-    thresholds = first.settings.score_thresholds
+    thresholds = score_thresholds()
     md = [_INTRO.format(t=", ".join(f"{t:g}" for t in thresholds)), "",
           "Over the seeds: the Kaplan-Meier median of the cost (scipy.stats.ecdf on right-censored data; a seed "
           "that never reached the threshold is censored at its whole cost), \"not reached by B\" when fewer than "
@@ -293,9 +290,9 @@ def seeds_section(runs: dict) -> list[str]:
             hits = [samples_to_score(c, thresholds)[i] for c in have.values()]
             cells = [strategy_label(s), f"{t:g}", f"{sum(h.reached for h in hits)} / {len(hits)}"]
             for cost in ("steps", "decisions"):
-                km = km_median([getattr(h, cost) for h in hits], [h.reached for h in hits])
+                km = km_median(hits, cost)
                 got = [getattr(h, cost) for h in hits if h.reached]
-                cells += [_count(km.median) if km.median is not None else f"not reached by {km.budget:,.0f}",
+                cells += [_count(km.median) if km.reached else f"not reached by {km.bound:,.0f}",
                           f"{min(got):,d} - {max(got):,d}" if got else "-"]
             rows.append(cells)
     md += [_table(["strategy", "held-out score", "seeds that reached it", "median plant steps (KM)",

@@ -357,7 +357,7 @@ def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0
     if curves:
         efficiency.write_figure(curves, d / efficiency.SEEDS_FIGURE,
                                 f"Samples to a held-out score over {n} seeds, trained on {first.plant}",
-                                settings.score_thresholds)
+                                efficiency.score_thresholds())
     figures = write_seed_figures(d, runs, tables)
     if figures:
         md += ["", "## Figures over the seeds", "", "Each seed's own figures are in its report (## Seeds above)."]

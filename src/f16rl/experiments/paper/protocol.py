@@ -92,11 +92,6 @@ class PaperSettings:
     budget_factor: float = 0.0
     #: strategies stopped where the thesis stopped them, unconverged (Table 6: FRL25 at 119.9 M)
     thesis_stop: tuple[str, ...] = ()
-    #: held-out scores (Eq. 10, mean over the held-out tasks) whose first reaching along training is
-    #: the primary efficiency measure (efficiency.py: samples to a score). Fixed 2026-12-25 before
-    #: any held-out curve was measured, the same for every strategy and aircraft: issue 21's own
-    #: example values (-40 flies the tasks at all, -25 and -15 track them); not tuned afterwards
-    score_thresholds: tuple[float, ...] = (-40.0, -25.0, -15.0)
 
     def stop(self, strategy: str, task: str, config: LearningConfig) -> RunStop:
         """Where a run of ``strategy`` on ``task`` stops at the latest (RunStop)."""
@@ -139,7 +134,6 @@ _SETTINGS_SPECS: dict[str, S.Spec] = {
     "heldout_tasks": S.Ints(),
     "budget_factor": S.Num(0.0, BUDGET_FACTOR_MAX),
     "thesis_stop": S.Names(PAPER_STRATEGIES),
-    "score_thresholds": S.Nums(S.Num(-1e6, 100.0), unique=True),
 }
 
 
@@ -149,6 +143,10 @@ def settings_from_dict(raw, name: str = "paper", source: str = "paper settings")
     in the messages."""
     where = Where(source)
     raw = dict(S.document(where, raw))
+    # runs of commit 3b9703d recorded the samples-to-a-score thresholds in their settings; they are
+    # verdicts.toml's (the same values), read from there since: the key is dropped, not refused
+    if raw.get("score_thresholds") == [-40.0, -25.0, -15.0]:
+        raw.pop("score_thresholds")
     raw.setdefault("runs_per_layer", 5)
     raw.setdefault("strategies", list(PAPER_STRATEGIES))
     raw.setdefault("validation_plants", [LINEAR, JSBSIM])  # the protocol flies the linear model and JSBSim

@@ -242,7 +242,7 @@ def _figures(run) -> list[str]:
     if curves:
         efficiency.write_figure({s: {run.seed: c} for s, c in curves.items()}, d / efficiency.FIGURE,
                                 f"Samples to a held-out score: seed {run.seed}, trained on {run.plant}",
-                                run.settings.score_thresholds)
+                                efficiency.score_thresholds())
         names.append(efficiency.FIGURE)
     for p in run.validation.values():
         names += p.get("figures", [])
