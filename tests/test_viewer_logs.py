@@ -353,6 +353,11 @@ def test_the_paper_writes_flight_logs_in_which_every_controllers_flight_k_starts
         twin = [j for j in run_log.infos if j["kind"] == "evaluation" and j["stage"] == i["stage"]
                 and j["extra"]["signal"] == i["extra"]["signal"]]
         assert len(twin) == 1 and twin[0]["return"] == i["return"]
+        # the flight table's score is the signal's Eq. 10 score, as the stage's evaluation of that policy
+        st = quick_run.stages[i["stage"]]
+        (point,) = [p for p in st.curve if p["samples"] == st.samples_to_best]
+        k = ("doublet", "3211", "ramp", "sine").index(i["extra"]["signal"])
+        assert i["extra"]["score"] == point["signal_scores"][k]
         # run.mcap keeps the digest of the series (format 3.2), the flight log the series themselves
         a, digest = ev.episode(i["episode"]).series, twin[0]["extra"]["series"]
         assert series_digest(digest["columns"], [a[c] for c in digest["columns"]]) == digest["sha256"]

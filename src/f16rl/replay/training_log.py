@@ -46,6 +46,7 @@ from f16rl import seeding
 from f16rl.hierarchy import FLAT_STATE_VARIABLES, LEVELS, strategy_label
 from f16rl.recording.recorder import Recorder
 from f16rl.recording.records import EpisodeInfo, ReplayContext, ReplayRecord, dumps
+from f16rl.learning.scoring import signal_score
 from f16rl.recording.series import build_series, episode_return, rewards
 from f16rl.recording.synthetic import linear_model_extra
 from f16rl.plants.registry import LINEAR, Stepping, plant_entry
@@ -430,7 +431,10 @@ class TrainingLog:
             info = EpisodeInfo(
                 kind="evaluation", stage=self.stage, strategy=strategy_label(self.strategy),
                 layer=self.task, plant=self.plant, seed=self.seed, samples=0, length=int(steps), return_=ret,
-                termination=termination_name(int(term)), extra={"signal": sig, "policy": attachment})
+                termination=termination_name(int(term)),
+                # the signal's Eq. 10 score, as the stage's evaluation computed it (the table's "score")
+                extra={"signal": sig, "policy": attachment,
+                       "score": signal_score(float(err_sum), int(steps), ref.size - 1, p.ref_domain)})
             out_eps[sig] = self.rec.episode(info, ReplayRecord(ctx, np.zeros(9), acts, reference=r),
                                             build_series(ctx, xs, us, r, acts, layer_values=used))
         return out_eps
@@ -471,7 +475,9 @@ class TrainingLog:
             out_eps[sig] = record_flight(
                 self.rec, flight, stage=self.stage, strategy=strategy_label(self.strategy), layer=self.task,
                 seed=self.seed, action_values=self.context.action_values, tracked=self.context.tracked,
-                kind="evaluation", score=ret, extra={"signal": sig, "policy": attachment}, classical=classical)
+                kind="evaluation", score=ret, classical=classical,
+                extra={"signal": sig, "policy": attachment,
+                       "score": signal_score(-ret, n, ref.size - 1, p.ref_domain)})  # Eq. 10, as evaluated
         return out_eps
 
 
