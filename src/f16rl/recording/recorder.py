@@ -637,7 +637,8 @@ class Recorder:
             ch = self._series_channels[key] = self._series_channel(info, ctx, names, flight)
         return ch, table
 
-    def _table(self, info: EpisodeInfo, ep: int, ctx: ReplayContext, series: dict) -> tuple[tuple[str, ...], np.ndarray]:
+    def _table(self, info: EpisodeInfo, ep: int, ctx: ReplayContext,
+               series: dict) -> tuple[tuple[str, ...], np.ndarray]:
         """(column names, rows) of an episode's series: the columns as given after ``episode``,
         ``task`` and ``t`` (schemas.SERIES_LEAD)."""
         cols = {S.field_name(k): np.asarray(v, dtype=np.float64) for k, v in series.items()}

@@ -201,9 +201,10 @@ def series_topic(kind: str, plant: str, strategy: str, layer: str, flight: str |
 def flight_level(extra: dict | None) -> str | None:
     """The topic level of a flight's series (format 3.2): ``task06`` for validation task 6,
     the signal's name (``doublet``, ``3211``, ``ramp``, ``sine``) for an evaluation flight, None
-    for a flight of no task (an open-loop comparison's signal is none). A flight's series is on a topic of its task, so that a topic holds
-    a small share of a short log's steps (a viewer warns of topics above 60 messages per second
-    of the log: a 100 Hz series covering the log is one) and a task's flights are plotted by topic."""
+    for a flight of no task (an open-loop comparison's signal is none). A flight's series is on a
+    topic of its task, so that a topic holds a small share of a short log's steps (a viewer warns
+    of topics above 60 messages per second of the log: a 100 Hz series covering the log is one)
+    and a task's flights are plotted by topic."""
     extra = extra or {}
     task = extra.get("task")
     if isinstance(task, (int, float)) and not isinstance(task, bool) and float(task).is_integer():

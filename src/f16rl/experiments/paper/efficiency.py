@@ -219,7 +219,8 @@ _INTRO = ("The primary measure of sample efficiency (the thesis's question): the
           "training each top-layer run flies the held-out tasks with its best policy so far (chosen by the "
           "training signals) at 1, 2, 5 x 10^k plant steps and at its end; the controller at a point is the run "
           "whose policy the training signals rank first. Thresholds {t} (`src/f16rl/data/verdicts.toml`, "
-          "`[samples_to_score]`, with their reasons), fixed before any curve was measured. A controller that never reaches a threshold is censored at its whole "
+          "`[samples_to_score]`, with their reasons), fixed before any curve was measured. A controller "
+          "that never reaches a threshold is censored at its whole "
           "cost: \"not reached by B\". Runs the protocol ended at a cap or budget end the curve there: their "
           "costs are a setting, not a result.")
 

@@ -513,7 +513,8 @@ def plot_heldout_curves(curves: Mapping[str, Mapping[int, Sequence]], path: str 
             _log_negative_axis(ax, max(min(lo_all, *[-t for t in thresholds if t < 0] or [lo_all]), 0.5),
                                max(hi_all, 1.0))
     n_seeds = max((len(v) for v in curves.values()), default=0)
-    fig.suptitle(f"{title}\n{'median over ' + str(n_seeds) + ' seeds, shaded: min-max over the seeds' if n_seeds > 1 else 'one seed'}"
+    spread = f"median over {n_seeds} seeds, shaded: min-max over the seeds" if n_seeds > 1 else "one seed"
+    fig.suptitle(f"{title}\n{spread}"
                  "; held-out tasks (never used to choose a setting), the best policy so far of every top-layer "
                  "run, the one chosen by the training signals", fontsize=9)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
