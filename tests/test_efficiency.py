@@ -133,3 +133,44 @@ def test_the_curve_ends_at_the_validation_stages_heldout_score_of_the_same_contr
         assert c[-1].steps == lower + top  # the whole cost: every run of every layer
     md = (tiny_run.run_dir / "report.md").read_text()
     assert "## Samples to a held-out score" in md and (tiny_run.run_dir / E.FIGURE).exists()
+
+
+def test_the_log_rank_rule_on_censored_counts():
+    from f16rl.experiments.common import verdicts as V
+
+    # every A seed reaches it before any B seed, and B never does: A sooner
+    v = V.sooner([1, 2, 3, 4, 5], [False] * 5, [10, 11, 12, 13, 14], [True] * 5, ("A", "B"))
+    assert v.verdict == V.REPRODUCED and "log-rank" in v.basis
+    # the other way round: A later
+    assert V.sooner([10, 11, 12, 13, 14], [False] * 5, [1, 2, 3, 4, 5], [False] * 5).verdict == V.CONTRADICTED
+    # interleaved: not separated
+    assert V.sooner([1, 5, 9], [False] * 3, [2, 6, 8], [False] * 3).verdict == V.UNDECIDABLE
+    # nobody reached it: nothing to compare
+    v = V.sooner([1, 5, 9], [True] * 3, [2, 6, 8], [True] * 3)
+    assert v.verdict == V.UNDECIDABLE and "no seed" in v.basis
+
+
+def test_the_sample_efficiency_claims_are_tested_on_samples_to_a_held_out_score():
+    """claims.check_claims on per-seed samples-to-score tables: options reach -40 in fewer
+    decisions but more plant steps than HRL, so the claim is reproduced in the thesis's count and
+    contradicted in plant steps; a threshold nobody reached is not decidable."""
+    from f16rl.experiments.common import verdicts as V
+    from f16rl.experiments.paper.claims import _to_score_claims
+
+    per_seed = {}
+    for seed in range(6):
+        rows = []
+        for t in V.default_settings().thresholds:
+            reached = t == -40.0
+            rows += [["HRL", t, int(reached), 50e6 + seed, 50e6 + seed],
+                     ["HRL+options", t, int(reached), 20e6 + seed, 70e6 + seed],
+                     ["FRL25", t, 0, 119.9e6, 119.9e6]]
+        per_seed[seed] = {"samples_to_score": (list(E.TABLE_HEADER), rows)}
+    got = {(c.claim.split()[0], c.where.split(",")[0].split()[-1], c.where.split(" in ")[1].split(" (")[0]): c.verdict
+           for c in _to_score_claims(per_seed)}
+    assert got[("HRL+options", "-40", "decisions")] == V.REPRODUCED
+    assert got[("HRL+options", "-40", "plant steps")] == V.CONTRADICTED
+    assert got[("HRL", "-40", "decisions")] == V.REPRODUCED  # FRL25 never got there
+    assert got[("HRL", "-25", "decisions")] == V.UNDECIDABLE  # nobody got there
+    assert ("HRL", "-40", "plant steps") not in got  # one decision per step for both: one row
+    assert _to_score_claims({0: {}}) == []  # runs without the held-out curves: no rows

@@ -56,7 +56,7 @@ from f16rl.errors import ConfigError
 __all__ = ["CONSTRUCTION", "CONTRADICTED", "CORRECTIONS", "REPRODUCED", "UNDECIDABLE", "VERDICTS", "Aggregate",
            "Crossing", "KMMedian", "PairTest", "Ranking", "Verdict", "VerdictSettings", "adjust_pvalues",
            "by_construction", "default_settings", "directional", "equivalence", "iqm", "km_median",
-           "load_settings", "ranking", "samples_to_score", "samples_to_threshold", "settings_from_dict"]
+           "load_settings", "ranking", "samples_to_score", "samples_to_threshold", "settings_from_dict", "sooner"]
 
 REPRODUCED = "reproduced"
 CONTRADICTED = "contradicted"
@@ -484,6 +484,41 @@ def samples_to_score(curves: Sequence[tuple[Sequence[float], Sequence[float]]],
         cross = [samples_to_threshold(s, y, t) for s, y in curves]
         out[float(t)] = km_median([c.count for c in cross], [c.censored for c in cross])
     return out
+
+
+def sooner(a: Sequence[float], a_censored: Sequence[bool], b: Sequence[float], b_censored: Sequence[bool],
+           names: tuple[str, str] = ("A", "B"), alpha: float | None = None) -> Verdict:
+    """"``names[0]`` reaches it with fewer samples than ``names[1]``" on right-censored counts
+    (each seed's count to a score, censored at its whole cost when it never got there): the
+    log-rank test (``scipy.stats.logrank`` on ``CensoredData``), one-sided each way. Reproduced
+    when A's counts are shown smaller, contradicted when shown larger, else not decidable; when
+    no seed of either reached it there is nothing to compare (not decidable)."""
+    from scipy import stats
+
+    alpha = default_settings().alpha if alpha is None else float(alpha)
+    xa, xb = _array(a, "counts"), _array(b, "counts")
+    ca, cb = np.asarray(a_censored, bool).ravel(), np.asarray(b_censored, bool).ravel()
+    if ca.shape != xa.shape or cb.shape != xb.shape:
+        raise ValueError("one censoring flag per count")
+    what = f"{names[0]} against {names[1]}"
+    if xa.size == 0 or xb.size == 0:
+        return Verdict(UNDECIDABLE, f"{what}: no seeds")
+    if ca.all() and cb.all():
+        return Verdict(UNDECIDABLE, f"{what}: no seed of either reached it")
+    da = stats.CensoredData(uncensored=xa[~ca], right=xa[ca])
+    db = stats.CensoredData(uncensored=xb[~cb], right=xb[cb])
+    # scipy's "greater": A's event (here: reaching the score) rate is the higher, A reaches it sooner
+    p_less = float(stats.logrank(da, db, alternative="greater").pvalue)
+    p_more = float(stats.logrank(da, db, alternative="less").pvalue)
+    reached = f"{int((~ca).sum())} of {xa.size} and {int((~cb).sum())} of {xb.size} seeds reached it"
+    if p_less < alpha:
+        return Verdict(REPRODUCED, f"{what}: {reached}; {names[0]} sooner (log-rank, one-sided p = "
+                                   f"{p_less:.2g} < {alpha:g})")
+    if p_more < alpha:
+        return Verdict(CONTRADICTED, f"{what}: {reached}; {names[0]} later (log-rank, one-sided p = "
+                                     f"{p_more:.2g} < {alpha:g})")
+    return Verdict(UNDECIDABLE, f"{what}: {reached}; not separated (log-rank, one-sided p = {p_less:.2g} / "
+                                f"{p_more:.2g} >= {alpha:g})")
 
 
 # -- the aggregate (rliable) ------------------------------------------------------------------

@@ -266,7 +266,59 @@ def check_claims(per_seed: dict) -> list[Claim]:
                      f"HRL {_fmt_samples(n_hrl, c_hrl)}; HRL+options {_fmt_samples(n_opt, c_opt)}",
                      v.verdict, v.basis))
     out += _layer_claims(per_seed)
+    out += _to_score_claims(per_seed)
     return out
+
+
+def _to_score(per_seed: dict, label: str, threshold: float, cost: str) -> tuple[Values, Flags]:
+    """Per seed: ``label``'s cost (``decisions`` or ``steps``) to a held-out score of
+    ``threshold`` (efficiency.table), and whether it is censored (never reached: its whole cost)."""
+    vals, cens = {}, {}
+    for seed, tables in per_seed.items():
+        hr = tables.get("samples_to_score")
+        if hr is None:
+            continue
+        h, rows = hr
+        for r in rows:
+            if r[h.index("strategy")] == label and float(r[h.index("threshold")]) == float(threshold):
+                vals[seed], cens[seed] = float(r[h.index(cost)]), not bool(r[h.index("reached")])
+    return vals, cens
+
+
+def _to_score_claims(per_seed: dict) -> list[Claim]:
+    """The thesis's sample-efficiency claims tested on samples to a held-out score (issue 21
+    item 1; efficiency.py): per threshold of verdicts.toml, the seeds' costs to reach it,
+    censored where a controller never did, compared by the log-rank test (verdicts.sooner). In
+    decisions (the thesis's count) and, where they differ (options), in plant steps. Seeds
+    without the held-out curves (runs trained before them): no rows."""
+    if not any("samples_to_score" in t for t in per_seed.values()):
+        return []
+    out = []
+    pairs = ((HRL, FRL25, "HRL needs fewer samples than FRL (FRL25)", "HRL 10.35 M; FRL25 119.9 M (unconverged)"),
+             (OPTIONS, HRL, "HRL+options needs fewer samples than HRL", "HRL 10.35 M; HRL+options 2.45 M"))
+    for fewer, more, claim, thesis in pairs:
+        for t in V.default_settings().thresholds:
+            for cost in ("decisions", "steps"):
+                if cost == "steps" and OPTIONS not in (fewer, more):
+                    continue  # one decision per plant step for both: the same numbers
+                a, ca = _to_score(per_seed, fewer, t, cost)
+                b, cb = _to_score(per_seed, more, t, cost)
+                seeds = sorted(set(a) & set(b))
+                if not seeds:
+                    continue
+                v = V.sooner([a[s] for s in seeds], [ca[s] for s in seeds], [b[s] for s in seeds],
+                             [cb[s] for s in seeds], (fewer, more))
+                ka = V.km_median([a[s] for s in seeds], [ca[s] for s in seeds])
+                kb = V.km_median([b[s] for s in seeds], [cb[s] for s in seeds])
+                unit = "decisions" if cost == "decisions" else "plant steps"
+                where = f"to a held-out score of {t:g}, in {unit} (training plant)"
+                ours = f"{fewer} {ka.text(_millions)}; {more} {kb.text(_millions)}"
+                out.append(Claim(claim, where, thesis, ours, v.verdict, v.basis))
+    return out
+
+
+def _millions(v: float) -> str:
+    return f"{v / 1e6:.1f} M"
 
 
 # -- the flat agents: one thesis run against our seeds' distribution (issue 21 item 5) -----

@@ -232,6 +232,20 @@ def run_curves(run) -> dict[str, list[CurvePoint]]:
     return {s: c for s, c in out.items() if c}
 
 
+#: the per-seed table of samples to a score (tables.seed_tables, claims.py), one row per strategy and threshold
+TABLE_HEADER = ["strategy", "threshold", "reached", "decisions", "steps"]
+
+
+def table(run) -> tuple[list[str], list[list]]:
+    """(header, rows) of :data:`TABLE_HEADER`: per strategy with a curve and threshold, whether
+    its controller reached it (1/0) and the cost where it did, or its whole cost."""
+    from f16rl.hierarchy import strategy_label
+
+    rows = [[strategy_label(s), r.threshold, int(r.reached), r.decisions, r.steps]
+            for s, c in run_curves(run).items() for r in samples_to_score(c)]
+    return list(TABLE_HEADER), rows
+
+
 def _count(x: float | None) -> str:
     return "-" if x is None else f"{x:,.0f}"
 

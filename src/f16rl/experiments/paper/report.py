@@ -81,6 +81,8 @@ def write_report(run) -> Path:
     for name in TABLE_NAMES:
         if name in tables:
             write_csv(d / f"{name}.csv", *tables[name])
+    if "samples_to_score" in tables:  # per seed only: over seeds it is read with its censoring (Kaplan-Meier)
+        write_csv(d / "samples_to_score.csv", *tables["samples_to_score"])
     h6, r6 = tables["table6"]
     h7, r7 = tables["table7"]
     h8, r8 = tables["table8"]

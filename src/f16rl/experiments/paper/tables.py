@@ -383,6 +383,11 @@ def seed_tables(run, paper: dict | None = None) -> RunTables:
     out = {"table6": table6(run, paper), "table7": table7(run, paper), "table8": table8(run, paper),
            "table9": (h9, r9), "table8_heldout": table8_heldout(run), "table9_sets": (h9s, r9s),
            "validation_plants": validation_plants_table(run)}
+    from f16rl.experiments.paper import efficiency
+
+    hs, rs = efficiency.table(run)
+    if rs:  # samples to a held-out score (top-layer stages trained with the held-out curves)
+        out["samples_to_score"] = (hs, rs)
     htf, rtf = train_fly_table(run)
     if rtf:  # trained on JSBSim: beside its linear-trained twin
         out["train_fly"] = (htf, rtf)
