@@ -64,11 +64,15 @@ COUNT_COLUMNS = frozenset({"runs", "samples", "steps", "episodes", "samples_to_b
                            "ours_samples_to_best", "paper_samples", "ours_samples_mean", "ours_samples_std",
                            "paper_samples_std", "ours_steps", "ours_steps_mean", "ours_samples_to_best_mean"})
 
-#: report.md column titles of the CSV keys (a key not listed is its own title)
+#: report.md column titles of the CSV keys (a key not listed is its own title). A run's "samples"
+#: are its count when the 98 % rule fired (or when a limit ended it: the status column says which),
+#: the thesis's measure; samples to a held-out score (efficiency.py) is the primary one (issue 21)
 COLUMN_TITLES = {
-    "ours_score": "score (ours)", "ours_samples_to_best": "samples to best (ours)", "ours_samples": "samples (ours)",
+    "samples": "samples when the 98 % rule fired",
+    "ours_score": "score (ours)", "ours_samples_to_best": "samples to best (ours)",
+    "ours_samples": "samples when the 98 % rule fired (ours)",
     "paper_score": "score (paper)", "paper_samples": "samples (paper)", "ours_score_mean": "score mean (ours)",
-    "ours_score_std": "score std (ours)", "ours_samples_mean": "samples mean (ours)",
+    "ours_score_std": "score std (ours)", "ours_samples_mean": "samples when the 98 % rule fired, mean (ours)",
     "ours_samples_std": "samples std (ours)", "paper_score_std": "score std (paper)",
     "paper_samples_std": "samples std (paper)", "sample_efficiency": "sample efficiency",
     "samples_to_best": "samples to best", "wall_time_s": "wall time [s]", "samples_per_s": "samples/s",
