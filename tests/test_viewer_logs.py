@@ -121,27 +121,66 @@ def walk(path: Path):
     return summary, msgs
 
 
+#: walks of the quick run's logs, shared by the two tests that read them whole (each is a
+#: million rows; cleared when the module's tests end)
+_WALKS: dict[Path, tuple] = {}
+
+
+def walk_once(path: Path):
+    """:func:`walk`, once per path for this module's tests."""
+    if path not in _WALKS:
+        _WALKS[path] = walk(path)
+    return _WALKS[path]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _forget_walks():
+    yield
+    _WALKS.clear()
+
+
 def in_file_order(path: Path) -> list[int]:
     with open(path, "rb") as f:
         return [r.log_time for r in StreamReader(f).records if isinstance(r, Message)]
 
 
-def check_viewer_log(path: Path, flight_log: bool) -> dict:
+def _fixed_size(types: dict) -> int | None:
+    """The byte size of every message of a ros1 type of scalar primitives only (a series row, a
+    clock tick), None for one with arrays or sub-messages."""
+    fields = types[""]
+    if len(types) > 1 or any(n is not None or typ not in _PRIM for typ, _, n in fields):
+        return None
+    return sum(struct.calcsize(_PRIM[typ]) for typ, _, _ in fields)
+
+
+def check_viewer_log(path: Path, flight_log: bool, decode_rows: bool = True) -> dict:
     """The viewer's view of a log: well-known encodings, every ros1 message decodes to its last
     byte, every JSON message parses; for a flight log no topic above the viewer's frequency limit.
-    Returns {topic: [decoded messages]} of its ros1 channels."""
-    summary, msgs = walk(path)
+    Returns {topic: [decoded messages]} of its ros1 channels. ``decode_rows`` False: a message of a
+    fixed-size type (a row of scalars: it decodes to its last byte exactly when it has the type's
+    size) is checked by its size, and only each channel's first and last are decoded and returned
+    (a quick run's flight logs hold about a million such rows)."""
+    summary, msgs = walk(path) if decode_rows else walk_once(path)
     for ch in summary.channels.values():
         assert ch.message_encoding in S.WELL_KNOWN_ENCODINGS, (ch.topic, ch.message_encoding)
         sc = summary.schemas.get(ch.schema_id)
         assert sc is not None and sc.encoding in ("ros1msg", "jsonschema"), ch.topic
     types = {sid: ros1_types(sc.data) for sid, sc in summary.schemas.items() if sc.encoding == "ros1msg"}
+    size = {sid: (None if decode_rows else _fixed_size(t)) for sid, t in types.items()}
     decoded: dict[str, list] = {}
+    last: dict[str, bytes] = {}
     for sc, ch, m in msgs:
         if ch.message_encoding == "ros1":
-            decoded.setdefault(ch.topic, []).append(ros1_decode(types[sc.id], m.data))
+            if size[sc.id] is None or ch.topic not in decoded:
+                decoded.setdefault(ch.topic, []).append(ros1_decode(types[sc.id], m.data))
+            else:
+                assert len(m.data) == size[sc.id], (ch.topic, len(m.data))
+                last[ch.topic] = m.data
         else:
             json.loads(m.data)
+    for topic, data in last.items():  # each fixed-size channel's last message, decoded too
+        sc = summary.schemas[next(c.schema_id for c in summary.channels.values() if c.topic == topic)]
+        decoded[topic].append(ros1_decode(types[sc.id], data))
     if flight_log:
         st = summary.statistics
         duration = (st.message_end_time - st.message_start_time) / 1e9
@@ -325,8 +364,9 @@ def test_the_paper_writes_flight_logs_in_which_every_controllers_flight_k_starts
 
     d = quick_run.run_dir
     run_log = open_log(d / "run.mcap")
+    opened = {}
     for name in ("validation_linear.mcap", "validation_jsbsim.mcap", "evaluation.mcap"):
-        log = open_log(d / name)
+        log = opened[name] = open_log(d / name)
         assert log.run["run_id"] == quick_run.run_id and log.run["format_version"] == S.FORMAT_VERSION
         starts: dict = {}
         for i in log.infos:
@@ -337,18 +377,18 @@ def test_the_paper_writes_flight_logs_in_which_every_controllers_flight_k_starts
         controllers = {i["strategy"] for i in log.infos}
         learned = {"HRL", "HRL+options", "hybrid HRL", "hybrid HRL+options"}
         assert controllers == (learned | ({"classical"} if name != "evaluation.mcap" else set()))
-        check_viewer_log(d / name, flight_log=True)
+        check_viewer_log(d / name, flight_log=True, decode_rows=False)
         for n in (0, len(log.infos) - 1):
             assert replay_episode(log, n).ok
     # the same validation flights as run.mcap's (whose flight k also start together)
-    flights = open_log(d / "validation_linear.mcap")
+    flights = opened["validation_linear.mcap"]
     ours = [i for i in run_log.infos if i["kind"] == "validation" and i["plant"] == "linear"]
     assert [(i["strategy"], i["extra"]["task"], i["return"]) for i in ours] == \
         [(i["strategy"], i["extra"]["task"], i["return"]) for i in flights.infos]
     for task in {i["extra"]["task"] for i in ours}:
         assert len({i["t_start_ns"] for i in ours if i["extra"]["task"] == task}) == 1
     # the evaluation flights: bit for bit those at the end of the best stages in run.mcap
-    ev = open_log(d / "evaluation.mcap")
+    ev = opened["evaluation.mcap"]
     for i in ev.infos:
         twin = [j for j in run_log.infos if j["kind"] == "evaluation" and j["stage"] == i["stage"]
                 and j["extra"]["signal"] == i["extra"]["signal"]]
@@ -398,7 +438,7 @@ def test_every_topic_field_and_stage_of_the_shipped_layout_is_in_the_quick_log_i
     tabs = _tab_paths()
     assert len(tabs) == 4 and all(paths for _, paths, _ in tabs)
     for file, paths, topics in tabs:
-        summary, msgs = walk(d / file)
+        summary, msgs = walk_once(d / file)
         have = {c.topic: c for c in summary.channels.values()}
         fields = {t: set(S.definition_columns(summary.schemas[c.schema_id].data)) if c.message_encoding == "ros1"
                   else None for t, c in have.items()}
