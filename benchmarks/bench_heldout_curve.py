@@ -23,29 +23,23 @@ from f16rl.experiments.paper import protocol as paper
 
 def one_run(settings, seed: int, curves: bool) -> tuple[float, int]:
     """(CPU seconds of one paper run without its log, held-out flights flown)."""
-    flights = [0]
+    trackers = []
     real = paper._heldout_tracker
 
-    def counted(*a, **k):
+    def kept(*a, **k):
         tracker, plant = real(*a, **k)
         if tracker is not None:
-            fly = tracker._fly
-
-            def fly_counted(policy):
-                flights[0] += 1
-                return fly(policy)
-
-            tracker._fly = fly_counted
+            trackers.append(tracker)
         return tracker, plant
 
-    paper._heldout_tracker = counted if curves else (lambda *a, **k: (None, None))
+    paper._heldout_tracker = kept if curves else (lambda *a, **k: (None, None))
     try:
         with tempfile.TemporaryDirectory() as d:
             run = paper.prepare_run(d, seed=seed, settings=settings)
             t0 = time.process_time()
             with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
                 paper.execute(run, progress=False, record=False)
-            return time.process_time() - t0, flights[0]
+            return time.process_time() - t0, sum(t.flights for t in trackers)
     finally:
         paper._heldout_tracker = real
 

@@ -37,7 +37,7 @@ def test_the_tracker_flies_the_best_policy_so_far_once_per_grid_crossing_and_at_
     assert [r["steps"] for r in rows] == [12_000, 30_000, 60_000, 130_000, 150_000]
     assert [r["tuning_score"] for r in rows] == [-50.0, -20.0, -20.0, -20.0, -20.0]
     assert [r["heldout_score"] for r in rows] == [-10.0, -30.0, -30.0, -30.0, -30.0]
-    assert flown == [1, 3]  # an unchanged best policy is not flown again
+    assert flown == [1, 3] and t.flights == 2  # an unchanged best policy is not flown again
     # a policy that completes the four signals beats a higher score that crashed (better_evaluation)
     t = E.HeldoutTracker(lambda p: (float(p[0]), True))
     t.on_evaluation(_point(12_000, 12_000, -5.0, completed=False), np.array([1]))

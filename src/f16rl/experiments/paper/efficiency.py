@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from f16rl.experiments.common.tables import md_table
 from f16rl.hierarchy import Strategy
 from f16rl.learning.learner import better_evaluation
 
@@ -246,10 +247,6 @@ def table(run) -> tuple[list[str], list[list]]:
     return list(TABLE_HEADER), rows
 
 
-def _count(x: float | None) -> str:
-    return "-" if x is None else f"{x:,.0f}"
-
-
 def score_thresholds() -> tuple[float, ...]:
     """The held-out scores of samples-to-a-score: verdicts.toml's, fixed with their reasons
     before any curve was measured, the same for every strategy and aircraft."""
@@ -274,9 +271,9 @@ def run_section(run) -> list[str]:
             rows.append([strategy_label(s), f"{r.threshold:g}",
                          (f"{r.steps:,d}" if r.reached else f"not reached by {r.steps:,d}"),
                          (f"{r.decisions:,d}" if r.reached else f"not reached by {r.decisions:,d}")])
-    md += [_table(["strategy", "held-out score", "plant steps to reach it", "decisions to reach it"], rows), "",
+    md += [md_table(["strategy", "held-out score", "plant steps to reach it", "decisions to reach it"], rows), "",
            "The controllers at their end (the protocol's, every run finished):", "",
-           _table(["strategy", "held-out score", "plant steps", "decisions", "points on its curve"],
+           md_table(["strategy", "held-out score", "plant steps", "decisions", "points on its curve"],
                   [[strategy_label(s), f"{c[-1].heldout_score:.2f}", f"{c[-1].steps:,d}", f"{c[-1].decisions:,d}",
                     len(c)] for s, c in curves.items()]), "", f"![{FIGURE}]({FIGURE})"]
     return md
@@ -300,29 +297,19 @@ def seeds_section(runs: dict) -> list[str]:
                      "recorded)"]
     rows = []
     for s in strategies:
-        have = {seed: c[s] for seed, c in per_seed.items() if s in c}
+        crossings = [samples_to_score(c[s], thresholds) for c in per_seed.values() if s in c]
         for i, t in enumerate(thresholds):
-            hits = [samples_to_score(c, thresholds)[i] for c in have.values()]
+            hits = [x[i] for x in crossings]
             cells = [strategy_label(s), f"{t:g}", f"{sum(h.reached for h in hits)} / {len(hits)}"]
             for cost in ("steps", "decisions"):
                 km = km_median(hits, cost)
                 got = [getattr(h, cost) for h in hits if h.reached]
-                cells += [_count(km.median) if km.reached else f"not reached by {km.bound:,.0f}",
+                cells += [f"{km.median:,.0f}" if km.reached else f"not reached by {km.bound:,.0f}",
                           f"{min(got):,d} - {max(got):,d}" if got else "-"]
             rows.append(cells)
-    md += [_table(["strategy", "held-out score", "seeds that reached it", "median plant steps (KM)",
+    md += [md_table(["strategy", "held-out score", "seeds that reached it", "median plant steps (KM)",
                    "plant steps, range", "median decisions (KM)", "decisions, range"], rows), "",
            f"![{SEEDS_FIGURE}]({SEEDS_FIGURE})"]
     return md
 
 
-def _table(header, rows) -> str:
-    from f16rl.experiments.common.tables import md_table
-
-    return md_table(header, rows)
-
-
-def write_figure(curves: dict[str, dict[int, list[CurvePoint]]], path, title: str, thresholds) -> None:
-    from f16rl.experiments.paper.figures import plot_heldout_curves
-
-    plot_heldout_curves(curves, path, title, thresholds)

@@ -31,7 +31,8 @@ import numpy as np
 from f16rl.experiments.common.seedstats import CONFIDENCE, SeedStats, seed_stats, t_quantile
 from f16rl.experiments.paper import efficiency
 from f16rl.experiments.paper.claims import FLAT, ordinal, single_run, thesis_single_runs
-from f16rl.experiments.paper.figures import plot_flat_distributions, plot_seed_curves, plot_seed_scores, score_domain
+from f16rl.experiments.paper.figures import (plot_flat_distributions, plot_heldout_curves, plot_seed_curves,
+                                             plot_seed_scores, score_domain)
 from f16rl.experiments.paper.sections import aircraft_lines, claims_section, protocol_lines
 from f16rl.experiments.paper.tables import COUNT_COLUMNS, md_table, seed_tables, write_csv
 from f16rl.fileio import write_text_atomic
@@ -355,7 +356,7 @@ def write_multi_report(multi, runs: dict[int, object], *, wall_time_s: float = 0
         for strategy, c in efficiency.run_curves(r).items():
             curves.setdefault(strategy, {})[seed] = c
     if curves:
-        efficiency.write_figure(curves, d / efficiency.SEEDS_FIGURE,
+        plot_heldout_curves(curves, d / efficiency.SEEDS_FIGURE,
                                 f"Samples to a held-out score over {n} seeds, trained on {first.plant}",
                                 efficiency.score_thresholds())
     figures = write_seed_figures(d, runs, tables)

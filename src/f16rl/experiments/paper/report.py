@@ -17,8 +17,8 @@ import numpy as np
 
 from f16rl.experiments.common.tables import cell
 from f16rl.experiments.paper import efficiency
-from f16rl.experiments.paper.figures import (plot_flat_curve, plot_flat_visits, plot_layer_curves, plot_layer_visits,
-                                             score_domain)
+from f16rl.experiments.paper.figures import (plot_flat_curve, plot_flat_visits, plot_heldout_curves, plot_layer_curves,
+                                             plot_layer_visits, score_domain)
 from f16rl.experiments.paper.results import TWIN_DIR, paper_results
 from f16rl.experiments.paper.sections import aircraft_lines, claims_section, protocol_lines
 from f16rl.experiments.paper.tables import (CLASSICAL, LAYER_STRATEGIES, TABLE_NAMES, TRAIN_FLY_PLANTS,
@@ -242,7 +242,7 @@ def _figures(run) -> list[str]:
         names.append(n)
     curves = efficiency.run_curves(run)
     if curves:
-        efficiency.write_figure({s: {run.seed: c} for s, c in curves.items()}, d / efficiency.FIGURE,
+        plot_heldout_curves({s: {run.seed: c} for s, c in curves.items()}, d / efficiency.FIGURE,
                                 f"Samples to a held-out score: seed {run.seed}, trained on {run.plant}",
                                 efficiency.score_thresholds())
         names.append(efficiency.FIGURE)
