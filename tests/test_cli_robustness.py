@@ -96,8 +96,8 @@ _Q_TASK = "[tasks.q_delta_e]\ntimescale_s = 1.05\nepisode_s = 20.0\n"
     (("domain = 250.0      # m", "domain = 1e308"),
      "[discretisation.h] domain: expected a number in (0.0, 10000.0], got 1e+308"),
     (("lambda_alpha = 0.001", "lambda_alpha = inf"), "] lambda_alpha: expected a number in [0.0, 1.0], got inf"),
-    (("max_samples = 3000000", "max_samples = 100000000000000000"),
-     "[training] max_samples: expected an integer in [1, 10000000000]"),
+    (("max_samples = 0 ", "max_samples = 100000000000000000 "),
+     "[training] max_samples: expected an integer in [0, 10000000000]"),
     ((_Q_TASK, ""), "c.toml: [tasks] q_delta_e: missing"),
     (("[agents.frl25.flat]", "[agents.frl25.flatx]"), "[agents.frl25] flatx: unknown key; allowed: flat"),
 ])

@@ -113,12 +113,38 @@ def test_the_protocol_stops_are_the_budget_the_thesis_stop_or_an_explicit_cap():
     assert quick.capped() == {s: 1_500_000 for s in quick.strategies}
     assert quick.stop("hrl", "gamma_q", cfg).status(False) == "capped at 1.5 M (explicit setting)"
     # settings made before the protocol (a resumed run's run.json): the config's cap, as they ran
+    # (their saved configs say 3 M); today's default config (0) asks for the protocol's own stop
     legacy = paper.settings_from_dict({"strategies": ["hrl"], "max_samples": {"hrl": 0}})
-    assert legacy.stop("hrl", "q_delta_e", cfg) == paper.RunStop(cfg.training.max_samples, "config")
+    old_cfg = dataclasses.replace(cfg, training=dataclasses.replace(cfg.training, max_samples=3_000_000))
+    assert legacy.stop("hrl", "q_delta_e", old_cfg) == paper.RunStop(3_000_000, "config")
+    assert cfg.training.max_samples == 0
+    assert legacy.stop("hrl", "q_delta_e", cfg) == full.stop("hrl", "q_delta_e", cfg)
     with pytest.raises(ConfigError, match="budget_factor"):
         paper.settings_from_dict({"budget_factor": -1})
     with pytest.raises(ConfigError, match="thesis_stop"):
         paper.settings_from_dict({"thesis_stop": ["hybrid"]})
+
+
+def test_train_stops_by_default_where_the_protocol_stops_the_same_run():
+    """train() without max_samples: the 98 % rule, else the protocol's safety budget (not a
+    fixed cap of the old capped protocol): a run that cannot converge ends exactly there."""
+    from f16rl.experiments.paper import protocol as paper
+    from f16rl.learning.trainer import train
+    from f16rl.thesis import protocol_stop
+
+    cfg = default_config()
+    full = paper.load_settings()
+    for strategy, task in (("hrl", "q_delta_e"), ("hrl_options", "gamma_q"), ("frl25", "flat"), ("frl97711", "flat")):
+        at, stop = protocol_stop(strategy, task), full.stop(strategy, task, cfg)  # one rule, two callers
+        assert (at.samples, at.kind) == (stop.samples, stop.kind)
+    # the 98 % rule cannot fire before 10**6 evaluations: the run ends at HRL q-delta_e's 5 x 2.39 M
+    never = dataclasses.replace(cfg, training=dataclasses.replace(cfg.training, min_evaluations=10**6))
+    r = train("q_delta_e", "hrl", never, seed=0)
+    assert not r.converged and r.samples >= 11_950_000 and r.samples < 11_950_000 + 12_000
+    r = train("q_delta_e", "hrl", seed=0)  # converged by the rule, before its budget
+    assert r.converged and r.samples < 11_950_000
+    with pytest.raises(ConfigError, match="max_samples"):
+        train("q_delta_e", "hrl", seed=0, max_samples=0)
 
 
 @pytest.fixture(scope="module")

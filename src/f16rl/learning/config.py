@@ -37,7 +37,7 @@ EPISODE_S = (1.0, 600.0)
 #: sample counts: an evaluation (four signals of 10 time-scales) at most every 1000 samples;
 #: a training cap up to 1e10 (the full FRL25 run is 1.2e8)
 EVAL_EVERY_SAMPLES = (1000, 1_000_000_000)
-MAX_SAMPLES = (1, 10_000_000_000)
+MAX_SAMPLES = (0, 10_000_000_000)  # 0: the thesis protocol's stop (f16rl.thesis.protocol_stop)
 MIN_EVALUATIONS = (1, 10_000)
 #: trace buffer entries: a trace lives log(cut)/log(discount*lambda) steps (44 at the defaults,
 #: ~4600 at discount*lambda = 0.999); 1e9 would allocate gigabytes per agent
@@ -99,7 +99,7 @@ class TrainingConfig:
     eval_every_samples: int = 12000
     convergence_threshold: float = 0.98
     min_evaluations: int = 3
-    max_samples: int = 3_000_000
+    max_samples: int = 0  # 0: the thesis protocol's stop (f16rl.thesis.protocol_stop); else a cap
     trace_cut: float = 0.01
     trace_capacity: int = 64
     termination_penalty: str = "none"  # one of TERMINATION_PENALTIES (docs/results.md section 8)

@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from f16rl.errors import ConfigError
-from f16rl.learning.config import LearningConfig, check_plant, default_config
+from f16rl.learning.config import LearningConfig, check_plant, check_task_strategy, default_config
 from f16rl.learning.learner import (  # noqa: F401 (the trainer's result types, re-exported)
     EpisodeBatch, EvaluationPoint, Learner, TrainingEpisode, better_evaluation, evaluator,
 )
@@ -25,6 +25,7 @@ from f16rl.learning.problem import Problem, build_problem, greedy_policy
 from f16rl.learning.scoring import ConvergenceMonitor
 from f16rl.model.linear import LinearModel
 from f16rl.plants.registry import Stepping, plant_entry
+from f16rl.thesis import protocol_stop
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,6 +89,11 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
     stream, update and evaluation semantics) around the JSBSim F-16 at the committed trim,
     evaluations flown on JSBSim too.
 
+    A run stops by the 98 % rule (Eq. 11) or at ``max_samples``; None takes the config's
+    training.max_samples, whose default 0 stops the run where ``f16rl paper``'s protocol stops
+    the same run (:func:`f16rl.thesis.protocol_stop`: 5 x the thesis' samples of that run, FRL25 at
+    the thesis' 119.9 M); ``TrainResult.converged`` says which ended it.
+
     Callbacks: ``on_episodes(EpisodeBatch)`` with the episodes of each kernel call in bulk;
     ``on_episode(TrainingEpisode)`` after every episode (fed from the same batches);
     ``on_evaluation(point)`` at every evaluation, or, with ``evaluation_tables=True``,
@@ -111,8 +117,11 @@ def train(task: str, strategy: str, config: LearningConfig | None = None, seed: 
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed must be an integer >= 0 (got {seed!r})")
     cap = int(max_samples if max_samples is not None else config.training.max_samples)
-    if cap < 1:
+    if cap < 0 or (max_samples is not None and cap < 1):
         raise ConfigError(f"max_samples must be >= 1 (got {cap})")
+    if cap == 0:  # the config's 0: where the protocol of `f16rl paper` stops this run
+        check_task_strategy(task, strategy)
+        cap = protocol_stop(strategy, task).samples
     p = build_problem(config, task, strategy, model, lower_policies, classical=classical,
                       timescale_model=timescale_model)
     t0 = time.perf_counter()

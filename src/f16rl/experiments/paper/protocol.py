@@ -35,7 +35,7 @@ from f16rl import interrupts
 from f16rl.errors import ConfigError
 from f16rl.experiments.common.runs import fresh_run_dir, hold_run, next_log_path, run_file
 from f16rl.experiments.paper.report import write_report
-from f16rl.experiments.paper.results import TWIN_DIR, thesis_samples
+from f16rl.experiments.paper.results import TWIN_DIR
 from f16rl import settings as S
 from f16rl.hierarchy import FLAT_STRATEGIES, LAYER_STRATEGIES, LAYERS, PAPER_STRATEGIES, STRATEGIES, Strategy
 from f16rl.learning.config import LearningConfig, check_plant, config_from_dict, load_config
@@ -45,6 +45,7 @@ from f16rl.fileio import write_json_atomic
 #: the seed rule and the stage streams (re-exported: the paper protocol's names)
 from f16rl.seeding import SEED_MAX, check_seed, stage_seed  # noqa: F401
 from f16rl.settings import Where
+from f16rl.thesis import protocol_stop
 
 
 
@@ -87,8 +88,9 @@ class PaperSettings:
     name: str = "paper"
     heldout_tasks: tuple[int, ...] = ()  # held-out task ids (data/heldout_tasks.toml); empty = all
     #: the thesis protocol: a run stops by the 98 % rule; its safety budget is this factor times the
-    #: thesis' samples of the same run (thesis_samples). 0: no budget, the config's
-    #: training.max_samples (settings made before the protocol, so their runs resume unchanged)
+    #: thesis' samples of the same run (f16rl.thesis.protocol_stop). 0: no budget, the config's
+    #: training.max_samples (settings made before the protocol, so their runs resume unchanged;
+    #: a config whose max_samples is 0 asks for the protocol's own stop)
     budget_factor: float = 0.0
     #: strategies stopped where the thesis stopped them, unconverged (Table 6: FRL25 at 119.9 M)
     thesis_stop: tuple[str, ...] = ()
@@ -98,11 +100,12 @@ class PaperSettings:
         cap = int(self.max_samples.get(strategy, 0))
         if cap:
             return RunStop(cap, "cap")
-        if strategy in self.thesis_stop:
-            return RunStop(thesis_samples(strategy, task), "thesis_stop")
-        if self.budget_factor > 0:
-            # at least one sample: a tiny factor still makes a run (that cannot converge), not an error
-            return RunStop(max(1, int(round(self.budget_factor * thesis_samples(strategy, task)))), "budget")
+        if strategy in self.thesis_stop or self.budget_factor > 0:
+            at = protocol_stop(strategy, task, self.budget_factor, self.thesis_stop)
+            return RunStop(at.samples, at.kind)
+        if config.training.max_samples == 0:  # the learning config asks for the protocol's own stop
+            at = protocol_stop(strategy, task)
+            return RunStop(at.samples, at.kind)
         return RunStop(int(config.training.max_samples), "config")
 
     def capped(self) -> dict[str, int]:

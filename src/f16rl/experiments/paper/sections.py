@@ -26,6 +26,10 @@ def protocol_lines(settings, config, stages=(), model=None) -> list[str]:
         out = [f"**Capped run, not the thesis protocol**: these settings (`{settings.name}`) end runs early at fixed "
                f"sample counts ({caps} samples per run), so those strategies' sample counts measure the caps, not the "
                "98 % rule of Eq. 11."]
+    elif settings.budget_factor <= 0 and config.training.max_samples == 0:
+        out = ["**Not the thesis protocol's settings**: these settings set no safety budget; runs stop by the 98 % "
+               "rule or where the thesis protocol stops them (the learning config's training.max_samples = 0: "
+               "data/paper_full.toml's budget)."]
     elif settings.budget_factor <= 0:
         out = [f"**Not the thesis protocol**: runs stop by the 98 % rule or at the learning config's "
                f"training.max_samples ({config.training.max_samples / 1e6:.4g} M samples), whichever comes first."]
