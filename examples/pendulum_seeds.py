@@ -15,7 +15,6 @@ not looked at before this script ran them. A seed's numbers are the same here as
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
