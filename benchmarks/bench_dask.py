@@ -2,6 +2,7 @@
 tasks on an embedded LocalCluster of 1 and of 2 workers, medians of interleaved repeats.
 
 Run: python benchmarks/bench_dask.py [--seeds 2] [--cap 300000] [--runs 1] [--repeats 5] [--split seeds|stages]
+[--quick-protocol]
 [--out /tmp/bench_dask]
 
 The work is the same in every mode: per seed an ordinary paper run (HRL and HRL+options, --runs
@@ -99,10 +100,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--split", choices=seeds.SPLITS, default="seeds", help="what one Dask task is")
     ap.add_argument("--out", default="/tmp/bench_dask")
+    ap.add_argument("--quick-protocol", action="store_true",
+                    help="each seed the whole `f16rl paper --quick` (about 35 s of CPU: its four strategies, "
+                         "both plants' validation, every figure and log) instead of the small HRL workload")
     a = ap.parse_args()
     settings = paper.PaperSettings(runs_per_layer=a.runs, strategies=("hrl", "hrl_options"),
                                    max_samples={"hrl": a.cap, "hrl_options": a.cap}, validation_plants=("linear",),
                                    name="bench-dask")
+    if a.quick_protocol:
+        settings = paper.load_settings(quick=True)
     seed_list = list(range(a.seeds))
     out = Path(a.out)
     shutil.rmtree(out, ignore_errors=True)
@@ -139,8 +145,9 @@ def main() -> None:
     def paired(num: str, den: str, of: dict) -> float:  # median of the per-repeat ratios
         return statistics.median(x / y for x, y in zip(of[num], of[den]))
 
-    print(f"\n{a.seeds} seeds (HRL + HRL+options, {a.runs} run(s) per layer, {a.cap} samples per run, linear "
-          f"validation, both task sets, MCAP log; one Dask task per {a.split[:-1]}), {a.repeats} interleaved "
+    work = ("the quick protocol (`f16rl paper --quick`)" if a.quick_protocol else
+            f"HRL + HRL+options, {a.runs} run(s) per layer, {a.cap} samples per run, linear validation, both task sets")
+    print(f"\n{a.seeds} seeds ({work}, MCAP log; one Dask task per {a.split[:-1]}), {a.repeats} interleaved "
           "repeats, medians (ratios: medians of the per-repeat ratios):")
     for m in modes:
         w = paired(m, modes[0], wall)

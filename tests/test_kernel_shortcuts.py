@@ -205,3 +205,41 @@ def test_greedy_policy_is_the_masked_numpy_argmax():
     got = greedy_policy(Q)
     assert got.dtype == np.int64 and np.array_equal(got, want)
     assert np.array_equal(greedy_policy(Q[:, :1]), np.zeros(4000))
+
+
+def test_greedy_of_moved_rows_recomputes_exactly_the_rows_whose_visits_moved():
+    from f16rl.learning.problem import greedy_policy
+
+    rng = np.random.default_rng(6)
+    Q = rng.choice([0.0, -1.0, -2.0, 1.5], size=(500, 5))
+    Vs = rng.random(500)
+    seen, pi = Vs.copy(), greedy_policy(Q)
+    rows = rng.choice(500, 40, replace=False)
+    Q[rows] = rng.choice([0.0, -1.0, 2.0], size=(40, 5))
+    Vs[rows[:30]] += 0.01  # ten changed rows whose visits did not move keep their old action
+    Vs[rows[0]] = np.nan  # a NaN sum counts as moved, every time
+    stale = pi.copy()
+    assert K.greedy_masked_moved(Q, Vs, seen, pi) == 30
+    want = greedy_policy(Q)
+    assert np.array_equal(pi[rows[:30]], want[rows[:30]])
+    assert np.array_equal(np.delete(pi, rows[:30]), np.delete(stale, rows[:30]))
+    assert np.array_equal(seen[rows[1:30]], Vs[rows[1:30]])
+    assert K.greedy_masked_moved(Q, Vs, seen, pi) == 1
+
+
+@pytest.mark.parametrize("task,strategy", [("q_delta_e", "hrl"), ("q_delta_e", "hrl_options"), ("gamma_q", "hybrid"),
+                                           ("flat", "frl25")])
+def test_every_evaluated_policy_is_the_greedy_policy_of_the_tables_then(task, strategy, hand_model, lower_policies):
+    # the trainer keeps the greedy policy by its moved rows only: at every evaluation it must be
+    # Eq. 3 over the whole live table
+    from f16rl.learning.problem import greedy_policy
+    from f16rl.learning.trainer import train
+
+    checked = []
+
+    def on_evaluation(point, q, policy):
+        checked.append(np.array_equal(policy, greedy_policy(q)))
+
+    train(task, strategy, seed=2, model=hand_model, lower_policies=lower_policies(task), max_samples=120_000,
+          on_evaluation=on_evaluation, evaluation_tables=True)
+    assert len(checked) >= 10 and all(checked)

@@ -966,31 +966,58 @@ def record_flight(plant, levels, classical, flat, kind, options, hybrid, fl_vals
                     ref.shape[0] - 1, out_actions, read, rec, rec_i)
 
 
+@_jit_inline
+def greedy_row(Q, s, n_a):
+    """The greedy action of Eq. 3 in row ``s`` (see greedy_masked)."""
+    best = -np.inf
+    g = 0
+    nan = False
+    for a in range(n_a):
+        v = Q[s, a]
+        nan |= v != v
+        take = (v != 0.0) & (v > best)
+        best = v if take else best
+        g = a if take else g
+    if nan:
+        for a in range(n_a):
+            if Q[s, a] != Q[s, a]:
+                g = a
+                break
+    return g
+
+
 @_jit
 def greedy_masked(Q, out):
     """out[s] = the greedy action of Eq. 3 (problem.greedy_policy): the first maximum of row
     s among its non-zero (explored) entries, 0 where there is none; numpy's argmax over the
     row with its zeros masked to -inf, NaN included (the first NaN wins, as there). One
-    pass, no temporaries: a trainer takes it at every evaluation (15625 x 25 for FRL25).
-    Selects instead of branches (explored and unexplored entries alternate unpredictably:
-    2.5x), and a row with a NaN searched again for its first NaN."""
+    pass, no temporaries. Selects instead of branches (explored and unexplored entries
+    alternate unpredictably: 2.5x), and a row with a NaN searched again for its first NaN."""
     n_s, n_a = Q.shape
     for s in range(n_s):
-        best = -np.inf
-        g = 0
-        nan = False
-        for a in range(n_a):
-            v = Q[s, a]
-            nan |= v != v
-            take = (v != 0.0) & (v > best)
-            best = v if take else best
-            g = a if take else g
-        if nan:
-            for a in range(n_a):
-                if Q[s, a] != Q[s, a]:
-                    g = a
-                    break
-        out[s] = g
+        out[s] = greedy_row(Q, s, n_a)
+
+
+@_jit
+def greedy_masked_moved(Q, Vs, Vs_seen, out):
+    """greedy_masked on the rows whose state visits ``Vs`` moved since ``Vs_seen`` (then
+    Vs_seen[s] = Vs[s]); the other rows of ``out`` are kept. Exact: every write of a Q entry
+    adds to its state's visit sum (1 for a visit or an option, the eligibility, >= the trace
+    cut, for an older trace; agent_step.q_lambda_update, smdp_option_update, smdp_update),
+    an addition that moves a sum below 2**52 x the cut, so a row whose Vs did not move has
+    the Q-values, and the greedy action, it had (a NaN sum counts as moved). A trainer takes
+    the greedy policy at every evaluation: FRL25's 15625 x 25 table 10 000 times, while the
+    12 000 samples between two evaluations touch a few thousand of its rows. Returns the
+    rows recomputed."""
+    n_s, n_a = Q.shape
+    moved = 0
+    for s in range(n_s):
+        v = Vs[s]
+        if v != Vs_seen[s] or v != v:
+            out[s] = greedy_row(Q, s, n_a)
+            Vs_seen[s] = v
+            moved += 1
+    return moved
 
 
 @_jit_inline

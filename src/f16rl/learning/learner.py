@@ -341,11 +341,38 @@ def evaluator(problem: Problem, plant=None, compiled: bool = True) -> _CachedEva
     return PlantEvaluator(problem, plant if isinstance(plant, PlantStepper) else PlantStepper(plant), compiled)
 
 
-def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray) -> tuple[float, float, float, float]:
-    """Mean and minimum of the floored Eq. 9 alpha(s,a) and epsilon(s) tables."""
-    alpha = np.maximum(A, hy[K.HY_ALPHA_MIN])
-    eps = np.maximum(E, hy[K.HY_EPS_MIN])
-    return float(alpha.mean()), float(alpha.min()), float(eps.mean()), float(eps.min())
+def _schedule_stats(A: np.ndarray, E: np.ndarray, hy: np.ndarray,
+                    scratch: dict | None = None) -> tuple[float, float, float, float]:
+    """Mean and minimum of the floored Eq. 9 alpha(s,a) and epsilon(s) tables. ``scratch``
+    keeps the floored copies' buffers between calls (a trainer takes these at every
+    evaluation; a fresh 19 MB temporary for FRL97711's table each time cost more than the
+    sums); the values and numpy's reductions over them are the same either way."""
+    scratch = {} if scratch is None else scratch
+    out = []
+    for name, table, floor in (("alpha", A, hy[K.HY_ALPHA_MIN]), ("eps", E, hy[K.HY_EPS_MIN])):
+        buf = scratch.get(name)
+        if buf is None or buf.shape != table.shape:
+            buf = scratch[name] = np.empty(table.shape)
+        np.maximum(table, floor, out=buf)
+        out += [float(buf.mean()), float(buf.min())]
+    return out[0], out[1], out[2], out[3]
+
+
+class _GreedyPolicy:
+    """Eq. 3's greedy policy of a learner's tables, kept between evaluations: each update
+    recomputes only the rows whose state visits moved (kernels.greedy_masked_moved, exact),
+    and returns a new array (the caller keeps the old one)."""
+
+    def __init__(self, tables: K.Tables) -> None:
+        self.policy = greedy_policy(tables.Q)
+        self._seen = np.array(tables.Vs, dtype=np.float64)
+
+    def update(self, tables: K.Tables) -> np.ndarray:
+        pi = self.policy.copy()
+        K.greedy_masked_moved(np.ascontiguousarray(tables.Q, dtype=np.float64),
+                              np.ascontiguousarray(tables.Vs, dtype=np.float64), self._seen, pi)
+        self.policy = pi
+        return pi
 
 
 # -- the learner -----------------------------------------------------------------------
@@ -398,8 +425,10 @@ class LearningLoop(ABC):
         with every kernel call's episodes; ``on_evaluation(point)``, or with
         ``evaluation_tables`` ``on_evaluation(point, q=Q, policy=pi)`` (Q live: copy to keep)."""
         q = self.q
-        pi_prev = greedy_policy(q) if previous_policy is None else np.asarray(previous_policy)
-        best = incumbent or BestPolicy(-np.inf, greedy_policy(q), q.copy(), 0, False)
+        greedy = _GreedyPolicy(self.tables())
+        scratch: dict = {}
+        pi_prev = greedy.policy.copy() if previous_policy is None else np.asarray(previous_policy)
+        best = incumbent or BestPolicy(-np.inf, greedy.policy.copy(), q.copy(), 0, False)
         curve: list[EvaluationPoint] = []
         samples = steps = episodes = last_eval = 0
         win_expl = win_dec = win_samples = 0
@@ -420,11 +449,11 @@ class LearningLoop(ABC):
             if samples - last_eval >= every or samples >= budget:
                 last_eval = samples
                 tables = self.tables()
-                pi = greedy_policy(tables.Q)
+                pi = greedy.update(tables)
                 sc, terms = self.evaluate(pi)
                 change = policy_change(pi, pi_prev)
                 conv = monitor.update(change) if monitor is not None else float("nan")
-                a_mean, a_min, e_mean, e_min = _schedule_stats(tables.A, tables.E, self.hyper)
+                a_mean, a_min, e_mean, e_min = _schedule_stats(tables.A, tables.E, self.hyper, scratch)
                 point = EvaluationPoint(sample_offset + samples, steps, self.episodes, float(np.mean(sc)), sc, change,
                                         conv, 100.0 * win_expl / max(win_dec, 1), win_td / max(win_samples, 1),
                                         a_mean, a_min, e_mean, e_min, not any(terms))
