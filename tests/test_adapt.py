@@ -243,6 +243,40 @@ def test_recovery_metrics():
     assert recovered_fraction(-25.0, -30.0, -20.0) == 1.0  # nothing lost
 
 
+def test_gap_share_on_known_inputs():
+    from f16rl.experiments.adapt.yardsticks import gap_share
+
+    assert gap_share(-30.0, -40.0, -20.0) == pytest.approx(0.5)  # half the way from -40 to -20
+    assert gap_share(-40.0, -40.0, -20.0) == 0.0
+    assert gap_share(-15.0, -40.0, -20.0) == pytest.approx(1.25)  # better than the yardstick
+    assert gap_share(-45.0, -40.0, -20.0) == pytest.approx(-0.25)  # worse than right after
+    assert gap_share(-30.0, -40.0, -40.0) is None and gap_share(-30.0, -40.0, -50.0) is None  # no gap
+
+
+def test_the_redesigned_cascade_is_designed_on_the_changed_model_and_flown_on_the_same_plant():
+    from f16rl.classical import ClassicalController
+    from f16rl.experiments.adapt.yardsticks import changed_model, fly_yardsticks, redesigned_cascade
+    from f16rl.learning.config import default_config
+    from f16rl.tasks.altitude_tasks import load_heldout_tasks
+
+    cfg = default_config()
+    nominal = Aircraft(Condition(), cfg, "hrl")
+    weak = Aircraft(Condition(dynamics=Dynamics(elevator_effectiveness=0.2)), cfg, "hrl")
+    assert changed_model(weak) is weak.model  # on the linear plant: the model the plant flies
+    assert not np.array_equal(weak.model.A, nominal.model.A) or not np.array_equal(weak.model.B, nominal.model.B)
+    re_nominal, note = redesigned_cascade(nominal, cfg)
+    assert note == "" and np.allclose(re_nominal.loops.kp, ClassicalController().loops.kp, rtol=1e-6)
+    re_weak, _ = redesigned_cascade(weak, cfg)
+    assert not np.allclose(re_weak.loops.kp, re_nominal.loops.kp)  # new gains for the weak elevator
+    fixed, redesigned = fly_yardsticks(weak, cfg, load_heldout_tasks())
+    # the same tasks on the same plant: the yardsticks' scores are these flights'
+    assert fixed.tuning == pytest.approx(weak.validate(ClassicalController()).mean_score, abs=0)
+    assert redesigned.heldout == pytest.approx(weak.validate(re_weak, tasks=load_heldout_tasks()).mean_score, abs=0)
+    assert redesigned.tuning > fixed.tuning  # the model-based answer wins back most of the loss
+    for a in (nominal, weak):
+        a.close()
+
+
 # -- the study ----------------------------------------------------------------------
 
 def test_study_writes_report_summary_figures_and_log(tiny_run, tmp_path):
@@ -270,6 +304,16 @@ def test_study_writes_report_summary_figures_and_log(tiny_run, tmp_path):
         assert (run_dir / f).stat().st_size > 1000
     report = (run_dir / "report.md").read_text()
     assert "samples to get back within 5 %" in report and f"{s['score_before']:.2f}" in report
+    # the yardsticks on the changed aircraft: fixed (= classical_after), re-designed, the fresh agent
+    names = [y["name"] for y in s["yardsticks"]]
+    assert names[:2] == ["fixed cascade", "re-designed cascade"] and names[2].startswith("fresh agent")
+    assert s["yardsticks"][0]["tuning"] == s["classical_after"]
+    assert s["yardsticks"][2]["tuning"] == s["fresh_curve"][-1]["score"]
+    re_t = s["yardsticks"][1]["tuning"]
+    if re_t > s["score_right_after"]:
+        assert s["redesigned_gap_share"] == pytest.approx((s["score_final"] - s["score_right_after"])
+                                                          / (re_t - s["score_right_after"]))
+    assert "## Yardsticks on the changed aircraft" in report
 
     log = open_log(run_dir / "run.mcap")
     changes = [e for e in log.events if e["kind"] == "change"]
@@ -329,3 +373,36 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tiny_run, tmp_path, capsys):
     _fails(capsys, ["--from", str(tiny_run), "--scenario", "to-jsbsim", "--plant", "jsbsim", *common],
            "already flies")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("order", ["top-down", "coupled"])
+def test_layer_orders_and_the_coupled_rule_never_deploy_a_worse_controller(trained, order):
+    """top-down: the turns from the top layer down; coupled: a round of every layer's turn, each
+    over the round's lower candidates, judged once for the whole hierarchy. Either way what
+    flies never gets worse on the judging signals and tasks."""
+    aircraft = Aircraft(Condition(dynamics=Dynamics(elevator_effectiveness=0.3)), trained.config, "hrl")
+    learner = OnlineLearner(trained.config, "hrl", make_layers(trained, trained.tasks, 2, "t", restart=(0.5, 0.5)),
+                            12_000, order=order)
+    turns = []
+    start = learner.flying_evaluation(aircraft)
+    learner.run(aircraft, 144_000, on_turn=lambda t: turns.append(t) and False)
+    if order == "top-down":
+        assert turns[:3] == ["h_gamma", "gamma_q", "q_delta_e"]
+        assert all("+" not in g.layer for g in learner.gates)
+    else:
+        assert turns[:3] == ["q_delta_e", "gamma_q", "h_gamma"]
+        # one decision per round, naming every layer whose candidate changed
+        assert 1 <= len(learner.gates) <= 4 and any("+" in g.layer for g in learner.gates)
+    flown = [start]
+    for g in learner.gates:
+        inc = ((g.incumbent_score, g.incumbent_completed), (g.incumbent_tasks, g.incumbent_tasks_completed))
+        cand = ((g.candidate_score, g.candidate_completed), (g.candidate_tasks, g.candidate_tasks_completed))
+        assert inc == flown[-1]
+        assert g.deployed == all((c[1], c[0]) >= (i[1], i[0]) for c, i in zip(cand, inc))
+        flown.append(cand if g.deployed else inc)
+    for part in (0, 1):
+        seq = [(f[part][1], f[part][0]) for f in flown]
+        assert seq == sorted(seq)
+    assert learner.flying_evaluation(aircraft) == flown[-1]
+    with pytest.raises(ConfigError, match="layer order"):
+        OnlineLearner(trained.config, "hrl", make_layers(trained, trained.tasks, 2, "t"), 12_000, order="sideways")

@@ -63,3 +63,65 @@ def test_incumbent_is_kept_unless_beaten(problem):
     run = learner.learn(problem.n_steps, problem.n_steps, rule=higher_score, incumbent=easy, sample_offset=1000)
     assert run.best is not easy and run.best.score == run.curve[0].score
     assert run.curve[0].samples == 1000 + problem.n_steps and run.curve[0].episodes == learner.episodes == 3
+
+
+# -- value-difference based exploration (Tokic 2010) ----------------------------------
+
+def _vdbe_toy(n_states=3, n_actions=4):
+    from f16rl.learning import kernels as K
+
+    return K, np.zeros((n_states, n_actions)), np.zeros((n_states, n_actions)), np.zeros((n_states, n_actions),
+                                                                                       dtype=np.int64)
+
+
+def test_value_difference_exploration_rises_after_a_step_change_of_the_values_and_not_otherwise():
+    K, Q, seen, N = _vdbe_toy()
+    Q[:] = -5.0
+    seen[:] = Q
+    n_seen = N.sum(axis=1)
+    E = np.full(3, 0.02)
+    sigma, delta = 0.5, 0.25
+    # settled values: visited states' epsilon decays geometrically ((1 - delta)**k), the unvisited keeps
+    for _ in range(10):
+        N[0, 1] += 4
+        N[1, 2] += 1
+        assert K.vdbe_update(Q, seen, N, n_seen, E, sigma, delta) == 2
+    assert E[0] == pytest.approx(0.02 * 0.75 ** 40) and E[1] == pytest.approx(0.02 * 0.75 ** 10) and E[2] == 0.02
+    # a step change of state 0's values (a changed aircraft): its epsilon rises, toward Tokic's f
+    Q[0, 3] -= 4.0
+    N[0, 3] += 2
+    before = E.copy()
+    K.vdbe_update(Q, seen, N, n_seen, E, sigma, delta)
+    x = np.exp(-(4.0 / 2) / sigma)
+    f = (1 - x) / (1 + x)
+    keep = 0.75 ** 2
+    assert E[0] == pytest.approx(keep * before[0] + (1 - keep) * f) and E[0] > 0.4
+    assert E[1] == before[1] and E[2] == before[2]  # not visited: unchanged
+    # and settles again once the values stop moving
+    for _ in range(20):
+        N[0, 3] += 1
+        K.vdbe_update(Q, seen, N, n_seen, E, sigma, delta)
+    assert E[0] < 0.01
+
+
+def test_value_difference_exploration_in_the_learner_raises_epsilon_only_where_values_moved():
+    from f16rl.experiments.adapt.online import schedule_config
+    from f16rl.learning.learner import ValueDifferenceExploration
+
+    # Eq. 9's epsilon decay off (as the online learner sets it under VDBE): without VDBE the
+    # epsilon table stays at its restart value; with it, it moves in the visited states only
+    cfg = schedule_config(default_config(), "frl25", "flat", "vdbe", "decay")
+    p = build_problem(cfg, "flat", "frl25", load_trim().linear_model)  # 15625 states: most never visited
+    plain = Learner(p, 3, restart=(0.05, 0.02))
+    plain.learn(24_000, 12_000)
+    assert np.all(plain.tables().E == 0.02)
+    learner = Learner(p, 3, restart=(0.05, 0.02))
+    vdbe = ValueDifferenceExploration(sigma=0.05 * p.ref_domain)
+    learner.learn(24_000, 12_000, exploration=vdbe)
+    t = learner.tables()
+    visited = t.N.sum(axis=1) > 0
+    assert visited.any() and not visited.all()
+    assert np.all(t.E[~visited] == 0.02)  # never visited: the restart value
+    assert np.count_nonzero(t.E[visited] != 0.02) == np.count_nonzero(visited)
+    with pytest.raises(Exception, match="sigma"):
+        ValueDifferenceExploration(0.0)

@@ -51,6 +51,17 @@ def add_parser(sub) -> None:
                    help="learning rate the adapting agent's Eq. 9 table restarts at (default 0.05)")
     p.add_argument("--eps-restart", type=float, default=0.02,
                    help="exploration rate the adapting agent's Eq. 9 table restarts at (default 0.02)")
+    p.add_argument("--order", default="bottom-up", metavar="ORDER",
+                   help="the layers' order online: bottom-up (turns from q_delta_e up, each new layer policy judged "
+                        "alone), top-down, or coupled (a round of every layer's turn, each over the new policies "
+                        "below it, judged and deployed together) (default bottom-up)")
+    p.add_argument("--exploration", default="decay", metavar="RULE",
+                   help="how the adapting layers explore: decay (the training's Eq. 9 epsilon per visit, from "
+                        "--eps-restart) or vdbe (Tokic 2010's value-difference based exploration: epsilon rises where "
+                        "the values move, starting from --eps-restart) (default decay)")
+    p.add_argument("--step-size", default="decay", metavar="RULE",
+                   help="the adapting layers' learning rate: decay (Eq. 9 per visit, from --alpha-restart) or "
+                        "constant (held at --alpha-restart) (default decay)")
     p.add_argument("--unsafe", action="store_true",
                    help="deploy every layer's best policy on its own evaluation signals (the rule before the safe "
                         "one: a new layer policy flies only if the whole controller flies the altitude evaluation "
@@ -118,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
                                    layers=parse_layers(args.layers, args.controller), max_samples=cap,
                                    fresh_max_samples=args.fresh_max_samples, round_samples=args.round_samples,
                                    seed=args.seed, alpha_restart=args.alpha_restart,
-                                   eps_restart=args.eps_restart, safe=not args.unsafe)
+                                   eps_restart=args.eps_restart, safe=not args.unsafe,
+                                   order=args.order, exploration=args.exploration, step_size=args.step_size)
     scenario.apply(Condition(plant=args.plant))  # e.g. to-jsbsim from jsbsim: refuse before any work
     from f16rl.experiments.common.runs import new_run_dir
 

@@ -1020,6 +1020,40 @@ def greedy_masked_moved(Q, Vs, Vs_seen, out):
     return moved
 
 
+@_jit
+def vdbe_update(Q, Q_seen, N, n_seen, E, sigma, delta):
+    """Value-difference based exploration (Tokic 2010) in its batch form: a state visited k
+    times since the last call (its update counts ``N`` summed over actions, against
+    ``n_seen``) whose Q row moved by dq (largest |change| over its actions, against ``Q_seen``)
+    gets k of Tokic's updates eps <- delta f + (1 - delta) eps with the value difference dq / k,
+    f = (1 - exp(-d / sigma)) / (1 + exp(-d / sigma)); in closed form
+    eps <- (1 - delta)**k eps + (1 - (1 - delta)**k) f. So epsilon rises where values move and
+    decays geometrically where they settle. ``Q_seen``, ``n_seen`` are brought up to date.
+    Returns the states updated."""
+    n_s, n_a = Q.shape
+    moved = 0
+    for s in range(n_s):
+        k = 0
+        for a in range(n_a):
+            k += N[s, a]
+        k -= n_seen[s]
+        if k <= 0:
+            continue
+        dq = 0.0
+        for a in range(n_a):
+            d = abs(Q[s, a] - Q_seen[s, a])
+            if d > dq:
+                dq = d
+            Q_seen[s, a] = Q[s, a]
+        x = math.exp(-(dq / k) / sigma)
+        f = (1.0 - x) / (1.0 + x)
+        keep = (1.0 - delta) ** k
+        E[s] = keep * E[s] + (1.0 - keep) * f
+        n_seen[s] += k
+        moved += 1
+    return moved
+
+
 @_jit_inline
 def rate_limited(c, part_de, gam_de, de, de_step):
     """The elevator command ``c`` of a step, replaced where its lag would move the elevator

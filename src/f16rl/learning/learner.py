@@ -375,6 +375,46 @@ class _GreedyPolicy:
         return pi
 
 
+class ValueDifferenceExploration:
+    """Tokic (2010) value-difference based exploration (VDBE; the thesis's recommendation for a
+    learner that must explore again when the world changes), kept between a learner's batches
+    (:func:`f16rl.learning.kernels.vdbe_update`: a state's epsilon rises when its Q-values move
+    and decays where they settle). The learner's own Eq. 9 epsilon decay should be off under it
+    (lambda_epsilon = 0, :func:`f16rl.experiments.adapt.online` does so), or both would act.
+
+    ``sigma``: Tokic's inverse sensitivity, in the unit of the values (the layer's reward: its
+    tracking error); ``delta``: the weight of one update (Tokic: 1 / number of actions, the
+    default). The batch form: every visit of a batch gets the batch's mean value difference
+    (the kernels run whole batches; a per-visit update would change their arithmetic)."""
+
+    def __init__(self, sigma: float, delta: float | None = None) -> None:
+        if not sigma > 0.0:
+            raise ConfigError(f"the value-difference exploration's sigma must be > 0 (got {sigma})")
+        if delta is not None and not 0.0 < delta <= 1.0:
+            raise ConfigError(f"the value-difference exploration's delta must be in (0, 1] (got {delta})")
+        self.sigma, self.delta = float(sigma), delta
+        self._q: np.ndarray | None = None
+        self._n: np.ndarray | None = None
+
+    def start(self, tables: K.Tables) -> None:
+        self._q = np.array(tables.Q, dtype=np.float64)
+        self._n = np.asarray(tables.N, dtype=np.int64).sum(axis=1)
+
+    def after_batch(self, learner: "Learner") -> int:
+        """Update the learner's epsilon table from its batch (returns the states updated)."""
+        t = learner.tables()
+        if self._q is None or self._q.shape != t.Q.shape:
+            self.start(t)
+            return 0
+        E = np.array(t.E, dtype=np.float64)
+        delta = self.delta if self.delta is not None else 1.0 / t.Q.shape[1]
+        moved = K.vdbe_update(np.ascontiguousarray(t.Q, dtype=np.float64), self._q,
+                              np.ascontiguousarray(t.N, dtype=np.int64), self._n, E, self.sigma, delta)
+        if moved:
+            learner.write_epsilon(E)
+        return int(moved)
+
+
 # -- the learner -----------------------------------------------------------------------
 
 class LearningLoop(ABC):
@@ -415,7 +455,8 @@ class LearningLoop(ABC):
               rule: Callable[[EvaluationPoint, BestPolicy], bool] = completed_first,
               incumbent: BestPolicy | None = None, previous_policy: np.ndarray | None = None,
               sample_offset: int = 0, on_episodes: Callable[[EpisodeBatch], None] | None = None,
-              on_evaluation: Callable | None = None, evaluation_tables: bool = False) -> LearningRun:
+              on_evaluation: Callable | None = None, evaluation_tables: bool = False,
+              exploration: "ValueDifferenceExploration | None" = None) -> LearningRun:
         """Learn for ``budget`` samples (or until ``monitor`` says converged), evaluating the
         greedy policy every ``every`` samples and at the end. The best policy starts as
         ``incumbent`` (default: the current greedy policy at -inf) and is replaced when
@@ -423,10 +464,14 @@ class LearningLoop(ABC):
         before it (first: ``previous_policy``, default the current greedy policy).
         Evaluation points count samples from ``sample_offset``. Callbacks: ``on_episodes``
         with every kernel call's episodes; ``on_evaluation(point)``, or with
-        ``evaluation_tables`` ``on_evaluation(point, q=Q, policy=pi)`` (Q live: copy to keep)."""
+        ``evaluation_tables`` ``on_evaluation(point, q=Q, policy=pi)`` (Q live: copy to keep).
+        ``exploration``: a :class:`ValueDifferenceExploration` updated after every batch (None:
+        the tables' Eq. 9 epsilon alone)."""
         q = self.q
         greedy = _GreedyPolicy(self.tables())
         scratch: dict = {}
+        if exploration is not None:
+            exploration.start(self.tables())
         pi_prev = greedy.policy.copy() if previous_policy is None else np.asarray(previous_policy)
         best = incumbent or BestPolicy(-np.inf, greedy.policy.copy(), q.copy(), 0, False)
         curve: list[EvaluationPoint] = []
@@ -446,6 +491,8 @@ class LearningLoop(ABC):
             win_samples += res.samples
             if batch is not None:
                 on_episodes(batch)
+            if exploration is not None:
+                exploration.after_batch(self)
             if samples - last_eval >= every or samples >= budget:
                 last_eval = samples
                 tables = self.tables()
@@ -538,6 +585,16 @@ class Learner(LearningLoop):
 
     def greedy_policy(self) -> np.ndarray:
         return greedy_policy(self.q)
+
+    def write_epsilon(self, E: np.ndarray) -> None:
+        """Set the Eq. 9 epsilon table (before its floor) on whichever path learns."""
+        E = np.asarray(E, dtype=np.float64)
+        if self._agent is None:
+            self._tables.E[:] = E
+        elif self.path is Stepping.FRAME:
+            self._agent.set_tables(self._agent.tables()._replace(E=E))
+        else:
+            self._agent.E[:] = E.tolist()
 
     def evaluate(self, policy: np.ndarray) -> tuple[tuple[float, ...], tuple[int, ...]]:
         """(Eq. 10 score, termination code) per evaluation signal of ``policy`` here."""

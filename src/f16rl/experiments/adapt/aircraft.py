@@ -43,8 +43,10 @@ class Aircraft:
             self.model = base
             self.learning_plant = PlantStepper(self.plant)
 
-    def problem(self, task: str, lower: dict[str, np.ndarray]) -> Problem:
-        return build_problem(self.config, task, self.strategy, self.model, lower)
+    def problem(self, task: str, lower: dict[str, np.ndarray], config: LearningConfig | None = None) -> Problem:
+        """``task``'s problem here over ``lower`` (``config``: another learning config, e.g. the
+        online learner's schedules; default the aircraft's)."""
+        return build_problem(config or self.config, task, self.strategy, self.model, lower)
 
     def validate(self, controller, name: str = "controller", tasks=None):
         """The six validation tasks (the tuning set), or ``tasks`` (e.g. load_heldout_tasks())."""

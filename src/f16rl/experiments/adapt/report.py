@@ -117,7 +117,8 @@ def report_text(s: AdaptSummary) -> str:
         "- changes: " + "; ".join(f"{c['change']} " + ", ".join(f"{k}={v}" for k, v in c.items() if k != "change")
                                     for c in sc["changes"]),
         f"- change at {s.change_at_samples:,} online samples; learning layers: "
-        f"{', '.join(st['layers']) or 'all'}; {st['round_samples']:,} samples per layer turn; seed {st['seed']}",
+        f"{', '.join(st['layers']) or 'all'}, order {st.get('order', 'bottom-up')}; {st['round_samples']:,} samples "
+        f"per layer turn; seed {st['seed']}",
         f"- caps: {s.cap:,} samples adapting, {s.fresh_cap:,} fresh",
         "",
         "## Result",
@@ -158,6 +159,20 @@ def report_text(s: AdaptSummary) -> str:
                      f"right after the change, {s.flying_signals_final:.2f} at the end")
     else:
         lines.append("- online rule: unsafe (every layer deploys the best policy on its own evaluation signals)")
+    if s.yardsticks:
+        lines += ["", "## Yardsticks on the changed aircraft (same plant, same tasks)", ""]
+        rows = [["adapting controller (right after -> end)", f"{s.score_right_after:.2f} -> {s.score_final:.2f}",
+                 "-" if s.heldout_final is None else f"{s.heldout_right_after:.2f} -> {s.heldout_final:.2f}", ""]]
+        for y in s.yardsticks:
+            t, h = s.gap_shares(y["name"])
+            share = " / ".join("-" if v is None else f"{100 * v:.0f} %" for v in (t, h))
+            rows.append([y["name"], "-" if y["tuning"] is None else f"{y['tuning']:.2f}",
+                         "-" if y["heldout"] is None else f"{y['heldout']:.2f}", share if y["tuning"] is not None
+                         else y["note"]])
+        lines += md_lines(["", "six tasks", "held-out tasks", "gap closed by the end (six / held-out)"], rows, "lrrl")
+        lines += ["", "Gap closed: the share of the gap between the adapting controller's score right after the "
+                  "change and the yardstick's that it closed by the end (100 %: as good as the yardstick; '-': "
+                  "the yardstick is no better than right after, nothing to close).", ""]
     if s.exploration:
         lines += ["", "## Exploration cost (the learning flights, not the flying controller)", ""]
         lines += md_lines(["layer", "training episodes", "left the envelope", "mean error (% of the layer's domain)"],

@@ -30,7 +30,8 @@ from f16rl.experiments.adapt.scenarios import Condition
 from f16rl.experiments.adapt.summary import AdaptSummary, CurvePoint, recovery_target, summarise
 from f16rl.experiments.adapt.aircraft import Aircraft
 from f16rl.experiments.paper.controllers import TrainedController
-from f16rl.experiments.adapt.online import OnlineLearner, make_layers
+from f16rl.errors import ConfigError
+from f16rl.experiments.adapt.online import EXPLORATIONS, ORDERS, STEP_SIZES, OnlineLearner, make_layers
 from f16rl.plants.registry import LINEAR, check_plant_name
 from f16rl.seeding import check_seed
 from f16rl.settings import Int, Num, check_value
@@ -51,6 +52,9 @@ class AdaptSettings:
     eps_restart: float = 0.02
     trace_task: int = 6  # validation task of the time-trace figure
     safe: bool = True  # the safe rule of experiments.online (False: every layer deploys its own best)
+    order: str = "bottom-up"  # the adapting learner's layer order (online.ORDERS); the fresh agent: bottom-up
+    exploration: str = "decay"  # the adapting learner's exploration (online.EXPLORATIONS)
+    step_size: str = "decay"  # and its step size (online.STEP_SIZES); the fresh agent: the training's
 
     def __post_init__(self) -> None:
         for name in ("max_samples", "round_samples"):
@@ -61,6 +65,10 @@ class AdaptSettings:
         for name in ("alpha_restart", "eps_restart"):
             check_value(Num(0.0, 1.0), getattr(self, name), f"--{name.replace('_', '-')}")
         check_plant_name(self.plant)
+        for flag, value, allowed in (("--order", self.order, ORDERS), ("--exploration", self.exploration, EXPLORATIONS),
+                                     ("--step-size", self.step_size, STEP_SIZES)):
+            if value not in allowed:
+                raise ConfigError(f"{flag} must be one of {', '.join(allowed)} (got {value!r})")
 
     @property
     def fresh_cap(self) -> int:
@@ -132,8 +140,10 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
                              env.model if env.learning_plant is None else None)
 
         learner = OnlineLearner(cfg, strat, make_layers(trained, learn, settings.seed, "adapt",
-                                                            restart=(settings.alpha_restart, settings.eps_restart)),
-                                settings.round_samples, rec, "adapt", safe=settings.safe)
+                                                            restart=(settings.alpha_restart, settings.eps_restart),
+                                                            exploration=settings.exploration,
+                                                            step_size=settings.step_size),
+                                settings.round_samples, rec, "adapt", safe=settings.safe, order=settings.order)
         pre = _Curve(learner, before, 0, f"{strat} before the change", log_val, stream)
         pre.add()
         if scenario.at_samples:
@@ -181,15 +191,18 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
                                             "after": after_cond.as_dict(), "score": mid.mean_score})
             log_val(mid, ctrl_before, "adapt/mid_flight_change", before)
         # what a fixed classical design loses: the cascade (f16rl.classical) before and after,
-        # never learning (logged like the learned controller's flights)
+        # never learning (logged like the learned controller's flights); and the cascade
+        # re-designed on the changed model (experiments.adapt.yardsticks), on the same tasks
         from f16rl.classical import ClassicalController
+        from f16rl.experiments.adapt.yardsticks import Yardstick, fly_yardsticks
+        from f16rl.tasks.altitude_tasks import load_heldout_tasks
 
         classical = ClassicalController()
-        cl_scores = []
-        for env, stage in ((before, "classical/before"), (after, "classical/after")):
-            v = env.validate(classical, "classical")
-            log_val(v, classical, stage, env)
-            cl_scores.append(float(v.mean_score))
+        v = before.validate(classical, "classical")
+        log_val(v, classical, "classical/before", before)
+        fixed, redesigned = fly_yardsticks(after, cfg, load_heldout_tasks(),
+                                           lambda v, c, stage: log_val(v, c, stage, after))
+        cl_scores = [float(v.mean_score), fixed.tuning]
         summary = summarise(scenario, settings, trained, before_cond, after_cond, v_before, v_after0,
                             curve.points, fresh_points, learner.samples - change_samples, change_samples,
                             time.perf_counter() - t0)
@@ -199,7 +212,10 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
                           flying_signals_final=None if flying_final is None else flying_final[0][0],
                           heldout_before=pre.points[-1].heldout_score,
                           heldout_right_after=curve.points[0].heldout_score,
-                          heldout_final=curve.points[-1].heldout_score)
+                          heldout_final=curve.points[-1].heldout_score,
+                          yardsticks=(fixed.as_dict(), redesigned.as_dict())
+                          + ((Yardstick(f"fresh agent ({fresh_points[-1].samples:,} samples)", fresh_points[-1].score,
+                                        fresh_points[-1].heldout_score).as_dict(),) if fresh_points else ()))
         figs = R.figures(out_dir, summary, curve.points, fresh_points, v_before, v_after0, v_final, mid,
                          settings.trace_task)
         summary = replace(summary, figures=tuple(figs))

@@ -96,6 +96,26 @@ class AdaptSummary:
     heldout_before: float | None = None
     heldout_right_after: float | None = None
     heldout_final: float | None = None
+    #: the yardsticks on the changed aircraft (experiments.adapt.yardsticks.Yardstick.as_dict():
+    #: the fixed cascade, the cascade re-designed on the changed model), tuning and held-out tasks
+    yardsticks: tuple = ()
+
+    def yardstick(self, name: str) -> dict | None:
+        return next((y for y in self.yardsticks if y["name"] == name), None)
+
+    def gap_shares(self, name: str) -> tuple[float | None, float | None]:
+        """(six tasks, held-out tasks): the share of the gap from right after the change to the
+        yardstick ``name`` that the adapting controller closed by the end (yardsticks.gap_share)."""
+        from f16rl.experiments.adapt.yardsticks import gap_share
+
+        y = self.yardstick(name)
+        if y is None:
+            return None, None
+        tuning = None if y["tuning"] is None else gap_share(self.score_final, self.score_right_after, y["tuning"])
+        held = None
+        if y["heldout"] is not None and self.heldout_final is not None and self.heldout_right_after is not None:
+            held = gap_share(self.heldout_final, self.heldout_right_after, y["heldout"])
+        return tuning, held
 
     @property
     def heldout_recovered_fraction(self) -> float | None:
@@ -121,6 +141,8 @@ class AdaptSummary:
         d["gates"] = list(self.gates)
         d["score_worst"] = self.score_worst
         d["heldout_recovered_fraction"] = self.heldout_recovered_fraction
+        d["yardsticks"] = list(self.yardsticks)
+        d["redesigned_gap_share"], d["heldout_redesigned_gap_share"] = self.gap_shares("re-designed cascade")
         return json.loads(json.dumps(d, default=_jsonable))
 
     def write(self, path: Path) -> None:
