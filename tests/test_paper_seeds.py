@@ -387,3 +387,41 @@ def test_a_task_that_always_fails_is_tried_twice_then_reported_not_resubmitted_f
     assert len(engine.failed) == 1 and "FileNotFoundError" in engine.failed[0]
     lines = out.getvalue().splitlines()
     assert len(lines) == 2 and "trying it once more" in lines[0] and "not tried again" in lines[1]
+
+
+# -- the two-phase study over seeds (f16rl adapt --seeds) -------------------------------------------
+
+def test_the_two_phase_study_over_seeds_is_the_same_on_dask_as_in_one_process(client, tmp_path):
+    """Each seed's controller of a multi-seed run keeps learning online on JSBSim (scenario
+    to-jsbsim) as one Dask task; the numbers equal the same studies run in this process, and
+    the report over the seeds reads them."""
+    from f16rl.experiments.adapt import seeds as AS
+    from f16rl.experiments.adapt import study
+
+    multi = seeds.prepare_multi(tmp_path / "paper", SEEDS, settings=TINY)
+    seeds.execute_multi(multi, client, progress=False)
+    st = study.AdaptSettings(max_samples=12_000, fresh_max_samples=0, round_samples=12_000, layers=("q_delta_e",))
+    doc = AS.run_seeds(multi.run_dir, SEEDS, "hrl", "to-jsbsim", None, st, tmp_path / "adapt", client)
+    folders = AS.seed_folders(multi.run_dir, SEEDS)
+    for row in doc["rows"]:
+        k = row["seed"]
+        here = AS.adapt_seed(str(folders[k]), "hrl", "to-jsbsim", None, {**_settings_dict(st), "seed": k},
+                             str(tmp_path / f"here{k}"))
+        assert (row["heldout_right_after"], row["heldout_final"], row["tuning_final"], row["samples_online"]) == \
+            (here["heldout_right_after"], here["heldout_final"], here["score_final"], here["samples_online"])
+        assert here["after"]["plant"] == "jsbsim" and here["before"]["plant"] == "linear"
+        assert row["steps_online"] == here["steps_online"] >= 12_000
+    d = [r["heldout_final"] - r["heldout_right_after"] for r in doc["rows"]]
+    assert doc["heldout_change"]["mean"] == pytest.approx(np.mean(d))
+    report = (tmp_path / "adapt" / AS.REPORT_FILE).read_text()
+    assert "Held-out change by online learning" in report and "re-designed cascade (held-out)" in report
+    with pytest.raises(ConfigError, match="multi-seed"):
+        AS.seed_folders(folders[SEEDS[0]], SEEDS)
+    with pytest.raises(ConfigError, match="no seed 99"):
+        AS.seed_folders(multi.run_dir, (99,))
+
+
+def _settings_dict(st) -> dict:
+    from dataclasses import asdict
+
+    return {k: v for k, v in asdict(st).items() if k != "seed"}

@@ -43,7 +43,8 @@ def add_parser(sub) -> None:
     p.add_argument("--plant", default="linear", choices=PLANT_NAMES, metavar="PLANT",
                    help=f"plant flown before the change: {names_help(PLANT_NAMES)} (default linear)")
     p.add_argument("--max-samples", type=int, default=None,
-                   help="online samples after the change (default 1000000 linear, 200000 jsbsim)")
+                   help="online samples after the change (default 1000000 when the changed aircraft is the linear "
+                        "plant, 200000 on JSBSim, e.g. --scenario to-jsbsim)")
     p.add_argument("--fresh-max-samples", type=int, default=None,
                    help="cap of the fresh comparison agent (default: --max-samples; 0 = no fresh agent)")
     p.add_argument("--round-samples", type=int, default=48_000, help="samples per layer turn (default 48000)")
@@ -62,6 +63,14 @@ def add_parser(sub) -> None:
     p.add_argument("--step-size", default="decay", metavar="RULE",
                    help="the adapting layers' learning rate: decay (Eq. 9 per visit, from --alpha-restart) or "
                         "constant (held at --alpha-restart) (default decay)")
+    p.add_argument("--seeds", metavar="SEEDS",
+                   help="every listed seed of a multi-seed paper run (--from its folder; e.g. 10-19): each seed's "
+                        "controller adapts with online seed K as one Dask task, and a report over the seeds gives "
+                        "the held-out change with its 95 %% interval (the two-phase study: --scenario to-jsbsim)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="with --seeds: local Dask worker processes (default: as many as the machine has, at most "
+                        "one per seed)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="with --seeds: a running Dask scheduler (tcp://HOST:PORT)")
     p.add_argument("--unsafe", action="store_true",
                    help="deploy every layer's best policy on its own evaluation signals (the rule before the safe "
                         "one: a new layer policy flies only if the whole controller flies the altitude evaluation "
@@ -119,7 +128,12 @@ def run(args: argparse.Namespace) -> int:
     if not args.from_run or not args.scenario:
         raise ConfigError("give --from RUN and --scenario NAME (or --list)")
     scenario = get_scenario(args.scenario, args.scenarios)
-    in_kernels = plant_entry(args.plant).learns_by is Stepping.KERNEL
+    if args.seeds is not None:
+        return _run_seeds(args, scenario)
+    if args.workers is not None or args.scheduler is not None:
+        raise ConfigError("--workers and --scheduler go with --seeds")
+    # the default budget goes by the plant learned on after the change (to-jsbsim: JSBSim)
+    in_kernels = plant_entry(scenario.apply(Condition(plant=args.plant)).plant).learns_by is Stepping.KERNEL
     cap = args.max_samples if args.max_samples is not None else (1_000_000 if in_kernels else 200_000)
     from_run = Path(args.from_run)
     if from_run.name in ("", ".", ".."):  # "--from ." inside the run folder: name the folder itself
@@ -153,6 +167,50 @@ def run(args: argparse.Namespace) -> int:
                          "figures": [str(out_dir / f) for f in s.figures], "summary": s.to_json()})
         return 0
     print(out_dir / "report.md")
+    return 0
+
+
+def _run_seeds(args, scenario) -> int:
+    """``--seeds``: the study for every seed of a multi-seed paper run (experiments.adapt.seeds)."""
+    from f16rl.errors import ConfigError
+    from f16rl.experiments.adapt import seeds as AS
+    from f16rl.experiments.adapt import study as adapt
+    from f16rl.experiments.adapt.scenarios import Condition
+    from f16rl.experiments.common.runs import new_run_dir
+    from f16rl.experiments.paper.controllers import load_controller, parse_layers
+    from f16rl.experiments.paper.seeds import check_scheduler, dask_client, parse_seeds
+    from f16rl.plants import Stepping, plant_entry
+
+    seeds = parse_seeds(args.seeds)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1 (got {args.workers})")
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
+    multi = Path(args.from_run).resolve()
+    folders = AS.seed_folders(multi, seeds)
+    for f in folders.values():  # every seed's controller loads before any work
+        load_controller(f, args.controller)
+    in_kernels = plant_entry(scenario.apply(Condition(plant=args.plant)).plant).learns_by is Stepping.KERNEL
+    cap = args.max_samples if args.max_samples is not None else (1_000_000 if in_kernels else 200_000)
+    settings = adapt.AdaptSettings(strategy=args.controller, plant=args.plant,
+                                   layers=parse_layers(args.layers, args.controller), max_samples=cap,
+                                   fresh_max_samples=args.fresh_max_samples, round_samples=args.round_samples,
+                                   seed=seeds[0], alpha_restart=args.alpha_restart, eps_restart=args.eps_restart,
+                                   safe=not args.unsafe, order=args.order, exploration=args.exploration,
+                                   step_size=args.step_size)
+    scenario.apply(Condition(plant=args.plant))
+    _, out_dir = new_run_dir(f"adapt-seeds-{scenario.name}-{args.controller}-{args.plant}", seeds[0],
+                             Path(args.out or "logs"), create=False)
+    print(f"[adapt] run {out_dir.name}: {scenario.name} on {args.controller}, seeds {args.seeds} of {multi.name}",
+          file=sys.stderr, flush=True)
+    with dask_client(args.scheduler, args.workers, len(seeds)) as client:
+        doc = AS.run_seeds(multi, seeds, args.controller, args.scenario, args.scenarios, settings, out_dir, client,
+                           stream=sys.stderr)
+    if args.json:
+        emit_json(args, {"run_dir": str(out_dir), "report": str(out_dir / AS.REPORT_FILE),
+                         "summary_file": str(out_dir / AS.SEEDS_FILE), "summary": doc})
+        return 0
+    print(out_dir / AS.REPORT_FILE)
     return 0
 
 

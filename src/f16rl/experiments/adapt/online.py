@@ -212,6 +212,7 @@ class OnlineLearner:
     recorder: object = None
     stage: str = "adapt"
     samples: int = 0
+    steps: int = 0  # plant steps of the learning flights (= samples without options)
     turns: int = 0
     evaluations: list = field(default_factory=list)  # (total samples, task, EvaluationPoint)
     safe: bool = True  # deploy a candidate only if the whole controller is not worse (module docstring)
@@ -305,6 +306,7 @@ class OnlineLearner:
                             on_evaluation=log.on_evaluation if log is not None else None, exploration=layer.vdbe)
         self.evaluations.extend((pt.samples, layer.task, pt) for pt in run.curve)
         self.samples += run.samples
+        self.steps += run.steps
         self.turns += 1
         if round_candidates is None:
             self.offer(layer.task, run.best.policy, aircraft)

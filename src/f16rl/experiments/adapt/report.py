@@ -126,7 +126,9 @@ def report_text(s: AdaptSummary) -> str:
         *md_lines([None, "score (Eq. 10 %, mean of 6 tasks)"],
                   [["before the change", f"{s.score_before:.2f}"],
                    ["right after the change", f"{s.score_right_after:.2f}"],
-                   [f"after {s.samples_online:,} online samples", f"{s.score_final:.2f}"],
+                   [f"after {s.samples_online:,} online samples"
+                    + ("" if s.steps_online in (None, s.samples_online) else f" ({s.steps_online:,} plant steps)"),
+                    f"{s.score_final:.2f}"],
                    ["best on the recovery curve", f"{s.score_best:.2f}"]], "lr"),
         "",
         f"- recovery target (within 5 % of before): {s.recovery_target:.2f}",

@@ -150,7 +150,7 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
             learner.run(before, scenario.at_samples, on_turn=lambda t: pre.add(t) and False)
         v_before = pre.last_validation
         ctrl_before = learner.controller()
-        change_samples = learner.samples
+        change_samples, change_steps = learner.samples, learner.steps
         rec.event("change", {"scenario": scenario.name, "changes": [c.describe() for c in scenario.changes],
                              "at_samples": change_samples, "before": before_cond.as_dict(),
                              "after": after_cond.as_dict(), "description": scenario.description})
@@ -213,6 +213,7 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
                           heldout_before=pre.points[-1].heldout_score,
                           heldout_right_after=curve.points[0].heldout_score,
                           heldout_final=curve.points[-1].heldout_score,
+                          steps_online=learner.steps - change_steps,
                           yardsticks=(fixed.as_dict(), redesigned.as_dict())
                           + ((Yardstick(f"fresh agent ({fresh_points[-1].samples:,} samples)", fresh_points[-1].score,
                                         fresh_points[-1].heldout_score).as_dict(),) if fresh_points else ()))

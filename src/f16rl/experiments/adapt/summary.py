@@ -99,6 +99,8 @@ class AdaptSummary:
     #: the yardsticks on the changed aircraft (experiments.adapt.yardsticks.Yardstick.as_dict():
     #: the fixed cascade, the cascade re-designed on the changed model), tuning and held-out tasks
     yardsticks: tuple = ()
+    #: the online learning flights' plant steps after the change (samples_online counts decisions)
+    steps_online: int | None = None
 
     def yardstick(self, name: str) -> dict | None:
         return next((y for y in self.yardsticks if y["name"] == name), None)
