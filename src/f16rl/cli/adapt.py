@@ -203,6 +203,7 @@ def _run_seeds(args, scenario) -> int:
                              Path(args.out or "logs"), create=False)
     print(f"[adapt] run {out_dir.name}: {scenario.name} on {args.controller}, seeds {args.seeds} of {multi.name}",
           file=sys.stderr, flush=True)
+    out_dir.mkdir(parents=True)  # the first thing written, after every check; before the cluster starts
     with dask_client(args.scheduler, args.workers, len(seeds)) as client:
         doc = AS.run_seeds(multi, seeds, args.controller, args.scenario, args.scenarios, settings, out_dir, client,
                            stream=sys.stderr)

@@ -60,7 +60,7 @@ def run_seeds(multi_dir: Path, seeds: tuple[int, ...], controller: str, scenario
     """Every seed's study as a Dask task on ``client``, then the report over them in ``out_dir``."""
     folders = seed_folders(multi_dir, seeds)
     base = {k: v for k, v in asdict(settings).items() if k != "seed"}
-    out_dir.mkdir(parents=True, exist_ok=False)
+    out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     futures = {k: client.submit(adapt_seed, str(folders[k]), controller, scenario_name, scenarios_file,
                                 {**base, "seed": k}, str(out_dir / f"seed{k}"), key=f"adapt-seed-{k}-{out_dir.name}",
@@ -143,7 +143,12 @@ def report_text(doc: dict) -> str:
     verdict = ("improved" if h["ci95"] is not None and h["ci95"][0] > 0 else
                "got worse" if h["ci95"] is not None and h["ci95"][1] < 0 else "not decidable with these seeds")
     lines += ["", f"Held-out change by online learning (end - right after, over {h['n']} seeds): mean "
-              f"{h['mean']:+.2f}, {ci}: **{verdict}**.", ""]
+              f"{h['mean']:+.2f}, {ci}: **{verdict}**."]
+    t = doc["tuning_change"]
+    if t["ci95"] is not None:
+        lines.append(f"On the six tuning tasks, which the safe rule judges by (so not evidence of learning): mean "
+                     f"{t['mean']:+.2f}, 95 % CI [{t['ci95'][0]:.2f}, {t['ci95'][1]:.2f}].")
+    lines.append("")
     lines += md_lines(["", "mean over the seeds"],
                       [["held-out right after", f"{np.mean([r['heldout_right_after'] for r in rows]):.2f}"],
                        ["held-out at the end", f"{np.mean([r['heldout_final'] for r in rows]):.2f}"]]
