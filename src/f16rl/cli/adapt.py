@@ -66,7 +66,8 @@ def add_parser(sub) -> None:
     p.add_argument("--seeds", metavar="SEEDS",
                    help="every listed seed of a multi-seed paper run (--from its folder; e.g. 10-19): each seed's "
                         "controller adapts with online seed K as one Dask task, and a report over the seeds gives "
-                        "the held-out change with its 95 %% interval (the two-phase study: --scenario to-jsbsim)")
+                        "the held-out change with its 95 %% interval (the two-phase study: --scenario to-jsbsim); "
+                        "--seed is not used then")
     p.add_argument("--workers", type=int, default=None,
                    help="with --seeds: local Dask worker processes (default: as many as the machine has, at most "
                         "one per seed)")
