@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from f16rl.experiments.common.seedstats import seed_stats
+from f16rl.experiments.paper.seeds import parse_seeds
 from f16rl.settings import package_text
 
 VARIANTS = [(key, factor) for key in ("lambda_alpha", "lambda_epsilon") for factor in (0.5, 2.0)]
@@ -63,17 +65,11 @@ def row(name: str, errors: dict, seeds: set[int]) -> str:
     b = np.array([errors["HRL+options"][s] for s in both])
     d = b - a
     p = stats.ttest_rel(b, a).pvalue
-    lo, hi = stats.t.interval(0.95, len(d) - 1, loc=d.mean(), scale=stats.sem(d))
+    st = seed_stats(d)
+    lo, hi = st.ci_low, st.ci_high
     order = "HRL+options ahead" if p < 0.05 and d.mean() > 0 else "HRL ahead" if p < 0.05 else "not separated"
     return (f"| {name} | {a.mean():.1f} +- {a.std(ddof=1):.1f} | {b.mean():.1f} +- {b.std(ddof=1):.1f} | "
             f"{d.mean():+.1f} [{lo:+.1f}, {hi:+.1f}] | {p:.2g} | {order} (n = {len(both)}) |")
-
-
-def seed_set(text: str) -> set[int]:
-    if "-" in text:
-        a, b = text.split("-")
-        return set(range(int(a), int(b) + 1))
-    return {int(s) for s in text.split(",")}
 
 
 def main() -> None:
@@ -86,7 +82,8 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.toml").write_text(sweep_settings())
-    rows = [row("default (Table 5)", heldout_errors(args.default), seed_set(args.seeds))] if args.default else []
+    seeds = set(parse_seeds(args.seeds))
+    rows = [row("default (Table 5)", heldout_errors(args.default), seeds)] if args.default else []
     for key, factor in VARIANTS:
         name = f"{key}_x{factor:g}"
         cfg = out / f"{name}.toml"
@@ -103,7 +100,7 @@ def main() -> None:
             if subprocess.run(cmd).returncode != 0:
                 sys.exit(f"the variant {name} did not finish")
             done = sorted(folder.glob("*/table9_sets.csv"))
-        rows.append(row(f"{key} x{factor:g}", heldout_errors(done[-1].parent), seed_set(args.seeds)))
+        rows.append(row(f"{key} x{factor:g}", heldout_errors(done[-1].parent), seeds))
     print("| variant | HRL | HRL+options | options - HRL [95 % CI] | paired t-test p | order |")
     print("|---|---:|---:|---:|---:|---|")
     print("\n".join(rows))

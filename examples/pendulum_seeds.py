@@ -20,9 +20,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
-
 from f16rl.errors import ConfigError
+from f16rl.experiments.common.seedstats import seed_stats
 from f16rl.experiments.paper.seeds import dask_client, parse_seeds
 from f16rl.fileio import write_json_atomic
 
@@ -49,10 +48,9 @@ def seed_scores(seed: int) -> dict:
 
 
 def interval(values) -> str:
-    """mean [95 % t interval] of the seed means (scipy's t; the seeds are the independent units)."""
-    v = np.asarray(values, float)
-    lo, hi = stats.t.interval(0.95, len(v) - 1, loc=v.mean(), scale=stats.sem(v))
-    return f"{v.mean():.1f} [{lo:.1f}, {hi:.1f}]"
+    """mean [95 % t interval] of the seed means (common.seedstats; the seeds are the independent units)."""
+    st = seed_stats(values)
+    return f"{st.mean:.1f} [{st.ci_low:.1f}, {st.ci_high:.1f}]"
 
 
 def table(per_seed: list[dict], thesis: dict) -> str:

@@ -115,6 +115,22 @@ def test_continuation_starts_from_the_trained_policy_and_never_gets_worse(traine
     np.testing.assert_array_equal(again["q_delta_e"].learner.q, layers["q_delta_e"].learner.q)
 
 
+def _assert_what_flies_never_gets_worse(learner, start, aircraft) -> None:
+    """Each safe-rule decision compares with what flies (``start`` first), deploys exactly when the
+    candidate is not worse on both judging sets, and what flies never gets worse on either."""
+    flown = [start]
+    for g in learner.gates:
+        inc = ((g.incumbent_score, g.incumbent_completed), (g.incumbent_tasks, g.incumbent_tasks_completed))
+        cand = ((g.candidate_score, g.candidate_completed), (g.candidate_tasks, g.candidate_tasks_completed))
+        assert inc == flown[-1]
+        assert g.deployed == all((c[1], c[0]) >= (i[1], i[0]) for c, i in zip(cand, inc))
+        flown.append(cand if g.deployed else inc)
+    for part in (0, 1):  # signals, tasks: never worse from one decision to the next
+        seq = [(f[part][1], f[part][0]) for f in flown]
+        assert seq == sorted(seq)
+    assert learner.flying_evaluation(aircraft) == flown[-1]
+
+
 def test_safe_rule_never_lets_the_flying_controller_get_worse(trained):
     """A layer policy that is good for its own layer can still wreck the controller; the safe
     rule keeps it off. Constructed: a q - delta_e table that holds full elevator everywhere."""
@@ -151,18 +167,8 @@ def test_safe_rule_never_lets_the_flying_controller_get_worse(trained):
                             12_000)
     start = learner.flying_evaluation(aircraft)
     learner.run(aircraft, 144_000)
-    flown = [start]
-    for g in learner.gates:
-        inc = ((g.incumbent_score, g.incumbent_completed), (g.incumbent_tasks, g.incumbent_tasks_completed))
-        cand = ((g.candidate_score, g.candidate_completed), (g.candidate_tasks, g.candidate_tasks_completed))
-        assert inc == flown[-1]
-        assert g.deployed == all((c[1], c[0]) >= (i[1], i[0]) for c, i in zip(cand, inc))
-        flown.append(cand if g.deployed else inc)
     assert len(learner.gates) >= 2, "the test needs decisions to check"
-    for part in (0, 1):  # signals, tasks: never worse from one decision to the next
-        seq = [(f[part][1], f[part][0]) for f in flown]
-        assert seq == sorted(seq)
-    assert learner.flying_evaluation(aircraft) == flown[-1]
+    _assert_what_flies_never_gets_worse(learner, start, aircraft)
     assert learner.exploration and all(c.episodes > 0 for c in learner.exploration.values())
 
 
@@ -394,16 +400,6 @@ def test_layer_orders_and_the_coupled_rule_never_deploy_a_worse_controller(train
         assert turns[:3] == ["q_delta_e", "gamma_q", "h_gamma"]
         # one decision per round, naming every layer whose candidate changed
         assert 1 <= len(learner.gates) <= 4 and any("+" in g.layer for g in learner.gates)
-    flown = [start]
-    for g in learner.gates:
-        inc = ((g.incumbent_score, g.incumbent_completed), (g.incumbent_tasks, g.incumbent_tasks_completed))
-        cand = ((g.candidate_score, g.candidate_completed), (g.candidate_tasks, g.candidate_tasks_completed))
-        assert inc == flown[-1]
-        assert g.deployed == all((c[1], c[0]) >= (i[1], i[0]) for c, i in zip(cand, inc))
-        flown.append(cand if g.deployed else inc)
-    for part in (0, 1):
-        seq = [(f[part][1], f[part][0]) for f in flown]
-        assert seq == sorted(seq)
-    assert learner.flying_evaluation(aircraft) == flown[-1]
+    _assert_what_flies_never_gets_worse(learner, start, aircraft)
     with pytest.raises(ConfigError, match="layer order"):
         OnlineLearner(trained.config, "hrl", make_layers(trained, trained.tasks, 2, "t"), 12_000, order="sideways")

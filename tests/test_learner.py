@@ -125,3 +125,23 @@ def test_value_difference_exploration_in_the_learner_raises_epsilon_only_where_v
     assert np.count_nonzero(t.E[visited] != 0.02) == np.count_nonzero(visited)
     with pytest.raises(Exception, match="sigma"):
         ValueDifferenceExploration(0.0)
+
+
+def test_value_difference_exploration_is_the_same_logged_or_not_compiled_or_plain(KernelArithmeticStepper):
+    # it updates at the evaluation windows' ends, which do not depend on how episodes are batched
+    from f16rl.experiments.adapt.online import schedule_config
+    from f16rl.learning.learner import ValueDifferenceExploration
+
+    cfg = schedule_config(default_config(), "hrl", "q_delta_e", "vdbe", "decay")
+    p = build_problem(cfg, "q_delta_e", "hrl", load_trim().linear_model)
+    q0 = _trained_q(p)
+    out = []
+    for plant, logged in ((None, False), (None, True), (KernelArithmeticStepper(p), False)):
+        learner = Learner(p, 5, plant=plant, q0=q0, restart=(0.05, 0.02))
+        learner.learn(12 * p.n_steps, 4 * p.n_steps, on_episodes=(lambda b: None) if logged else None,
+                      exploration=ValueDifferenceExploration(sigma=0.05 * p.ref_domain))
+        out.append(learner.tables())
+    assert np.any(out[0].E != 0.02)  # it acted
+    for other in out[1:]:
+        for a, b in zip(out[0], other):
+            np.testing.assert_array_equal(a, b)

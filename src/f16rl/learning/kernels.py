@@ -1022,7 +1022,7 @@ def greedy_masked_moved(Q, Vs, Vs_seen, out):
 
 @_jit
 def vdbe_update(Q, Q_seen, N, n_seen, E, sigma, delta):
-    """Value-difference based exploration (Tokic 2010) in its batch form: a state visited k
+    """Value-difference based exploration (Tokic 2010) in its window form: a state visited k
     times since the last call (its update counts ``N`` summed over actions, against
     ``n_seen``) whose Q row moved by dq (largest |change| over its actions, against ``Q_seen``)
     gets k of Tokic's updates eps <- delta f + (1 - delta) eps with the value difference dq / k,

@@ -384,8 +384,11 @@ class ValueDifferenceExploration:
 
     ``sigma``: Tokic's inverse sensitivity, in the unit of the values (the layer's reward: its
     tracking error); ``delta``: the weight of one update (Tokic: 1 / number of actions, the
-    default). The batch form: every visit of a batch gets the batch's mean value difference
-    (the kernels run whole batches; a per-visit update would change their arithmetic)."""
+    default). The window form: at the end of each evaluation window (every ``every`` samples of
+    :meth:`LearningLoop.learn`), every visit of the window gets the window's mean value
+    difference. A per-visit update would change the kernels' arithmetic, and a per-batch one
+    would depend on how episodes are batched (logged or not, compiled or plain-Python); the
+    windows end at the same sample on every path."""
 
     def __init__(self, sigma: float, delta: float | None = None) -> None:
         if not sigma > 0.0:
@@ -400,8 +403,8 @@ class ValueDifferenceExploration:
         self._q = np.array(tables.Q, dtype=np.float64)
         self._n = np.asarray(tables.N, dtype=np.int64).sum(axis=1)
 
-    def after_batch(self, learner: "Learner") -> int:
-        """Update the learner's epsilon table from its batch (returns the states updated)."""
+    def after_window(self, learner: "Learner") -> int:
+        """Update the learner's epsilon table from its last window (returns the states updated)."""
         t = learner.tables()
         if self._q is None or self._q.shape != t.Q.shape:
             self.start(t)
@@ -465,13 +468,14 @@ class LearningLoop(ABC):
         Evaluation points count samples from ``sample_offset``. Callbacks: ``on_episodes``
         with every kernel call's episodes; ``on_evaluation(point)``, or with
         ``evaluation_tables`` ``on_evaluation(point, q=Q, policy=pi)`` (Q live: copy to keep).
-        ``exploration``: a :class:`ValueDifferenceExploration` updated after every batch (None:
-        the tables' Eq. 9 epsilon alone)."""
+        ``exploration``: a :class:`ValueDifferenceExploration` updated at the end of every
+        evaluation window, before the evaluation (None: the tables' Eq. 9 epsilon alone)."""
         q = self.q
-        greedy = _GreedyPolicy(self.tables())
+        start = self.tables()  # (a copy on the plain-Python and stepped paths: taken once)
+        greedy = _GreedyPolicy(start)
         scratch: dict = {}
         if exploration is not None:
-            exploration.start(self.tables())
+            exploration.start(start)
         pi_prev = greedy.policy.copy() if previous_policy is None else np.asarray(previous_policy)
         best = incumbent or BestPolicy(-np.inf, greedy.policy.copy(), q.copy(), 0, False)
         curve: list[EvaluationPoint] = []
@@ -491,10 +495,10 @@ class LearningLoop(ABC):
             win_samples += res.samples
             if batch is not None:
                 on_episodes(batch)
-            if exploration is not None:
-                exploration.after_batch(self)
             if samples - last_eval >= every or samples >= budget:
                 last_eval = samples
+                if exploration is not None:  # at the evaluation windows' ends: the same on every path
+                    exploration.after_window(self)
                 tables = self.tables()
                 pi = greedy.update(tables)
                 sc, terms = self.evaluate(pi)
@@ -592,7 +596,7 @@ class Learner(LearningLoop):
         if self._agent is None:
             self._tables.E[:] = E
         elif self.path is Stepping.FRAME:
-            self._agent.set_tables(self._agent.tables()._replace(E=E))
+            self._agent.set_epsilon(E)
         else:
             self._agent.E[:] = E.tolist()
 

@@ -521,6 +521,10 @@ class SteppedAgent:
         self._A[:] = t.A
         self._E[:] = t.E
 
+    def set_epsilon(self, E: np.ndarray) -> None:
+        """The Eq. 9 epsilon table alone (an exploration rule outside the step, e.g. VDBE)."""
+        self._E[:] = E
+
     def tables(self) -> K.Tables:
         return K.Tables(self.Q.copy(), self._V.copy(), self._Vs.copy(), self._N.copy(), self._A.copy(),
                         self._E.copy())

@@ -82,15 +82,17 @@ def run_seeds(multi_dir: Path, seeds: tuple[int, ...], controller: str, scenario
 
 
 def paired(after: list[float], end: list[float]) -> dict:
-    """The paired difference end - after over the seeds: mean, 95 % t interval (scipy), p of the
-    two-sided paired t test; n < 2 gives no interval."""
+    """The paired difference end - after over the seeds: mean, its 95 % t interval
+    (common.seedstats, the project's one rule for a number over seeds) and the p of the two-sided
+    paired t test (scipy); no interval for n < 2 or no spread."""
     from scipy import stats
 
-    d = np.asarray(end, float) - np.asarray(after, float)
-    out = {"n": int(d.size), "mean": float(d.mean()) if d.size else float("nan"), "ci95": None, "p": None}
-    if d.size >= 2 and np.std(d) > 0:
-        lo, hi = stats.t.interval(0.95, d.size - 1, loc=d.mean(), scale=stats.sem(d))
-        out["ci95"] = [float(lo), float(hi)]
+    from f16rl.experiments.common.seedstats import seed_stats
+
+    d = seed_stats(np.asarray(end, float) - np.asarray(after, float))
+    out = {"n": d.n, "mean": d.mean, "ci95": None, "p": None}
+    if d.n >= 2 and d.std > 0:
+        out["ci95"] = [d.ci_low, d.ci_high]
         out["p"] = float(stats.ttest_rel(end, after).pvalue)
     return out
 
@@ -119,6 +121,7 @@ def _f(v) -> str:
 
 
 def report_text(doc: dict) -> str:
+    from f16rl.experiments.common.seedstats import seed_stats
     from f16rl.experiments.common.tables import md_lines
 
     rows = doc["rows"]
@@ -149,9 +152,8 @@ def report_text(doc: dict) -> str:
         lines.append(f"On the six tuning tasks, which the safe rule judges by (so not evidence of learning): mean "
                      f"{t['mean']:+.2f}, 95 % CI [{t['ci95'][0]:.2f}, {t['ci95'][1]:.2f}].")
     lines.append("")
-    lines += md_lines(["", "mean over the seeds"],
-                      [["held-out right after", f"{np.mean([r['heldout_right_after'] for r in rows]):.2f}"],
-                       ["held-out at the end", f"{np.mean([r['heldout_final'] for r in rows]):.2f}"]]
-                      + [[f"{n}, held-out", f"{np.mean([r['yardsticks'][n]['heldout'] for r in rows if r['yardsticks'].get(n, {}).get('heldout') is not None] or [np.nan]):.2f}"]  # noqa: E501
-                         for n in names], "lr")
+    means = [("held-out right after", [r["heldout_right_after"] for r in rows]),
+             ("held-out at the end", [r["heldout_final"] for r in rows])]
+    means += [(f"{n}, held-out", [r["yardsticks"].get(n, {}).get("heldout") for r in rows]) for n in names]
+    lines += md_lines(["", "mean over the seeds"], [[name, _f(seed_stats(v).mean)] for name, v in means], "lr")
     return "\n".join(lines) + "\n"

@@ -198,11 +198,11 @@ def run_adaptation(trained: TrainedController, scenario, settings: AdaptSettings
         from f16rl.tasks.altitude_tasks import load_heldout_tasks
 
         classical = ClassicalController()
-        v = before.validate(classical, "classical")
-        log_val(v, classical, "classical/before", before)
+        v_classical = before.validate(classical, "classical")
+        log_val(v_classical, classical, "classical/before", before)
         fixed, redesigned = fly_yardsticks(after, cfg, load_heldout_tasks(),
                                            lambda v, c, stage: log_val(v, c, stage, after))
-        cl_scores = [float(v.mean_score), fixed.tuning]
+        cl_scores = [float(v_classical.mean_score), fixed.tuning]
         summary = summarise(scenario, settings, trained, before_cond, after_cond, v_before, v_after0,
                             curve.points, fresh_points, learner.samples - change_samples, change_samples,
                             time.perf_counter() - t0)
